@@ -1,0 +1,30 @@
+# o2o-afford-ros: `make setup`, `make test`, `make demo` (README.md).
+SHELL := /bin/bash
+VENV  ?= .venv
+PY    := $(VENV)/bin/python
+
+# All ROS traffic stays on this machine (DESIGN.md): loopback discovery only.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export RAY_USAGE_STATS_ENABLED := 0
+# Larger Fast DDS shared-memory segment so 10k-point clouds are not dropped.
+export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_profile.xml
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: setup test demo bench clean
+
+setup:
+	@bash tools/setup.sh
+
+# The whole pytest suite, inside a private network namespace where `unshare -n` works
+# (tools/hermetic.sh), else with the loopback-only environment above.
+test: setup
+	@bash tools/hermetic.sh $(PY) -m pytest tests $(PYTEST_ARGS)
+
+demo: setup
+	@bash tools/hermetic.sh $(VENV)/bin/o2o demo
+
+bench: setup
+	@bash tools/hermetic.sh $(VENV)/bin/o2o bench
+
+clean:
+	rm -rf msg_schemas/build .setup-stamps demo_out

@@ -1,0 +1,9 @@
+"""o2o_core: the ROS-free library of o2o-afford-ros.
+
+Point operations, the O2O-Afford network and its baselines, task specifications,
+checkpoints, the dataset reader, training, evaluation and inference.  Importing this
+package is cheap: heavy dependencies (torch, scipy, open3d) are imported by the
+submodules that use them.
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,25 @@
+"""One Python distribution (ament_python style) installing o2o_core, sim_datagen and
+o2o_afford_ros, the `o2o` console command, and the ament index entries that
+`ros2 run o2o_afford_ros affordance_node` resolves (DESIGN.md)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "o2o_afford_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Object-object affordance learning in simulation, served as a ROS 2 node",
+    packages=find_packages(include=["o2o_core*", "sim_datagen*", "o2o_afford_ros*"]),
+    package_data={"o2o_core": ["weights/*.safetensors", "weights/*.json"]},
+    python_requires=">=3.11",
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
+        (f"lib/{PACKAGE}", ["scripts/affordance_node"]),
+    ],
+    entry_points={"console_scripts": ["o2o = o2o_core.cli:main"]},
+)

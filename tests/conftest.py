@@ -1,0 +1,9 @@
+"""Test-wide settings: ROS and Ray traffic stays on loopback (DESIGN.md)."""
+
+import os
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+_profile = os.path.join(os.path.dirname(__file__), "..", "config", "fastdds_profile.xml")
+if os.path.exists(_profile):
+    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", os.path.abspath(_profile))
