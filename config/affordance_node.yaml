@@ -1,0 +1,39 @@
+# Parameters of the O2O-Afford perception node (o2o_afford_ros/params.py declares them,
+# with descriptors and ranges; tests/test_node_params.py keeps this file in step).
+# Use: ros2 run o2o_afford_ros affordance_node --ros-args --params-file <this file>
+affordance_node:
+  ros__parameters:
+    # Affordance task; switching loads that task's weights. [one of: placement, fitting, pushing, stacking]
+    task: "placement"
+    # Checkpoint path (.safetensors); empty = the shipped weights o2o_core/weights/<task>.safetensors. [empty or an existing checkpoint]
+    weights: ""
+    # Inference device: auto picks cuda when available. [one of: auto, cpu, cuda]
+    device: "auto"
+    # Inference precision. [one of: fp32, bf16]
+    dtype: "fp32"
+    # topic: predict on every scene_cloud; service: only the `predict` service; both. [one of: topic, service, both]
+    trigger: "both"
+    # Seed points scored per prediction (0 = the model's default). [integer in [0, 100000]]
+    num_seeds: 0
+    # Pose suggestions published per result (a service request's top_k > 0 overrides it). [integer in [1, 100]]
+    top_k: 5
+    # Drop suggestions scoring below this. [number in [0, 1]]
+    min_score: 0.0
+    # Minimum distance between suggested contact points, metres. [number in [0, 10]]
+    suggestion_min_distance: 0.05
+    # Object yaws tried per seed (1 = as held). [integer in [1, 64]]
+    yaw_samples: 1
+    # Above this many valid points the scene is down-sampled by farthest-point sampling; every input point still gets a value. [integer in [64, 200000]]
+    max_scene_points: 10000
+    # Clouds with more points than this are rejected. [integer in [1, 50000000]]
+    max_input_points: 2000000
+    # x y z roll pitch yaw (m, rad) of the input frame in a z-up frame, for clouds whose z is not up; outputs go back to the input frame. [6 finite numbers]
+    input_to_gravity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # Publish visualization_msgs/MarkerArray on `markers`.
+    publish_markers: true
+    # QoS reliability of the scene_cloud subscription (sensor-data QoS by default). [one of: best_effort, reliable]
+    scene_reliability: "best_effort"
+    # Minimum seconds between repeated warnings of one kind. [number in [0, 3600]]
+    warn_throttle_s: 2.0
+    # Seconds between /diagnostics messages. [number in [0.1, 60]]
+    diagnostics_period_s: 1.0

@@ -1,0 +1,149 @@
+"""Entry point of the ``affordance_node`` executable (``ros2 run o2o_afford_ros affordance_node``).
+
+Usage::
+
+    affordance_node [-h] [--print-parameters] [--ros-args -p task:=fitting --params-file F.yaml ...]
+
+``-h/--help`` prints this usage, the ROS arguments it honours and every parameter with its
+description, constraint and *resolved* value (declared default, overridden by
+``--params-file`` YAML under ``affordance_node: ros__parameters:`` and ``-p name:=value``),
+then exits 0.  ``--print-parameters`` prints only the resolved values as a parameter YAML
+(what ``--params-file`` reads) and exits 0.  Otherwise it spins the node until Ctrl-C or an
+external shutdown, the way ros2/demos nodes do.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from o2o_afford_ros.params import NODE_NAME, PARAMS, check_all, declare_all, format_value
+
+_ROS_ARGS_HELP = """ROS arguments (after --ros-args; end with --):
+  -p NAME:=VALUE          set a parameter (see the list below)
+  --params-file FILE      parameter YAML (top-level key: affordance_node, then ros__parameters)
+  -r FROM:=TO             remap a topic/service name, e.g. -r scene_cloud:=/camera/points
+  -r __node:=NAME         rename the node;  -r __ns:=/NS  push it into a namespace
+  --log-level LEVEL       debug | info | warn | error | fatal
+"""
+
+
+def build_arg_parser() -> argparse.ArgumentParser:
+    """Parser of the non-ROS command-line arguments (ROS ones are stripped first)."""
+    parser = argparse.ArgumentParser(
+        prog="affordance_node", add_help=False,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="O2O-Afford perception node: PointCloud2 scene + acting object in, "
+                    "per-point affordance, pose suggestions, markers and diagnostics out.",
+        epilog=_ROS_ARGS_HELP)
+    parser.add_argument("-h", "--help", action="store_true",
+                        help="show this help with the resolved parameters and exit")
+    parser.add_argument("--print-parameters", action="store_true",
+                        help="print the resolved parameters as a --params-file YAML and exit")
+    return parser
+
+
+def resolve_parameters(argv: list[str]) -> tuple[str, dict]:
+    """Resolved parameter values under ``argv``'s ROS arguments -> (node name, values).
+
+    Starts a context of its own, declares every parameter on a bare node of the
+    executable's name (so YAML files and ``-p`` overrides apply exactly as in the real
+    node), reads them back and shuts the context down.
+    """
+    import rclpy
+    from rclpy.node import Node
+
+    context = rclpy.Context()
+    rclpy.init(args=argv, context=context)
+    try:
+        node = Node(NODE_NAME, context=context, start_parameter_services=False,
+                    enable_rosout=False)
+        try:
+            return node.get_fully_qualified_name(), declare_all(node)
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def parameters_yaml(node_name: str, values: dict) -> str:
+    """Values rendered as a ROS parameter YAML for node ``node_name``."""
+    lines = [f"{node_name.lstrip('/').split('/')[-1]}:", "  ros__parameters:"]
+    lines += [f"    {name}: {format_value(value)}" for name, value in values.items()]
+    return "\n".join(lines) + "\n"
+
+
+def help_text(parser: argparse.ArgumentParser, node_name: str, values: dict) -> str:
+    """Usage + ROS arguments + one block per parameter with its resolved value."""
+    out = [parser.format_help(), f"Parameters of {node_name} (resolved value, constraint):"]
+    for spec in PARAMS:
+        constraint = spec.constraint_text()
+        ro = ", read-only" if spec.read_only else ""
+        out.append(f"  {spec.name} = {format_value(values[spec.name])}"
+                   f"{f'   [{constraint}{ro}]' if constraint or ro else ''}")
+        out.append(f"      {spec.description}")
+    return "\n".join(out) + "\n"
+
+
+def _split_args(argv: list[str]) -> list[str]:
+    from rclpy.utilities import remove_ros_args
+    return remove_ros_args(args=argv)[1:]
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node (or print help / parameters); returns the process exit code.
+
+    ``args`` is the full argv including the program name (``sys.argv`` by default).
+    """
+    argv = list(sys.argv if args is None else args)
+    parser = build_arg_parser()
+    try:
+        options = parser.parse_args(_split_args(argv))
+    except SystemExit as exc:  # argparse already printed the problem
+        return int(exc.code or 0)
+    if options.help or options.print_parameters:
+        try:
+            node_name, values = resolve_parameters(argv)
+        except Exception as exc:  # bad --ros-args / wrong parameter type: one clear line
+            print(f"affordance_node: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 2
+        problems = check_all(values)
+        text = (help_text(parser, node_name, values) if options.help
+                else parameters_yaml(node_name, values))
+        print(text, end="")
+        for problem in problems:
+            print(f"affordance_node: invalid parameter: {problem}", file=sys.stderr)
+        return 2 if problems else 0
+    return spin_node(argv)
+
+
+def spin_node(argv: list[str]) -> int:
+    """Create the node and spin it until Ctrl-C / external shutdown (ros2/demos style)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+    from o2o_afford_ros.node import AffordanceNode, NodeStartError
+
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = AffordanceNode()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except NodeStartError as exc:
+        print(f"affordance_node: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
