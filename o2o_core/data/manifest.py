@@ -1,0 +1,70 @@
+"""``manifest.json`` of a split directory: read, merge shard summaries, write atomically.
+
+Each finished shard carries its own summary (attribute ``summary_json``: counts and
+seconds); the manifest is the sum of the summaries of the shards on disk plus run-level
+facts (config, seeds, wall-clock rates) that the generator passes in.  Rebuilding it after
+every shard keeps it consistent with the files, also after a crash and a resume.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from . import schema
+
+
+def read_manifest(split_dir, missing_ok: bool = False) -> dict | None:
+    """The parsed ``<split_dir>/manifest.json``; None if absent and ``missing_ok``."""
+    path = Path(split_dir) / schema.MANIFEST_NAME
+    if not path.exists():
+        if missing_ok:
+            return None
+        raise FileNotFoundError(f"no {schema.MANIFEST_NAME} in {split_dir}")
+    with open(path) as fh:
+        return json.load(fh)
+
+
+def write_manifest(split_dir, manifest: dict) -> Path:
+    """Write ``manifest`` as ``<split_dir>/manifest.json`` via a temporary file + rename."""
+    path = Path(split_dir) / schema.MANIFEST_NAME
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as fh:
+        json.dump(manifest, fh, indent=2, sort_keys=True)
+        fh.write("\n")
+    os.replace(tmp, path)
+    return path
+
+
+def merge_counts(total: dict, part: dict) -> dict:
+    """Add ``part`` into ``total`` in place: numbers are summed, dicts merged recursively,
+    anything else (strings, lists) keeps the first value seen.  Returns ``total``."""
+    for key, value in part.items():
+        if isinstance(value, dict):
+            merge_counts(total.setdefault(key, {}), value)
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            total[key] = total.get(key, 0) + value
+        else:
+            total.setdefault(key, value)
+    return total
+
+
+def shard_summaries(split_dir) -> dict[str, dict]:
+    """``{shard file name: summary dict}`` of the finished shards in ``split_dir``."""
+    import h5py
+
+    out = {}
+    for path in sorted(Path(split_dir).glob(schema.SHARD_GLOB)):
+        with h5py.File(path, "r") as h5:
+            out[path.name] = json.loads(h5.attrs.get("summary_json", "{}"))
+    return out
+
+
+def summarize_split(split_dir) -> dict:
+    """Sum of the summaries of all finished shards in ``split_dir`` (see :func:`merge_counts`)."""
+    total: dict = {}
+    for summary in shard_summaries(split_dir).values():
+        merge_counts(total, summary)
+    return total
