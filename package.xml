@@ -4,7 +4,7 @@
   <name>o2o_afford_ros</name>
   <version>0.1.0</version>
   <description>Object-object affordance perception node (O2O-Afford, CoRL 2021, reimplemented): per-point affordance clouds and best-pose suggestions for placement, fitting, pushing and stacking.</description>
-  <maintainer email="o2o-afford-ros@localhost">o2o-afford-ros developers</maintainer>
+  <maintainer email="o2o-afford-ros@example.com">o2o-afford-ros developers</maintainer>
   <license>MIT</license>
 
   <exec_depend>rclpy</exec_depend>
