@@ -1,0 +1,11 @@
+"""Partial-scan cameras (contract C): open3d ray casting on the CPU, SAPIEN where Vulkan exists.
+
+    from sim_datagen.camera import Camera, Scan, CameraPose
+"""
+
+from .camera import BACKENDS, DEFAULT_DISTANCE, Camera, Scan
+from .intrinsics import DepthImage, Intrinsics
+from .pose import CameraPose, cambase_from_cam2world, look_at_cam2world, pose_from_spherical
+
+__all__ = ["Camera", "Scan", "CameraPose", "Intrinsics", "DepthImage", "BACKENDS", "DEFAULT_DISTANCE",
+           "cambase_from_cam2world", "look_at_cam2world", "pose_from_spherical"]
