@@ -1,0 +1,111 @@
+"""The node's running statistics and their /diagnostics message.
+
+:class:`NodeStats` is thread-safe (the worker thread, the executor's callbacks and the
+diagnostics timer all touch it).  Window sizes are fixed, so memory stays flat.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import numpy as np
+
+#: How long after an error the status stays WARN.
+ERROR_HOLD_S = 10.0
+
+
+class NodeStats:
+    """Counters and recent timings of the node.
+
+    Attributes (read through :meth:`snapshot`): received scene/object clouds, processed,
+    dropped (replaced by a newer cloud before processing: latest wins), rejected (bad
+    input), service calls, recent latencies (ms, receive -> published), input times.
+    """
+
+    def __init__(self, window: int = 100):
+        self._lock = threading.Lock()
+        self._arrivals: deque[float] = deque(maxlen=window)
+        self._latency_ms: deque[float] = deque(maxlen=window)
+        self._inference_ms: deque[float] = deque(maxlen=window)
+        self.counts = dict(scene_received=0, object_received=0, processed=0, dropped=0,
+                           rejected=0, service_calls=0, service_failures=0, notes=0)
+        self.last_error = ""
+        self._last_error_time = -1e9
+        self.last_error_kind = ""
+
+    def count(self, name: str, amount: int = 1) -> None:
+        with self._lock:
+            self.counts[name] += amount
+
+    def scene_arrived(self) -> None:
+        with self._lock:
+            self.counts["scene_received"] += 1
+            self._arrivals.append(time.monotonic())
+
+    def processed(self, latency_ms: float, inference_ms: float) -> None:
+        with self._lock:
+            self.counts["processed"] += 1
+            self._latency_ms.append(latency_ms)
+            self._inference_ms.append(inference_ms)
+
+    def error(self, kind: str, message: str, rejected: bool = True) -> None:
+        with self._lock:
+            if rejected:
+                self.counts["rejected"] += 1
+            self.last_error, self.last_error_kind = message, kind
+            self._last_error_time = time.monotonic()
+
+    def snapshot(self) -> dict:
+        """A consistent copy: counts, input_rate_hz, latency/inference medians, last error."""
+        with self._lock:
+            arrivals = list(self._arrivals)
+            rate = ((len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
+                    if len(arrivals) > 1 and arrivals[-1] > arrivals[0] else 0.0)
+            if arrivals and time.monotonic() - arrivals[-1] > 5.0:
+                rate = 0.0  # input stopped
+            return dict(**self.counts, input_rate_hz=rate,
+                        latency_ms_median=float(np.median(self._latency_ms)) if self._latency_ms else 0.0,
+                        latency_ms_last=self._latency_ms[-1] if self._latency_ms else 0.0,
+                        inference_ms_median=float(np.median(self._inference_ms)) if self._inference_ms else 0.0,
+                        last_error=self.last_error, last_error_kind=self.last_error_kind,
+                        error_age_s=time.monotonic() - self._last_error_time)
+
+
+def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
+    """diagnostic_msgs/DiagnosticArray with one status for the node.
+
+    Level: ERROR when no model is loaded, WARN within :data:`ERROR_HOLD_S` of an input
+    error or while no object cloud has arrived, else OK.  ``info``: task, device,
+    model_id, trigger, has_object (bool), model_error (str).
+    """
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    if info.get("model_error"):
+        level, message = DiagnosticStatus.ERROR, f"no model: {info['model_error']}"
+    elif stats["last_error"] and stats["error_age_s"] < ERROR_HOLD_S:
+        level, message = DiagnosticStatus.WARN, stats["last_error"]
+    elif not info.get("has_object"):
+        level, message = DiagnosticStatus.WARN, "waiting for an object_cloud"
+    else:
+        level, message = DiagnosticStatus.OK, "ok"
+    values = {
+        "task": info.get("task", ""), "device": info.get("device", ""),
+        "model_id": info.get("model_id", ""), "trigger": info.get("trigger", ""),
+        "latency_ms_median": f"{stats['latency_ms_median']:.1f}",
+        "latency_ms_last": f"{stats['latency_ms_last']:.1f}",
+        "inference_ms_median": f"{stats['inference_ms_median']:.1f}",
+        "input_rate_hz": f"{stats['input_rate_hz']:.2f}",
+        "scene_received": str(stats["scene_received"]), "object_received": str(stats["object_received"]),
+        "processed": str(stats["processed"]), "dropped": str(stats["dropped"]),
+        "rejected": str(stats["rejected"]), "service_calls": str(stats["service_calls"]),
+        "service_failures": str(stats["service_failures"]),
+        "last_error": stats["last_error"], "last_error_kind": stats["last_error_kind"],
+    }
+    status = DiagnosticStatus(level=level, name=f"{node_name.lstrip('/')}: affordance",
+                              message=message, hardware_id=str(info.get("device", "")),
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array

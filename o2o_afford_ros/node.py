@@ -1,0 +1,276 @@
+"""The rclpy affordance node: wiring only (topics, service, parameters, worker, diagnostics).
+
+Names (all relative, so they remap): sub ``scene_cloud``, ``object_cloud``; pub
+``affordance_cloud``, ``best_poses``, ``result``, ``markers``, ``/diagnostics``; srv
+``predict``.  Decoding, geometry and message building live in pure modules
+(inputs, pipeline, messages, markers, diagnostics); this file only connects them.
+
+Threads: the executor's callbacks never run the network for topics.  A scene cloud goes
+into a :class:`LatestSlot` (a newer cloud replaces a waiting one; replaced ones are counted
+as dropped) and one worker thread predicts and publishes.  The ``predict`` service runs in
+its own callback group and shares the model with the worker under a lock.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray
+from o2o_afford_msgs.msg import AffordanceResult
+from o2o_afford_msgs.srv import PredictAffordance
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from sensor_msgs.msg import PointCloud2
+from visualization_msgs.msg import MarkerArray
+
+from o2o_afford_ros import geometry, markers, messages
+from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array
+from o2o_afford_ros.inputs import InputError, decode_object, decode_scene
+from o2o_afford_ros.latest import LatestSlot
+from o2o_afford_ros.models import PredictorStore
+from o2o_afford_ros.params import NODE_NAME, check_all, declare_all, validate
+from o2o_afford_ros.pipeline import PredictSettings, predict_scene
+
+#: Parameters whose change needs another predictor.
+MODEL_PARAMS = ("task", "weights", "device", "dtype")
+
+
+class NodeStartError(RuntimeError):
+    """The node cannot start (bad parameters, weights missing); the message says why."""
+
+
+class AffordanceNode(Node):
+    """O2O-Afford perception node; see the module docstring and DESIGN.md "Interfaces"."""
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._values = declare_all(self)
+        self._values["input_to_gravity"] = list(self._values["input_to_gravity"])
+        problems = check_all(self._values)
+        if problems:
+            raise NodeStartError("; ".join(problems))
+        self._stats = NodeStats()
+        self._store = PredictorStore()
+        self._model_lock = threading.Lock()
+        self._last_warn: dict[str, float] = {}
+        self._object = None          # (decoded [m,3], header, source msg, to_gravity used)
+        self._pending_predictor = None
+        try:
+            self._predictor = self._load_predictor(self._values)
+        except (ValueError, FileNotFoundError, OSError) as exc:
+            raise NodeStartError(f"cannot load the model: {exc}") from None
+        self._to_gravity = geometry.transform_from_xyz_rpy(self._values["input_to_gravity"])
+
+        reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+        self._pub_cloud = self.create_publisher(PointCloud2, "affordance_cloud", reliable)
+        self._pub_poses = self.create_publisher(PoseArray, "best_poses", reliable)
+        self._pub_result = self.create_publisher(AffordanceResult, "result", reliable)
+        self._pub_markers = self.create_publisher(MarkerArray, "markers", reliable)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+
+        self._scene_sub = self._subscribe_scene()
+        # The object cloud: a transient-local reliable reader gets a cloud latched before
+        # the node started; a volatile best-effort reader matches any other publisher.
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        any_pub = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                             history=HistoryPolicy.KEEP_LAST)
+        self._object_subs = [self.create_subscription(PointCloud2, "object_cloud",
+                                                      self._on_object, qos) for qos in (latched, any_pub)]
+        self._srv = self.create_service(PredictAffordance, "predict", self._on_service,
+                                        callback_group=MutuallyExclusiveCallbackGroup())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self.create_timer(self._values["diagnostics_period_s"], self._publish_diagnostics)
+
+        self._slot = LatestSlot()
+        self._worker = threading.Thread(target=self._work, name="affordance_worker", daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"ready: task={self._values['task']} model={self._predictor.model_id} "
+            f"device={self._predictor.device} trigger={self._values['trigger']}")
+
+    # ----------------------------------------------------------------- set-up helpers
+    def _load_predictor(self, values: dict):
+        return self._store.get(values["task"], values["weights"], values["device"], values["dtype"])
+
+    def _subscribe_scene(self):
+        qos = QoSProfile(depth=2, history=HistoryPolicy.KEEP_LAST,
+                         reliability=(ReliabilityPolicy.RELIABLE if self._values["scene_reliability"]
+                                      == "reliable" else qos_profile_sensor_data.reliability))
+        events = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
+        return self.create_subscription(PointCloud2, "scene_cloud", self._on_scene, qos,
+                                        event_callbacks=events)
+
+    def _on_incompatible_qos(self, event) -> None:
+        self._warn("qos_mismatch", "scene_cloud: a publisher's QoS is incompatible with this "
+                   f"subscription (policy id {event.last_policy_kind}); set scene_reliability "
+                   "to match the publisher (reliable vs best_effort)")
+
+    def settings(self) -> PredictSettings:
+        v = self._values
+        return PredictSettings(num_seeds=v["num_seeds"] or None, top_k=v["top_k"],
+                               min_score=v["min_score"], min_distance=v["suggestion_min_distance"],
+                               yaw_samples=v["yaw_samples"], max_scene_points=v["max_scene_points"])
+
+    # ----------------------------------------------------------------- parameters
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        """Validate a change as a whole; a model change loads the new weights first."""
+        proposed = dict(self._values)
+        for p in params:
+            value = list(p.value) if p.name == "input_to_gravity" else p.value
+            reason = validate(p.name, value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            proposed[p.name] = value
+        self._pending_predictor = None
+        if any(proposed[k] != self._values[k] for k in MODEL_PARAMS):
+            try:
+                self._pending_predictor = self._load_predictor(proposed)
+            except (ValueError, FileNotFoundError, OSError) as exc:
+                return SetParametersResult(successful=False, reason=f"cannot load the model: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params) -> None:
+        values = dict(self._values)
+        for p in params:
+            values[p.name] = list(p.value) if p.name == "input_to_gravity" else p.value
+        old, self._values = self._values, values
+        if self._pending_predictor is not None:
+            self._predictor, self._pending_predictor = self._pending_predictor, None
+            self.get_logger().info(f"model switched: task={values['task']} "
+                                   f"model={self._predictor.model_id}")
+        if values["input_to_gravity"] != old["input_to_gravity"]:
+            self._to_gravity = geometry.transform_from_xyz_rpy(values["input_to_gravity"])
+        if values["scene_reliability"] != old["scene_reliability"]:
+            self.destroy_subscription(self._scene_sub)
+            self._scene_sub = self._subscribe_scene()
+
+    # ----------------------------------------------------------------- callbacks
+    def _on_object(self, msg) -> None:
+        self._stats.count("object_received")
+        try:
+            obj, notes = decode_object(msg, self._to_gravity, self._values["max_input_points"])
+        except InputError as exc:
+            self._warn(exc.kind, str(exc))
+            return
+        self._notes(notes)
+        self._object = (obj, msg, self._to_gravity)
+
+    def _on_scene(self, msg) -> None:
+        self._stats.scene_arrived()
+        if self._values["trigger"] == "service":
+            return  # topic-driven prediction is off; the count still shows the input rate
+        if self._slot.put((msg, time.perf_counter())):
+            self._stats.count("dropped")
+
+    def _work(self) -> None:
+        while not self._slot.closed:
+            item = self._slot.take(timeout=0.25)
+            if item is None:
+                continue
+            msg, received = item
+            try:
+                result, outcome = self._predict(msg, None, task=None, top_k=None)
+                self._publish(msg.header, result, outcome)
+                self._stats.processed((time.perf_counter() - received) * 1e3, outcome.inference_ms)
+            except InputError as exc:
+                self._warn(exc.kind, str(exc))
+            except Exception as exc:  # the node must never die on one input
+                if self._slot.closed:
+                    return
+                self._warn("internal", f"prediction failed: {type(exc).__name__}: {exc}")
+
+    def _on_service(self, request, response):
+        self._stats.count("service_calls")
+        try:
+            if self._values["trigger"] == "topic":
+                raise InputError("service_disabled", "the predict service is off (trigger=topic)")
+            obj_msg = request.acting_object if request.acting_object.width * request.acting_object.height else None
+            result, _ = self._predict(request.scene, obj_msg, task=request.task or None,
+                                      top_k=int(request.top_k) or None)
+            response.success, response.message, response.result = True, "", result
+        except Exception as exc:
+            reason = str(exc) if isinstance(exc, (ValueError, FileNotFoundError)) else \
+                f"prediction failed: {type(exc).__name__}: {exc}"
+            self._stats.count("service_failures")
+            self._warn(getattr(exc, "kind", "service"), f"predict service: {reason}")
+            response.success, response.message = False, reason
+        return response
+
+    # ----------------------------------------------------------------- work
+    def _predict(self, scene_msg, object_msg, task: str | None, top_k: int | None):
+        """Decode, predict, build the result -> (AffordanceResult, Outcome); InputError on bad input."""
+        to_gravity, values = self._to_gravity, self._values
+        scene = decode_scene(scene_msg, to_gravity, values["max_input_points"])
+        self._notes(scene.notes)
+        if object_msg is not None:
+            obj, notes = decode_object(object_msg, to_gravity, values["max_input_points"])
+            self._notes(notes)
+        else:
+            cached = self._object
+            if cached is None:
+                raise InputError("no_object", "no acting object yet: publish its cloud on "
+                                 f"{self._object_subs[0].topic_name} before the scene")
+            obj = cached[0]
+            if cached[2] is not to_gravity:  # input_to_gravity changed since it arrived
+                obj, _ = decode_object(cached[1], to_gravity, values["max_input_points"])
+        predictor, task_name = self._predictor, values["task"]
+        if task and task != task_name:
+            try:
+                predictor, task_name = self._store.get(task, "", values["device"], values["dtype"]), task
+            except ValueError as exc:
+                raise InputError("unknown_task", str(exc)) from None
+        with self._model_lock:
+            outcome = predict_scene(predictor, scene, obj, self.settings(), to_gravity, top_k=top_k)
+        cloud = messages.affordance_cloud(scene_msg.header, scene.xyz_input, outcome.heat)
+        result = messages.affordance_result(scene_msg.header, task_name, cloud, outcome,
+                                            predictor.model_id)
+        return result, outcome
+
+    def _publish(self, header, result, outcome) -> None:
+        self._pub_cloud.publish(result.affordance_cloud)
+        self._pub_poses.publish(messages.pose_array(header, outcome.suggestions))
+        self._pub_result.publish(result)
+        if self._values["publish_markers"]:
+            self._pub_markers.publish(markers.marker_array(header, outcome.suggestions,
+                                                           outcome.object_size))
+
+    # ----------------------------------------------------------------- reporting
+    def _warn(self, kind: str, message: str, rejected: bool = True) -> None:
+        """Throttled (per kind) warning + diagnostic entry."""
+        self._stats.error(kind, message, rejected=rejected)
+        now = time.monotonic()
+        if now - self._last_warn.get(kind, -1e9) >= self._values["warn_throttle_s"]:
+            self._last_warn[kind] = now
+            self.get_logger().warning(f"[{kind}] {message}")
+
+    def _notes(self, notes) -> None:
+        for kind, message in notes:
+            self._stats.count("notes")
+            self._warn(kind, message, rejected=False)
+
+    def _publish_diagnostics(self) -> None:
+        info = dict(task=self._values["task"], device=str(self._predictor.device),
+                    model_id=str(self._predictor.model_id), trigger=self._values["trigger"],
+                    has_object=self._object is not None)
+        self._pub_diag.publish(diagnostic_array(self.get_clock().now().to_msg(),
+                                                self.get_fully_qualified_name(),
+                                                self._stats.snapshot(), info))
+
+    def stats(self) -> dict:
+        """Current statistics (see :class:`NodeStats`)."""
+        return self._stats.snapshot()
+
+    def shutdown(self) -> None:
+        """Stop the worker thread (called before destroy_node)."""
+        self._slot.close()
+        if self._worker.is_alive():
+            self._worker.join(timeout=10.0)
+
