@@ -1,0 +1,101 @@
+"""3-nearest-neighbour search for the object-kernel convolution (k·m queries into n points).
+
+Both paths below return the same neighbours, so the fast inference path and the
+reference agree to float rounding (paper eq. 1 weights jump when the 3rd and 4th
+neighbours swap, so "nearly the same neighbours" is not good enough):
+
+- :func:`three_nn_brute` (the reference, and the CUDA path): squared distances to every
+  reference point, ``dx*dx + dy*dy + dz*dz`` in the input dtype, in chunks of queries,
+  then the 3 smallest.
+- :func:`three_nn_kdtree` (the fast CPU path): a k-d tree proposes the ``t + 1`` nearest
+  candidates, their squared distances are recomputed with the very same expression and
+  the ``t`` smallest are kept (stable order).  ``pykdtree`` (float32, OpenMP) is used
+  when installed, else ``scipy.spatial.cKDTree`` with all cores.
+
+Shapes: ``query`` [Q, 3], ``ref`` [N, 3], same frame (metres).  Results:
+(idx [Q, t] long, dist [Q, t] Euclidean, ascending) as torch tensors on query's device.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+#: Brute force keeps at most this many pairwise distances in memory at once.
+BRUTE_CHUNK_PAIRS = 1 << 23
+
+
+def _check(query: torch.Tensor, ref: torch.Tensor, t: int) -> None:
+    for name, x in (("query", query), ("ref", ref)):
+        if x.dim() != 2 or x.shape[1] != 3:
+            raise ValueError(f"{name} must have shape [*, 3], got {tuple(x.shape)}")
+    if ref.shape[0] < t:
+        raise ValueError(f"need at least {t} reference points, got {ref.shape[0]}")
+
+
+def squared_distances(query: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    """Pairwise squared distances, query [Q, 1 or K, 3] vs ref [1 or Q, N or K, 3] -> [Q, *].
+
+    One fixed expression (``dx*dx + dy*dy + dz*dz``) so every caller rounds identically.
+    """
+    diff = query - ref
+    dx, dy, dz = diff.unbind(-1)
+    return dx * dx + dy * dy + dz * dz
+
+
+def three_nn_brute(query: torch.Tensor, ref: torch.Tensor, t: int = 3,
+                   chunk_pairs: int = BRUTE_CHUNK_PAIRS) -> tuple[torch.Tensor, torch.Tensor]:
+    """Exact t-NN by brute force over all pairs, chunked over queries (any device)."""
+    _check(query, ref, t)
+    q = query.shape[0]
+    idx = torch.empty(q, t, dtype=torch.long, device=query.device)
+    d2 = torch.empty(q, t, dtype=query.dtype, device=query.device)
+    chunk = max(1, int(chunk_pairs) // max(1, ref.shape[0]))
+    ref_b = ref.unsqueeze(0)
+    for s in range(0, q, chunk):
+        all_d2 = squared_distances(query[s:s + chunk].unsqueeze(1), ref_b)     # [c, N]
+        top = torch.topk(all_d2, t, dim=1, largest=False, sorted=True)
+        idx[s:s + chunk], d2[s:s + chunk] = top.indices, top.values
+    return idx, d2.sqrt()
+
+
+def _kdtree_candidates(query_np: np.ndarray, ref_np: np.ndarray, k: int) -> np.ndarray:
+    try:
+        from pykdtree.kdtree import KDTree
+    except ImportError:
+        KDTree = None
+    if KDTree is not None:
+        _, ii = KDTree(ref_np).query(query_np, k=k)
+    else:
+        from scipy.spatial import cKDTree
+        _, ii = cKDTree(ref_np).query(query_np, k=k, workers=-1)
+    return np.asarray(ii, dtype=np.int64).reshape(query_np.shape[0], k)
+
+
+def three_nn_kdtree(query: torch.Tensor, ref: torch.Tensor, t: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
+    """t-NN via a k-d tree on CPU, re-ranked with :func:`squared_distances` (see module doc)."""
+    _check(query, ref, t)
+    k = min(t + 1, ref.shape[0])
+    query_c = query.detach().cpu().float().contiguous()
+    ref_c = ref.detach().cpu().float().contiguous()
+    cand = torch.from_numpy(_kdtree_candidates(query_c.numpy(), ref_c.numpy(), k))   # [Q, k]
+    cand_d2 = squared_distances(query_c.unsqueeze(1), ref_c[cand])                  # [Q, k]
+    if k > t:
+        # Stable sort: among exactly equal distances the lower candidate rank wins.
+        order = torch.sort(cand_d2, dim=1, stable=True).indices[:, :t]
+        cand = torch.gather(cand, 1, order)
+        cand_d2 = torch.gather(cand_d2, 1, order)
+    return cand.to(query.device), cand_d2.sqrt().to(query.device, query.dtype)
+
+
+def three_nn(query: torch.Tensor, ref: torch.Tensor, t: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
+    """Fast exact t-NN: k-d tree on CPU, chunked brute force on CUDA."""
+    if query.device.type == "cpu":
+        return three_nn_kdtree(query, ref, t)
+    return three_nn_brute(query, ref, t)
+
+
+def idw_from_distances(dist: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+    """Paper eq. 1 weights: dist [Q, t] -> w [Q, t], 1/(d + eps) normalised to sum 1."""
+    recip = 1.0 / (dist + eps)
+    return recip / recip.sum(dim=1, keepdim=True)
