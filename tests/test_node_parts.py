@@ -1,0 +1,166 @@
+"""Unit tests of the node's pure parts: parameters, geometry, input checks, latest-wins slot,
+and the prediction pipeline's frame / index bookkeeping (no ROS graph needed).
+
+The pipeline tests use ``HeightPredictor``, a stand-in with the Predictor API (contract F)
+whose "affordance" is the normalised height of each point: it exists to check that the
+pipeline maps heatmaps, down-sampling and poses between frames correctly, not the model
+(tests/test_node_ros.py runs the real network).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import yaml
+
+from o2o_afford_ros import geometry, params
+from o2o_afford_ros.inputs import InputError, decode_object, decode_scene
+from o2o_afford_ros.latest import LatestSlot
+from o2o_afford_ros.pipeline import PredictSettings, predict_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_yaml_matches_the_parameter_table():
+    data = yaml.safe_load((ROOT / "config" / "affordance_node.yaml").read_text())
+    values = data[params.NODE_NAME]["ros__parameters"]
+    assert values == params.defaults()
+    assert params.check_all(values) == []
+
+
+@pytest.mark.parametrize("name, value, fragment", [
+    ("task", "juggling", "one of"), ("top_k", 0, "in [1, 100]"), ("top_k", 2.5, "integer"),
+    ("min_score", float("nan"), "finite"), ("input_to_gravity", [0, 0, 0], "6 numbers"),
+    ("publish_markers", 1, "bool"), ("nope", 1, "unknown parameter"),
+])
+def test_validate_names_the_problem(name, value, fragment):
+    assert fragment in params.validate(name, value)
+
+
+def test_descriptors_carry_ranges():
+    desc = params.descriptor(params.PARAMS_BY_NAME["top_k"])
+    assert (desc.integer_range[0].from_value, desc.integer_range[0].to_value) == (1, 100)
+    assert params.descriptor(params.PARAMS_BY_NAME["diagnostics_period_s"]).read_only
+
+
+def test_transform_and_pose_round_trip():
+    rng = np.random.default_rng(1)
+    t = geometry.transform_from_xyz_rpy([0.3, -0.2, 1.0, 0.4, -0.7, 2.0])
+    p = rng.normal(size=(5, 3)).astype(np.float32)
+    back = geometry.apply_transform(geometry.invert(t), geometry.apply_transform(t, p))
+    np.testing.assert_allclose(back, p, atol=1e-5)
+    q = geometry.yaw_quaternion(0.9)
+    pos, quat = geometry.pose_to_frame(t, [1, 2, 3], q)
+    pos2, quat2 = geometry.pose_to_frame(geometry.invert(t), pos, quat)
+    np.testing.assert_allclose(pos2, [1, 2, 3], atol=1e-9)
+    np.testing.assert_allclose(geometry.matrix_from_quaternion(quat2),
+                               geometry.matrix_from_quaternion(q), atol=1e-9)
+    for r in (np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])):
+        np.testing.assert_allclose(geometry.matrix_from_quaternion(geometry.quaternion_from_matrix(r)), r,
+                                   atol=1e-9)
+    with pytest.raises(ValueError, match="6 finite"):
+        geometry.transform_from_xyz_rpy([0, 0, 0])
+
+
+def _cloud(xyz, fields=("x", "y", "z"), height=1, bigendian=False):
+    xyz = np.asarray(xyz, dtype=(">f4" if bigendian else "<f4"))
+    return SimpleNamespace(
+        height=height, width=len(xyz) // height, is_bigendian=bigendian,
+        fields=[SimpleNamespace(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(fields)],
+        point_step=4 * len(fields), row_step=4 * len(fields) * (len(xyz) // height),
+        data=np.ascontiguousarray(xyz).tobytes(), is_dense=False)
+
+
+def test_decode_scene_drops_nans_keeps_order_and_reads_normals():
+    rng = np.random.default_rng(2)
+    xyz = rng.normal(size=(40, 3)).astype(np.float32)
+    xyz[[3, 10]] = np.nan
+    with_normals = np.c_[xyz, np.tile([0, 0, 2.0], (40, 1))]
+    scene = decode_scene(_cloud(with_normals, ("x", "y", "z", "normal_x", "normal_y", "normal_z"),
+                                height=4), np.eye(4), 1000)
+    assert scene.total_points == 40 and len(scene.valid_index) == 38
+    assert 3 not in scene.valid_index and 10 not in scene.valid_index
+    np.testing.assert_array_equal(scene.xyz_input, xyz[scene.valid_index])
+    np.testing.assert_allclose(scene.normals, np.tile([0, 0, 1.0], (38, 1)))
+    assert [k for k, _ in scene.notes] == ["organized_holes"]
+    big = decode_scene(_cloud(xyz[np.isfinite(xyz).all(1)], bigendian=True), np.eye(4), 1000)
+    assert [k for k, _ in big.notes] == ["big_endian"] and big.normals is None
+
+
+@pytest.mark.parametrize("make, kind", [
+    (lambda x: _cloud(x[:0]), "empty_cloud"),
+    (lambda x: _cloud(np.full_like(x, np.nan)), "all_invalid"),
+    (lambda x: _cloud(x[:, :2], ("x", "y")), "bad_format"),
+    (lambda x: _cloud(x[:5]), "too_few_points"),
+    (lambda x: _cloud(np.tile(x, (30, 1))), "too_large"),
+])
+def test_decode_scene_rejections(make, kind):
+    xyz = np.random.default_rng(3).normal(size=(40, 3)).astype(np.float32)
+    with pytest.raises(InputError) as info:
+        decode_scene(make(xyz), np.eye(4), 1000)
+    assert info.value.kind == kind and str(info.value)
+
+
+def test_decode_object_is_centred_and_rotated():
+    xyz = np.random.default_rng(4).uniform(0, 1, size=(50, 3)).astype(np.float32) + 5
+    t = geometry.transform_from_xyz_rpy([9, 9, 9, 0, 0, np.pi / 2])
+    obj, notes = decode_object(_cloud(xyz), t, 1000)
+    np.testing.assert_allclose((obj.max(0) + obj.min(0)) / 2, 0, atol=1e-6)
+    np.testing.assert_allclose(geometry.box_size(obj), geometry.box_size(xyz)[[1, 0, 2]], atol=1e-5)
+    assert notes == []
+
+
+def test_latest_slot_replaces_and_counts_drops():
+    slot = LatestSlot()
+    assert slot.put(1) is False and slot.put(2) is True and slot.put(3) is True
+    assert slot.dropped == 2 and slot.take(0) == 3 and slot.take(0.01) is None
+    got = []
+    worker = threading.Thread(target=lambda: got.append(slot.take(5)))
+    worker.start()
+    time.sleep(0.05)
+    slot.close()
+    worker.join(2)
+    assert got == [None] and not worker.is_alive()
+
+
+class HeightPredictor:
+    """Predictor stand-in: heat = normalised z; suggestions at the highest points."""
+
+    model_id, device, task = "height", "cpu", "placement"
+
+    def predict(self, scene_xyz, object_xyz, num_seeds=None, scene_normals=None, yaw_samples=1):
+        z = scene_xyz[:, 2]
+        return SimpleNamespace(heatmap=(z - z.min()) / max(float(np.ptp(z)), 1e-9), inference_ms=1.0)
+
+    def suggest_poses(self, res, scene_xyz, object_xyz, top_k=5, min_distance=0.05, min_score=0.0):
+        order = np.argsort(-res.heatmap)[:top_k]
+        return [SimpleNamespace(position=scene_xyz[i] + [0, 0, 0.1], orientation_xyzw=geometry.yaw_quaternion(0.5),
+                                contact_point=scene_xyz[i], score=float(res.heatmap[i]),
+                                point_index=int(i), yaw=0.5) for i in order]
+
+
+def test_pipeline_maps_frames_indices_and_downsampling():
+    rng = np.random.default_rng(5)
+    grav = rng.uniform(-1, 1, size=(3000, 3)).astype(np.float32)
+    t = geometry.transform_from_xyz_rpy([0.1, 0.2, 0.3, np.pi / 2, 0, 0])  # input z is not up
+    xyz_input = geometry.apply_transform(geometry.invert(t), grav)
+    scene = decode_scene(_cloud(xyz_input), t, 10**6)
+    obj = rng.uniform(-0.05, 0.05, size=(100, 3)).astype(np.float32)
+    full = predict_scene(HeightPredictor(), scene, obj, PredictSettings(top_k=3, max_scene_points=5000), t)
+    small = predict_scene(HeightPredictor(), scene, obj, PredictSettings(top_k=3, max_scene_points=500), t)
+    assert full.heat.shape == small.heat.shape == (3000,)
+    assert small.downsampled_to == 500 and full.downsampled_to is None
+    assert np.corrcoef(full.heat, small.heat)[0, 1] > 0.95  # nearest-sample spread keeps the field
+    for out in (full, small):
+        best = out.suggestions[0]
+        # contact point is the input-frame point at point_index, and the pose is 0.1 m "up" in gravity
+        np.testing.assert_allclose(best.contact_point, xyz_input[best.point_index], atol=1e-5)
+        up = geometry.apply_transform(t, best.position[None].astype(np.float32))[0] - grav[best.point_index]
+        np.testing.assert_allclose(up, [0, 0, 0.1], atol=1e-5)
+        rot = t[:3, :3] @ geometry.matrix_from_quaternion(best.orientation_xyzw)
+        np.testing.assert_allclose(rot, geometry.matrix_from_quaternion(geometry.yaw_quaternion(0.5)), atol=1e-6)
