@@ -1,0 +1,126 @@
+"""Single-scale-grouping PointNet++ (segmentation version): Enc_scene and Enc_object.
+
+Frames: both encoders take clouds that the caller has already zero-centred (the
+:class:`~o2o_core.models.affordance.AffordanceModel` centres the scene on its box centre
+and the object on its box centre).  Following the reference code, the initial per-point
+feature is the point's own (centred) position, so the first SA MLP sees 3 + 3 inputs
+(relative offset to the ball centre + the point's position) and the last FP layer gets
+128 + 3 channels.
+
+Layer sizes (paper appendix; reference ``PointNet2SemSegSSG`` / ``...Shape``):
+
+- Enc_scene: SA MLPs [3,32,32,64], [64,64,64,128], [128,128,128,256], [256,256,256,512];
+  FP MLPs [131,128,128,128], [320,256,128], [384,256,256], [768,256,256]; fc 128 -> f.
+- Enc_object: SA MLPs [3,64,64,128], [128,128,128,256], global [256,256,256,256];
+  FP MLPs [131,128,128,128], [384,256,128], [512,256,256]; fc 128 -> f per point and
+  Linear 256 -> f (+BN+ReLU) for the global feature.  (The appendix prints the second
+  object FP as [384,256,256]; its output must be 128 to feed the [131,...] layer, as in
+  the reference code, so we use [384,256,128].)
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ..ops import ball_query, farthest_point_sample, gather_points, group_points, interpolate_idw
+from .layers import apply_pointwise, shared_mlp
+
+
+class SetAbstraction(nn.Module):
+    """One SA level: FPS centres, ball grouping, shared MLP, max-pool.
+
+    forward(xyz [B, N, 3], feats [B, N, C]) -> (new_xyz [B, S, 3], new_feats [B, S, C_out]).
+    ``npoint=None`` is the global level: one centre at the origin, every point grouped,
+    absolute positions as the offsets (the cloud is zero-centred).
+    """
+
+    def __init__(self, npoint: int | None, radius: float | None, nsample: int | None, mlp: list[int]):
+        super().__init__()
+        self.npoint, self.radius, self.nsample = npoint, radius, nsample
+        self.mlp = shared_mlp([mlp[0] + 3] + list(mlp[1:]))
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.npoint is None:
+            new_xyz = xyz.new_zeros(xyz.shape[0], 1, 3)
+            grouped = torch.cat([xyz, feats], dim=-1).unsqueeze(1)          # [B, 1, N, 3+C]
+        else:
+            centers = farthest_point_sample(xyz, self.npoint)              # [B, S]
+            new_xyz = gather_points(xyz, centers)                          # [B, S, 3]
+            idx = ball_query(new_xyz, xyz, self.radius, self.nsample)      # [B, S, K]
+            rel = group_points(xyz, idx) - new_xyz.unsqueeze(2)            # [B, S, K, 3]
+            grouped = torch.cat([rel, group_points(feats, idx)], dim=-1)  # [B, S, K, 3+C]
+        return new_xyz, apply_pointwise(self.mlp, grouped).max(dim=2).values
+
+
+class FeaturePropagation(nn.Module):
+    """One FP level: eq.-1 interpolation (t=3) of coarse features, skip concat, shared MLP.
+
+    forward(xyz [B, N, 3], coarse_xyz [B, S, 3], feats [B, N, C1], coarse_feats [B, S, C2])
+    -> [B, N, C_out].  A single coarse point (global level) is broadcast.
+    """
+
+    def __init__(self, mlp: list[int], t: int = 3):
+        super().__init__()
+        self.t = t
+        self.mlp = shared_mlp(mlp)
+
+    def forward(self, xyz, coarse_xyz, feats, coarse_feats):
+        if coarse_xyz.shape[1] == 1:
+            up = coarse_feats.expand(-1, xyz.shape[1], -1)
+        else:
+            up = interpolate_idw(xyz, coarse_xyz, coarse_feats, self.t)
+        return apply_pointwise(self.mlp, torch.cat([up, feats], dim=-1))
+
+
+class _PointNet2Seg(nn.Module):
+    """Shared SA/FP plumbing; subclasses give the level sizes."""
+
+    def _run(self, xyz: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        level_xyz, level_feats = [xyz], [xyz]
+        for sa in self.sa:
+            new_xyz, new_feats = sa(level_xyz[-1], level_feats[-1])
+            level_xyz.append(new_xyz)
+            level_feats.append(new_feats)
+        bottleneck = level_feats[-1]
+        for i in range(len(self.fp) - 1, -1, -1):
+            level_feats[i] = self.fp[i](level_xyz[i], level_xyz[i + 1], level_feats[i], level_feats[i + 1])
+        return level_feats[0], bottleneck
+
+
+class SceneEncoder(_PointNet2Seg):
+    """Enc_scene: centred scene [B, n, 3] -> per-point features F_S [B, n, f]."""
+
+    def __init__(self, npoints, radii, nsample: int, feat_dim: int = 128, t: int = 3):
+        super().__init__()
+        mlps = [[3, 32, 32, 64], [64, 64, 64, 128], [128, 128, 128, 256], [256, 256, 256, 512]]
+        self.sa = nn.ModuleList(SetAbstraction(p, r, nsample, m) for p, r, m in zip(npoints, radii, mlps))
+        fps_ = [[131, 128, 128, 128], [320, 256, 128], [384, 256, 256], [768, 256, 256]]
+        self.fp = nn.ModuleList(FeaturePropagation(m, t) for m in fps_)
+        self.fc = shared_mlp([128, feat_dim])
+        self.out_dim = feat_dim
+
+    def forward(self, xyz: torch.Tensor) -> torch.Tensor:
+        per_point, _ = self._run(xyz)
+        return apply_pointwise(self.fc, per_point)
+
+
+class ObjectEncoder(_PointNet2Seg):
+    """Enc_object: centred object [B, m, 3] -> (F_O [B, m, f], F_g [B, f])."""
+
+    def __init__(self, npoints, radii, nsample: int, feat_dim: int = 128, t: int = 3):
+        super().__init__()
+        self.sa = nn.ModuleList([
+            SetAbstraction(npoints[0], radii[0], nsample, [3, 64, 64, 128]),
+            SetAbstraction(npoints[1], radii[1], nsample, [128, 128, 128, 256]),
+            SetAbstraction(None, None, None, [256, 256, 256, 256]),
+        ])
+        self.fp = nn.ModuleList(FeaturePropagation(m, t) for m in
+                                [[131, 128, 128, 128], [384, 256, 128], [512, 256, 256]])
+        self.fc = shared_mlp([128, feat_dim])
+        self.fc_global = shared_mlp([256, feat_dim])
+        self.out_dim = feat_dim
+
+    def forward(self, xyz: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        per_point, bottleneck = self._run(xyz)
+        return apply_pointwise(self.fc, per_point), self.fc_global(bottleneck.squeeze(1))

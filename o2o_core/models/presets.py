@@ -1,0 +1,97 @@
+"""Network size presets.
+
+``paper`` is the configuration of the paper's appendix and reference code:
+n = 10000 scene points, m = 1000 object points, k = 1000 seeds, f = 128; scene
+SA centres 1024/256/64/16 with radii 0.1/0.2/0.4/0.8 m and 32 samples each (reference
+``PointNet2SemSegSSG``); object SA centres 512/128/global with 64 samples.
+
+Object-encoder radii.  The reference uses 0.2/0.4 for the object, but its objects live in
+its own scene units; ours are metric and an acting object is ~0.1-0.4 m across, so a
+0.2 m ball already covers most of a mug.  We scale the two object radii to 0.05/0.1 m:
+the first level sees parts (a handle, a rim: ~5 cm), the second roughly half an object,
+the third is global — the same coverage ratios the scene encoder has relative to a ~1 m
+table scene.
+
+``small`` (CPU training on the 2-core development machine) keeps every layer width of
+the paper (the architecture is the same, only point counts shrink), and scales the point
+counts down so a batch-32 training step stays well under a second:
+n = 2048 scene points and m = 256 object points (about 1/5 and 1/4 of the paper), scene SA
+centres 512/128/32/8 (the paper's ratios ~n/10, /4, /4, /4, rounded to powers of two),
+16 samples per ball (the density per ball drops ~5x with n, so 32 samples would mostly
+repeat points), the same radii (the scene keeps its metric size); object SA centres
+128/32/global with 32 samples; k = 256 seeds for the whole-scene heatmap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Sizes of one network configuration (all point counts per cloud).
+
+    Attributes:
+        name: preset name, recorded in checkpoints.
+        n_scene, n_object: scene / object points the network is trained with (m, n).
+        n_seeds: k, FPS seeds for the whole-scene heatmap.
+        feat_dim: f = f1 = f2 = fg = f3, per-point and global feature width.
+        scene_npoints, scene_radii, scene_nsample: Enc_scene set-abstraction levels.
+        object_npoints, object_radii, object_nsample: Enc_object levels before the global one.
+        idw_t: neighbours of the eq.-1 interpolation.
+    """
+
+    name: str
+    n_scene: int
+    n_object: int
+    n_seeds: int
+    feat_dim: int = 128
+    scene_npoints: tuple[int, ...] = (1024, 256, 64, 16)
+    scene_radii: tuple[float, ...] = (0.1, 0.2, 0.4, 0.8)
+    scene_nsample: int = 32
+    object_npoints: tuple[int, ...] = (512, 128)
+    object_radii: tuple[float, ...] = (0.05, 0.1)
+    object_nsample: int = 64
+    idw_t: int = 3
+
+    def __post_init__(self):
+        if len(self.scene_npoints) != 4 or len(self.scene_radii) != 4:
+            raise ValueError("scene_npoints and scene_radii need 4 levels (the paper's Enc_scene)")
+        if len(self.object_npoints) != 2 or len(self.object_radii) != 2:
+            raise ValueError("object_npoints and object_radii need 2 levels (plus the global one)")
+        for name in ("n_scene", "n_object", "n_seeds", "feat_dim", "scene_nsample", "object_nsample", "idw_t"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"preset {name} must be >= 1")
+
+    def to_dict(self) -> dict:
+        """JSON-able dict (tuples become lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Preset":
+        """Inverse of :meth:`to_dict`; unknown keys raise ValueError."""
+        names = {f.name for f in fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown preset fields: {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+
+PRESETS: dict[str, Preset] = {
+    "paper": Preset("paper", n_scene=10000, n_object=1000, n_seeds=1000),
+    "small": Preset("small", n_scene=2048, n_object=256, n_seeds=256,
+                    scene_npoints=(512, 128, 32, 8), scene_nsample=16,
+                    object_npoints=(128, 32), object_nsample=32),
+}
+
+
+def get_preset(preset: "str | Preset | dict") -> Preset:
+    """A :class:`Preset` from its name, itself, or its dict form."""
+    if isinstance(preset, Preset):
+        return preset
+    if isinstance(preset, dict):
+        return Preset.from_dict(preset)
+    try:
+        return PRESETS[preset]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}") from None

@@ -1,0 +1,19 @@
+"""Point operations in plain PyTorch (CPU and CUDA), deterministic.
+
+- :func:`farthest_point_sample` (fps.py): [B, N, 3] -> [B, k] indices, fixed or seeded start.
+- :func:`knn`, :func:`ball_query` (neighbors.py): k-d tree on CPU at large sizes,
+  chunked brute force otherwise / on GPU.
+- :func:`interpolate_idw`, :func:`idw_weights`, :func:`interpolate_features`
+  (interpolate.py): paper eq. 1, t = 3.
+- :func:`gather_points`, :func:`group_points` (gather.py).
+
+Measure them with ``python -m o2o_core.ops.bench`` (speed vs brute force, same run).
+"""
+
+from .fps import farthest_point_sample
+from .gather import gather_points, group_points
+from .interpolate import IDW_EPS, idw_weights, interpolate_features, interpolate_idw
+from .neighbors import ball_query, knn
+
+__all__ = ["farthest_point_sample", "gather_points", "group_points", "IDW_EPS", "idw_weights",
+           "interpolate_features", "interpolate_idw", "ball_query", "knn"]

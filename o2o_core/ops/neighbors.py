@@ -1,0 +1,125 @@
+"""k-nearest-neighbour and ball queries, deterministic, CPU and CUDA.
+
+Shapes: ``query`` [B, Q, 3], ``ref`` [B, N, 3] (same frame, metres).  Results are
+``dist`` [B, Q, k] (Euclidean, ascending) and ``idx`` [B, Q, k] long into N.
+
+Backends (``backend=``):
+
+- ``"brute"``: pairwise distances in chunks of queries (``torch.cdist`` + ``topk``);
+  the path on CUDA, and on CPU for small problems.
+- ``"kdtree"``: ``scipy.spatial.cKDTree`` per cloud with ``workers=-1``; on CPU it wins by
+  orders of magnitude at the paper's sizes (1M queries into 10k points: ~0.5 s versus
+  ~30 s brute force on this machine).
+- ``"auto"`` (default): kdtree on CPU when Q·N exceeds :data:`KDTREE_MIN_PAIRS`,
+  brute force otherwise and always on CUDA.
+
+Both backends return the same neighbours up to ties between equidistant points; the
+distances are recomputed in torch from the chosen indices so their float values agree.
+Neither result carries gradients (positions are constants of the search), matching the
+PointNet++ CUDA ops.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+#: CPU problems with more query x reference pairs than this use the k-d tree.
+KDTREE_MIN_PAIRS = 1 << 20
+#: Brute force keeps at most this many pairwise distances in memory at once.
+BRUTE_CHUNK_PAIRS = 1 << 24
+BACKENDS = ("auto", "brute", "kdtree")
+
+
+def _check(query: torch.Tensor, ref: torch.Tensor, k: int, backend: str) -> None:
+    for name, t in (("query", query), ("ref", ref)):
+        if t.dim() != 3 or t.shape[-1] != 3:
+            raise ValueError(f"{name} must have shape [B, *, 3], got {tuple(t.shape)}")
+    if query.shape[0] != ref.shape[0]:
+        raise ValueError(f"batch sizes differ: query {query.shape[0]} vs ref {ref.shape[0]}")
+    if ref.shape[1] == 0:
+        raise ValueError("neighbour search needs a non-empty reference cloud (N = 0)")
+    if int(k) < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+
+
+def _knn_brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> torch.Tensor:
+    batch, q, _ = query.shape
+    n = ref.shape[1]
+    idx = torch.empty(batch, q, k, dtype=torch.long, device=query.device)
+    chunk = max(1, BRUTE_CHUNK_PAIRS // max(1, n * batch))
+    for s in range(0, q, chunk):
+        d2 = torch.cdist(query[:, s:s + chunk], ref, compute_mode="donot_use_mm_for_euclid_dist")
+        idx[:, s:s + chunk] = torch.topk(d2, k, dim=-1, largest=False, sorted=True).indices
+    return idx
+
+
+def _knn_kdtree(query: torch.Tensor, ref: torch.Tensor, k: int) -> torch.Tensor:
+    from scipy.spatial import cKDTree
+
+    q_np = query.detach().cpu().double().numpy()
+    r_np = ref.detach().cpu().double().numpy()
+    out = np.empty((query.shape[0], query.shape[1], k), dtype=np.int64)
+    for b in range(query.shape[0]):
+        _, ii = cKDTree(r_np[b]).query(q_np[b], k=k, workers=-1)
+        out[b] = ii.reshape(query.shape[1], k)
+    return torch.from_numpy(out).to(query.device)
+
+
+def _choose(query: torch.Tensor, ref: torch.Tensor, backend: str) -> str:
+    if backend != "auto":
+        return backend
+    if query.device.type != "cpu":
+        return "brute"
+    return "kdtree" if query.shape[1] * ref.shape[1] > KDTREE_MIN_PAIRS else "brute"
+
+
+def knn(query: torch.Tensor, ref: torch.Tensor, k: int,
+        backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+    """k nearest reference points of every query point.
+
+    Args:
+        query: [B, Q, 3]; ref: [B, N, 3]; k >= 1; backend: see module docstring.
+
+    Returns:
+        (dist [B, Q, k] Euclidean ascending, idx [B, Q, k] long).  When N < k the
+        N neighbours found are padded by repeating the farthest one, so callers that
+        average over neighbours (eq. 1) stay correct.
+    """
+    _check(query, ref, k, backend)
+    k = int(k)
+    k_eff = min(k, ref.shape[1])
+    with torch.no_grad():
+        if query.shape[1] == 0:
+            idx = torch.zeros(query.shape[0], 0, k_eff, dtype=torch.long, device=query.device)
+        elif _choose(query, ref, backend) == "kdtree":
+            idx = _knn_kdtree(query, ref, k_eff)
+        else:
+            idx = _knn_brute(query.float(), ref.float(), k_eff)
+        if k_eff < k:
+            idx = torch.cat([idx, idx[..., -1:].expand(*idx.shape[:-1], k - k_eff)], dim=-1)
+        rows = torch.arange(ref.shape[0], device=ref.device).view(-1, 1, 1)
+        dist = (query.detach().unsqueeze(2) - ref.detach()[rows, idx]).norm(dim=-1)
+    return dist, idx
+
+
+def ball_query(centers: torch.Tensor, points: torch.Tensor, radius: float, nsample: int,
+               backend: str = "auto") -> torch.Tensor:
+    """Neighbourhoods of radius ``radius`` around ``centers`` [B, S, 3] in ``points`` [B, N, 3].
+
+    Takes the ``nsample`` *nearest* points within the radius (not the first ones in index
+    order as the PointNet++ CUDA kernel does: the result does not depend on the point
+    order of a scan).  Empty slots repeat the nearest point, which is always kept even
+    when it lies outside the radius, so every neighbourhood is non-empty.
+
+    Returns:
+        idx [B, S, nsample] long into N.
+    """
+    if not float(radius) > 0:
+        raise ValueError(f"radius must be > 0, got {radius}")
+    dist, idx = knn(centers, points, nsample, backend=backend)
+    outside = dist > float(radius)
+    outside[..., 0] = False
+    return torch.where(outside, idx[..., :1].expand_as(idx), idx)
