@@ -1,0 +1,158 @@
+#!/usr/bin/env bash
+# `make setup`: everything o2o-afford-ros needs, from a fresh Debian 12 / Python 3.11 machine.
+#
+#   1. Debian packages that are missing (libusb-1.0-0 for open3d, libvulkan1 for SAPIEN,
+#      cmake/g++/make for the message package, python3-venv/python3-dev for Debian's python);
+#      `apt-get update` runs only when something is missing.
+#   2. .venv (Python 3.11: the ROS 2 Jazzy wheels are cp311) with requirements.txt installed
+#      under constraints.txt (every version pinned; torch==2.13.0 is the CPU wheel here).
+#   3. msg_schemas/ (the o2o_afford_msgs interface package) built with CMake into the venv.
+#   4. This project: `pip install -e .` plus the ament index files that an editable install
+#      leaves out (tools/install_ament_files.py), so `ros2 run o2o_afford_ros affordance_node`
+#      resolves, and AMENT_PREFIX_PATH covers the venv without sourcing anything.
+#   5. A check that the result imports and resolves.
+#
+# Steps 2-4 are skipped when the content hash of their inputs is unchanged (stamps in
+# .setup-stamps/, keyed also on this script and on the venv's identity), so a second run
+# only does the check. Environment: VENV (default .venv), PYTHON (interpreter for a new venv).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+ROOT=$PWD
+VENV=${VENV:-.venv}
+STAMPS=$ROOT/.setup-stamps
+LOGS=$STAMPS/logs
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST PIP_DISABLE_PIP_VERSION_CHECK=1
+T0=$(date +%s)
+
+say() { printf '[setup] %s\n' "$*"; }
+die() { printf '[setup] ERROR: %s\n' "$*" >&2; exit 1; }
+elapsed() { echo "$(( $(date +%s) - T0 )) s"; }
+
+# Run a long command with its output in a log; on failure show the log's tail.
+logged() {
+  local name=$1; shift
+  mkdir -p "$LOGS"
+  if ! "$@" >"$LOGS/$name.log" 2>&1; then
+    tail -n 40 "$LOGS/$name.log" >&2
+    die "$name failed (full log: ${LOGS#"$ROOT"/}/$name.log)"
+  fi
+}
+
+# ---------------------------------------------------------------- 1. Debian packages
+choose_python() {
+  if [ -x "$VENV/bin/python" ]; then echo "$VENV/bin/python"; return; fi
+  local candidate
+  for candidate in ${PYTHON:-} python3.11 python3; do
+    if command -v "$candidate" >/dev/null 2>&1 \
+       && "$candidate" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
+      command -v "$candidate"; return
+    fi
+  done
+  die "Python 3.11 not found (the ROS 2 Jazzy wheels are built for CPython 3.11); set PYTHON=/path/to/python3.11"
+}
+BASE_PY=$(choose_python)
+
+dpkg_has() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }
+missing=()
+if command -v dpkg-query >/dev/null 2>&1; then
+  for pkg in libusb-1.0-0 libvulkan1; do dpkg_has "$pkg" || missing+=("$pkg"); done
+  command -v cmake >/dev/null || missing+=(cmake)
+  command -v g++ >/dev/null || missing+=(g++)
+  command -v make >/dev/null || missing+=(make)
+  if [ ! -x "$VENV/bin/python" ] && ! "$BASE_PY" -c 'import ensurepip, venv' 2>/dev/null; then
+    missing+=(python3-venv)
+  fi
+  if ! "$BASE_PY" -c 'import os, sys, sysconfig; sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))'; then
+    missing+=(python3-dev)
+  fi
+else
+  say "not a Debian system: make sure libusb-1.0, libvulkan, cmake, g++ and the Python 3.11 headers are installed"
+fi
+if [ ${#missing[@]} -gt 0 ]; then
+  say "installing Debian packages: ${missing[*]}"
+  SUDO=""
+  if [ "$(id -u)" != 0 ]; then
+    command -v sudo >/dev/null || die "not root and no sudo: run  apt-get install ${missing[*]}  as root"
+    SUDO=sudo
+  fi
+  logged apt-update $SUDO apt-get update
+  logged apt-install $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "${missing[@]}"
+else
+  say "Debian packages: all present"
+fi
+
+# ---------------------------------------------------------------- 2. venv + pinned packages
+if [ ! -x "$VENV/bin/python" ]; then
+  say "creating $VENV with $BASE_PY"
+  "$BASE_PY" -m venv "$VENV"
+fi
+VENV=$(cd "$VENV" && pwd)
+PY=$VENV/bin/python
+"$PY" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' \
+  || die "$VENV is not a Python 3.11 venv; remove it (or set VENV=...) and rerun"
+export PATH=$VENV/bin:$PATH VIRTUAL_ENV=$VENV
+# A recreated venv (new inode/mtime of pyvenv.cfg) invalidates every stamp.
+VENV_ID="$VENV $(stat -c '%i %Y' "$VENV/pyvenv.cfg")"
+
+# stamp_key FILE... -> hash of this script, the venv identity and the files' names + contents
+stamp_key() { { echo "$VENV_ID"; sha256sum tools/setup.sh "$@"; } | sha256sum | cut -d' ' -f1; }
+fresh() { [ -f "$STAMPS/$1.stamp" ] && [ "$(cat "$STAMPS/$1.stamp")" = "$2" ]; }
+mark() { mkdir -p "$STAMPS"; echo "$2" >"$STAMPS/$1.stamp"; }
+
+key=$(stamp_key requirements.txt constraints.txt)
+if fresh pip "$key"; then
+  say "Python packages: up to date"
+else
+  say "installing Python packages from requirements.txt + constraints.txt (clean venv: several minutes; log: .setup-stamps/logs/pip.log)"
+  logged pip-bootstrap "$PY" -m pip install --upgrade pip setuptools wheel -c constraints.txt
+  logged pip "$PY" -m pip install --progress-bar off -r requirements.txt -c constraints.txt
+  mark pip "$key"
+  say "Python packages: installed ($(elapsed))"
+fi
+
+# ---------------------------------------------------------------- 3. o2o_afford_msgs
+mapfile -t msg_files < <(find msg_schemas -path msg_schemas/build -prune -o -type f -print | LC_ALL=C sort)
+key=$(stamp_key constraints.txt "${msg_files[@]}")
+BUILD=$ROOT/msg_schemas/build
+if fresh msgs "$key"; then
+  say "o2o_afford_msgs: up to date"
+else
+  say "building o2o_afford_msgs (msg_schemas/) with CMake into $VENV"
+  if [ -f "$BUILD/install_manifest.txt" ]; then  # drop files of the previous build (renamed messages)
+    while IFS= read -r f; do [ -n "$f" ] && rm -f -- "$f"; done <"$BUILD/install_manifest.txt"
+  fi
+  rm -rf "$BUILD"
+  export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV
+  logged msgs-configure cmake -S msg_schemas -B "$BUILD" -DCMAKE_BUILD_TYPE=Release \
+    -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$PY"
+  logged msgs-build cmake --build "$BUILD" -j "$(nproc)"
+  logged msgs-install cmake --install "$BUILD"
+  mark msgs "$key"
+  say "o2o_afford_msgs: installed ($(elapsed))"
+fi
+
+# ---------------------------------------------------------------- 4. this project
+mapfile -t project_files < <(ls setup.py package.xml tools/install_ament_files.py resource/* scripts/* config/* | LC_ALL=C sort)
+key=$(stamp_key "${project_files[@]}")
+if fresh project "$key"; then
+  say "o2o_afford_ros (editable) + ament index files: up to date"
+else
+  say "installing o2o_afford_ros into $VENV (editable) and its ament index files"
+  logged pip-project "$PY" -m pip install --no-deps --no-build-isolation -e .
+  "$PY" tools/install_ament_files.py
+  mark project "$key"
+fi
+
+# ---------------------------------------------------------------- 5. check
+"$PY" - <<'EOF' || die "the installed environment does not work (see above)"
+import os
+import rclpy  # noqa: F401
+from ament_index_python.packages import get_package_prefix
+from o2o_afford_msgs.msg import AffordanceResult, PoseSuggestion  # noqa: F401
+from o2o_afford_msgs.srv import PredictAffordance  # noqa: F401
+
+exe = os.path.join(get_package_prefix("o2o_afford_ros"), "lib", "o2o_afford_ros", "affordance_node")
+if not os.access(exe, os.X_OK):
+    raise SystemExit(f"{exe} is missing or not executable")
+EOF
+say "ready in $(elapsed): . $(realpath --relative-to="$ROOT" "$VENV")/bin/activate; make test; make demo"
