@@ -154,6 +154,10 @@ class AffordanceNode(Node):
 
     # ----------------------------------------------------------------- callbacks
     def _on_object(self, msg) -> None:
+        cached = self._object
+        if cached is not None and _same_header(cached[1].header, msg.header) \
+                and cached[1].width == msg.width:
+            return  # the same cloud through the second object_cloud reader
         self._stats.count("object_received")
         try:
             obj, notes = decode_object(msg, self._to_gravity, self._values["max_input_points"])
@@ -274,3 +278,7 @@ class AffordanceNode(Node):
         if self._worker.is_alive():
             self._worker.join(timeout=10.0)
 
+
+
+def _same_header(a, b) -> bool:
+    return (a.stamp.sec, a.stamp.nanosec, a.frame_id) == (b.stamp.sec, b.stamp.nanosec, b.frame_id)

@@ -1,0 +1,181 @@
+"""A small rclpy client of the affordance node, for the demo, the benchmark and the tests.
+
+It owns its own rclpy context and a single-threaded executor that it spins only inside
+its ``wait_*`` / ``call_*`` methods, so it can live in any process next to other ROS code.
+Publishes ``scene_cloud`` (reliable: matches best-effort and reliable subscribers) and
+``object_cloud`` (reliable, transient local: latched for a node that starts later);
+records ``result``, ``affordance_cloud``, ``best_poses``, ``markers`` and ``/diagnostics``
+with their arrival times (bounded deques).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import numpy as np
+
+
+def _stamp_key(stamp) -> tuple[int, int]:
+    return int(stamp.sec), int(stamp.nanosec)
+
+
+class AffordanceClient:
+    """Talks to one affordance node under ``namespace`` (e.g. ``/demo``)."""
+
+    def __init__(self, namespace: str = "", node_name: str = "affordance_client",
+                 node_under_test: str = "affordance_node", keep: int = 64):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseArray
+        from o2o_afford_msgs.msg import AffordanceResult
+        from o2o_afford_msgs.srv import PredictAffordance
+        from sensor_msgs.msg import PointCloud2
+        from visualization_msgs.msg import MarkerArray
+
+        self.context = rclpy.Context()
+        rclpy.init(args=[], context=self.context)
+        self.node = Node(node_name, namespace=namespace or "/", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.scene_pub = self.node.create_publisher(PointCloud2, "scene_cloud", reliable)
+        self.object_pub = self.node.create_publisher(PointCloud2, "object_cloud", latched)
+        self.received: dict[str, deque] = {}
+        for topic, cls in (("result", AffordanceResult), ("affordance_cloud", PointCloud2),
+                           ("best_poses", PoseArray), ("markers", MarkerArray),
+                           ("/diagnostics", DiagnosticArray)):
+            box: deque = deque(maxlen=keep)
+            self.received[topic.lstrip("/")] = box
+            self.node.create_subscription(cls, topic, lambda m, b=box: b.append((time.perf_counter(), m)),
+                                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.predict_client = self.node.create_client(PredictAffordance, "predict")
+        self._srv_type = PredictAffordance
+        self._target = node_under_test
+        self._param_clients: dict = {}
+
+    # ------------------------------------------------------------------ messages
+    def header(self, frame_id: str = "base_link", stamp=None):
+        from std_msgs.msg import Header
+
+        return Header(frame_id=frame_id, stamp=stamp or self.node.get_clock().now().to_msg())
+
+    def cloud(self, xyz: np.ndarray, frame_id: str = "base_link", stamp=None, normals=None):
+        """PointCloud2 of ``xyz`` [n, 3] (+ normal_x/y/z when ``normals`` [n, 3] is given)."""
+        from o2o_afford_ros.pointcloud2 import create_cloud_with_fields
+
+        extra = {} if normals is None else {f"normal_{c}": normals[:, i] for i, c in enumerate("xyz")}
+        return create_cloud_with_fields(self.header(frame_id, stamp), xyz, extra)
+
+    def publish_object(self, xyz: np.ndarray, frame_id: str = "base_link") -> None:
+        self.object_pub.publish(self.cloud(xyz, frame_id))
+
+    def publish_scene(self, xyz_or_msg, frame_id: str = "base_link", normals=None):
+        """Publish a scene cloud (array or ready message) -> its header stamp."""
+        msg = xyz_or_msg if hasattr(xyz_or_msg, "fields") else self.cloud(xyz_or_msg, frame_id, normals=normals)
+        self.scene_pub.publish(msg)
+        return msg.header.stamp
+
+    # ------------------------------------------------------------------ waiting
+    def spin_until(self, done, timeout: float, step: float = 0.02) -> bool:
+        """Spin until ``done()`` is true or ``timeout`` seconds pass -> whether it became true."""
+        end = time.monotonic() + timeout
+        while True:
+            if done():
+                return True
+            if time.monotonic() > end:
+                return False
+            self.executor.spin_once(timeout_sec=step)
+
+    def wait_for_node(self, timeout: float = 60.0) -> bool:
+        """Wait until the node's service and topics are matched with this client."""
+        return self.spin_until(lambda: self.predict_client.service_is_ready()
+                               and self.scene_pub.get_subscription_count() > 0
+                               and self.object_pub.get_subscription_count() > 0
+                               and self.node.count_publishers("result") > 0, timeout)
+
+    def find(self, topic: str, stamp):
+        """The received message on ``topic`` whose header stamp equals ``stamp``, or None."""
+        key = _stamp_key(stamp)
+        for t, msg in reversed(self.received[topic]):
+            header = msg.markers[0].header if hasattr(msg, "markers") and msg.markers else \
+                getattr(msg, "header", None)
+            if header is not None and _stamp_key(header.stamp) == key:
+                return t, msg
+        return None
+
+    def wait_result(self, stamp, timeout: float = 30.0, topics=("result",)):
+        """Wait for a message with ``stamp`` on each of ``topics`` -> {topic: (time, msg)} or None."""
+        if not self.spin_until(lambda: all(self.find(t, stamp) for t in topics), timeout):
+            return None
+        return {t: self.find(t, stamp) for t in topics}
+
+    def call_predict(self, scene_msg, object_msg=None, task: str = "", top_k: int = 0,
+                     timeout: float = 60.0):
+        """Call the ``predict`` service -> its response (None on timeout)."""
+        from sensor_msgs.msg import PointCloud2
+
+        request = self._srv_type.Request(scene=scene_msg, acting_object=object_msg or PointCloud2(),
+                                         task=task, top_k=top_k)
+        future = self.predict_client.call_async(request)
+        self.spin_until(future.done, timeout)
+        return future.result() if future.done() else None
+
+    # ------------------------------------------------------------------ parameters
+    def _param_client(self, kind: str):
+        from rcl_interfaces.srv import GetParameters, SetParametersAtomically
+
+        if kind not in self._param_clients:
+            cls = {"set": SetParametersAtomically, "get": GetParameters}[kind]
+            name = {"set": "set_parameters_atomically", "get": "get_parameters"}[kind]
+            self._param_clients[kind] = self.node.create_client(cls, f"{self._target}/{name}")
+        return self._param_clients[kind]
+
+    def set_parameters(self, values: dict, timeout: float = 60.0) -> tuple[bool, str]:
+        """Set node parameters atomically -> (successful, reason)."""
+        from rcl_interfaces.srv import SetParametersAtomically
+        from rclpy.parameter import Parameter
+
+        client = self._param_client("set")
+        if not self.spin_until(client.service_is_ready, timeout):
+            return False, "parameter service not available"
+        request = SetParametersAtomically.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        future = client.call_async(request)
+        if not self.spin_until(future.done, timeout):
+            return False, "timeout"
+        result = future.result().result
+        return bool(result.successful), result.reason
+
+    def get_parameters(self, names: list[str], timeout: float = 10.0) -> dict:
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        client = self._param_client("get")
+        self.spin_until(client.service_is_ready, timeout)
+        future = client.call_async(GetParameters.Request(names=names))
+        self.spin_until(future.done, timeout)
+        return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
+
+    def diagnostics_values(self) -> dict:
+        """Key/values of the latest /diagnostics status from the node (empty when none yet)."""
+        for _, array in reversed(self.received["diagnostics"]):
+            for status in array.status:
+                if status.name.split(":")[0].endswith(self._target):
+                    return {kv.key: kv.value for kv in status.values} | {
+                        "_level": int.from_bytes(status.level, "little") if isinstance(status.level, bytes)
+                        else int(status.level), "_message": status.message}
+        return {}
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
