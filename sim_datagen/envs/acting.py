@@ -1,0 +1,91 @@
+"""The acting object: its complete cloud and its start pose.
+
+The acting object is held with orientation R (a yaw about world z, or a settled
+orientation in stacking) and uniform scale s.  Its world points are ``R (s v) + t`` for
+object-frame vertices v.  The task offset r_T(O) is defined on the axis-aligned box of
+the object **in cambase** (o2o_core.tasks), so the start translation t is chosen so that
+this box's centre lands on ``p + r_T(O)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from .checks import quat_to_matrix, yaw_quat
+
+
+def _rotation(orientation) -> np.ndarray:
+    """Yaw (float, radians about z) or wxyz quaternion [4] -> [3, 3]."""
+    if np.ndim(orientation) == 0:
+        return quat_to_matrix(yaw_quat(float(orientation)))
+    return quat_to_matrix(orientation)
+
+
+def collision_vertices(asset, scale: float) -> np.ndarray:
+    """[v, 3] all collision-part vertices of an item, object frame, scaled."""
+    if not asset.collision_parts:
+        raise ValueError(f"asset {asset.name} has no collision parts")
+    return np.concatenate([np.asarray(p.vertices, dtype=np.float64) for p in asset.collision_parts]) * scale
+
+
+def cambase_box(asset, orientation, scale: float, cambase2world: np.ndarray):
+    """Box of the held object in cambase, about the object origin: (centre [3], size [3]).
+
+    The centre is relative to the object's origin (translation not applied).
+    """
+    rot_cb = np.asarray(cambase2world, dtype=np.float64)[:3, :3].T @ _rotation(orientation)
+    pts = collision_vertices(asset, scale) @ rot_cb.T
+    lo, hi = pts.min(0), pts.max(0)
+    return (lo + hi) / 2, hi - lo
+
+
+def acting_cloud(asset, orientation, scale: float, cambase2world: np.ndarray, count: int,
+                 rng: np.random.Generator) -> np.ndarray:
+    """[count, 3] float32 surface samples of the collision geometry, cambase, box-centred.
+
+    Orientation (yaw or quaternion) and scale are applied, so the cloud looks as the
+    object is held relative to the camera.
+    """
+    if count <= 0:
+        raise ValueError(f"object point count must be positive, got {count}")
+    mesh = trimesh.util.concatenate([p.copy() for p in asset.collision_parts])
+    pts, _ = trimesh.sample.sample_surface(mesh, int(count), seed=int(rng.integers(2**31 - 1)))
+    rot_cb = np.asarray(cambase2world, dtype=np.float64)[:3, :3].T @ _rotation(orientation)
+    pts = (np.asarray(pts, dtype=np.float64) * scale) @ rot_cb.T
+    lo, hi = pts.min(0), pts.max(0)
+    return (pts - (lo + hi) / 2).astype(np.float32)
+
+
+def start_root_pose(task_spec, asset, orientation, scale: float, point_world,
+                    cambase2world: np.ndarray):
+    """World pose of the acting object at the start: its cambase box centre at p + r_T(O).
+
+    Returns (position [3], quaternion wxyz [4]) for the object's root.
+    """
+    c2w = np.asarray(cambase2world, dtype=np.float64)
+    centre_cb, size_cb = cambase_box(asset, orientation, scale, c2w)
+    point_cb = c2w[:3, :3].T @ (np.asarray(point_world, dtype=np.float64) - c2w[:3, 3])
+    target_cb = task_spec.start_center(point_cb, size_cb)
+    position = c2w[:3, :3] @ (target_cb - centre_cb) + c2w[:3, 3]
+    quat = yaw_quat(float(orientation)) if np.ndim(orientation) == 0 else np.asarray(orientation, float)
+    return position, quat
+
+
+def spawn_item(scene, asset, position, quat, scale: float, name: str, kinematic: bool = False):
+    """Load an item into ``scene`` at a world pose and name its entity."""
+    import sapien
+
+    from sim_datagen.physics import load_item
+
+    entity = load_item(scene, asset, sapien.Pose(np.asarray(position, dtype=np.float32),
+                                                 np.asarray(quat, dtype=np.float32)),
+                       scale=scale, kinematic=kinematic)
+    entity.set_name(name)
+    return entity
+
+
+def pose_dict(entity) -> dict:
+    """JSON-able world pose of an entity: {'p': [3], 'q': [4] wxyz}."""
+    pose = entity.pose
+    return {"p": [float(v) for v in pose.p], "q": [float(v) for v in pose.q]}

@@ -1,0 +1,178 @@
+"""Shared pose and contact checks for the task environments.
+
+All poses are SAPIEN world poses (z up, metres); quaternions are SAPIEN's ``wxyz``.
+Stability is judged by pose tolerances (position, rotation), never by PhysX sleeping
+or velocities (DESIGN.md).  The thresholds are the reference code's.
+
+A note on angles: the reference code compares ``Quaternion.absolute_distance(q0, q1)
+/ pi * 180`` with its thresholds, which is a chord distance between quaternions (about
+half the rotation angle), not an angle.  We compare the true rotation angle with the
+thresholds the paper states (5 deg, 2 deg, 1 deg), which is stricter by about 2x.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rotation_angle_deg(q0, q1) -> float:
+    """Angle in degrees of the rotation between unit quaternions ``q0`` and ``q1`` (wxyz)."""
+    dot = abs(float(np.dot(np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64))))
+    return float(np.degrees(2.0 * np.arccos(min(1.0, dot))))
+
+
+def tilt_cos(q0, q1) -> float:
+    """Cosine of the angle between the body z axes of orientations ``q0`` and ``q1`` (wxyz)."""
+    return float(np.dot(quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]))
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """Unit quaternion (wxyz) -> [3, 3] rotation matrix."""
+    w, x, y, z = (float(v) for v in q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def yaw_quat(yaw: float) -> np.ndarray:
+    """Rotation by ``yaw`` radians about world z as a wxyz quaternion [4]."""
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def yaw_of(q) -> float:
+    """Heading (radians) of the body x axis of orientation ``q`` (wxyz) about world z."""
+    m = quat_to_matrix(q)
+    return float(np.arctan2(m[1, 0], m[0, 0]))
+
+
+class PoseWatch:
+    """Tracks one body's pose against a reference pose taken at construction.
+
+    ``exceeded(...)`` returns a reason string as soon as the current pose leaves the
+    tolerance box, else ``None``.
+    """
+
+    def __init__(self, entity):
+        self.entity = entity
+        pose = entity.pose
+        self.p0 = np.array(pose.p, dtype=np.float64)
+        self.q0 = np.array(pose.q, dtype=np.float64)
+
+    def exceeded(self, max_rot_deg: float, max_xy: float | None = None,
+                 max_xyz: float | None = None, min_z: float | None = None) -> str | None:
+        pose = self.entity.pose
+        p = np.asarray(pose.p, dtype=np.float64)
+        d = np.abs(p - self.p0)
+        if min_z is not None and p[2] < min_z:
+            return "fell"
+        if max_xy is not None and max(d[0], d[1]) > max_xy:
+            return "drift"
+        if max_xyz is not None and d.max() > max_xyz:
+            return "moved"
+        if rotation_angle_deg(self.q0, pose.q) > max_rot_deg:
+            return "rotated"
+        return None
+
+
+def rigid_component(entity):
+    """The PhysX rigid-body component of a SAPIEN entity (dynamic, static or link)."""
+    import sapien.physx as px
+
+    for comp in entity.components:
+        if isinstance(comp, px.PhysxRigidBaseComponent):
+            return comp
+    raise ValueError(f"entity {entity.name!r} has no PhysX rigid body")
+
+
+def contact_partners(scene, entity, min_impulse_sq: float = 1e-4,
+                     max_penetration: float = 1e-3) -> set[str]:
+    """Names of entities touching ``entity`` after the last step.
+
+    A contact counts when one of its points has squared impulse above ``min_impulse_sq``
+    (the reference code's rule) or penetrates deeper than ``max_penetration`` metres.
+    """
+    body = rigid_component(entity)
+    partners: set[str] = set()
+    for contact in scene.get_contacts():
+        b0, b1 = contact.bodies
+        if b0 is body:
+            other = b1
+        elif b1 is body:
+            other = b0
+        else:
+            continue
+        for point in contact.points:
+            imp = np.asarray(point.impulse)
+            if float(imp @ imp) > min_impulse_sq or point.separation < -max_penetration:
+                partners.add(other.entity.name)
+                break
+    return partners
+
+
+def contact_impulses(scene, entity) -> dict[str, float]:
+    """Total contact impulse magnitude per partner entity name after the last step."""
+    body = rigid_component(entity)
+    out: dict[str, float] = {}
+    for contact in scene.get_contacts():
+        b0, b1 = contact.bodies
+        if b0 is not body and b1 is not body:
+            continue
+        other = b1 if b0 is body else b0
+        total = sum(float(np.linalg.norm(pt.impulse)) for pt in contact.points)
+        out[other.entity.name] = out.get(other.entity.name, 0.0) + total
+    return out
+
+
+def all_asleep(scene) -> bool:
+    """True when every dynamic rigid body and articulation link of ``scene`` sleeps.
+
+    A sleeping PhysX body keeps its pose until something wakes it, so once everything
+    sleeps further steps change nothing: an exact shortcut for "keep stepping and watch".
+    Kinematic bodies never sleep in PhysX's sense and are ignored.
+    """
+    system = scene.physx_system
+    for comp in system.rigid_dynamic_components:
+        if comp.kinematic:
+            continue
+        if not comp.is_sleeping:
+            return False
+    for link in system.articulation_link_components:
+        if not link.is_root and not link.sleeping:
+            return False
+    return True
+
+
+def settle(scene, entities, still_steps: int, max_steps: int, max_step_move: float = 1e-5,
+           max_step_rot_deg: float = 1e-2, extra_still=None, use_sleep: bool = True) -> tuple[bool, int]:
+    """Step ``scene`` until ``entities`` stay still, as the reference code does.
+
+    "Still" for one step: every entity moved less than ``max_step_move`` (any axis) and
+    rotated less than ``max_step_rot_deg`` since the previous step, and ``extra_still()``
+    (optional, e.g. joint positions at target) is true.  Succeeds after ``still_steps``
+    consecutive still steps, or early once every body sleeps (nothing can move any more)
+    and ``extra_still()`` holds.  Returns (settled, steps taken).
+    """
+    prev = [(np.array(e.pose.p), np.array(e.pose.q)) for e in entities]
+    still = 0
+    for step in range(1, max_steps + 1):
+        scene.step()
+        ok = True
+        cur = []
+        for entity, (p0, q0) in zip(entities, prev):
+            pose = entity.pose
+            p, q = np.array(pose.p), np.array(pose.q)
+            cur.append((p, q))
+            if ok and (np.abs(p - p0).max() >= max_step_move
+                       or rotation_angle_deg(q0, q) >= max_step_rot_deg):
+                ok = False
+        prev = cur
+        if ok and extra_still is not None:
+            ok = bool(extra_still())
+        still = still + 1 if ok else 0
+        if still >= still_steps:
+            return True, step
+        if use_sleep and ok and step % 50 == 0 and all_asleep(scene):
+            return True, step
+    return False, max_steps

@@ -1,0 +1,198 @@
+"""Fitting: put the acting object inside a drawer/shelf so every part still closes.
+
+Scene: one fixed articulated heavy object with at least one movable part; each part is
+opened fully with probability 1/2 (at least one is opened), as in the reference code.
+Before use the scene is checked: the parts hold their start positions, and, without any
+object, every part can be driven closed (else the scene is discarded: the asset blocks
+itself).  Applicable: points below the heavy object's top minus 5 cm; possible: those
+that face up (o2o_core.tasks).
+
+Trial: the drop test of placement (:func:`~.drop.drop_test`), then the acting object is
+attached rigidly to the link it rests on and every joint is driven to its closed
+position.  Success only if all joints reach the closed position within 1e-4 (metres or
+radians) and stay there for ``close_still_steps`` steps within ``close_max_steps``; a
+blocked door or drawer is a failure.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from o2o_core.tasks import task_masks
+
+from .acting import pose_dict, spawn_item, start_root_pose
+from .base import LABEL_GROUND, LABEL_HEAVY, Discard, SceneInstance, TaskEnv, scan_points_world
+from .checks import contact_impulses, settle
+from .drop import DROP_DEFAULTS, drop_test
+from .heavy import (closed_positions, closing_targets, hold_joints, load_heavy, open_positions,
+                    world_bounds)
+
+
+class FittingEnv(TaskEnv):
+    task = "fitting"
+    DEFAULTS = {
+        **DROP_DEFAULTS,
+        "open_probability": 0.5,
+        "heavy_scale_range": (1.0, 1.0),
+        "settle_still_steps": 5000,
+        "settle_max_steps": 20000,
+        "start_tolerance": 1e-3,       # parts must hold their start position (scene check)
+        "close_tolerance": 1e-4,       # closed means within this of the closed position
+        "close_still_steps": 5000,
+        "close_max_steps": 20000,
+        "close_overshoot": 0.02,       # closing drives aim this far past the closed limit
+        "close_stall_steps": 2000,     # not closed and moved < stall_move over this many steps: blocked
+        "stall_move": 1e-4,
+        "max_heavy_draws": 20,         # draws until a heavy asset with a movable part
+    }
+
+    # ------------------------------------------------------------------ scene
+    def _build(self, rng, split, heavy=None, open_joints=None):
+        from sim_datagen.physics import entity_world_meshes, make_scene
+
+        cfg = self.config
+        if heavy is None:
+            for _ in range(int(cfg["max_heavy_draws"])):
+                heavy = self.assets.sample(rng, split, heavy=True)
+                if any(p.joint is not None for p in heavy.parts):
+                    break
+            else:
+                return Discard("no_movable_part")
+        elif not any(p.joint is not None for p in heavy.parts):
+            raise ValueError(f"fitting needs an articulated asset with a movable part, got {heavy.name}")
+        scene = make_scene()
+        scale = float(rng.uniform(*cfg["heavy_scale_range"]))
+        art, link_labels = load_heavy(scene, heavy, scale)
+        # a driven part creeping to its target falls asleep short of it (PhysX sleeps on
+        # low kinetic energy, and drives do not wake it): parts never sleep while they are
+        # driven somewhere; they may sleep while held still (drop test)
+        may_sleep = float(art.get_sleep_threshold())
+        art.set_sleep_threshold(0.0)
+        closed = closed_positions(heavy, art, scale)
+        opened = open_positions(art, closed)
+        dof = len(closed)
+        if open_joints is None:
+            open_mask = rng.uniform(size=dof) < cfg["open_probability"]
+            if not open_mask.any():
+                open_mask[int(rng.integers(dof))] = True
+        else:
+            open_mask = np.zeros(dof, dtype=bool)
+            open_mask[list(open_joints)] = True
+        start = np.where(open_mask, opened, closed)
+
+        t0 = time.perf_counter()
+        links = [link.entity for link in art.links[1:]]
+        hold_joints(art, start)
+        at = lambda target: (lambda: np.abs(art.qpos - target).max() < cfg["start_tolerance"])  # noqa: E731
+        ok, _ = settle(scene, links, cfg["settle_still_steps"], cfg["settle_max_steps"],
+                       extra_still=at(start), use_sleep=cfg["use_sleep"])
+        if not ok:
+            return Discard("parts_do_not_hold")
+        state = scene.physx_system.pack()
+        close_to = closing_targets(closed, opened, cfg["close_overshoot"])
+        hold_joints(art, close_to, set_qpos=False)
+        ok, _ = settle(scene, links, cfg["settle_still_steps"], cfg["settle_max_steps"],
+                       extra_still=at(closed), use_sleep=cfg["use_sleep"])
+        if not ok:
+            return Discard("parts_cannot_close")
+        scene.physx_system.unpack(state)
+        hold_joints(art, start, set_qpos=False)
+        settle_s = time.perf_counter() - t0
+
+        bounds = world_bounds([m for m, _ in entity_world_meshes(art)])
+        meta = {"scene_category": heavy.category, "scene_index": heavy.index, "scene_seed": heavy.seed,
+                "scene_scale": scale, "joint_qpos": [float(v) for v in start],
+                "closed_qpos": [float(v) for v in closed], "open_mask": [bool(v) for v in open_mask]}
+        return SceneInstance(
+            scene, [(art, LABEL_HEAVY, heavy.name)], (bounds[0] + bounds[1]) / 2, state,
+            seed=0, split=split, meta=meta, timings={"settle": settle_s},
+            extras={"articulation": art, "link_labels": link_labels, "closed": closed, "start": start,
+                    "close_to": close_to,
+                    "min_z": -0.05, "top_z": float(bounds[1][2]),
+                    "restore_hooks": [lambda: hold_joints(art, start, set_qpos=False),
+                                      lambda: art.set_sleep_threshold(may_sleep)]})
+
+    # ------------------------------------------------------------------ masks
+    def masks(self, scene, scan):
+        """Applicable: below the heavy top - 5 cm (cambase z); possible: and facing up."""
+        top_cb = scene.extras["top_z"] - float(np.asarray(scan.cambase2world)[2, 3])
+        return task_masks(self.task, scan.xyz, scan.normals,
+                          ground=np.asarray(scan.label) == LABEL_GROUND, heavy_top_z=top_cb)
+
+    # ------------------------------------------------------------------ trials
+    def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
+        """``count`` trials at random possible points; [] when there are none."""
+        candidates = np.nonzero(np.asarray(possible, dtype=bool))[0]
+        if len(candidates) == 0 or count <= 0:
+            return []
+        world = scan_points_world(scan)
+        trials = []
+        for idx in rng.choice(candidates, size=int(count), replace=len(candidates) < count):
+            asset, yaw, s = self._random_acting(rng, split)
+            trials.append(self.make_trial(scene, world[idx], asset, yaw, s, scan.cambase2world,
+                                          point_index=int(idx), rng=rng))
+        return trials
+
+    def _simulate(self, scene, trial):
+        cfg = self.config
+        t0 = time.perf_counter()
+        sim = scene.scene
+        art = scene.extras["articulation"]
+        c2w = np.asarray(trial.meta["cambase2world"])
+        pos, quat = start_root_pose(self.spec, trial.acting, trial.yaw, trial.scale, trial.point_world, c2w)
+        entity = spawn_item(sim, trial.acting, pos, quat, trial.scale, "acting")
+        scene.extras["acting_entity"] = entity
+        meta = {"start_pose": pose_dict(entity), "acting_category": trial.acting.category,
+                "acting_index": trial.acting.index}
+        t1 = time.perf_counter()
+        ok, reason, info = drop_test(sim, entity, cfg, scene.extras["min_z"], use_sleep=cfg["use_sleep"])
+        meta.update(info)
+        if ok:
+            ok, reason, close_info = self._close_with_object(sim, art, entity, scene.extras["closed"],
+                                                             scene.extras["close_to"])
+            meta.update(close_info)
+        meta["final_pose"] = pose_dict(entity)
+        t2 = time.perf_counter()
+        return ok, reason, meta, {"spawn": t1 - t0, "simulate": t2 - t1, "steps": meta["steps"]}
+
+    def _close_with_object(self, sim, art, entity, closed, close_to):
+        """Attach ``entity`` to the link it rests on, drive all joints closed -> (ok, reason, info)."""
+        import sapien
+
+        cfg = self.config
+        sim.step()
+        impulses = contact_impulses(sim, entity)
+        links = {link.entity.name: link for link in art.links}
+        touching = {name: imp for name, imp in impulses.items() if name in links}
+        if not touching:
+            return False, "no_support", {"support_link": None}
+        support = links[max(touching, key=touching.get)]
+        rel = support.entity_pose.inv() * entity.pose
+        drive = sim.create_drive(support.entity, rel, entity, sapien.Pose())
+        for axis in "xyz":
+            getattr(drive, f"set_limit_{axis}")(0.0, 0.0)
+        drive.set_limit_twist(0.0, 0.0)
+        drive.set_limit_cone(0.0, 0.0)
+        art.set_sleep_threshold(0.0)
+        hold_joints(art, close_to, set_qpos=False)
+        still = 0
+        window = int(cfg["close_stall_steps"])
+        mark = np.array(art.qpos)
+        for step in range(1, int(cfg["close_max_steps"]) + 1):
+            sim.step()
+            qpos = np.array(art.qpos)
+            if np.abs(qpos - closed).max() < cfg["close_tolerance"]:
+                still += 1
+                if still >= cfg["close_still_steps"]:
+                    return True, "closed", {"support_link": support.name, "close_steps": step}
+            else:
+                still = 0
+            if step % window == 0:
+                # open and (almost) not moving over a whole window: the part is blocked
+                if still == 0 and np.abs(qpos - mark).max() < cfg["stall_move"]:
+                    break
+                mark = qpos
+        return False, "blocked", {"support_link": support.name, "close_steps": step,
+                                  "final_qpos": [float(v) for v in art.qpos]}

@@ -1,0 +1,108 @@
+"""The fixed heavy object of placement and fitting: loading, opening parts, surfaces.
+
+World frame: the heavy object stands at the origin (its object frame: z up, bottom at
+z = 0, front along +x).  Joint positions are held by joint drives at their targets
+(stiffness/damping of the reference code's fitting environment), so parts stay where
+they were opened while clutter and acting objects rest on them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from .base import LABEL_HEAVY, LABEL_PART
+
+JOINT_STIFFNESS = 1000.0
+JOINT_DAMPING = 400.0
+
+
+def load_heavy(scene, asset, scale: float = 1.0):
+    """Load ``asset`` fixed at the world origin -> (articulation, {link name: label})."""
+    import sapien
+
+    from sim_datagen.physics import load_articulated
+
+    art = load_articulated(scene, asset, sapien.Pose(), scale=scale)
+    labels = {}
+    movable = {p.link for p in asset.parts if p.joint is not None}
+    for link in art.links:
+        labels[link.name] = LABEL_PART if link.name in movable else LABEL_HEAVY
+    return art, labels
+
+
+def movable_joints(art) -> list:
+    """The articulation's 1-dof joints, in qpos order."""
+    return list(art.active_joints)
+
+
+def closed_positions(asset, art, scale: float = 1.0) -> np.ndarray:
+    """[dof] closed joint positions in qpos order (PartInfo.closed_qpos, prismatic scaled)."""
+    by_joint = {p.joint: p for p in asset.parts if p.joint is not None}
+    out = []
+    for joint in movable_joints(art):
+        part = by_joint.get(joint.name)
+        if part is None:  # joint unknown to the asset's semantics: its lower limit
+            out.append(float(joint.limits[0][0]))
+            continue
+        closed = part.closed_qpos * (scale if part.joint_type == "prismatic" else 1.0)
+        out.append(float(closed))
+    return np.asarray(out, dtype=np.float64)
+
+
+def open_positions(art, closed: np.ndarray) -> np.ndarray:
+    """[dof] the joint limit farthest from the closed position (fully open)."""
+    out = []
+    for joint, c in zip(movable_joints(art), closed):
+        lo, hi = (float(v) for v in joint.limits[0])
+        out.append(hi if abs(hi - c) >= abs(lo - c) else lo)
+    return np.asarray(out, dtype=np.float64)
+
+
+def closing_targets(closed: np.ndarray, opened: np.ndarray, overshoot: float) -> np.ndarray:
+    """[dof] drive targets ``overshoot`` past the closed position, away from the open one.
+
+    A drive aimed exactly at a joint limit crawls for seconds near it (PhysX's limit
+    constraint resists the approach); aimed past it, the limit stops the part exactly at
+    the closed position within a few hundred steps.
+    """
+    direction = np.sign(np.asarray(closed, dtype=np.float64) - np.asarray(opened, dtype=np.float64))
+    return np.asarray(closed, dtype=np.float64) + overshoot * direction
+
+
+def hold_joints(art, targets: np.ndarray, set_qpos: bool = True) -> None:
+    """Set joint drives (and optionally the joint positions) to ``targets`` [dof]."""
+    joints = movable_joints(art)
+    if len(joints) != len(targets):
+        raise ValueError(f"{len(joints)} joints but {len(targets)} targets")
+    for joint, target in zip(joints, targets):
+        joint.set_drive_property(JOINT_STIFFNESS, JOINT_DAMPING)
+        joint.set_drive_target(float(target))
+    if set_qpos and len(joints):
+        art.set_qpos(np.asarray(targets, dtype=np.float32))
+        art.set_qvel(np.zeros(len(joints), dtype=np.float32))
+
+
+def up_facing_samples(meshes, count: int, rng: np.random.Generator, min_normal_z: float = 0.95,
+                      max_z: float | None = None) -> np.ndarray:
+    """[k <= count, 3] random points on up-facing faces of world meshes (area-weighted)."""
+    pieces = []
+    for mesh in meshes:
+        normals = mesh.face_normals
+        keep = normals[:, 2] > min_normal_z
+        if max_z is not None:
+            keep &= mesh.triangles_center[:, 2] < max_z
+        if keep.any():
+            pieces.append(mesh.submesh([np.nonzero(keep)[0]], append=True))
+    if not pieces or count <= 0:
+        return np.zeros((0, 3))
+    merged = trimesh.util.concatenate(pieces)
+    pts, _ = trimesh.sample.sample_surface(merged, int(count), seed=int(rng.integers(2**31 - 1)))
+    return np.asarray(pts, dtype=np.float64)
+
+
+def world_bounds(meshes) -> np.ndarray:
+    """[2, 3] axis-aligned bounds of a list of world meshes."""
+    lo = np.min([m.bounds[0] for m in meshes], axis=0)
+    hi = np.max([m.bounds[1] for m in meshes], axis=0)
+    return np.stack([lo, hi])

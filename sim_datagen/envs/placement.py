@@ -1,0 +1,142 @@
+"""Placement: put the acting object stably on a cluttered heavy object (paper sec. 4.1).
+
+Scene: a fixed heavy object of the split's heavy categories at the origin, each part
+closed or opened to a random degree with equal probability, then 0..``max_clutter``
+clutter items (the split's item categories) dropped one by one on random up-facing
+surfaces and left to settle; an item that collides at its start is removed, as is one
+that falls off.  The whole scene must come to rest (5000 still steps within 20000),
+else the scene is discarded.
+
+Trial: the acting object (random yaw and scale) starts with its cambase box centre at
+p + r_T(O) (1 cm above p) and is released; :func:`~.drop.drop_test` decides.
+Applicable: every point; possible: up-facing points (o2o_core.tasks).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .acting import pose_dict, spawn_item, start_root_pose
+from .base import LABEL_CLUTTER, LABEL_HEAVY, Discard, SceneInstance, TaskEnv, scan_points_world
+from .checks import contact_partners, settle
+from .drop import DROP_DEFAULTS, drop_test
+from .heavy import (closed_positions, hold_joints, load_heavy, open_positions, up_facing_samples,
+                    world_bounds)
+
+#: Below the heavy object's bottom by this much an object has fallen off.
+FALL_MARGIN = 0.05
+
+
+class PlacementEnv(TaskEnv):
+    task = "placement"
+    DEFAULTS = {
+        **DROP_DEFAULTS,
+        "max_clutter": 14,               # clutter count is uniform in [0, max_clutter]
+        "open_probability": 0.5,         # per part: opened to a random degree, else closed
+        "clutter_drop_steps": 2000,      # steps after each clutter item (reference: 2000)
+        "clutter_scale_range": (0.8, 1.2),
+        "heavy_scale_range": (1.0, 1.0),
+        "settle_still_steps": 5000,
+        "settle_max_steps": 20000,
+    }
+
+    # ------------------------------------------------------------------ scene
+    def _build(self, rng, split, heavy=None, clutter: int | None = None, joint_fractions=None):
+        from sim_datagen.physics import entity_world_meshes, make_scene
+
+        cfg = self.config
+        scene = make_scene()
+        heavy = heavy if heavy is not None else self.assets.sample(rng, split, heavy=True)
+        scale = float(rng.uniform(*cfg["heavy_scale_range"]))
+        art, link_labels = load_heavy(scene, heavy, scale)
+        closed = closed_positions(heavy, art, scale)
+        opened = open_positions(art, closed)
+        if joint_fractions is None:
+            joint_fractions = [float(rng.uniform()) if rng.uniform() < cfg["open_probability"] else 0.0
+                               for _ in closed]
+        qpos = closed + np.asarray(joint_fractions, dtype=np.float64) * (opened - closed)
+        hold_joints(art, qpos)
+
+        n_clutter = int(rng.integers(cfg["max_clutter"] + 1)) if clutter is None else int(clutter)
+        t_settle = time.perf_counter()
+        items, removed = [], {"start_collision": 0, "fell": 0, "no_surface": 0}
+        for i in range(n_clutter):
+            surfaces = [m for m, _ in entity_world_meshes(art)]
+            surfaces += [m for item in items for m, _ in entity_world_meshes(item[0])]
+            pts = up_facing_samples(surfaces, 1, rng)
+            if len(pts) == 0:
+                removed["no_surface"] += 1
+                continue
+            asset = self.assets.sample(rng, split, heavy=False)
+            yaw = float(rng.uniform(0, 2 * np.pi))
+            s = float(rng.uniform(*cfg["clutter_scale_range"]))
+            pos, quat = start_root_pose(self.spec, asset, yaw, s, pts[0], np.eye(4))
+            entity = spawn_item(scene, asset, pos, quat, s, f"clutter-{i}")
+            scene.step()
+            if contact_partners(scene, entity):
+                scene.remove_entity(entity)
+                removed["start_collision"] += 1
+                continue
+            items.append((entity, asset, s))
+            for _ in range(int(cfg["clutter_drop_steps"])):
+                scene.step()
+        min_z = -FALL_MARGIN * max(scale, 1.0)
+        kept = []
+        for entity, asset, s in items:
+            if entity.pose.p[2] < min_z:
+                scene.remove_entity(entity)
+                removed["fell"] += 1
+            else:
+                kept.append((entity, asset, s))
+        watch = [e for e, _, _ in kept] + [link.entity for link in art.links[1:]]
+        ok, steps = settle(scene, watch, cfg["settle_still_steps"], cfg["settle_max_steps"],
+                           use_sleep=cfg["use_sleep"])
+        settle_s = time.perf_counter() - t_settle
+        if not ok:
+            return Discard("scene_never_settled")
+
+        bounds = world_bounds([m for m, _ in entity_world_meshes(art)])
+        bodies = [(art, LABEL_HEAVY, heavy.name)] + [(e, LABEL_CLUTTER, e.name) for e, _, _ in kept]
+        meta = {
+            "scene_category": heavy.category, "scene_index": heavy.index, "scene_seed": heavy.seed,
+            "scene_scale": scale, "joint_qpos": [float(v) for v in art.qpos],
+            "clutter": [{"category": a.category, "index": a.index, "scale": s, "pose": pose_dict(e)}
+                        for e, a, s in kept],
+            "clutter_removed": removed, "settle_steps": steps,
+        }
+        return SceneInstance(scene, bodies, (bounds[0] + bounds[1]) / 2, scene.physx_system.pack(),
+                             seed=0, split=split, meta=meta, timings={"settle": settle_s},
+                             extras={"articulation": art, "link_labels": link_labels,
+                                     "min_z": min_z, "top_z": float(bounds[1][2])})
+
+    # ------------------------------------------------------------------ trials
+    def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
+        """``count`` trials at random possible (up-facing) points; [] when there are none."""
+        candidates = np.nonzero(np.asarray(possible, dtype=bool))[0]
+        if len(candidates) == 0 or count <= 0:
+            return []
+        world = scan_points_world(scan)
+        trials = []
+        for idx in rng.choice(candidates, size=int(count), replace=len(candidates) < count):
+            asset, yaw, s = self._random_acting(rng, split)
+            trials.append(self.make_trial(scene, world[idx], asset, yaw, s, scan.cambase2world,
+                                          point_index=int(idx), rng=rng))
+        return trials
+
+    def _simulate(self, scene, trial):
+        t0 = time.perf_counter()
+        c2w = np.asarray(trial.meta["cambase2world"])
+        pos, quat = start_root_pose(self.spec, trial.acting, trial.yaw, trial.scale, trial.point_world, c2w)
+        entity = spawn_item(scene.scene, trial.acting, pos, quat, trial.scale, "acting")
+        scene.extras["acting_entity"] = entity
+        start = pose_dict(entity)
+        t1 = time.perf_counter()
+        ok, reason, info = drop_test(scene.scene, entity, self.config, scene.extras["min_z"],
+                                     use_sleep=self.config["use_sleep"])
+        t2 = time.perf_counter()
+        meta = {"start_pose": start, "final_pose": pose_dict(entity), **info,
+                "acting_category": trial.acting.category, "acting_index": trial.acting.index}
+        return ok, reason, meta, {"spawn": t1 - t0, "simulate": t2 - t1, "steps": info["steps"]}
+

@@ -1,0 +1,147 @@
+"""Pushing: push the scene object forward >= 0.1 m, within 30 deg, without toppling.
+
+Scene: one dynamic item (the split's item categories, random yaw and scale) standing on
+an invisible ground at z = 0; it must come to rest (5000 still steps within 20000),
+else the scene is discarded.  Applicable and possible: every point.
+
+Trial: the acting object (random yaw and scale) starts with its cambase box centre at
+p + r_T(O): r_x = -s_x/2 - 0.1 (behind p along the camera's horizontal forward axis),
+r_z = s_z/2 + 0.02 (its bottom 2 cm above p).  It is kinematic (rotation locked, not
+pushed back) and moves ``push_distance`` = 0.5 m along cambase +x at ``push_speed``,
+then stays.  After the scene object comes to rest (or ``max_steps``; a scene object that
+never rests discards the trial) the push succeeds if the object moved >= 0.1 m, in a
+direction within 30 deg of cambase +x, and its up axis stayed within the reference's
+tolerance (cos >= 0.999) of where it was.  Any start contact is a failure.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .acting import pose_dict, spawn_item, start_root_pose
+from .base import LABEL_ITEM, Discard, SceneInstance, TaskEnv, scan_points_world
+from .checks import contact_partners, settle, tilt_cos
+
+
+class PushingEnv(TaskEnv):
+    task = "pushing"
+    DEFAULTS = {
+        "push_distance": 0.5,
+        "push_speed": 0.5,            # m/s of the kinematic pusher
+        "min_motion": 0.1,
+        "max_direction_deg": 30.0,
+        "min_up_cos": 0.999,          # reference: rotation_matrix[2, 2] >= 0.999
+        "scene_scale_range": (0.8, 1.2),
+        "settle_still_steps": 5000,
+        "settle_max_steps": 20000,
+        "rest_still_steps": 500,      # after the push: still steps that count as resting
+        "max_steps": 20000,
+    }
+
+    def _build(self, rng, split, item=None, yaw: float | None = None, scale: float | None = None):
+        from sim_datagen.physics import entity_world_meshes, make_scene
+
+        cfg = self.config
+        scene = make_scene()
+        scene.add_ground(0.0, render=False)
+        item = item if item is not None else self.assets.sample(rng, split, heavy=False)
+        yaw = float(rng.uniform(0, 2 * np.pi)) if yaw is None else float(yaw)
+        scale = float(rng.uniform(*cfg["scene_scale_range"])) if scale is None else float(scale)
+        quat = np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+        entity = spawn_item(scene, item, [0.0, 0.0, 0.002], quat, scale, "scene-object")
+        t0 = time.perf_counter()
+        ok, steps = settle(scene, [entity], cfg["settle_still_steps"], cfg["settle_max_steps"],
+                           use_sleep=cfg["use_sleep"])
+        if not ok:
+            return Discard("scene_never_settled")
+        meshes = [m for m, _ in entity_world_meshes(entity)]
+        lo = np.min([m.bounds[0] for m in meshes], axis=0)
+        hi = np.max([m.bounds[1] for m in meshes], axis=0)
+        meta = {"scene_category": item.category, "scene_index": item.index, "scene_seed": item.seed,
+                "scene_scale": scale, "scene_yaw": yaw, "scene_pose": pose_dict(entity), "settle_steps": steps}
+        return SceneInstance(scene, [(entity, LABEL_ITEM, item.name)], (lo + hi) / 2,
+                             scene.physx_system.pack(), seed=0, split=split, meta=meta,
+                             timings={"settle": time.perf_counter() - t0},
+                             extras={"scene_entity": entity})
+
+    def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
+        """``count`` trials at random scan points (all points are possible)."""
+        candidates = np.nonzero(np.asarray(possible, dtype=bool))[0]
+        if len(candidates) == 0 or count <= 0:
+            return []
+        world = scan_points_world(scan)
+        trials = []
+        for idx in rng.choice(candidates, size=int(count), replace=len(candidates) < count):
+            asset, yaw, s = self._random_acting(rng, split)
+            trials.append(self.make_trial(scene, world[idx], asset, yaw, s, scan.cambase2world,
+                                          point_index=int(idx), rng=rng))
+        return trials
+
+    def _simulate(self, scene, trial):
+        cfg = self.config
+        t0 = time.perf_counter()
+        sim = scene.scene
+        target = scene.extras["scene_entity"]
+        c2w = np.asarray(trial.meta["cambase2world"])
+        forward = c2w[:3, 0].copy()
+        forward[2] = 0.0
+        forward /= np.linalg.norm(forward)
+        pos, quat = start_root_pose(self.spec, trial.acting, trial.yaw, trial.scale, trial.point_world, c2w)
+        pusher = spawn_item(sim, trial.acting, pos, quat, trial.scale, "acting", kinematic=True)
+        scene.extras["acting_entity"] = pusher
+        start_obj = target.pose
+        p0, q0 = np.array(start_obj.p, dtype=np.float64), np.array(start_obj.q, dtype=np.float64)
+        meta = {"start_pose": pose_dict(pusher), "scene_start_pose": pose_dict(target),
+                "push_direction_world": forward.tolist(), "acting_category": trial.acting.category,
+                "acting_index": trial.acting.index}
+        t1 = time.perf_counter()
+
+        sim.step()
+        steps = 1
+        if contact_partners(sim, pusher):
+            meta["steps"] = steps
+            return False, "start_collision", meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1,
+                                                     "steps": steps}
+        steps += self._push(sim, pusher, pos, quat, forward)
+        rested, rest_steps = settle(sim, [target], cfg["rest_still_steps"], max(1, cfg["max_steps"] - steps),
+                                    use_sleep=cfg["use_sleep"])
+        steps += rest_steps
+        meta.update({"steps": steps, "final_pose": pose_dict(pusher), "scene_final_pose": pose_dict(target)})
+        timings = {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
+        if not rested:
+            return None, "scene_object_never_rested", meta, timings
+        label, reason, judged = self._judge(p0, q0, target.pose, forward)
+        meta.update(judged)
+        return label, reason, meta, timings
+
+    def _push(self, sim, pusher, pos, quat, forward) -> int:
+        """Move the kinematic pusher ``push_distance`` along ``forward``; returns steps taken."""
+        import sapien
+
+        cfg = self.config
+        dt = sim.timestep
+        n = max(1, int(round(cfg["push_distance"] / (cfg["push_speed"] * dt))))
+        comp = next(c for c in pusher.components if hasattr(c, "set_kinematic_target"))
+        for k in range(1, n + 1):
+            p = np.asarray(pos) + forward * (cfg["push_distance"] * k / n)
+            comp.set_kinematic_target(sapien.Pose(p.astype(np.float32), np.asarray(quat, dtype=np.float32)))
+            sim.step()
+        return n
+
+    def _judge(self, p0, q0, final, forward):
+        """(label, reason, info) from the scene object's start and final poses."""
+        cfg = self.config
+        motion = np.asarray(final.p, dtype=np.float64) - p0
+        length = float(np.linalg.norm(motion))
+        up_cos = tilt_cos(q0, final.q)
+        cos_dir = float(motion @ forward / length) if length > 0 else -1.0
+        info = {"motion": length, "direction_cos": cos_dir, "up_cos": up_cos}
+        if up_cos < cfg["min_up_cos"]:
+            return False, "toppled", info
+        if length < cfg["min_motion"]:
+            return False, "too_short", info
+        if cos_dir < np.cos(np.radians(cfg["max_direction_deg"])):
+            return False, "off_direction", info
+        return True, "pushed", info
