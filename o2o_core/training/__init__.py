@@ -1,0 +1,21 @@
+"""Training of the affordance networks (``o2o train``).
+
+    from o2o_core.training import TrainConfig, AugmentConfig, train, BalancedBatchSampler
+
+Modules: config (hyper-parameters, augmentation rules), sampler (balanced batches),
+augment, samples (trials -> network inputs), distributed (torchrun/DDP), logger
+(CSV + TensorBoard), state (checkpoints, resume), trainer (the loop), data_paths
+(where ``--data DIR`` keeps each split).
+"""
+
+from .config import AugmentConfig, TrainConfig
+from .sampler import BalancedBatchSampler, Draw
+
+
+def train(*args, **kwargs):
+    """:func:`o2o_core.training.trainer.train` (imported on first use: it pulls in torch models)."""
+    from .trainer import train as _train
+    return _train(*args, **kwargs)
+
+
+__all__ = ["AugmentConfig", "TrainConfig", "BalancedBatchSampler", "Draw", "train"]

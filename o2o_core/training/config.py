@@ -1,0 +1,148 @@
+"""Training hyper-parameters (paper appendix "More Details on Training" and the reference code).
+
+Defaults are the reference trainer's values: binary cross-entropy, batch 32, Adam with
+learning rate 1e-3 decayed by 0.9 every 5000 steps, weight decay 1e-5, equal numbers of
+positives and negatives in every batch, category-balanced sampling, and for placement and
+fitting augmented negatives drawn from applicable-but-not-possible scan points.
+
+Augmentation (label-preserving transformations of one trial, applied on the fly):
+
+* **yaw** of the *whole* input (scene and acting object together) about the up axis z by
+  an angle uniform in ``[-yaw_range_deg, +yaw_range_deg]``.  Gravity is along z, so a
+  rigid rotation of the whole world about z changes no outcome for placement, fitting and
+  stacking (their start offsets r_T(O) only depend on the object's height, which yaw does
+  not change).  Pushing pushes along +x of cambase, so rotating the scene but not the push
+  direction would change the label: its default range is 0.
+* **mirror** y -> -y of the whole input with probability 1/2 (the mirrored world is a
+  valid world; the push direction +x is unchanged), for every task.
+* **scale jitter**: the whole input (scene and object) scaled by a factor uniform in
+  ``[1 - scale_jitter, 1 + scale_jitter]``.  Physics is only approximately scale
+  invariant, so the jitter is small (5 %).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from o2o_core.tasks import get_task
+
+#: Tasks whose trainer adds augmented negatives (reference: all but pushing/stacking).
+AUGMENTED_NEGATIVE_TASKS: frozenset[str] = frozenset({"placement", "fitting"})
+#: Default yaw augmentation range per task, degrees.
+DEFAULT_YAW_RANGE_DEG: dict[str, float] = {
+    "placement": 180.0, "fitting": 180.0, "pushing": 0.0, "stacking": 180.0,
+}
+
+
+@dataclass
+class AugmentConfig:
+    """Label-preserving augmentation of one trial (see the module docstring)."""
+
+    yaw_range_deg: float = 0.0
+    mirror_y: bool = True
+    scale_jitter: float = 0.05
+
+    def validate(self) -> None:
+        if not 0.0 <= self.yaw_range_deg <= 180.0:
+            raise ValueError(f"yaw_range_deg must be in [0, 180], got {self.yaw_range_deg}")
+        if not 0.0 <= self.scale_jitter < 0.5:
+            raise ValueError(f"scale_jitter must be in [0, 0.5), got {self.scale_jitter}")
+
+    @classmethod
+    def for_task(cls, task: str) -> "AugmentConfig":
+        """The documented default augmentation of ``task``."""
+        return cls(yaw_range_deg=DEFAULT_YAW_RANGE_DEG[get_task(task).name])
+
+
+@dataclass
+class TrainConfig:
+    """Everything that decides one training run; stored in the run's checkpoint JSON.
+
+    Attributes:
+        task, method, preset: what is trained (contract E names).
+        steps: total optimisation steps (a resumed run continues up to this number).
+        batch_size: global batch (split evenly over DDP processes); even, half positives.
+        lr, lr_decay, lr_decay_every, weight_decay: Adam + StepLR, per step.
+        augmented_negatives: draw extra negatives at applicable-but-not-possible points.
+        category_balanced: sample scene categories uniformly inside each label class.
+        augment: :class:`AugmentConfig`.
+        seed: decides initial weights, every batch and every augmentation.
+        checkpoint_every, val_every, log_every: in steps (0 disables periodic ones).
+        val_size: at most this many validation trials (fixed, seeded subset).
+        num_workers: DataLoader worker processes (0 = load in the training process).
+        threads: torch intra-op threads (None = leave torch's default).
+        device: ``auto`` | ``cpu`` | ``cuda`` | ``cuda:N``.
+        amp: ``none`` (float32) | ``bf16`` (autocast to bfloat16: AMX/tensor cores; the
+            loss, BatchNorm and the optimiser stay float32).
+        scene_points, object_points: points fed to the network per scene / object; None
+            takes the preset's numbers (or the data's when the preset has none).
+    """
+
+    task: str = "placement"
+    method: str = "ours"
+    preset: str = "small"
+    steps: int = 1000
+    batch_size: int = 32
+    lr: float = 1e-3
+    lr_decay: float = 0.9
+    lr_decay_every: int = 5000
+    weight_decay: float = 1e-5
+    augmented_negatives: bool | None = None
+    category_balanced: bool = True
+    augment: AugmentConfig | None = None
+    seed: int = 0
+    checkpoint_every: int = 500
+    val_every: int = 250
+    log_every: int = 10
+    val_size: int = 512
+    num_workers: int = 0
+    threads: int | None = None
+    device: str = "auto"
+    amp: str = "none"
+    scene_points: int | None = None
+    object_points: int | None = None
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.task = get_task(self.task).name
+        if self.augmented_negatives is None:
+            self.augmented_negatives = self.task in AUGMENTED_NEGATIVE_TASKS
+        if self.augment is None:
+            self.augment = AugmentConfig.for_task(self.task)
+        elif isinstance(self.augment, dict):
+            self.augment = AugmentConfig(**self.augment)
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first bad field."""
+        if self.steps < 1:
+            raise ValueError(f"steps must be >= 1, got {self.steps}")
+        if self.batch_size < 2 or self.batch_size % 2:
+            raise ValueError(f"batch_size must be even and >= 2 (half positives), got {self.batch_size}")
+        if self.lr <= 0 or not 0 < self.lr_decay <= 1 or self.lr_decay_every < 1:
+            raise ValueError("lr must be > 0, lr_decay in (0, 1], lr_decay_every >= 1")
+        if self.weight_decay < 0:
+            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
+        for name in ("checkpoint_every", "val_every", "log_every", "val_size", "num_workers"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("scene_points", "object_points", "threads"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        if self.amp not in ("none", "bf16"):
+            raise ValueError(f"amp must be 'none' or 'bf16', got {self.amp!r}")
+        self.augment.validate()
+
+    def to_dict(self) -> dict:
+        """JSON-able dict (round-trips through :meth:`from_dict`)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "TrainConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown training config keys: {', '.join(sorted(unknown))}")
+        return cls(**data)

@@ -1,0 +1,127 @@
+"""Balanced batches: equal positives and negatives, categories sampled uniformly.
+
+Paper appendix: "We equally sample data from different object categories" and "It is
+also important to equally sample positive and negative data points in every batch".
+The reference trainer (exps/data.py) keeps two pools, *true* trials and *false* trials,
+where the false pool also holds one augmented negative per trial for placement and
+fitting (the query moved to a random applicable-but-not-possible point, label 0).
+
+Here every batch is a pure function of ``(seed, step)``: half its draws come from the
+positive pool, half from the negative pool, and inside each pool a draw first picks a
+scene category uniformly (among the categories present in that pool) and then a member
+of that category uniformly.  A draw is a :class:`Draw` ``(trial, augmented, seed)``;
+``augmented`` draws are resolved to a concrete point by
+:class:`o2o_core.training.samples.TrainingSamples`.  Draws alternate positive, negative,
+so any even-sized contiguous slice of a batch (one DDP process's share) is balanced too.
+"""
+
+from __future__ import annotations
+
+from typing import Iterator, NamedTuple
+
+import numpy as np
+
+
+class Draw(NamedTuple):
+    """One sample of a batch: trial index, augmented-negative flag, per-sample seed."""
+
+    trial: int
+    augmented: bool
+    seed: int
+
+
+class _Pool:
+    """Members (trial, augmented) of one label class with category-balanced weights."""
+
+    def __init__(self, trials: np.ndarray, augmented: np.ndarray, categories: np.ndarray,
+                 balanced: bool):
+        self.trials = trials.astype(np.int64)
+        self.augmented = augmented.astype(bool)
+        if balanced and len(trials):
+            _, inverse, counts = np.unique(categories, return_inverse=True, return_counts=True)
+            weights = 1.0 / counts[inverse]
+        else:
+            weights = np.ones(len(trials))
+        self.p = weights / weights.sum() if len(trials) else weights
+
+    def __len__(self) -> int:
+        return len(self.trials)
+
+    def draw(self, rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray]:
+        picks = rng.choice(len(self.trials), size=count, replace=True, p=self.p)
+        return self.trials[picks], self.augmented[picks]
+
+
+class BalancedBatchSampler:
+    """Yields global batches of :class:`Draw` for steps ``start_step .. steps - 1``.
+
+    Args:
+        labels: [T] 0/1 outcome of every trial.
+        categories: [T] scene category of every trial (the balancing key).
+        batch_size: even global batch size.
+        steps: the last step is ``steps - 1``.
+        seed: batches are a pure function of (seed, step).
+        augmented_negatives: add one augmented-negative slot per trial to the negative
+            pool (placement, fitting), as the reference code does.
+        category_balanced: False samples each pool uniformly over its members.
+        start_step: first step to yield (``--resume``).
+        rank, world_size: a DDP process gets the contiguous slice ``rank`` of each batch.
+    """
+
+    def __init__(self, labels, categories, batch_size: int, steps: int, seed: int = 0,
+                 augmented_negatives: bool = False, category_balanced: bool = True,
+                 start_step: int = 0, rank: int = 0, world_size: int = 1):
+        labels = np.asarray(labels).astype(np.int64).reshape(-1)
+        categories = np.asarray(categories).astype(str).reshape(-1)
+        if len(labels) != len(categories):
+            raise ValueError(f"labels ({len(labels)}) and categories ({len(categories)}) differ in length")
+        if batch_size < 2 or batch_size % 2:
+            raise ValueError(f"batch_size must be even and >= 2, got {batch_size}")
+        if world_size < 1 or not 0 <= rank < world_size or batch_size % (2 * world_size):
+            raise ValueError(f"batch_size {batch_size} must split into {world_size} even shares")
+        if not np.isin(labels, (0, 1)).all():
+            raise ValueError("labels must be 0 or 1")
+        positives = np.flatnonzero(labels == 1)
+        negatives = np.flatnonzero(labels == 0)
+        if not len(positives):
+            raise ValueError("the training data has no positive trial; generate more trials")
+        neg_trials = [negatives]
+        neg_aug = [np.zeros(len(negatives), bool)]
+        if augmented_negatives:
+            every = np.arange(len(labels))
+            neg_trials.append(every)
+            neg_aug.append(np.ones(len(every), bool))
+        neg_trials = np.concatenate(neg_trials)
+        if not len(neg_trials):
+            raise ValueError("the training data has no negative trial and the task has no augmented negatives")
+        self.positives = _Pool(positives, np.zeros(len(positives), bool), categories[positives],
+                               category_balanced)
+        self.negatives = _Pool(neg_trials, np.concatenate(neg_aug), categories[neg_trials],
+                               category_balanced)
+        self.batch_size, self.steps, self.seed = batch_size, steps, int(seed)
+        self.start_step, self.rank, self.world_size = int(start_step), rank, world_size
+
+    def batch(self, step: int) -> list[Draw]:
+        """The whole global batch of ``step`` (all ranks), alternating positive/negative."""
+        rng = np.random.default_rng([self.seed, int(step)])
+        half = self.batch_size // 2
+        pos_t, pos_a = self.positives.draw(rng, half)
+        neg_t, neg_a = self.negatives.draw(rng, half)
+        seeds = rng.integers(0, 2**31 - 1, size=self.batch_size)
+        draws: list[Draw] = []
+        for j in range(half):
+            draws.append(Draw(int(pos_t[j]), bool(pos_a[j]), int(seeds[2 * j])))
+            draws.append(Draw(int(neg_t[j]), bool(neg_a[j]), int(seeds[2 * j + 1])))
+        return draws
+
+    def local_batch(self, step: int) -> list[Draw]:
+        """This process's share of :meth:`batch` (all of it without DDP)."""
+        share = self.batch_size // self.world_size
+        return self.batch(step)[self.rank * share:(self.rank + 1) * share]
+
+    def __iter__(self) -> Iterator[list[Draw]]:
+        for step in range(self.start_step, self.steps):
+            yield self.local_batch(step)
+
+    def __len__(self) -> int:
+        return max(0, self.steps - self.start_step)

@@ -1,0 +1,203 @@
+"""The training loop of ``o2o train`` (single process, or one DDP process of ``torchrun``).
+
+Loss: binary cross-entropy on the critic's logit of each (scene, object, query point)
+triple.  Optimiser: Adam (lr, weight decay), StepLR decayed per step.  Batches come from
+:class:`~o2o_core.training.sampler.BalancedBatchSampler` (half positives, categories
+balanced, augmented negatives for placement/fitting) and are augmented by
+:mod:`o2o_core.training.augment`.  Everything random is seeded by ``config.seed`` and the
+step, so a resumed run trains on exactly the batches the uninterrupted one would have.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from o2o_core.evaluation.metrics import binary_metrics
+from o2o_core.evaluation.predict import forward_batch, model_input_sizes, score_trials
+from o2o_core.training import distributed as dist_utils
+from o2o_core.training.config import TrainConfig
+from o2o_core.training.logger import TrainLogger
+from o2o_core.training.sampler import BalancedBatchSampler
+from o2o_core.training.samples import TrainingSamples
+from o2o_core.training.state import load_run_state, save_run_checkpoint
+
+
+def data_summary(dataset) -> dict:
+    """Trials, positives and a digest of a dataset (stored with the checkpoint)."""
+    labels = np.asarray(dataset.labels)
+    summary = {"trials": int(len(labels)), "positives": int(labels.sum())}
+    digest = getattr(dataset, "digest", None)
+    if callable(digest):
+        digest = digest()
+    if digest is None:
+        import hashlib
+        h = hashlib.sha256(labels.astype(np.uint8).tobytes())
+        h.update("\n".join(map(str, np.asarray(dataset.scene_categories))).encode())
+        digest = h.hexdigest()[:16]
+    summary["digest"] = str(digest)
+    return summary
+
+
+def hardware_summary(device: torch.device) -> dict:
+    """Where the run trained (reported in docs/RESULTS.md and PERFORMANCE.md)."""
+    name = torch.cuda.get_device_name(device) if device.type == "cuda" else platform.processor() or platform.machine()
+    return {"device": str(device), "device_name": name, "torch": torch.__version__,
+            "threads": torch.get_num_threads()}
+
+
+def _validate(model, val_data, indices, config, device, scene_points, object_points) -> dict:
+    result = score_trials(model, val_data, indices, batch_size=config.batch_size, device=device,
+                          scene_points=scene_points, object_points=object_points, seed=config.seed)
+    if not len(result["labels"]):
+        return {}
+    metrics = binary_metrics(result["scores"], result["labels"])
+    logits, labels = torch.from_numpy(result["logits"]), torch.from_numpy(result["labels"]).double()
+    loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels).item()
+    return {"val_loss": loss, "val_accuracy": metrics["accuracy"], "val_ap": metrics["ap"],
+            "val_f_score": metrics["f_score"]}
+
+
+def train(config: TrainConfig, train_data, run_dir: str | Path, val_data=None,
+          resume: bool = False, progress: bool = True, tensorboard: bool = True) -> dict:
+    """Train one model; writes checkpoints and logs into ``run_dir``.
+
+    Args:
+        config: hyper-parameters (:class:`TrainConfig`).
+        train_data: contract-D reader of the training split (``labels``,
+            ``scene_categories``, ``ds[i]``).
+        run_dir: output directory (created).
+        val_data: optional reader for validation (loss, accuracy, AP, F-score in the log).
+        resume: continue from ``run_dir``'s last checkpoint up to ``config.steps``.
+        progress: show a tqdm bar (main process only).
+        tensorboard: also write TensorBoard scalars.
+
+    Returns:
+        dict(step, train_seconds, samples_per_s, checkpoint, val) of the finished run.
+    """
+    from o2o_core.models import build_model
+
+    info = dist_utils.init_distributed(config.device)
+    try:
+        return _train(config, train_data, Path(run_dir), val_data, resume, progress, tensorboard,
+                      info, build_model)
+    finally:
+        dist_utils.shutdown(info)
+
+
+def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard, info, build_model):
+    if len(train_data) == 0:
+        raise ValueError("the training data holds no trial")
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    device = info.device
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(config.seed)
+    model = build_model(config.method, config.preset, config.task).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=config.lr_decay_every,
+                                                gamma=config.lr_decay)
+    start_step, train_seconds = 0, 0.0
+    if resume:
+        restored = load_run_state(run_dir, model, optimizer, scheduler, device)
+        start_step, train_seconds = restored["step"], restored["train_seconds"]
+    default_n, default_m = model_input_sizes(model)
+    scene_points = config.scene_points or default_n
+    object_points = config.object_points or default_m
+
+    labels = np.asarray(train_data.labels)
+    sampler = BalancedBatchSampler(labels, train_data.scene_categories, config.batch_size, config.steps,
+                                   seed=config.seed, augmented_negatives=config.augmented_negatives,
+                                   category_balanced=config.category_balanced, start_step=start_step,
+                                   rank=info.rank, world_size=info.world_size)
+    samples = TrainingSamples(train_data, np.flatnonzero(labels == 0), scene_points, object_points,
+                              config.augment)
+    loader = torch.utils.data.DataLoader(samples, batch_sampler=sampler, num_workers=config.num_workers,
+                                         pin_memory=device.type == "cuda")
+    net = dist_utils.wrap_model(model, info)
+    val_indices = None
+    if val_data is not None and len(val_data) and config.val_size:
+        rng = np.random.default_rng([config.seed, 7])
+        val_indices = np.sort(rng.permutation(len(val_data))[:config.val_size])
+
+    summary = data_summary(train_data)
+    extra_base = {"train_config": config.to_dict(), "data": summary,
+                  "hardware": hardware_summary(device), "world_size": info.world_size}
+    logger = TrainLogger(run_dir, start_step, enabled=info.is_main, tensorboard=tensorboard)
+    bar = None
+    if progress and info.is_main:
+        from tqdm import tqdm
+        bar = tqdm(total=config.steps, initial=start_step, unit="step",
+                   desc=f"train {config.task}/{config.method}", dynamic_ncols=True)
+
+    criterion = torch.nn.BCEWithLogitsLoss()
+    window_loss, window_correct, window_count, window_seconds = 0.0, 0.0, 0, 0.0
+    rates: list[float] = []
+    last_val: dict = {}
+    step = start_step
+    tick = time.perf_counter()
+    try:
+        net.train()
+        for step, batch in enumerate(loader, start=start_step):
+            torch.manual_seed(hash((config.seed, step, info.rank)) & 0x7FFFFFFF)
+            label = batch["label"].to(device)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.amp == "bf16"):
+                logits = forward_batch(net, batch, device)
+            loss = criterion(logits.float(), label)
+            if not torch.isfinite(loss):
+                raise RuntimeError(f"loss became {loss.item()} at step {step}; lower --lr or check the data")
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            done = step + 1
+            correct = ((logits.detach() > 0).float() == label).float().mean()
+            stats = dist_utils.all_reduce_mean(torch.stack([loss.detach(), correct]).cpu(), info)
+            now = time.perf_counter()
+            window_seconds += now - tick
+            train_seconds += now - tick
+            window_loss += float(stats[0])
+            window_correct += float(stats[1])
+            window_count += 1
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{float(stats[0]):.3f}", acc=f"{float(stats[1]):.2f}")
+            is_last = done == config.steps
+            row = {}
+            if (config.log_every and done % config.log_every == 0) or is_last:
+                rate = window_count * config.batch_size / max(window_seconds, 1e-9)
+                rates.append(rate)
+                row = {"wall_s": train_seconds, "lr": optimizer.param_groups[0]["lr"],
+                       "loss": window_loss / window_count, "accuracy": window_correct / window_count,
+                       "samples_per_s": rate}
+                window_loss, window_correct, window_count, window_seconds = 0.0, 0.0, 0, 0.0
+            if val_indices is not None and ((config.val_every and done % config.val_every == 0) or is_last):
+                if info.is_main:
+                    last_val = _validate(dist_utils.unwrap(net), val_data, val_indices, config, device,
+                                         scene_points, object_points)
+                    row.update(last_val)
+                    if bar is not None and last_val:
+                        bar.write(f"step {done}: val loss {last_val['val_loss']:.4f} "
+                                  f"acc {last_val['val_accuracy']:.3f} AP {last_val['val_ap']:.3f}")
+                dist_utils.barrier(info)
+            if row:
+                logger.log(done, **row)
+            if (config.checkpoint_every and done % config.checkpoint_every == 0) or is_last:
+                if info.is_main:
+                    save_run_checkpoint(run_dir, dist_utils.unwrap(net), optimizer, scheduler, done,
+                                        {**extra_base, "train_seconds": train_seconds, "val": last_val})
+                dist_utils.barrier(info)
+            tick = time.perf_counter()
+    finally:
+        if bar is not None:
+            bar.close()
+        logger.close()
+    finished = max(step + 1, start_step) if len(sampler) else start_step
+    return {"step": finished, "train_seconds": train_seconds,
+            "samples_per_s": float(np.median(rates)) if rates else math.nan,
+            "checkpoint": str(run_dir / "checkpoint.safetensors"), "val": last_val}
