@@ -77,6 +77,8 @@ def test_farthest_point_sampling_is_spread_seeded_and_exact_size():
         d = np.linalg.norm(xyz[idx, None] - xyz[None, idx], axis=-1) + np.eye(len(idx)) * 9
         return d.min()
     assert min_gap(a) > 2 * min_gap(rand)
+    ops = farthest_point_indices(xyz, 200, np.random.default_rng(1), method="ops")
+    assert len(np.unique(ops)) == 200 and min_gap(ops) > 2 * min_gap(rand)
     small = farthest_point_indices(xyz[:10], 25, rng)
     assert small.shape == (25,) and set(small[:10]) == set(range(10))
 

@@ -1,32 +1,29 @@
 """Farthest point sampling of a scan to a fixed number of points.
 
-``o2o_core.ops`` (the network's point ops) is used when it offers a
-``furthest_point_sample``; otherwise open3d's C++ ``farthest_point_down_sample``
-(~0.5 s for 60k -> 10k points here; a numpy loop takes ~8 s).  The start point is
-chosen by ``rng`` so the result is a pure function of (points, n, rng state).
+Two implementations, same contract (indices, seeded start):
+  * ``'open3d'`` (default): open3d's C++ ``PointCloud.farthest_point_down_sample``.
+  * ``'ops'``: the network's plain-torch :func:`o2o_core.ops.farthest_point_sample`.
+Measured here (40k -> 10k points, 1 thread, same run): open3d 0.43-0.64 s, ops 2.0-2.1 s,
+so the camera uses open3d; both give farthest-point subsets.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-
-def _ops_fps():
-    try:
-        from o2o_core.ops import furthest_point_sample
-    except ImportError:
-        return None
-    return furthest_point_sample
+FPS_METHODS = ("open3d", "ops")
 
 
-def farthest_point_indices(xyz: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices [n] (int64) into ``xyz`` [N, 3] of a farthest-point subset.
+def farthest_point_indices(xyz: np.ndarray, n: int, rng: np.random.Generator, method: str = "open3d") -> np.ndarray:
+    """Indices [n] (int64) into ``xyz`` [N, 3] of a farthest-point subset; start drawn from ``rng``.
 
     If N <= n every point is kept and the rest are random repeats (so the output always
-    has exactly n entries).  ValueError on an empty cloud or n < 1.
+    has exactly n entries).  ValueError on an empty cloud, n < 1 or an unknown method.
     """
     xyz = np.asarray(xyz)
     total = xyz.shape[0]
+    if method not in FPS_METHODS:
+        raise ValueError(f"unknown FPS method {method!r}; expected one of {', '.join(FPS_METHODS)}")
     if n < 1:
         raise ValueError(f"number of points must be >= 1, got {n}")
     if total == 0:
@@ -35,13 +32,13 @@ def farthest_point_indices(xyz: np.ndarray, n: int, rng: np.random.Generator) ->
         extra = rng.integers(0, total, size=n - total)
         return np.concatenate([np.arange(total), extra]).astype(np.int64)
     start = int(rng.integers(total))
-    fps = _ops_fps()
-    if fps is not None:
+    if method == "ops":
         import torch
 
-        rolled = np.roll(xyz, -start, axis=0)   # the ops start from index 0
-        idx = fps(torch.from_numpy(np.ascontiguousarray(rolled, np.float32))[None], n)[0].numpy()
-        return ((idx.astype(np.int64) + start) % total)
+        from o2o_core.ops import farthest_point_sample
+
+        points = torch.from_numpy(np.ascontiguousarray(xyz, np.float32))[None]
+        return farthest_point_sample(points, n, start=start)[0].numpy().astype(np.int64)
     import open3d as o3d
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(xyz, np.float64)))

@@ -1,0 +1,71 @@
+"""``o2o datagen``: simulate trials and write HDF5 shards + manifest.json (resumable)."""
+
+from __future__ import annotations
+
+import json
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "datagen", help="simulate labelled trials into HDF5 shards (resumable, parallel)",
+        description="Simulate trials of TASK on SPLIT and write OUT/<task>/<split>/shard-*.h5 + manifest.json. "
+                    "Rerunning the same command keeps finished shards and redoes the rest.")
+    p.add_argument("--task", required=True, help="placement | fitting | pushing | stacking")
+    p.add_argument("--split", required=True, help="train_cat_train_shape | train_cat_test_shape | test_cat")
+    p.add_argument("--trials", type=int, required=True, help="labelled trials to generate (discards excluded)")
+    p.add_argument("--out", required=True, help="dataset root directory")
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes / Ray CPUs (default 1)")
+    p.add_argument("--backend", default="local", help="local (processes) | ray")
+    p.add_argument("--ray-address", default=None, help="join this Ray cluster instead of starting a local one")
+    p.add_argument("--seed", type=int, default=0, help="master seed; shard seeds derive from it (default 0)")
+    p.add_argument("--trials-per-shard", type=int, default=200)
+    p.add_argument("--trials-per-scene", type=int, default=25,
+                   help="trials simulated from one built, settled and scanned scene (default 25)")
+    p.add_argument("--points", type=int, default=10000, help="scan points after FPS, n (default 10000)")
+    p.add_argument("--object-points", type=int, default=1000, help="acting-object cloud size, m (default 1000)")
+    p.add_argument("--camera", default="open3d", help="camera backend: open3d (CPU) | sapien (Vulkan)")
+    p.add_argument("--camera-distance", type=float, default=4.0, help="metres from the scene centre (default 4)")
+    p.add_argument("--env-config", default="{}", help="JSON dict of task-environment options")
+    p.add_argument("--env-factory", default=None,
+                   help="module:function building a custom environment (advanced; tests use a fake one)")
+    p.add_argument("--target-positives", type=int, default=None,
+                   help="keep adding shards until this many positives exist (capped by --max-trials)")
+    p.add_argument("--max-trials", type=int, default=None, help="cap for --target-positives (default 20x --trials)")
+    p.add_argument("--measure-amortisation", type=int, default=0, metavar="K",
+                   help="after generating, time K trials amortised vs rebuilt per trial; stored in the manifest")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from sim_datagen.generation import GenerationConfig, WorkerDied, generate
+    from sim_datagen.generation.plan import DEFAULT_ENV_FACTORY
+
+    try:
+        env_config = json.loads(args.env_config)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--env-config is not valid JSON: {exc}") from None
+    if not isinstance(env_config, dict):
+        raise ValueError("--env-config must be a JSON object")
+    cfg = GenerationConfig(
+        task=args.task, split=args.split, trials=args.trials, out=args.out, seed=args.seed, workers=args.workers,
+        trials_per_shard=args.trials_per_shard, trials_per_scene=args.trials_per_scene, n_points=args.points,
+        object_points=args.object_points, camera={"backend": args.camera, "distance": args.camera_distance},
+        env_config=env_config, env_factory=args.env_factory or DEFAULT_ENV_FACTORY,
+        target_positives=args.target_positives, max_trials=args.max_trials)
+    try:
+        manifest = generate(cfg, backend=args.backend, ray_address=args.ray_address,
+                            measure_amortisation=args.measure_amortisation, show_progress=not args.no_progress)
+    except WorkerDied as exc:
+        print(f"o2o datagen: error: {exc}")
+        return 1
+    run_info = manifest["runs"][-1]
+    rate = run_info["trials_per_s"]
+    print(f"{manifest['trials']} trials ({manifest['positives']} positive, "
+          f"{(manifest['positive_rate'] or 0):.1%}) in {cfg.split_dir}; this run: {run_info['trials']} new trials, "
+          f"{run_info['shards_kept']} shards kept, " + (f"{rate:.2f} trials/s" if rate else "nothing to do"))
+    if "amortisation" in manifest:
+        a = manifest["amortisation"]
+        print(f"amortisation: {a['speedup']:.1f}x faster than rebuilding per trial "
+              f"({a['amortised_s_per_trial'] * 1e3:.0f} vs {a['rebuilt_s_per_trial'] * 1e3:.0f} ms/trial)")
+    return 0
