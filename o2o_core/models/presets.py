@@ -13,13 +13,17 @@ the third is global — the same coverage ratios the scene encoder has relative 
 table scene.
 
 ``small`` (CPU training on the 2-core development machine) keeps every layer width of
-the paper (the architecture is the same, only point counts shrink), and scales the point
-counts down so a batch-32 training step stays well under a second:
-n = 2048 scene points and m = 256 object points (about 1/5 and 1/4 of the paper), scene SA
-centres 512/128/32/8 (the paper's ratios ~n/10, /4, /4, /4, rounded to powers of two),
-16 samples per ball (the density per ball drops ~5x with n, so 32 samples would mostly
-repeat points), the same radii (the scene keeps its metric size); object SA centres
-128/32/global with 32 samples; k = 256 seeds for the whole-scene heatmap.
+the paper (same architecture, only point counts shrink).  Why these counts: at the
+paper's widths a forward pass costs ~8 MFLOP per scene point and the whole-resolution
+FP/fc layers dominate, so n sets the price.  With n = 2048, m = 256 a batch-32 step is
+~50 GFLOP (forward + backward), ~1 s at this machine's ~60 GFLOP/s even when idle; we
+halve both: n = 1024 scene points (~3 cm spacing on a 1 m table), m = 128 object points
+(~2-3 cm on a 20 cm object), about 24 GFLOP per batch-32 step.  Scene SA centres
+256/64/16/4 (the paper's ratios ~n/10, /4, /4, /4, rounded to powers of two), 16 samples
+per ball (a 0.1 m ball holds ~30-40 of the 1024 points, so 32 samples would mostly be
+repeats), the same metric radii; object SA centres 64/16/global with 16 samples (a 5 cm
+ball holds ~10-15 of 128 points); k = 256 seeds for the whole-scene heatmap.
+Measure the step with ``python -m o2o_core.models.benchmark``.
 """
 
 from __future__ import annotations
@@ -79,9 +83,9 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset("paper", n_scene=10000, n_object=1000, n_seeds=1000),
-    "small": Preset("small", n_scene=2048, n_object=256, n_seeds=256,
-                    scene_npoints=(512, 128, 32, 8), scene_nsample=16,
-                    object_npoints=(128, 32), object_nsample=32),
+    "small": Preset("small", n_scene=1024, n_object=128, n_seeds=256,
+                    scene_npoints=(256, 64, 16, 4), scene_nsample=16,
+                    object_npoints=(64, 16), object_nsample=16),
 }
 
 
