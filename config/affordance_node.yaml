@@ -1,5 +1,5 @@
 # Parameters of the O2O-Afford perception node (o2o_afford_ros/params.py declares them,
-# with descriptors and ranges; tests/test_node_params.py keeps this file in step).
+# with descriptors and ranges; tests/test_node_parts.py keeps this file in step).
 # Use: ros2 run o2o_afford_ros affordance_node --ros-args --params-file <this file>
 affordance_node:
   ros__parameters:
@@ -29,6 +29,10 @@ affordance_node:
     max_input_points: 2000000
     # x y z roll pitch yaw (m, rad) of the input frame in a z-up frame, for clouds whose z is not up; outputs go back to the input frame. [6 finite numbers]
     input_to_gravity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # Scene clouds without normal_x/y/z fields get PCA normals oriented towards the sensor (sensor_position) or upwards. [one of: sensor, up]
+    normals_facing: "sensor"
+    # x y z (m) of the sensor in the input frame (the origin when clouds arrive in the camera's frame). [3 finite numbers]
+    sensor_position: [0.0, 0.0, 0.0]
     # Publish visualization_msgs/MarkerArray on `markers`.
     publish_markers: true
     # QoS reliability of the scene_cloud subscription (sensor-data QoS by default). [one of: best_effort, reliable]

@@ -21,10 +21,14 @@ def _stamp_key(stamp) -> tuple[int, int]:
 
 
 class AffordanceClient:
-    """Talks to one affordance node under ``namespace`` (e.g. ``/demo``)."""
+    """Talks to one affordance node under ``namespace`` (e.g. ``/demo``).
+
+    ``domain_id``: ROS domain (default: ROS_DOMAIN_ID / 0), e.g. to isolate a test.
+    """
 
     def __init__(self, namespace: str = "", node_name: str = "affordance_client",
-                 node_under_test: str = "affordance_node", keep: int = 64):
+                 node_under_test: str = "affordance_node", keep: int = 64,
+                 domain_id: int | None = None):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -38,7 +42,7 @@ class AffordanceClient:
         from visualization_msgs.msg import MarkerArray
 
         self.context = rclpy.Context()
-        rclpy.init(args=[], context=self.context)
+        rclpy.init(args=[], context=self.context, domain_id=domain_id)
         self.node = Node(node_name, namespace=namespace or "/", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

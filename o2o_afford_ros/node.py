@@ -39,6 +39,8 @@ from o2o_afford_ros.pipeline import PredictSettings, predict_scene
 
 #: Parameters whose change needs another predictor.
 MODEL_PARAMS = ("task", "weights", "device", "dtype")
+#: Double-array parameters (rclpy hands them over as array.array).
+ARRAY_PARAMS = ("input_to_gravity", "sensor_position")
 
 
 class NodeStartError(RuntimeError):
@@ -51,7 +53,8 @@ class AffordanceNode(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
         self._values = declare_all(self)
-        self._values["input_to_gravity"] = list(self._values["input_to_gravity"])
+        for name in ARRAY_PARAMS:
+            self._values[name] = list(self._values[name])
         problems = check_all(self._values)
         if problems:
             raise NodeStartError("; ".join(problems))
@@ -117,14 +120,16 @@ class AffordanceNode(Node):
         v = self._values
         return PredictSettings(num_seeds=v["num_seeds"] or None, top_k=v["top_k"],
                                min_score=v["min_score"], min_distance=v["suggestion_min_distance"],
-                               yaw_samples=v["yaw_samples"], max_scene_points=v["max_scene_points"])
+                               yaw_samples=v["yaw_samples"], max_scene_points=v["max_scene_points"],
+                               sensor_position=(tuple(v["sensor_position"]) if v["normals_facing"] == "sensor"
+                                                else None))
 
     # ----------------------------------------------------------------- parameters
     def _on_set_parameters(self, params) -> SetParametersResult:
         """Validate a change as a whole; a model change loads the new weights first."""
         proposed = dict(self._values)
         for p in params:
-            value = list(p.value) if p.name == "input_to_gravity" else p.value
+            value = list(p.value) if p.name in ARRAY_PARAMS else p.value
             reason = validate(p.name, value)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
@@ -140,7 +145,7 @@ class AffordanceNode(Node):
     def _after_set_parameters(self, params) -> None:
         values = dict(self._values)
         for p in params:
-            values[p.name] = list(p.value) if p.name == "input_to_gravity" else p.value
+            values[p.name] = list(p.value) if p.name in ARRAY_PARAMS else p.value
         old, self._values = self._values, values
         if self._pending_predictor is not None:
             self._predictor, self._pending_predictor = self._pending_predictor, None

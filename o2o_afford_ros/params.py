@@ -25,6 +25,7 @@ TRIGGERS = ("topic", "service", "both")
 DEVICES = ("auto", "cpu", "cuda")
 DTYPES = ("fp32", "bf16")
 RELIABILITIES = ("best_effort", "reliable")
+NORMALS_FACING = ("sensor", "up")
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,11 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("input_to_gravity", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "x y z roll pitch yaw "
               "(m, rad) of the input frame in a z-up frame, for clouds whose z is not up; "
               "outputs go back to the input frame.", length=6),
+    ParamSpec("normals_facing", "sensor", "Scene clouds without normal_x/y/z fields get PCA "
+              "normals oriented towards the sensor (sensor_position) or upwards.",
+              choices=NORMALS_FACING),
+    ParamSpec("sensor_position", [0.0, 0.0, 0.0], "x y z (m) of the sensor in the input frame "
+              "(the origin when clouds arrive in the camera's frame).", length=3),
     ParamSpec("publish_markers", True, "Publish visualization_msgs/MarkerArray on `markers`."),
     ParamSpec("scene_reliability", "best_effort", "QoS reliability of the scene_cloud "
               "subscription (sensor-data QoS by default).", choices=RELIABILITIES),
@@ -136,7 +142,7 @@ def validate(name: str, value: Any) -> str | None:
         except (TypeError, ValueError):
             return f"{name} must be a list of numbers, got {value!r}"
         if spec.length is not None and len(values) != spec.length:
-            return f"{name} needs {spec.length} numbers (x y z roll pitch yaw), got {len(values)}"
+            return f"{name} needs {spec.length} numbers, got {len(values)}"
         if not all(math.isfinite(v) for v in values):
             return f"{name} must be finite, got {value!r}"
     if spec.choices and value not in spec.choices:

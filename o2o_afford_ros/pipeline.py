@@ -28,6 +28,7 @@ class PredictSettings:
     min_distance: float = 0.05
     yaw_samples: int = 1
     max_scene_points: int = 10000
+    sensor_position: tuple[float, float, float] | None = (0.0, 0.0, 0.0)  # input frame; None: normals up
 
 
 @dataclass
@@ -83,8 +84,12 @@ def predict_scene(predictor, scene: SceneInput, object_xyz: np.ndarray,
     timings["downsample"] = (time.perf_counter() - t0) * 1e3
 
     t1 = time.perf_counter()
+    extra = {}
+    if net_normals is None:  # the predictor estimates normals, oriented towards the sensor
+        extra["sensor_origin"] = None if settings.sensor_position is None else tuple(
+            geometry.apply_transform(to_gravity, np.asarray([settings.sensor_position], np.float32))[0])
     prediction = predictor.predict(net_xyz, object_xyz, num_seeds=settings.num_seeds,
-                                   scene_normals=net_normals, yaw_samples=settings.yaw_samples)
+                                   scene_normals=net_normals, yaw_samples=settings.yaw_samples, **extra)
     timings["predict"] = (time.perf_counter() - t1) * 1e3
 
     t2 = time.perf_counter()

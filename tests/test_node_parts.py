@@ -35,7 +35,7 @@ def test_yaml_matches_the_parameter_table():
 
 @pytest.mark.parametrize("name, value, fragment", [
     ("task", "juggling", "one of"), ("top_k", 0, "in [1, 100]"), ("top_k", 2.5, "integer"),
-    ("min_score", float("nan"), "finite"), ("input_to_gravity", [0, 0, 0], "6 numbers"),
+    ("min_score", float("nan"), "finite"), ("input_to_gravity", [0, 0, 0], "needs 6 numbers"),
     ("publish_markers", 1, "bool"), ("nope", 1, "unknown parameter"),
 ])
 def test_validate_names_the_problem(name, value, fragment):
@@ -133,7 +133,7 @@ class HeightPredictor:
 
     model_id, device, task = "height", "cpu", "placement"
 
-    def predict(self, scene_xyz, object_xyz, num_seeds=None, scene_normals=None, yaw_samples=1):
+    def predict(self, scene_xyz, object_xyz, num_seeds=None, scene_normals=None, yaw_samples=1, **_):
         z = scene_xyz[:, 2]
         return SimpleNamespace(heatmap=(z - z.min()) / max(float(np.ptp(z)), 1e-9), inference_ms=1.0)
 
