@@ -17,8 +17,16 @@ import numpy as np
 
 def rotation_angle_deg(q0, q1) -> float:
     """Angle in degrees of the rotation between unit quaternions ``q0`` and ``q1`` (wxyz)."""
-    dot = abs(float(np.dot(np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64))))
-    return float(np.degrees(2.0 * np.arccos(min(1.0, dot))))
+    a = np.asarray(q0, dtype=np.float64)
+    b = np.asarray(q1, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    if float(a @ b) < 0:
+        b = -b
+    # chord form |a - b| = 2 sin(theta / 4): exact near zero, where acos(a . b) of float32
+    # quaternions reads ~0.04 deg for two copies of the same orientation
+    chord = float(np.linalg.norm(a - b))
+    return float(np.degrees(4.0 * np.arcsin(min(1.0, chord / 2.0))))
 
 
 def tilt_cos(q0, q1) -> float:

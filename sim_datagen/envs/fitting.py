@@ -62,7 +62,7 @@ class FittingEnv(TaskEnv):
                 return Discard("no_movable_part")
         elif not any(p.joint is not None for p in heavy.parts):
             raise ValueError(f"fitting needs an articulated asset with a movable part, got {heavy.name}")
-        scene = make_scene()
+        scene = make_scene(ground=False)
         scale = float(rng.uniform(*cfg["heavy_scale_range"]))
         art, link_labels = load_heavy(scene, heavy, scale)
         # a driven part creeping to its target falls asleep short of it (PhysX sleeps on

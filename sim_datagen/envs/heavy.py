@@ -101,6 +101,16 @@ def up_facing_samples(meshes, count: int, rng: np.random.Generator, min_normal_z
     return np.asarray(pts, dtype=np.float64)
 
 
+def surface_below(meshes, xy) -> np.ndarray:
+    """[1, 3] the highest point of ``meshes`` straight below world (x, y), or [0, 3] if none."""
+    merged = trimesh.util.concatenate(list(meshes))
+    origin = np.array([[float(xy[0]), float(xy[1]), float(merged.bounds[1][2]) + 1.0]])
+    hits, _, _ = merged.ray.intersects_location(origin, np.array([[0.0, 0.0, -1.0]]))
+    if len(hits) == 0:
+        return np.zeros((0, 3))
+    return hits[np.argmax(hits[:, 2])][None]
+
+
 def world_bounds(meshes) -> np.ndarray:
     """[2, 3] axis-aligned bounds of a list of world meshes."""
     lo = np.min([m.bounds[0] for m in meshes], axis=0)

@@ -22,11 +22,13 @@ from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_CLUTTER, LABEL_HEAVY, Discard, SceneInstance, TaskEnv, scan_points_world
 from .checks import contact_partners, settle
 from .drop import DROP_DEFAULTS, drop_test
-from .heavy import (closed_positions, hold_joints, load_heavy, open_positions, up_facing_samples,
-                    world_bounds)
+from .heavy import (closed_positions, hold_joints, load_heavy, open_positions, surface_below,
+                    up_facing_samples, world_bounds)
 
 #: Below the heavy object's bottom by this much an object has fallen off.
 FALL_MARGIN = 0.05
+#: An invisible plane far below the heavy object catches fallen items so scenes can settle.
+CATCH_PLANE_Z = -1.0
 
 
 class PlacementEnv(TaskEnv):
@@ -43,11 +45,14 @@ class PlacementEnv(TaskEnv):
     }
 
     # ------------------------------------------------------------------ scene
-    def _build(self, rng, split, heavy=None, clutter: int | None = None, joint_fractions=None):
-        from sim_datagen.physics import entity_world_meshes, make_scene
+    def _build(self, rng, split, heavy=None, clutter=None, joint_fractions=None):
+        """``clutter``: None (random count), an int, or a list of hand-placed items
+        ``{'asset': Asset, 'xy': [2], 'yaw': float, 'scale': float}`` (world x/y)."""
+        from sim_datagen.physics import add_ground, entity_world_meshes, make_scene
 
         cfg = self.config
-        scene = make_scene()
+        scene = make_scene(ground=False)   # as the reference: nothing right below the heavy object
+        add_ground(scene, CATCH_PLANE_Z).set_name("catch_plane")   # far below: fallen items come to rest
         heavy = heavy if heavy is not None else self.assets.sample(rng, split, heavy=True)
         scale = float(rng.uniform(*cfg["heavy_scale_range"]))
         art, link_labels = load_heavy(scene, heavy, scale)
@@ -59,19 +64,25 @@ class PlacementEnv(TaskEnv):
         qpos = closed + np.asarray(joint_fractions, dtype=np.float64) * (opened - closed)
         hold_joints(art, qpos)
 
-        n_clutter = int(rng.integers(cfg["max_clutter"] + 1)) if clutter is None else int(clutter)
+        if clutter is None:
+            clutter = int(rng.integers(cfg["max_clutter"] + 1))
+        plan = clutter if isinstance(clutter, (list, tuple)) else [None] * int(clutter)
         t_settle = time.perf_counter()
         items, removed = [], {"start_collision": 0, "fell": 0, "no_surface": 0}
-        for i in range(n_clutter):
+        for i, fixed in enumerate(plan):
             surfaces = [m for m, _ in entity_world_meshes(art)]
             surfaces += [m for item in items for m, _ in entity_world_meshes(item[0])]
-            pts = up_facing_samples(surfaces, 1, rng)
+            if fixed is None:
+                pts = up_facing_samples(surfaces, 1, rng)
+                asset = self.assets.sample(rng, split, heavy=False)
+                yaw = float(rng.uniform(0, 2 * np.pi))
+                s = float(rng.uniform(*cfg["clutter_scale_range"]))
+            else:
+                pts = surface_below(surfaces, fixed["xy"])
+                asset, yaw, s = fixed["asset"], float(fixed.get("yaw", 0.0)), float(fixed.get("scale", 1.0))
             if len(pts) == 0:
                 removed["no_surface"] += 1
                 continue
-            asset = self.assets.sample(rng, split, heavy=False)
-            yaw = float(rng.uniform(0, 2 * np.pi))
-            s = float(rng.uniform(*cfg["clutter_scale_range"]))
             pos, quat = start_root_pose(self.spec, asset, yaw, s, pts[0], np.eye(4))
             entity = spawn_item(scene, asset, pos, quat, s, f"clutter-{i}")
             scene.step()
@@ -82,20 +93,20 @@ class PlacementEnv(TaskEnv):
             items.append((entity, asset, s))
             for _ in range(int(cfg["clutter_drop_steps"])):
                 scene.step()
-        min_z = -FALL_MARGIN * max(scale, 1.0)
-        kept = []
-        for entity, asset, s in items:
-            if entity.pose.p[2] < min_z:
-                scene.remove_entity(entity)
-                removed["fell"] += 1
-            else:
-                kept.append((entity, asset, s))
-        watch = [e for e, _, _ in kept] + [link.entity for link in art.links[1:]]
+        watch = [e for e, _, _ in items] + [link.entity for link in art.links[1:]]
         ok, steps = settle(scene, watch, cfg["settle_still_steps"], cfg["settle_max_steps"],
                            use_sleep=cfg["use_sleep"])
         settle_s = time.perf_counter() - t_settle
         if not ok:
             return Discard("scene_never_settled")
+        min_z = -FALL_MARGIN * max(scale, 1.0)
+        kept = []
+        for entity, asset, s in items:
+            if entity.pose.p[2] < min_z:      # fell off: lies on the catch plane, touches nothing kept
+                scene.remove_entity(entity)
+                removed["fell"] += 1
+            else:
+                kept.append((entity, asset, s))
 
         bounds = world_bounds([m for m, _ in entity_world_meshes(art)])
         bodies = [(art, LABEL_HEAVY, heavy.name)] + [(e, LABEL_CLUTTER, e.name) for e, _, _ in kept]

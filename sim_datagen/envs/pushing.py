@@ -44,8 +44,7 @@ class PushingEnv(TaskEnv):
         from sim_datagen.physics import entity_world_meshes, make_scene
 
         cfg = self.config
-        scene = make_scene()
-        scene.add_ground(0.0, render=False)
+        scene = make_scene()                # invisible ground plane at z = 0
         item = item if item is not None else self.assets.sample(rng, split, heavy=False)
         yaw = float(rng.uniform(0, 2 * np.pi)) if yaw is None else float(yaw)
         scale = float(rng.uniform(*cfg["scene_scale_range"])) if scale is None else float(scale)

@@ -51,12 +51,11 @@ class StackingEnv(TaskEnv):
 
     def _build(self, rng, split, acting=None, item=None, acting_yaw=None, acting_scale=None,
                item_yaw=None, item_scale=None):
-        from sim_datagen.physics import entity_world_meshes, make_scene
+        from sim_datagen.physics import add_ground, entity_world_meshes, make_scene
 
         cfg = self.config
         t0 = time.perf_counter()
         scene = make_scene()
-        scene.add_ground(0.0, render=False)
         acting = acting if acting is not None else self.assets.sample(rng, split, heavy=False)
         a_yaw = float(rng.uniform(0, 2 * np.pi)) if acting_yaw is None else float(acting_yaw)
         a_scale = float(rng.uniform(*cfg["acting_scale_range"])) if acting_scale is None else float(acting_scale)
@@ -92,9 +91,8 @@ class StackingEnv(TaskEnv):
 
         # rebuild: ground + scene object held at its settled pose, acting object removed
         t1 = time.perf_counter()
-        scene = make_scene()
-        ground = scene.add_ground(0.0, render=False)
-        ground.set_name("ground")
+        scene = make_scene(ground=False)
+        add_ground(scene, 0.0).set_name("ground")
         obj = spawn_item(scene, item, obj_pose.p, obj_pose.q, i_scale, "scene-object", kinematic=True)
         ground_mesh = trimesh.creation.box(extents=[2 * GROUND_HALF, 2 * GROUND_HALF, 0.02])
         ground_mesh.apply_translation([float(obj_pose.p[0]), float(obj_pose.p[1]), -0.01])
