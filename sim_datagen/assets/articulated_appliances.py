@@ -37,15 +37,16 @@ def make_microwave(rng: np.random.Generator) -> tuple[ArticulatedSpec, float, di
     b = ArticulatedBuilder()
     x0, x1, y0, y1, z0, z1 = b.carcass(D, W, H, t)
     panel = U(rng, (0.08, 0.14))
-    b.body.boxes.append(box(x0, x1, y0, y0 + panel, z0, z1))          # control block
-    ya = y0 + panel
+    # control block on the viewer's right (+y), door hinged on the left (-y), as usual
+    b.body.boxes.append(box(x0, x1, y1 - panel, y1, z0, z1))
+    yb = y1 - panel
     if rng.random() < 0.5:
-        b.body.boxes.append(box(x0 + 0.02, x1 - 0.03, ya + 0.02, y1 - 0.02, z0, z0 + 0.006))   # glass plate
+        b.body.boxes.append(box(x0 + 0.02, x1 - 0.03, y0 + 0.02, yb - 0.02, z0, z0 + 0.006))   # glass plate
         floor = z0 + 0.006
     else:
         floor = z0
-    b.floor_surface(x0, x1, ya, y1, floor, z1 - floor)
-    b.door((ya, y1, z0 - t, z1 + t), x1, True, rng, thickness=U(rng, (0.02, 0.035)), max_angle=U(rng, (1.5, 1.9)))
+    b.floor_surface(x0, x1, y0, yb, floor, z1 - floor)
+    b.door((y0, yb, z0 - t, z1 + t), x1, False, rng, thickness=U(rng, (0.02, 0.035)), max_angle=U(rng, (1.5, 1.9)))
     return b.spec(), STEEL_SHEET, {"depth": D, "width": W, "height": H, "panel": panel}
 
 

@@ -133,6 +133,40 @@ class ArticulatedSpec:
         pts = np.array(pts)
         return np.stack([pts.min(0), pts.max(0)])
 
+    def open_qpos(self, fraction: float) -> dict[str, float]:
+        """Joint name -> lo + fraction * (hi - lo) for every movable joint."""
+        return {j.name: float(j.limits[0] + fraction * (j.limits[1] - j.limits[0]))
+                for j in self.movable_joints()}
+
+    def link_transforms(self, qpos: dict[str, float] | None = None) -> dict[str, np.ndarray]:
+        """Forward kinematics: link name -> [4, 4] link frame in the object frame.
+
+        ``qpos`` maps joint names to positions (missing joints: their closed position).
+        Same convention as the SAPIEN loader: the child frame sits at ``origin`` in the
+        parent, translated by q * axis (prismatic) or turned by q about axis (revolute).
+        """
+        import trimesh.transformations as tf
+        qpos = qpos or {}
+        out = {self.links[0].name: np.eye(4)}
+        pending = list(self.joints)
+        while pending:
+            rest = []
+            for j in pending:
+                if j.parent not in out:
+                    rest.append(j)
+                    continue
+                q = float(qpos.get(j.name, j.closed_qpos))
+                local = tf.translation_matrix(j.origin)
+                if j.joint_type == "prismatic":
+                    local = local @ tf.translation_matrix(np.asarray(j.axis, float) * q)
+                elif j.joint_type == "revolute":
+                    local = local @ tf.rotation_matrix(q, j.axis)
+                out[j.child] = out[j.parent] @ local
+            if len(rest) == len(pending):
+                raise ValueError(f"joints with unknown parents: {[j.name for j in rest]}")
+            pending = rest
+        return out
+
     def link_offsets(self) -> dict[str, np.ndarray]:
         """Each link frame's origin in the object frame at the closed pose (translations only)."""
         out = {self.links[0].name: np.zeros(3)}

@@ -36,14 +36,8 @@ def item_generators() -> dict:
 
 def articulated_generators() -> dict:
     """category -> generator(rng) -> (ArticulatedSpec, density, meta)."""
-    from . import articulated_furniture
-    out = dict(articulated_furniture.GENERATORS)
-    try:
-        from . import articulated_appliances
-        out.update(articulated_appliances.GENERATORS)
-    except ImportError:        # pragma: no cover - appliances module not present yet
-        pass
-    return out
+    from . import articulated_appliances, articulated_furniture
+    return {**articulated_furniture.GENERATORS, **articulated_appliances.GENERATORS}
 
 
 def procedural_asset(category: str, index: int, seed: int = 0, cache_dir: Path | None = None) -> Asset:
@@ -51,10 +45,7 @@ def procedural_asset(category: str, index: int, seed: int = 0, cache_dir: Path |
     check_category(category)
     rng = instance_rng(category, index, seed)
     if is_heavy(category):
-        gens = articulated_generators()
-        if category not in gens:
-            raise ValueError(f"no procedural generator for {category!r} yet")
-        spec, density, meta = gens[category](rng)
+        spec, density, meta = articulated_generators()[category](rng)
         return Asset(category, int(index), int(seed), "procedural", "articulated", density=density,
                      spec=spec, cache_dir=cache_dir, meta=meta)
     geo = item_generators()[category](rng)

@@ -1,0 +1,104 @@
+"""``o2o assets``: look at, export and time the asset library.
+
+    o2o assets gallery --category mug --count 8 --out mugs.png
+    o2o assets gallery --category cabinet,table --count 4 --out furniture.png
+    o2o assets export  --category cabinet --index 3 --out DIR
+    o2o assets bench   [--count 20] [--out bench.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _categories(text: str) -> list[str]:
+    from o2o_core.categories import check_category
+    cats = [c.strip() for c in text.split(",") if c.strip()]
+    if not cats:
+        raise ValueError("--category needs at least one category name")
+    return [check_category(c) for c in cats]
+
+
+def _library(args):
+    from sim_datagen.assets import AssetLibrary
+    return AssetLibrary(cache_dir=getattr(args, "cache_dir", None), catalog=getattr(args, "catalog", None))
+
+
+def _gallery(args) -> int:
+    from tqdm import tqdm
+
+    from sim_datagen.assets.gallery import gallery
+    if args.count < 1:
+        raise ValueError(f"--count must be >= 1, got {args.count}")
+    lib = _library(args)
+    cats = _categories(args.category)
+    todo = [(c, args.start + i) for c in cats for i in range(args.count)]
+    assets = [lib.get(c, i, args.seed) for c, i in tqdm(todo, desc="generate", disable=args.quiet)]
+    image = gallery(assets, columns=args.columns or min(args.count, 6), tile=args.tile,
+                    title=args.title or ", ".join(cats))
+    from pathlib import Path
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    image.save(args.out)
+    print(f"wrote {args.out} ({len(assets)} assets)")
+    return 0
+
+
+def _export(args) -> int:
+    from sim_datagen.assets.export import export_asset
+    (category,) = _categories(args.category)
+    folder = export_asset(_library(args).get(category, args.index, args.seed), args.out)
+    print(f"wrote {folder}")
+    return 0
+
+
+def _bench(args) -> int:
+    import json
+
+    from sim_datagen.assets.bench import run_bench
+    cats = _categories(args.category) if args.category else None
+    result = run_bench(args.count, cats, progress=not args.quiet)
+    for c, ms in result["median_ms"].items():
+        print(f"{c:16s} median {ms:7.2f} ms   p90 {result['p90_ms'][c]:7.2f} ms")
+    print(f"items: median {result['median_ms_items']} ms; articulated: median {result['median_ms_articulated']} ms")
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(result, fh, indent=2, sort_keys=True)
+    return 0
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("assets", help="look at, export and time the asset library",
+                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="assets_command", metavar="ACTION", required=True)
+
+    def common(p):
+        p.add_argument("--seed", type=int, default=0, help="instance seed (default 0)")
+        p.add_argument("--catalog", default=None, help="YAML catalogue or folder of real data")
+        p.add_argument("--cache-dir", default=None, help="where URDFs / decompositions are cached")
+
+    g = sub.add_parser("gallery", help="render instances of categories into one PNG grid")
+    g.add_argument("--category", required=True, help="category or comma-separated categories")
+    g.add_argument("--count", type=int, default=8, help="instances per category")
+    g.add_argument("--start", type=int, default=0, help="first instance index")
+    g.add_argument("--out", required=True, help="output PNG")
+    g.add_argument("--columns", type=int, default=0, help="grid columns (default: min(count, 6))")
+    g.add_argument("--tile", type=int, default=220, help="pixels per tile")
+    g.add_argument("--title", default=None)
+    g.add_argument("--quiet", action="store_true")
+    common(g)
+    g.set_defaults(func=_gallery)
+
+    e = sub.add_parser("export", help="write one instance's meshes / URDF / asset.json")
+    e.add_argument("--category", required=True)
+    e.add_argument("--index", type=int, required=True)
+    e.add_argument("--out", required=True, help="output folder (a sub-folder per asset)")
+    common(e)
+    e.set_defaults(func=_export)
+
+    b = sub.add_parser("bench", help="median generation time per instance and category")
+    b.add_argument("--count", type=int, default=20, help="instances per category")
+    b.add_argument("--category", default=None, help="only these categories (comma-separated)")
+    b.add_argument("--out", default=None, help="also write the numbers as JSON")
+    b.add_argument("--quiet", action="store_true")
+    b.set_defaults(func=_bench)
+    parser.set_defaults(func=lambda args: parser.print_help() or 2)
