@@ -13,7 +13,8 @@ setup(
     version="0.1.0",
     description="Object-object affordance learning in simulation, served as a ROS 2 node",
     packages=find_packages(include=["o2o_core*", "sim_datagen*", "o2o_afford_ros*"]),
-    package_data={"o2o_core": ["weights/*.safetensors", "weights/*.json"]},
+    package_data={"o2o_core": ["weights/*.safetensors", "weights/*.json"],
+                  "o2o_afford_ros": ["demo_data/*.ply", "demo_data/*.json"]},
     python_requires=">=3.11",
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

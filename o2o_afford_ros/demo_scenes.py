@@ -25,6 +25,11 @@ DEMO_TASKS = ("placement", "fitting")
 DATA_DIR = Path(__file__).resolve().parent / "demo_data"
 #: Split the demo scenes are drawn from: training categories, shapes held out from training.
 DEMO_SPLIT = "train_cat_test_shape"
+#: The heavy object of each demo scene and the environment's fixed build choices.
+DEMO_SETUPS = {
+    "placement": dict(category="table", build=dict(clutter=4)),        # a cluttered table
+    "fitting": dict(category="cabinet", build=dict(open_joints=[0])),  # a cabinet, drawer 0 open
+}
 
 
 @dataclass
@@ -79,19 +84,26 @@ def write_shipped(demo: DemoScene, data_dir: Path = DATA_DIR) -> list[Path]:
 def generate(task: str, seed: int = 0, n_points: int = 10000, max_tries: int = 20) -> DemoScene:
     """Build, settle and scan one ``task`` scene with sim_datagen and pick an acting object.
 
-    Tries successive seeds until a scene settles and the trial sampler yields an object;
+    The heavy object and build choices come from :data:`DEMO_SETUPS` (other tasks: the
+    environment's own random draw).  Tries successive seeds until a scene settles and the trial sampler yields an object;
     RuntimeError if none does within ``max_tries``.
     """
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.camera import Camera
     from sim_datagen.envs import make_env
 
-    env = make_env(task, AssetLibrary())
+    library = AssetLibrary()
+    env = make_env(task, library)
     camera = Camera(backend="open3d")
+    setup = DEMO_SETUPS.get(task, dict(category=None, build={}))
+    pool = library.indices(setup["category"], DEMO_SPLIT) if setup["category"] else []
     reasons = []
     for attempt in range(max_tries):
         rng = np.random.default_rng(seed + attempt)
-        scene = env.build_scene(rng, DEMO_SPLIT)
+        build = dict(setup["build"])
+        if pool:
+            build["heavy"] = library.get(setup["category"], pool[(seed + attempt) % len(pool)])
+        scene = env.build_scene(rng, DEMO_SPLIT, **build)
         if not scene:
             reasons.append(getattr(scene, "reason", "discarded"))
             continue
@@ -106,6 +118,8 @@ def generate(task: str, seed: int = 0, n_points: int = 10000, max_tries: int = 2
         meta = dict(task=task, seed=seed + attempt, split=DEMO_SPLIT, n_points=int(len(scan.xyz)),
                     scene_category=str(scene.meta.get("category", scene.meta.get("scene_category", "?"))),
                     scene_meta={k: v for k, v in scene.meta.items() if isinstance(v, (str, int, float, bool))},
+                    clutter_items=len(scene.meta.get("clutter", [])),
+                    open_mask=[bool(v) for v in scene.meta.get("open_mask", [])],
                     object_category=str(getattr(trial.acting, "category", "?")),
                     object_index=int(getattr(trial.acting, "index", -1)),
                     object_yaw=float(trial.yaw), object_scale=float(trial.scale),
