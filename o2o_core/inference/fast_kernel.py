@@ -1,0 +1,115 @@
+"""The fast exact object-kernel convolution (Conv_object) for inference.
+
+Conv_object at seed p is ``max_j MLP([F_S(o_j + p), F_O(o_j)])`` over the m kernel points
+(o2o_core.models.heads.ObjectKernelConv), where F_S(x) is the eq.-1 interpolation of the
+scene features.  Done straightforwardly (the reference), every one of the k·m kernel
+points gathers a 2f-wide concatenation and runs the full first layer.  Here, exactly:
+
+1. BatchNorm is folded into each Linear (eval mode; folding.py).
+2. The first layer ``W1 [F_S; F_O] + b1`` is split by input block.  ``W1s F_S`` is
+   linear in F_S and eq. 1 is a weighted sum, so ``W1s F_S(x) = sum_l w_l (W1s F_S)(e_l)``:
+   the scene half is computed once on the n scene points and then interpolated (a
+   weighted ``embedding_bag``, no [k·m, 2f] tensor); the object half ``W1o F_O + b1`` is
+   computed once on the m object points and shared by all k seeds.
+3. Layers 2..L are GEMMs over chunks of seeds (bounded memory, cache-sized blocks); the
+   last layer's bias and ReLU are applied after the max-pool, which is exact because
+   ``x -> relu(x + b)`` is monotonic (also in float rounding).
+4. ``compute_dtype=torch.bfloat16`` runs layers 2..L in bf16 (AMX on this CPU; tensor
+   cores on CUDA); the first layer and the pooling result stay float32.
+
+Shapes: scene points n, kernel points m (m' = 26 for b-bbox), seeds k, yaws Y,
+hidden width H (128).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from o2o_core.inference.folding import fold_shared_mlp
+
+#: Seeds per GEMM block: 16 seeds x 1000 points x 128 channels = 8 MB of float32.
+DEFAULT_SEED_CHUNK = 16
+
+
+class FastKernelScorer:
+    """Folded, split weights of one model's Conv_object; see the module docstring.
+
+    Args:
+        kernel_conv: the model's ``ObjectKernelConv`` (its MLP must be Linear/BN/ReLU blocks).
+        compute_dtype: dtype of layers 2..L (float32 or bfloat16).
+        seed_chunk: seeds per block.
+    """
+
+    def __init__(self, kernel_conv, compute_dtype: torch.dtype = torch.float32,
+                 seed_chunk: int = DEFAULT_SEED_CHUNK):
+        if compute_dtype not in (torch.float32, torch.bfloat16):
+            raise ValueError(f"compute_dtype must be float32 or bfloat16, got {compute_dtype}")
+        if int(seed_chunk) < 1:
+            raise ValueError(f"seed_chunk must be >= 1, got {seed_chunk}")
+        layers = fold_shared_mlp(kernel_conv.mlp)
+        fs = int(kernel_conv.scene_dim)
+        w1, b1 = layers[0]
+        if w1.shape[1] != fs + int(kernel_conv.object_dim):
+            raise ValueError("kernel MLP input width does not match scene_dim + object_dim")
+        self.w1_scene_t = w1[:, :fs].t().contiguous()          # [f_s, H]
+        self.w1_object_t = w1[:, fs:].t().contiguous()         # [f_o, H]
+        self.b1 = b1
+        self.hidden = [(w.t().contiguous().to(compute_dtype), b) for w, b in layers[1:]]
+        self.compute_dtype = compute_dtype
+        self.seed_chunk = int(seed_chunk)
+        self.out_dim = layers[-1][0].shape[0]
+
+    def to(self, device) -> "FastKernelScorer":
+        """Move the weights to ``device`` (returns self)."""
+        self.w1_scene_t = self.w1_scene_t.to(device)
+        self.w1_object_t = self.w1_object_t.to(device)
+        self.b1 = self.b1.to(device)
+        self.hidden = [(w.to(device), b.to(device)) for w, b in self.hidden]
+        return self
+
+    def scene_half(self, scene_feats: torch.Tensor) -> torch.Tensor:
+        """``W1s F_S``: scene features [n, f_s] -> [n, H] float32 (no bias)."""
+        return scene_feats.float() @ self.w1_scene_t
+
+    def object_half(self, object_feats: torch.Tensor) -> torch.Tensor:
+        """``W1o F_O + b1``: object features [Y, m, f_o] -> [Y, m, H] float32."""
+        return torch.addmm(self.b1, object_feats.float().reshape(-1, object_feats.shape[-1]),
+                           self.w1_object_t).reshape(*object_feats.shape[:-1], -1)
+
+    def pooled(self, scene_half: torch.Tensor, object_half: torch.Tensor,
+               nn_idx: torch.Tensor, nn_w: torch.Tensor) -> torch.Tensor:
+        """Conv_object output for every (yaw, seed).
+
+        Args:
+            scene_half: [n, H] from :meth:`scene_half`.
+            object_half: [Y, m, H] from :meth:`object_half`.
+            nn_idx, nn_w: [Y, k, m, 3] eq.-1 neighbours (into the n scene points) and
+                normalised weights of each kernel point at each seed.
+
+        Returns:
+            [Y, k, H_out] float32.
+        """
+        y_count, k, m, t = nn_idx.shape
+        hid = scene_half.shape[1]
+        out = torch.empty(y_count, k, self.out_dim, dtype=torch.float32, device=scene_half.device)
+        flat_idx = nn_idx.reshape(y_count, k * m, t)
+        flat_w = nn_w.reshape(y_count, k * m, t).to(scene_half.dtype)
+        last_w, last_b = self.hidden[-1] if self.hidden else (None, None)
+        for y in range(y_count):
+            obj = object_half[y]
+            for s in range(0, k, self.seed_chunk):
+                c = min(self.seed_chunk, k - s)
+                rows = slice(s * m, (s + c) * m)
+                h = F.embedding_bag(flat_idx[y, rows], scene_half, per_sample_weights=flat_w[y, rows],
+                                    mode="sum")                          # [c*m, H]
+                h = h.view(c, m, hid).add_(obj).relu_()
+                if not self.hidden:
+                    out[y, s:s + c] = h.amax(dim=1)
+                    continue
+                h = h.view(c * m, hid).to(self.compute_dtype)
+                for w, b in self.hidden[:-1]:
+                    h = torch.addmm(b.to(h.dtype), h, w).relu_()
+                pre = torch.mm(h, last_w).view(c, m, -1).amax(dim=1)   # bias/ReLU after the max
+                out[y, s:s + c] = (pre.float() + last_b).relu_()
+        return out

@@ -1,0 +1,219 @@
+"""The Predictor (contract F): whole-scene affordance heatmaps, yaw search, pose suggestions.
+
+    pred = Predictor.from_checkpoint("run/checkpoint.safetensors", device="auto", dtype="fp32")
+    res = pred.predict(scene_xyz [n, 3], object_xyz [m, 3], yaw_samples=8)
+    poses = pred.suggest_poses(res, scene_xyz, object_xyz, top_k=5)
+
+Frames: cambase (z up, metres) for every input and output.  ``predict``:
+
+1. validates the clouds (empty / NaN / bad shape -> ValueError; no point is dropped);
+2. takes the scene normals or estimates them by local PCA (normals.py), and computes the
+   task's applicable mask (``o2o_core.tasks.task_masks``);
+3. turns the acting cloud to ``yaw_samples`` yaws (yaw.py) and runs the scene encoder once
+   and the object encoder once on the batch of Y clouds;
+4. picks k seeds by FPS on the scene, scores every (yaw, seed) by the fast exact path
+   (fast_kernel.py; ``reference=True`` gives the straightforward path instead);
+5. interpolates each yaw's seed logits to all n points (eq. 1), takes the max over yaws,
+   applies the sigmoid and zeroes the points that are not applicable.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from o2o_core.inference.inputs import as_cloud, as_normals, positive_int
+
+DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
+
+
+@dataclass
+class Prediction:
+    """Result of :meth:`Predictor.predict` (numpy arrays, cambase).
+
+    Attributes:
+        heatmap: [n] float32 in [0, 1]; 0 where the task is not applicable.
+        seed_index: [k] indices of the FPS seeds into the scene.
+        seed_scores: [k] probabilities (Y = 1) or [k, Y] (one column per yaw).
+        best_yaw: [k] radians, the yaw with the best score per seed.
+        best_scores: [k] the best score per seed (max over yaws).
+        seed_logits: [Y, k] float32 pre-sigmoid seed scores.
+        yaws: [Y] the yaws searched (radians; yaws[0] = 0 = the object as given).
+        applicable: [n] bool task mask.
+        inference_ms: wall time of the whole ``predict`` call.
+        timings: per-stage milliseconds (normals, encode, fps, knn, kernel, interpolate).
+        task: the model's task.
+    """
+
+    heatmap: np.ndarray
+    seed_index: np.ndarray
+    seed_scores: np.ndarray
+    best_yaw: np.ndarray
+    best_scores: np.ndarray
+    seed_logits: np.ndarray
+    yaws: np.ndarray
+    applicable: np.ndarray
+    inference_ms: float
+    timings: dict = field(default_factory=dict)
+    task: str = ""
+
+
+def resolve_device(device: str | torch.device) -> torch.device:
+    """'auto' -> cuda when available else cpu; 'cpu' / 'cuda[:i]' as given (ValueError if absent)."""
+    if str(device) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(device)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' requested but torch sees no CUDA device")
+    if dev.type not in ("cpu", "cuda"):
+        raise ValueError(f"unsupported device {device!r}; use auto, cpu or cuda")
+    return dev
+
+
+def weights_digest(model: torch.nn.Module) -> str:
+    """16-hex-digit sha256 of a model's state dict (names, shapes, bytes)."""
+    h = hashlib.sha256()
+    for name, tensor in sorted(model.state_dict().items()):
+        h.update(name.encode())
+        h.update(str(tuple(tensor.shape)).encode())
+        h.update(tensor.detach().cpu().contiguous().view(-1).view(torch.uint8).numpy().tobytes()
+                 if tensor.numel() else b"")
+    return h.hexdigest()[:16]
+
+
+class Predictor:
+    """Inference wrapper around one trained :class:`~o2o_core.models.AffordanceModel`.
+
+    Args:
+        model: the network (put in eval mode here).
+        device: 'auto' | 'cpu' | 'cuda'.
+        dtype: 'fp32' or 'bf16' (bf16: the kernel MLP's hidden layers in bfloat16).
+        model_id: digest of the weights (default: computed from the state dict).
+        seed_chunk: seeds per GEMM block of the fast path.
+    """
+
+    def __init__(self, model, device: str = "auto", dtype: str = "fp32", model_id: str | None = None,
+                 seed_chunk: int | None = None):
+        from o2o_core.inference.fast_kernel import DEFAULT_SEED_CHUNK, FastKernelScorer
+
+        if dtype not in DTYPES:
+            raise ValueError(f"unknown dtype {dtype!r}; expected one of {', '.join(DTYPES)}")
+        self.device = resolve_device(device)
+        self.dtype = dtype
+        self.model = model.to(self.device).eval()
+        self.task = model.task
+        self.model_id = model_id or weights_digest(model)
+        chunk = seed_chunk or (DEFAULT_SEED_CHUNK if self.device.type == "cpu" else 256)
+        self.scorer = None
+        if model.kernel_conv is not None:
+            self.scorer = FastKernelScorer(model.kernel_conv, DTYPES[dtype], chunk).to(self.device)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "auto", dtype: str = "fp32") -> "Predictor":
+        """Load a checkpoint (``o2o_core.checkpoint``; never unpickles)."""
+        from o2o_core.checkpoint import load_checkpoint
+
+        model, meta = load_checkpoint(path, device="cpu")
+        digest = (meta.get("weights_sha256") or "")[:16] or None
+        return cls(model, device=device, dtype=dtype, model_id=digest)
+
+    @classmethod
+    def default(cls, task: str, device: str = "auto", dtype: str = "fp32") -> "Predictor":
+        """The shipped weights ``o2o_core/weights/<task>.safetensors`` (FileNotFoundError if absent)."""
+        from o2o_core.tasks import get_task
+
+        name = get_task(task).name
+        path = Path(__file__).resolve().parent.parent / "weights" / f"{name}.safetensors"
+        if not path.is_file():
+            raise FileNotFoundError(f"no shipped weights for task {name!r}: {path} does not exist; "
+                                    f"train one with `o2o train` and pass its checkpoint instead")
+        return cls.from_checkpoint(path, device=device, dtype=dtype)
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, scene_xyz, object_xyz, num_seeds: int | None = None, scene_normals=None,
+                yaw_samples: int = 1, sensor_origin=(0.0, 0.0, 0.0), reference: bool = False) -> Prediction:
+        """Whole-scene heatmap for the acting object (see the module docstring).
+
+        Args:
+            scene_xyz: [n, 3] scene scan, cambase (n >= 3).
+            object_xyz: [m, 3] complete acting cloud, cambase orientation (position ignored).
+            num_seeds: k FPS seeds (default: the preset's; at most n).
+            scene_normals: [n, 3] or None (estimated, facing ``sensor_origin``; None there
+                means "facing up").
+            yaw_samples: Y yaws searched in one batched pass.
+            reference: use the straightforward reference path (for checks and ``o2o bench``).
+        """
+        from o2o_core.inference.normals import estimate_normals
+        from o2o_core.inference.seed_scoring import encode, fast_seed_logits, reference_seed_logits
+        from o2o_core.inference.yaw import rotate_about_z, yaw_grid
+        from o2o_core.ops import farthest_point_sample, idw_weights
+        from o2o_core.tasks import task_masks
+
+        start = time.perf_counter()
+        timings: dict[str, float] = {}
+        t_idw = self.model.preset.idw_t
+        scene = as_cloud("scene_xyz", scene_xyz, min_points=t_idw)
+        obj = as_cloud("object_xyz", object_xyz)
+        n = scene.shape[0]
+        k = min(positive_int("num_seeds", num_seeds if num_seeds is not None else self.model.preset.n_seeds), n)
+        yaws = yaw_grid(positive_int("yaw_samples", yaw_samples))
+        if scene_normals is None:
+            normals = estimate_normals(scene, sensor_origin=sensor_origin)
+        else:
+            normals = as_normals("scene_normals", scene_normals, n)
+        applicable, _ = task_masks(self.task, scene, normals)
+        timings["normals_ms"] = 1e3 * (time.perf_counter() - start)
+
+        dev = self.device
+        with torch.inference_mode():
+            t0 = time.perf_counter()
+            scene_t = torch.from_numpy(scene).to(dev)
+            objects = rotate_about_z(torch.from_numpy(obj).to(dev), torch.from_numpy(yaws))
+            enc = encode(self.model, scene_t, torch.from_numpy(normals).to(dev), objects)
+            t1 = time.perf_counter()
+            seed_idx = farthest_point_sample(scene_t.unsqueeze(0), k)[0]
+            t2 = time.perf_counter()
+            if reference:
+                logits = reference_seed_logits(self.model, enc, seed_idx)
+            else:
+                logits = fast_seed_logits(self.model, self.scorer, enc, seed_idx, timings)
+            t3 = time.perf_counter()
+            nn_idx, nn_w = idw_weights(scene_t.unsqueeze(0), scene_t[seed_idx].unsqueeze(0), t_idw)
+            full = (logits.float()[:, nn_idx[0]] * nn_w[0].unsqueeze(0)).sum(dim=-1)      # [Y, n]
+            heat = torch.sigmoid(full.max(dim=0).values).cpu().numpy()
+            probs = torch.sigmoid(logits.float()).cpu().numpy()                         # [Y, k]
+            t4 = time.perf_counter()
+        timings.update(encode_ms=1e3 * (t1 - t0), fps_ms=1e3 * (t2 - t1),
+                       seed_scoring_ms=1e3 * (t3 - t2), interpolate_ms=1e3 * (t4 - t3))
+        heat = np.where(applicable, heat, 0.0).astype(np.float32)
+        best = probs.argmax(axis=0)
+        return Prediction(
+            heatmap=heat, seed_index=seed_idx.cpu().numpy().astype(np.int64),
+            seed_scores=(probs[0] if len(yaws) == 1 else probs.T).astype(np.float32),
+            best_yaw=yaws[best].astype(np.float32), best_scores=probs.max(axis=0).astype(np.float32),
+            seed_logits=logits.float().cpu().numpy(),
+            yaws=yaws, applicable=applicable, inference_ms=1e3 * (time.perf_counter() - start),
+            timings=timings, task=self.task)
+
+    def suggest_poses(self, res: Prediction, scene_xyz, object_xyz, top_k: int = 5,
+                      min_distance: float = 0.05, min_score: float = 0.0):
+        """Best start poses from ``res`` (applicable seeds only, NMS by ``min_distance`` metres).
+
+        Returns a list of :class:`~o2o_core.inference.poses.PoseSuggestion`, best first.
+        """
+        from o2o_core.inference.poses import make_suggestions
+
+        scene = as_cloud("scene_xyz", scene_xyz)
+        obj = as_cloud("object_xyz", object_xyz)
+        if scene.shape[0] != res.heatmap.shape[0]:
+            raise ValueError(f"scene_xyz has {scene.shape[0]} points but the prediction has {res.heatmap.shape[0]}")
+        keep = res.applicable[res.seed_index]
+        return make_suggestions(self.task, scene, obj, res.seed_index[keep], res.best_scores[keep],
+                                res.best_yaw[keep], top_k=positive_int("top_k", top_k, 0),
+                                min_distance=float(min_distance), min_score=float(min_score))

@@ -1,0 +1,129 @@
+"""Scoring FPS seeds of one scene for Y yaws of the acting object: fast path and reference.
+
+Both take the same :class:`Encodings` (the scene encoder runs once; the object branch
+runs once on a batch of Y rotated clouds) and return seed logits [Y, k]:
+
+- :func:`fast_seed_logits`: exact 3-NN of all Y·k·m kernel points at once (k-d tree on
+  CPU, chunked brute force on CUDA; three_nn.py), then :class:`FastKernelScorer`
+  (folded BN, split first layer, chunked GEMMs).
+- :func:`reference_seed_logits`: the straightforward computation: brute-force 3-NN over
+  all pairs, eq.-1 interpolation of the full scene features, concatenation with the
+  object features and the model's own Conv_object module (full first layer, unfolded
+  BN), fp32.
+
+Methods without a kernel convolution (``ablated``, ``b-3branch``) use the model's own
+``score`` in both.  Frames: the network's centred cambase (scene box centre at 0).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import torch
+
+from o2o_core.inference.three_nn import idw_from_distances, three_nn, three_nn_brute
+
+
+@dataclass
+class Encodings:
+    """Per-scene network encodings (batch 1 scene, Y object yaws).
+
+    Attributes:
+        scene_xyz: [n, 3] raw cambase scene.
+        centred: [n, 3] scene minus its box centre (the network's frame).
+        scene_feats: [n, f_s] F_S.
+        objects: [Y, m, 3] rotated acting clouds (cambase orientation, any position).
+        object_feats: [Y, m', f_o] F_O;  object_global: [Y, f_g] F_g.
+        kernel_base: [Y, m', 3] box-centred kernel points plus the task offset r_T(O).
+    """
+
+    scene_xyz: torch.Tensor
+    centred: torch.Tensor
+    scene_feats: torch.Tensor
+    objects: torch.Tensor
+    object_feats: torch.Tensor
+    object_global: torch.Tensor
+    kernel_base: torch.Tensor
+
+    def yaw(self, y: int) -> "Encodings":
+        """The encodings of yaw ``y`` alone (Y = 1)."""
+        pick = slice(y, y + 1)
+        return Encodings(self.scene_xyz, self.centred, self.scene_feats, self.objects[pick],
+                         self.object_feats[pick], self.object_global[pick], self.kernel_base[pick])
+
+
+def encode(model, scene_xyz: torch.Tensor, scene_normals: torch.Tensor | None,
+           objects: torch.Tensor) -> Encodings:
+    """Run Enc_scene once on scene [n, 3] and Enc_object once on the batch objects [Y, m, 3]."""
+    normals = scene_normals.unsqueeze(0) if scene_normals is not None else None
+    scene_feats = model.encode_scene(scene_xyz.unsqueeze(0), normals)[0]
+    object_feats, object_global = model.encode_object(objects)
+    base = model.kernel_points(objects) + model.object_offset(objects).unsqueeze(1)
+    centred = scene_xyz - model.scene_center(scene_xyz.unsqueeze(0))[0]
+    return Encodings(scene_xyz, centred, scene_feats, objects, object_feats, object_global, base)
+
+
+def kernel_queries(enc: Encodings, seed_idx: torch.Tensor) -> torch.Tensor:
+    """Kernel points of every yaw at every seed: [Y, k, m', 3] (centred frame)."""
+    seeds = enc.centred[seed_idx]                                        # [k, 3]
+    return enc.kernel_base.unsqueeze(1) + seeds.view(1, -1, 1, 3)
+
+
+def critic_logits(model, enc: Encodings, seed_idx: torch.Tensor, pooled: torch.Tensor) -> torch.Tensor:
+    """Dec_critic on [F_S(p), F_g, Conv_object]: pooled [Y, k, H] -> logits [Y, k]."""
+    y_count, k = pooled.shape[:2]
+    parts = [enc.scene_feats[seed_idx].unsqueeze(0).expand(y_count, k, -1),
+             enc.object_global.unsqueeze(1).expand(y_count, k, -1), pooled.to(enc.scene_feats.dtype)]
+    return model.critic(torch.cat(parts, dim=-1))
+
+
+def _model_score(model, enc: Encodings, seed_idx: torch.Tensor) -> torch.Tensor:
+    """The model's own ``score`` per yaw (methods without Conv_object): [Y, k]."""
+    rows = []
+    for y in range(enc.objects.shape[0]):
+        rows.append(model.score(enc.scene_xyz.unsqueeze(0), enc.scene_feats.unsqueeze(0),
+                                enc.objects[y:y + 1], enc.object_feats[y:y + 1],
+                                enc.object_global[y:y + 1], seed_idx.unsqueeze(0))[0])
+    return torch.stack(rows)
+
+
+def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
+                     timings: dict | None = None) -> torch.Tensor:
+    """Seed logits [Y, k] by the fast exact path; adds ``knn_ms``/``kernel_ms`` to ``timings``."""
+    if model.kernel_conv is None:
+        return _model_score(model, enc, seed_idx)
+    t0 = time.perf_counter()
+    queries = kernel_queries(enc, seed_idx)                              # [Y, k, m, 3]
+    t = model.preset.idw_t
+    idx, dist = three_nn(queries.reshape(-1, 3), enc.centred, t)
+    weights = idw_from_distances(dist)
+    t1 = time.perf_counter()
+    shape = (*queries.shape[:3], t)
+    pooled = scorer.pooled(scorer.scene_half(enc.scene_feats), scorer.object_half(enc.object_feats),
+                           idx.view(shape), weights.view(shape))
+    logits = critic_logits(model, enc, seed_idx, pooled)
+    if timings is not None:
+        timings["knn_ms"] = timings.get("knn_ms", 0.0) + 1e3 * (t1 - t0)
+        timings["kernel_ms"] = timings.get("kernel_ms", 0.0) + 1e3 * (time.perf_counter() - t1)
+    return logits
+
+
+def reference_seed_logits(model, enc: Encodings, seed_idx: torch.Tensor, seed_chunk: int = 8) -> torch.Tensor:
+    """Seed logits [Y, k] by the straightforward path (see module docstring), chunked over seeds."""
+    if model.kernel_conv is None:
+        return _model_score(model, enc, seed_idx)
+    t = model.preset.idw_t
+    rows = []
+    for y in range(enc.objects.shape[0]):
+        one = enc.yaw(y)
+        pooled = []
+        for s in range(0, seed_idx.shape[0], seed_chunk):
+            queries = kernel_queries(one, seed_idx[s:s + seed_chunk])[0]         # [c, m, 3]
+            c, m = queries.shape[:2]
+            idx, dist = three_nn_brute(queries.reshape(-1, 3), enc.centred, t)
+            w = idw_from_distances(dist)
+            at_kernel = (enc.scene_feats[idx] * w.unsqueeze(-1)).sum(dim=1)      # [c*m, f_s]
+            pooled.append(model.kernel_conv(at_kernel.view(1, c, m, -1), one.object_feats)[0])
+        rows.append(critic_logits(model, one, seed_idx, torch.cat(pooled).unsqueeze(0))[0])
+    return torch.stack(rows)
