@@ -24,6 +24,7 @@ def register(subparsers) -> None:
     p.add_argument("--points", type=int, default=10000, help="scan points after FPS, n (default 10000)")
     p.add_argument("--object-points", type=int, default=1000, help="acting-object cloud size, m (default 1000)")
     p.add_argument("--camera", default="open3d", help="camera backend: open3d (CPU) | sapien (Vulkan)")
+    p.add_argument("--image-size", type=int, default=448, help="camera image width = height in pixels (default 448)")
     p.add_argument("--camera-distance", type=float, default=4.0, help="metres from the scene centre (default 4)")
     p.add_argument("--env-config", default="{}", help="JSON dict of task-environment options")
     p.add_argument("--env-factory", default=None,
@@ -50,7 +51,8 @@ def run(args) -> int:
     cfg = GenerationConfig(
         task=args.task, split=args.split, trials=args.trials, out=args.out, seed=args.seed, workers=args.workers,
         trials_per_shard=args.trials_per_shard, trials_per_scene=args.trials_per_scene, n_points=args.points,
-        object_points=args.object_points, camera={"backend": args.camera, "distance": args.camera_distance},
+        object_points=args.object_points, camera={"backend": args.camera, "distance": args.camera_distance,
+                                                "width": args.image_size, "height": args.image_size},
         env_config=env_config, env_factory=args.env_factory or DEFAULT_ENV_FACTORY,
         target_positives=args.target_positives, max_trials=args.max_trials)
     try:
