@@ -118,29 +118,37 @@ if fresh msgs "$key"; then
   say "o2o_afford_msgs: up to date"
 else
   say "building o2o_afford_msgs (msg_schemas/) with CMake into $VENV"
-  if [ -f "$BUILD/install_manifest.txt" ]; then  # drop files of the previous build (renamed messages)
-    while IFS= read -r f; do [ -n "$f" ] && rm -f -- "$f"; done <"$BUILD/install_manifest.txt"
-  fi
+  old_manifest=$(cat "$BUILD/install_manifest.txt" 2>/dev/null || true)
   rm -rf "$BUILD"
   export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV
   logged msgs-configure cmake -S msg_schemas -B "$BUILD" -DCMAKE_BUILD_TYPE=Release \
     -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$PY"
   logged msgs-build cmake --build "$BUILD" -j "$(nproc)"
   logged msgs-install cmake --install "$BUILD"
+  # Files the previous build installed and this one did not (a renamed message) go.
+  comm -23 <(sort -u <<<"$old_manifest") <(sort -u "$BUILD/install_manifest.txt") \
+    | while IFS= read -r f; do [ -n "$f" ] && rm -f -- "$f"; done
   mark msgs "$key"
   say "o2o_afford_msgs: installed ($(elapsed))"
 fi
 
 # ---------------------------------------------------------------- 4. this project
-mapfile -t project_files < <(ls setup.py package.xml tools/install_ament_files.py resource/* scripts/* config/* | LC_ALL=C sort)
-key=$(stamp_key "${project_files[@]}")
+key=$(stamp_key setup.py)
 if fresh project "$key"; then
-  say "o2o_afford_ros (editable) + ament index files: up to date"
+  say "o2o_afford_ros (editable install): up to date"
 else
-  say "installing o2o_afford_ros into $VENV (editable) and its ament index files"
+  say "installing o2o_afford_ros into $VENV (editable: o2o_core, sim_datagen, o2o_afford_ros)"
   logged pip-project "$PY" -m pip install --no-deps --no-build-isolation -e .
-  "$PY" tools/install_ament_files.py
   mark project "$key"
+fi
+mapfile -t ament_files < <(ls -d setup.py package.xml tools/install_ament_files.py resource/* scripts/* config/* | LC_ALL=C sort)
+key=$(stamp_key "${ament_files[@]}")
+if fresh ament "$key"; then
+  say "ament index files: up to date"
+else
+  say "installing the ament index files of o2o_afford_ros into $VENV"
+  "$PY" tools/install_ament_files.py
+  mark ament "$key"
 fi
 
 # ---------------------------------------------------------------- 5. check
