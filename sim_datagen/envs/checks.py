@@ -94,12 +94,13 @@ def rigid_component(entity):
     raise ValueError(f"entity {entity.name!r} has no PhysX rigid body")
 
 
-def contact_partners(scene, entity, min_impulse_sq: float = 1e-4,
+def contact_partners(scene, entity, min_impulse_sq: float | None = 1e-4,
                      max_penetration: float = 1e-3) -> set[str]:
     """Names of entities touching ``entity`` after the last step.
 
     A contact counts when one of its points has squared impulse above ``min_impulse_sq``
-    (the reference code's rule) or penetrates deeper than ``max_penetration`` metres.
+    (the reference code's rule; None: ignore impulses, e.g. where resting contact is
+    expected) or penetrates deeper than ``max_penetration`` metres.
     """
     body = rigid_component(entity)
     partners: set[str] = set()
@@ -113,10 +114,35 @@ def contact_partners(scene, entity, min_impulse_sq: float = 1e-4,
             continue
         for point in contact.points:
             imp = np.asarray(point.impulse)
-            if float(imp @ imp) > min_impulse_sq or point.separation < -max_penetration:
+            pushed = min_impulse_sq is not None and float(imp @ imp) > min_impulse_sq
+            if pushed or point.separation < -max_penetration:
                 partners.add(other.entity.name)
                 break
     return partners
+
+
+def touching(scene, entity, other_name: str, max_separation: float = 1e-3) -> bool:
+    """True when ``entity`` and the entity called ``other_name`` touch after the last step.
+
+    Resting contact carries an impulse of only m g dt per step (0.005 N s for a 0.25 kg
+    mug at 1/500 s), below :func:`contact_partners`' start-collision threshold, so this
+    test asks for any contact point closer than ``max_separation`` with a push.
+    """
+    body = rigid_component(entity)
+    for contact in scene.get_contacts():
+        b0, b1 = contact.bodies
+        if b0 is body:
+            other = b1
+        elif b1 is body:
+            other = b0
+        else:
+            continue
+        if other.entity.name != other_name:
+            continue
+        for point in contact.points:
+            if point.separation <= max_separation and float(np.linalg.norm(point.impulse)) > 0.0:
+                return True
+    return False
 
 
 def contact_impulses(scene, entity) -> dict[str, float]:

@@ -30,10 +30,7 @@ from o2o_core.tasks import get_task
 
 from .acting import cambase_box, pose_dict, spawn_item, start_root_pose
 from .base import LABEL_GROUND, LABEL_ITEM, Discard, SceneInstance, TaskEnv, scan_points_world
-from .checks import PoseWatch, all_asleep, contact_partners, quat_to_matrix, settle, yaw_of
-from .heavy import up_facing_samples
-
-GROUND_HALF = 1.5    # half side (m) of the ground square the camera sees
+from .checks import PoseWatch, all_asleep, contact_partners, quat_to_matrix, settle, touching, yaw_of
 
 
 class StackingEnv(TaskEnv):
@@ -46,7 +43,10 @@ class StackingEnv(TaskEnv):
         "max_rot_deg": 1.0,
         "max_move": 1e-4,
         "max_steps": 20000,
-        "positive_max_distance": 0.02,   # nearest ground point to the settled acting centre
+        "positive_max_distance": 0.03,   # nearest ground point to the settled acting centre
+        "ground_half_size": 0.75,        # half side (m) of the ground square the camera sees
+        "drop_region": 0.5,              # scene object dropped over this central fraction of the acting top
+        "drop_attempts": 3,              # drops of the scene object (from the resting acting object)
     }
 
     def _build(self, rng, split, acting=None, item=None, acting_yaw=None, acting_scale=None,
@@ -69,23 +69,25 @@ class StackingEnv(TaskEnv):
             return Discard("acting_never_settled")
         if not self._upright(act):
             return Discard("acting_not_upright")
-        tops = up_facing_samples([m for m, _ in entity_world_meshes(act)], 1, rng)
-        if len(tops) == 0:
-            return Discard("acting_has_no_top")
-        pos, quat = start_root_pose(get_task("placement"), item, i_yaw, i_scale, tops[0], np.eye(4))
-        obj = spawn_item(scene, item, pos, quat, i_scale, "scene-object")
-        scene.step()
-        if contact_partners(scene, obj):
-            return Discard("scene_start_collision")
-        ok, steps = settle(scene, [act, obj], cfg["settle_still_steps"], cfg["settle_max_steps"],
-                           use_sleep=cfg["use_sleep"])
-        if not ok:
-            return Discard("scene_never_settled")
-        if not self._upright(act):
-            return Discard("acting_tipped")
-        scene.step()
-        if "acting" not in contact_partners(scene, obj):
-            return Discard("no_contact")
+        act_meshes = [m for m, _ in entity_world_meshes(act)]
+        lo, hi = np.min([m.bounds[0] for m in act_meshes], 0), np.max([m.bounds[1] for m in act_meshes], 0)
+        resting = scene.physx_system.pack()
+        reasons = []
+        for attempt in range(int(cfg["drop_attempts"])):
+            if attempt:
+                scene.remove_entity(obj)
+                scene.physx_system.unpack(resting)
+                i_yaw = float(rng.uniform(0, 2 * np.pi))
+            xy = (lo[:2] + hi[:2]) / 2 + rng.uniform(-0.5, 0.5, size=2) * cfg["drop_region"] * (hi[:2] - lo[:2])
+            top = np.array([xy[0], xy[1], hi[2]])     # dropped from just above the acting object's top
+            pos, quat = start_root_pose(get_task("placement"), item, i_yaw, i_scale, top, np.eye(4))
+            obj = spawn_item(scene, item, pos, quat, i_scale, "scene-object")
+            reason, steps = self._drop_scene_object(scene, act, obj)
+            if reason is None:
+                break
+            reasons.append(reason)
+        else:
+            return Discard(reasons[-1])
         obj_pose, act_pose = obj.pose, act.pose
         settle_s = time.perf_counter() - t0
 
@@ -94,7 +96,8 @@ class StackingEnv(TaskEnv):
         scene = make_scene(ground=False)
         add_ground(scene, 0.0).set_name("ground")
         obj = spawn_item(scene, item, obj_pose.p, obj_pose.q, i_scale, "scene-object", kinematic=True)
-        ground_mesh = trimesh.creation.box(extents=[2 * GROUND_HALF, 2 * GROUND_HALF, 0.02])
+        side = 2 * float(cfg["ground_half_size"])
+        ground_mesh = trimesh.creation.box(extents=[side, side, 0.02])
         ground_mesh.apply_translation([float(obj_pose.p[0]), float(obj_pose.p[1]), -0.01])
         meshes = [m for m, _ in entity_world_meshes(obj)]
         lo = np.min([m.bounds[0] for m in meshes], axis=0)
@@ -111,13 +114,30 @@ class StackingEnv(TaskEnv):
                 "acting_category": acting.category, "acting_index": acting.index, "acting_seed": acting.seed,
                 "acting_scale": a_scale,
                 "acting_pose": {"p": [float(v) for v in act_pose.p], "q": [float(v) for v in act_pose.q]},
-                "settle_steps": steps}
+                "settle_steps": steps, "drop_attempts": attempt + 1}
         return SceneInstance(scene, [((ground_mesh,), LABEL_GROUND, "ground"), (obj, LABEL_ITEM, item.name)],
                              (lo + hi) / 2, scene.physx_system.pack(), seed=0, split=split, meta=meta,
                              timings={"settle": settle_s, "rebuild": time.perf_counter() - t1},
                              extras={"scene_entity": obj, "scene_body": comp, "acting": acting,
                                      "acting_scale": a_scale, "acting_pose": act_pose,
                                      "restore_hooks": [hold]})
+
+    def _drop_scene_object(self, scene, act, obj):
+        """Drop ``obj`` on ``act`` -> (None, steps) when they rest in contact, else (reason, steps)."""
+        cfg = self.config
+        scene.step()
+        if contact_partners(scene, obj):
+            return "scene_start_collision", 1
+        ok, steps = settle(scene, [act, obj], cfg["settle_still_steps"], cfg["settle_max_steps"],
+                           use_sleep=cfg["use_sleep"])
+        if not ok:
+            return "scene_never_settled", steps
+        if not self._upright(act):
+            return "acting_tipped", steps
+        scene.step()
+        if not touching(scene, obj, "acting"):
+            return "no_contact", steps
+        return None, steps
 
     def _upright(self, entity) -> bool:
         return quat_to_matrix(entity.pose.q)[2, 2] >= 1.0 - self.config["upright_tolerance"]
@@ -180,11 +200,14 @@ class StackingEnv(TaskEnv):
         t1 = time.perf_counter()
         sim.step()
         steps = 1
-        if contact_partners(sim, act) - {"ground"}:
+        # the scene object rests on the acting object at the positive: only overlap counts
+        if contact_partners(sim, act, min_impulse_sq=None) - {"ground"}:
             meta["steps"] = steps
             return False, "start_collision", meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1,
                                                      "steps": steps}
-        scene.extras["scene_body"].set_kinematic(False)
+        body = scene.extras["scene_body"]
+        body.set_kinematic(False)
+        body.wake_up()
         obj_watch, act_watch = PoseWatch(obj), PoseWatch(act)
         label, reason = True, "stable"
         for i in range(int(cfg["max_steps"])):
