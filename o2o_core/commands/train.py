@@ -45,6 +45,10 @@ def register(subparsers) -> None:
     p.add_argument("--val-every", type=int, default=250, help="steps (0: only at the end)")
     p.add_argument("--val-size", type=int, default=512, help="validation trials (0: no validation)")
     p.add_argument("--log-every", type=int, default=10, help="steps between log.csv rows")
+    p.add_argument("--scene-points", type=int, default=None,
+                   help="scene points fed per sample (default: the preset's n; smaller only for smoke tests)")
+    p.add_argument("--object-points", type=int, default=None,
+                   help="object points fed per sample (default: the preset's m)")
     p.add_argument("--yaw-range", type=float, default=None,
                    help="yaw augmentation, degrees (default: 180, pushing 0)")
     p.add_argument("--scale-jitter", type=float, default=0.05, help="scale augmentation (default 0.05)")
@@ -72,7 +76,8 @@ def build_config(args):
                               scale_jitter=args.scale_jitter),
         seed=args.seed, checkpoint_every=args.checkpoint_every, val_every=args.val_every,
         log_every=args.log_every, val_size=args.val_size, num_workers=args.workers,
-        threads=args.threads, device=args.device, amp=args.amp)
+        threads=args.threads, device=args.device, amp=args.amp,
+        scene_points=args.scene_points, object_points=args.object_points)
 
 
 def _check_resume(config, run_dir) -> None:

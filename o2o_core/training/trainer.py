@@ -126,7 +126,7 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
         val_indices = np.sort(rng.permutation(len(val_data))[:config.val_size])
 
     summary = data_summary(train_data)
-    extra_base = {"train_config": config.to_dict(), "data": summary,
+    extra_base = {"train_config": config.to_dict(), "data": summary, "data_digest": summary["digest"],
                   "hardware": hardware_summary(device), "world_size": info.world_size}
     logger = TrainLogger(run_dir, start_step, enabled=info.is_main, tensorboard=tensorboard)
     bar = None

@@ -1,0 +1,145 @@
+"""``o2o eval``: F-score and AP (threshold 0.5) of trained runs on the held-out splits.
+
+    o2o eval --task placement --data data --runs runs/placement-ours runs/placement-b-bbox
+             [--out report.json] [--markdown table.md] [--figures DIR]
+    o2o eval --from-reports r1.json r2.json ... --markdown table.md [--ablation]
+
+Evaluates every trial of DIR/<task>/train_cat_test_shape and DIR/<task>/test_cat as it
+was simulated (no augmentation, no rebalancing).  A RUN is a training run directory
+(its checkpoint.safetensors) or a .safetensors file (e.g. o2o_core/weights/<task>.safetensors).
+Prints the paper-style table (cells "train-category test shapes / test categories").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "eval", help="evaluate trained runs: F-score / AP per split, tables, figures",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", choices=("placement", "fitting", "pushing", "stacking"))
+    p.add_argument("--data", help="dataset directory (DIR/<task>/<split>/shard-*.h5)")
+    p.add_argument("--runs", nargs="+", help="run directories or .safetensors checkpoints")
+    p.add_argument("--out", help="write the JSON report here")
+    p.add_argument("--markdown", help="write the Markdown table here")
+    p.add_argument("--from-reports", nargs="+", metavar="REPORT",
+                   help="no evaluation: build the table from earlier --out reports")
+    p.add_argument("--ablation", action="store_true", help="the ablation table (Ablated vs Ours)")
+    p.add_argument("--max-trials", type=int, default=None, help="evaluate a seeded subset per split")
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--device", default="auto", help="auto | cpu | cuda[:N]")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--seed", type=int, default=0, help="decides subsets and point subsampling")
+    p.add_argument("--figures", help="write Fig.5/Fig.6-style PNGs of each run here")
+    p.add_argument("--figure-count", type=int, default=3, help="scenes per heatmap figure")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+
+
+def resolve_checkpoint(run: str) -> Path:
+    """RUN dir -> RUN/checkpoint.safetensors; a .safetensors path -> itself."""
+    path = Path(run)
+    if path.is_dir():
+        path = path / "checkpoint.safetensors"
+    if not path.exists():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    return path
+
+
+def _table(reports, ablation: bool) -> str:
+    from o2o_core.evaluation.report import ABLATION_METHODS, COMPARISON_METHODS, markdown_table
+    return markdown_table(reports, ABLATION_METHODS if ablation else COMPARISON_METHODS)
+
+
+def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_size=32, device="auto",
+                  seed=0, progress=True, figures=None, figure_count=3) -> dict:
+    """Evaluate each run on both held-out splits; returns the report dict (report.py)."""
+    import numpy as np
+
+    from o2o_core.checkpoint import load_checkpoint
+    from o2o_core.data import TrialDataset
+    from o2o_core.evaluation.metrics import binary_metrics
+    from o2o_core.evaluation.predict import score_trials
+    from o2o_core.training.data_paths import EVAL_SPLITS, split_path
+    from o2o_core.training.distributed import resolve_device
+
+    device = resolve_device(device)
+    datasets, subsets, splits = {}, {}, {}
+    for split in EVAL_SPLITS:
+        path = split_path(data, task, split, required=False)
+        if path is None:
+            continue
+        ds = TrialDataset(path)
+        idx = np.arange(len(ds))
+        if max_trials is not None and max_trials < len(ds):
+            idx = np.sort(np.random.default_rng([seed, 11]).permutation(len(ds))[:max_trials])
+        datasets[split], subsets[split] = ds, idx
+        splits[split] = {"path": str(path), "trials": int(len(idx)), "positives": int(ds.labels[idx].sum()),
+                         "trials_in_split": len(ds)}
+    if not datasets:
+        raise FileNotFoundError(f"no evaluation split ({', '.join(EVAL_SPLITS)}) for {task} under {data}")
+    report = {"task": task, "threshold": 0.5, "seed": seed, "splits": splits, "runs": []}
+    for run in runs:
+        checkpoint = resolve_checkpoint(run)
+        model, meta = load_checkpoint(str(checkpoint), device=str(device))
+        config = model.config
+        if config.get("task") != task:
+            raise ValueError(f"{checkpoint} is a {config.get('task')} model, not {task}")
+        entry = {"run": str(run), "checkpoint": str(checkpoint), "method": config["method"],
+                 "preset": config["preset"]["name"] if isinstance(config.get("preset"), dict) else config.get("preset"),
+                 "step": meta.get("step", (meta.get("extra") or {}).get("step")), "metrics": {}}
+        trained = (meta.get("extra") or {}).get("train_config") or {}
+        for split, ds in datasets.items():
+            result = score_trials(model, ds, subsets[split], batch_size=batch_size, device=device, seed=seed,
+                                  scene_points=trained.get("scene_points"), object_points=trained.get("object_points"),
+                                  progress=progress, desc=f"{config['method']} {split}")
+            entry["metrics"][split] = binary_metrics(result["scores"], result["labels"])
+        report["runs"].append(entry)
+        if figures:
+            _figures(model, task, datasets, Path(figures) / f"{task}-{config['method']}", device, figure_count, seed)
+    return report
+
+
+def _figures(model, task, datasets, out_dir, device, count, seed) -> None:
+    from o2o_core.evaluation.figures import heatmap_figure, pick_examples, sensitivity_figure
+
+    for split, ds in datasets.items():
+        picks = pick_examples(ds, count, seed)
+        if not picks:
+            continue
+        examples = [ds[i] for i in picks]
+        heatmap_figure(out_dir / f"heatmaps-{split}.png", model, task, examples, device,
+                       title=f"{task} / {model.config['method']}: {split}")
+        sensitivity_figure(out_dir / f"sensitivity-{split}.png", model, task, examples[0], device)
+
+
+def run(args) -> int:
+    from o2o_core.evaluation.report import load_reports
+
+    if args.from_reports:
+        table = _table(load_reports(args.from_reports), args.ablation)
+    else:
+        missing = [flag for flag, value in (("--task", args.task), ("--data", args.data), ("--runs", args.runs))
+                   if not value]
+        if missing:
+            raise ValueError(f"needs {', '.join(missing)} (or --from-reports)")
+        if args.max_trials is not None and args.max_trials < 1:
+            raise ValueError("--max-trials must be >= 1")
+        if args.threads:
+            import torch
+            torch.set_num_threads(args.threads)
+        report = evaluate_runs(args.task, args.data, args.runs, args.max_trials, args.batch_size,
+                               args.device, args.seed, not args.no_progress, args.figures, args.figure_count)
+        if args.out:
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.out).write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+        table = _table([report], args.ablation)
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(table)
+    print(table, end="")
+    return 0

@@ -1,0 +1,129 @@
+"""Evaluation reports (JSON) and the paper's tables (Markdown).
+
+A report is the JSON that ``o2o eval --out`` writes for one task::
+
+    {"task": "placement", "threshold": 0.5,
+     "splits": {"train_cat_test_shape": {"trials": T, "positives": P, "path": ...}, "test_cat": {...}},
+     "runs": [{"run": "runs/placement-ours", "method": "ours", "preset": "small", "step": 2000,
+               "metrics": {"train_cat_test_shape": {binary_metrics...}, "test_cat": {...}}}, ...]}
+
+Tables follow the paper's Table 1 (main comparison) and its ablation table: one block
+per task, one row per method, cells "a / b" = train-category test shapes / test
+categories, in percent with one decimal; the best value of each column half in a task
+block is bold.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from o2o_core.training.data_paths import EVAL_SPLITS
+
+#: Row order and printed names of the paper's tables.
+METHOD_NAMES: dict[str, str] = {
+    "b-posnor": "B-PosNor", "b-bbox": "B-Bbox", "b-3branch": "B-3Branch", "ablated": "Ablated", "ours": "Ours",
+}
+COMPARISON_METHODS: tuple[str, ...] = ("b-posnor", "b-bbox", "b-3branch", "ours")
+ABLATION_METHODS: tuple[str, ...] = ("ablated", "ours")
+TASK_ORDER: tuple[str, ...] = ("placement", "fitting", "pushing", "stacking")
+
+#: The paper's AP anchors for ours (train-cat test shapes, test categories), percent.
+PAPER_AP: dict[str, tuple[float, float]] = {
+    "placement": (91.1, 95.2), "fitting": (80.1, 86.3), "pushing": (46.9, 43.1), "stacking": (91.7, 90.8),
+}
+
+
+def load_reports(paths) -> list[dict]:
+    """Read report JSON files (FileNotFoundError / ValueError with the file name)."""
+    reports = []
+    for path in paths:
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"report {path} does not exist")
+        try:
+            report = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path} is not a JSON report: {exc}") from None
+        if not isinstance(report, dict) or "task" not in report or "runs" not in report:
+            raise ValueError(f"{path} is not an o2o eval report (needs 'task' and 'runs')")
+        reports.append(report)
+    return reports
+
+
+def _pct(value) -> str:
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{100 * value:.1f}"
+
+
+def _cell_values(run: dict, metric: str) -> list:
+    return [run.get("metrics", {}).get(split, {}).get(metric) for split in EVAL_SPLITS]
+
+
+def _runs_by_method(report: dict) -> dict[str, dict]:
+    """The last run of each method in a report."""
+    runs = {}
+    for run in report["runs"]:
+        runs[run["method"]] = run
+    return runs
+
+
+def _block(report: dict, methods: tuple[str, ...], metrics=("f_score", "ap")) -> list[str]:
+    runs = _runs_by_method(report)
+    present = [m for m in methods if m in runs]
+    best: dict[tuple[str, int], float] = {}
+    for metric in metrics:
+        for j in range(len(EVAL_SPLITS)):
+            values = [v for m in present
+                      if (v := _cell_values(runs[m], metric)[j]) is not None and not math.isnan(v)]
+            if values:
+                best[(metric, j)] = max(values)
+    lines = []
+    for k, method in enumerate(present):
+        cells = []
+        for metric in metrics:
+            parts = []
+            for j, value in enumerate(_cell_values(runs[method], metric)):
+                text = _pct(value)
+                if value is not None and len(present) > 1 and (metric, j) in best \
+                        and round(100 * value, 1) == round(100 * best[(metric, j)], 1):
+                    text = f"**{text}**"
+                parts.append(text)
+            cells.append(" / ".join(parts))
+        task = report["task"] if k == 0 else ""
+        lines.append(f"| {task} | {METHOD_NAMES.get(method, method)} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def markdown_table(reports: list[dict], methods: tuple[str, ...] = COMPARISON_METHODS) -> str:
+    """The paper-style table of ``methods`` over the tasks of ``reports`` (Markdown)."""
+    ordered = sorted(reports, key=lambda r: TASK_ORDER.index(r["task"]) if r["task"] in TASK_ORDER else 99)
+    lines = ["| task | method | F-score (%) | AP (%) |", "|---|---|---|---|"]
+    for report in ordered:
+        lines.extend(_block(report, methods))
+    return "\n".join(lines) + "\n"
+
+
+def data_table(reports: list[dict]) -> str:
+    """Trials and positives of each evaluation split per task (Markdown)."""
+    lines = ["| task | split | trials | positives | positive rate |", "|---|---|---|---|---|"]
+    for report in sorted(reports, key=lambda r: TASK_ORDER.index(r["task"]) if r["task"] in TASK_ORDER else 99):
+        for split in EVAL_SPLITS:
+            info = report.get("splits", {}).get(split)
+            if info:
+                rate = info["positives"] / info["trials"] if info["trials"] else math.nan
+                lines.append(f"| {report['task']} | {split} | {info['trials']} | {info['positives']} | {_pct(rate)} % |")
+    return "\n".join(lines) + "\n"
+
+
+def ours_beats_baselines(report: dict, metric: str = "ap") -> dict[str, bool]:
+    """Per evaluation split: does ``ours`` strictly beat every other method in the report?"""
+    runs = _runs_by_method(report)
+    if "ours" not in runs:
+        return {}
+    out = {}
+    for j, split in enumerate(EVAL_SPLITS):
+        ours = _cell_values(runs["ours"], metric)[j]
+        others = [_cell_values(r, metric)[j] for m, r in runs.items() if m != "ours"]
+        out[split] = ours is not None and all(o is None or ours > o for o in others)
+    return out
