@@ -245,11 +245,69 @@ def test_06_latest_wins_counts_drops_and_diagnostics(client):
     assert float(values["latency_ms_median"]) > 0
 
 
+def test_06b_trigger_modes(client):
+    xyz, _ = table_scene(np.random.default_rng(7))
+    assert client.set_parameters({"trigger": "service"}) == (True, "")
+    stamp = client.publish_scene(xyz)
+    assert client.wait_result(stamp, 3.0) is None          # topic-driven prediction is off
+    assert client.call_predict(client.cloud(xyz)).success   # the cached object_cloud is used
+    assert client.set_parameters({"trigger": "topic"}) == (True, "")
+    off = client.call_predict(client.cloud(xyz))
+    assert not off.success and "trigger=topic" in off.message
+    assert client.wait_result(client.publish_scene(xyz), 60.0) is not None
+    assert client.set_parameters({"trigger": "both"}) == (True, "")
+
+
+def test_06c_input_to_gravity_outputs_stay_in_the_input_frame(client):
+    """A cloud whose frame has y up (rolled +90 deg about x): results come back in that frame."""
+    xyz, _ = table_scene(np.random.default_rng(8))
+    to_gravity = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=np.float32)  # Rx(+90 deg)
+    xyz_in = xyz @ to_gravity  # = R^T p: the input frame's +y is up
+    np.testing.assert_allclose(xyz_in[:, 1], xyz[:, 2])
+    assert client.set_parameters({"input_to_gravity": [0.0, 0.0, 0.0, np.pi / 2, 0.0, 0.0]}) == (True, "")
+    try:
+        got = client.wait_result(client.publish_scene(xyz_in, "camera_frame"), 60.0)
+    finally:
+        assert client.set_parameters({"input_to_gravity": [0.0] * 6}) == (True, "")
+    result = got["result"][1]
+    np.testing.assert_array_equal(pc2.read_xyz(result.affordance_cloud)[0], xyz_in)
+    for s in result.suggestions:
+        contact = np.array([s.contact_point.x, s.contact_point.y, s.contact_point.z])
+        np.testing.assert_allclose(contact, xyz_in[s.point_index], atol=1e-5)
+        start = np.array([s.pose.position.x, s.pose.position.y, s.pose.position.z])
+        assert start[1] > contact[1] and abs(start[2] - contact[2]) < 1e-4  # "above" is +y here
+
+
+def test_06d_qos_mismatch_is_reported_after_a_runtime_qos_change(client, node):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import PointCloud2
+
+    assert client.set_parameters({"scene_reliability": "reliable"}) == (True, "")
+    best_effort = client.node.create_publisher(PointCloud2, "scene_cloud",
+                                               QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    try:
+        assert wait_log(client, node[1], "[qos_mismatch]"), node[1].read_text()[-2000:]
+        xyz, _ = table_scene(np.random.default_rng(9))
+        assert client.wait_result(client.publish_scene(xyz), 60.0) is not None  # reliable pub still served
+    finally:
+        client.node.destroy_publisher(best_effort)
+        assert client.set_parameters({"scene_reliability": "best_effort"}) == (True, "")
+
+
 def test_07_ctrl_c_shuts_down_cleanly(client, node):
     proc, log_path = node
     proc.send_signal(signal.SIGINT)
     assert proc.wait(20) == 0
     assert "Traceback" not in log_path.read_text()
+
+
+def test_missing_weights_stop_the_node_with_one_clear_line():
+    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "affordance_node"), "--ros-args",
+                          "-p", "weights:=/nonexistent/w.safetensors"], capture_output=True, text=True,
+                         timeout=120, env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN)))
+    assert run.returncode == 2
+    assert "cannot load the model" in run.stderr and "not found" in run.stderr
+    assert "Traceback" not in run.stderr
 
 
 def test_executable_resolves_through_the_ament_index(tmp_path):
