@@ -1,0 +1,45 @@
+"""``o2o bench``: inference speed of the fast path vs the reference and the FLOP floor.
+
+Prints progress to stderr and, as its last stdout line, one JSON object (see
+o2o_core/inference/benchmark.py for every key).  Uses a randomly initialised network.
+"""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "bench", help="inference speed: fast path vs reference vs FLOP floor (JSON last line)",
+        description="Measure, in one run, the median latency of the fast exact inference path, of the "
+                    "straightforward reference, and the FLOP floor of the object-kernel MLP, on a synthetic "
+                    "table scan with a mug as the acting object, with a randomly initialised network.")
+    p.add_argument("--preset", default="paper", choices=("paper", "small", "tiny"),
+                   help="network / input sizes (default: paper = n 10000, m 1000, k 1000)")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="device (default: cpu)")
+    p.add_argument("--yaw-samples", type=int, default=1, metavar="Y",
+                   help="also time a Y-yaw search and report its cost ratio vs one yaw")
+    p.add_argument("--repeats", type=int, default=5, metavar="R", help="timed repeats per path (median)")
+    p.add_argument("--bf16", action="store_true", help="also time the bf16 path and its heatmap change")
+    p.add_argument("--reference-budget", type=float, default=60.0, metavar="S",
+                   help="time the reference on a subset of seeds (scaled linearly) when it would take "
+                        "longer than S seconds (default 60)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scene, object and random weights")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    import json
+
+    from o2o_core.inference.benchmark import run_benchmark
+
+    if args.repeats < 1:
+        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    if args.yaw_samples < 1:
+        raise ValueError(f"--yaw-samples must be >= 1, got {args.yaw_samples}")
+    if not args.reference_budget > 0:
+        raise ValueError(f"--reference-budget must be > 0, got {args.reference_budget}")
+    result = run_benchmark(preset=args.preset, device=args.device, yaw_samples=args.yaw_samples,
+                           repeats=args.repeats, bf16=args.bf16, reference_budget_s=args.reference_budget,
+                           seed=args.seed)
+    print(json.dumps(result), flush=True)
+    return 0

@@ -1,0 +1,162 @@
+"""``o2o bench``: fast path vs the straightforward reference vs the FLOP floor, in one run.
+
+Inputs are realistic (bench_scene.py: a z-buffered scan of a table with a few items and a
+mug-sized acting object) and the network is **randomly initialised** (random_model.py;
+BN statistics drawn at random, critic calibrated on this scene so the heatmap spans
+[0, 1]).  Timings are medians over ``repeats`` full ``Predictor.predict`` calls made in
+the same process; ratios are what to compare across machines.
+
+The reference (seed_scoring.reference_seed_logits) is timed on all k seeds when it is
+expected to take at most ``reference_budget_s``; otherwise on the first k' FPS seeds
+(the FPS order is deterministic, so these are the same seeds the full run uses) and its
+seed-scoring time is scaled by k / k'.  ``max_abs_diff`` then compares the heatmaps of
+the fast path and the reference built from those same k' seeds; ``max_abs_diff_seeds``
+compares the per-seed probabilities of the full fast run with the reference's.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import sys
+from dataclasses import replace
+
+import numpy as np
+
+from o2o_core.models.presets import PRESETS, Preset
+
+#: Extra preset for quick runs and tests (not a training preset).
+TINY = Preset("tiny", n_scene=512, n_object=64, n_seeds=32, scene_npoints=(128, 64, 16, 8),
+              scene_nsample=8, object_npoints=(32, 16), object_nsample=8)
+BENCH_PRESETS = {**PRESETS, "tiny": TINY}
+
+
+def cpu_model() -> str:
+    """The CPU's model name (from /proc/cpuinfo where available)."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _log(msg: str) -> None:
+    print(f"[bench] {msg}", file=sys.stderr, flush=True)
+
+
+def _median_predict(pred, scene, normals, obj, repeats, label, **kw):
+    from tqdm import tqdm
+
+    runs = []
+    for _ in tqdm(range(repeats), desc=label, file=sys.stderr, leave=False):
+        runs.append(pred.predict(scene, obj, scene_normals=normals, **kw))
+    mid = sorted(runs, key=lambda r: r.inference_ms)[len(runs) // 2]
+    return statistics.median(r.inference_ms for r in runs), mid
+
+
+def average_precision(scores: np.ndarray, labels: np.ndarray) -> float:
+    """AP (area under the precision-recall curve, step-wise) in percent; labels bool."""
+    order = np.argsort(-scores, kind="stable")
+    hits = labels[order].astype(np.float64)
+    if hits.sum() == 0:
+        return float("nan")
+    precision = np.cumsum(hits) / np.arange(1, len(hits) + 1)
+    return float(100.0 * (precision * hits).sum() / hits.sum())
+
+
+def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int = 1, repeats: int = 5,
+                  bf16: bool = False, reference_budget_s: float = 60.0, seed: int = 0) -> dict:
+    """Run the benchmark and return the result dict (what ``o2o bench`` prints as JSON)."""
+    import torch
+
+    from o2o_core.inference.bench_scene import mug_cloud, table_scan
+    from o2o_core.inference.flop_floor import gemm_throughput, kernel_mlp_flops
+    from o2o_core.inference.predictor import Predictor
+    from o2o_core.inference.random_model import calibrate_logits, randomised_model
+
+    if preset not in BENCH_PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(BENCH_PRESETS)}")
+    if repeats < 1 or yaw_samples < 1:
+        raise ValueError("repeats and yaw_samples must be >= 1")
+    sizes = BENCH_PRESETS[preset]
+    n, m, k = sizes.n_scene, sizes.n_object, sizes.n_seeds
+    _log(f"inputs: table scan n={n}, mug m={m}; k={k} seeds; random-init network, preset {preset}")
+    scene, normals = table_scan(n, items=4, seed=seed, dense=max(100000, 40 * n))
+    obj = mug_cloud(m, seed=seed)
+    model = randomised_model("ours", sizes, "placement", seed=seed)
+    pred = Predictor(model, device=device, dtype="fp32")
+    calib = pred.predict(scene, obj, scene_normals=normals, num_seeds=min(k, 128))
+    calibrate_logits(model, calib.seed_logits)
+
+    _log("warm-up, then the fast path (fp32)")
+    pred.predict(scene, obj, scene_normals=normals)
+    fast_ms, fast = _median_predict(pred, scene, normals, obj, repeats, "fast fp32")
+
+    _log("reference: timing a few seeds to size it")
+    probe_k = min(k, 4)
+    probe = pred.predict(scene, obj, scene_normals=normals, num_seeds=probe_k, reference=True)
+    per_seed_ms = probe.timings["seed_scoring_ms"] / probe_k
+    fixed_ms = probe.inference_ms - probe.timings["seed_scoring_ms"]
+    estimate_s = (fixed_ms + per_seed_ms * k) / 1e3
+    ref_k = k if estimate_s <= reference_budget_s else max(probe_k, int(k * reference_budget_s / estimate_s / 2))
+    _log(f"reference estimated at {estimate_s:.1f} s for k={k}; timing it on {ref_k} seeds")
+    ref = pred.predict(scene, obj, scene_normals=normals, num_seeds=ref_k, reference=True)
+    ref_scoring = ref.timings["seed_scoring_ms"]
+    reference_ms = ref.inference_ms - ref_scoring + ref_scoring * k / ref_k
+    fast_same = fast if ref_k == k else pred.predict(scene, obj, scene_normals=normals, num_seeds=ref_k)
+    max_abs_diff = float(np.abs(fast_same.heatmap - ref.heatmap).max())
+    max_abs_diff_seeds = float(np.abs(fast.seed_scores[:ref_k] - ref.seed_scores).max())
+
+    _log("floor: FLOPs of the object-kernel MLP / measured GEMM throughput")
+    widths = [model.kernel_conv.mlp[0].in_features] + [
+        lin.out_features for lin in model.kernel_conv.mlp if isinstance(lin, torch.nn.Linear)]
+    points = k * m
+    rows = pred.scorer.seed_chunk * m
+    flops = kernel_mlp_flops(widths, points)
+    fp32_rate = gemm_throughput(widths, rows, points, torch.float32, pred.device)
+    result = {
+        "latency_ms": round(fast_ms, 2),
+        "reference_ms": round(reference_ms, 2),
+        "floor_ms": round(1e3 * flops / fp32_rate, 2),
+        "speedup": round(reference_ms / fast_ms, 2),
+        "max_abs_diff": max_abs_diff,
+        "max_abs_diff_seeds": max_abs_diff_seeds,
+        "device": str(pred.device) if pred.device.type == "cuda" else f"cpu ({cpu_model()})",
+        "preset": preset, "n_scene": n, "n_object": m, "n_seeds": k, "feat_dim": sizes.feat_dim,
+        "repeats": repeats, "threads": torch.get_num_threads(), "cores": os.cpu_count(),
+        "reference_scaled": ref_k < k, "reference_seeds_timed": ref_k,
+        "kernel_mlp_gflop": round(flops / 1e9, 3),
+        "floor_split_ms": round(1e3 * kernel_mlp_flops(widths, points, split=True) / fp32_rate, 2),
+        "gemm_gflops_fp32": round(fp32_rate / 1e9, 1),
+        "fast_timings_ms": {key: round(val, 1) for key, val in fast.timings.items()},
+        "model": "randomly initialised (seeded), critic calibrated on the bench scene; not trained",
+    }
+    if pred.device.type == "cuda":
+        result["device_name"] = torch.cuda.get_device_name(pred.device)
+    if bf16:
+        _log("bf16 fast path")
+        pred_bf = Predictor(model, device=device, dtype="bf16")
+        pred_bf.predict(scene, obj, scene_normals=normals)
+        bf_ms, bf = _median_predict(pred_bf, scene, normals, obj, repeats, "fast bf16")
+        positives = fast.applicable & (fast.heatmap >= 0.5)
+        ap_fp32 = average_precision(fast.heatmap[fast.applicable], positives[fast.applicable])
+        ap_bf16 = average_precision(bf.heatmap[fast.applicable], positives[fast.applicable])
+        bf_rate = gemm_throughput(widths, rows, points, torch.bfloat16, pred.device)
+        result.update(latency_bf16_ms=round(bf_ms, 2), bf16_speedup_vs_fp32=round(fast_ms / bf_ms, 2),
+                      bf16_max_abs_diff=float(np.abs(bf.heatmap - fast.heatmap).max()),
+                      bf16_ap_change_points=round(ap_fp32 - ap_bf16, 3),
+                      bf16_ap_note="AP of the bf16 heatmap at finding the fp32 heatmap's points >= 0.5 "
+                                   "(fp32 itself scores 100); labelled-data AP needs trained weights",
+                      floor_bf16_ms=round(1e3 * flops / bf_rate, 2), gemm_gflops_bf16=round(bf_rate / 1e9, 1))
+    if yaw_samples > 1:
+        _log(f"yaw search with {yaw_samples} yaws")
+        pred.predict(scene, obj, scene_normals=normals, yaw_samples=yaw_samples)
+        yaw_ms, _ = _median_predict(pred, scene, normals, obj, repeats, f"fast {yaw_samples} yaws",
+                                    yaw_samples=yaw_samples)
+        result.update(yaw_samples=yaw_samples, latency_yaw_ms=round(yaw_ms, 2),
+                      yaw_cost_ratio=round(yaw_ms / fast_ms, 2))
+    return result
