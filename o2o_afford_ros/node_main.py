@@ -108,9 +108,10 @@ def main(args: list[str] | None = None) -> int:
             print(f"affordance_node: error: {type(exc).__name__}: {exc}", file=sys.stderr)
             return 2
         problems = check_all(values)
-        text = (help_text(parser, node_name, values) if options.help
-                else parameters_yaml(node_name, values))
-        print(text, end="")
+        if options.help:
+            print(help_text(parser, node_name, values), end="")
+        elif not problems:  # never hand a script an invalid parameter file
+            print(parameters_yaml(node_name, values), end="")
         for problem in problems:
             print(f"affordance_node: invalid parameter: {problem}", file=sys.stderr)
         return 2 if problems else 0

@@ -164,3 +164,23 @@ def test_pipeline_maps_frames_indices_and_downsampling():
         np.testing.assert_allclose(up, [0, 0, 0.1], atol=1e-5)
         rot = t[:3, :3] @ geometry.matrix_from_quaternion(best.orientation_xyzw)
         np.testing.assert_allclose(rot, geometry.matrix_from_quaternion(geometry.yaw_quaternion(0.5)), atol=1e-6)
+
+
+def test_help_lists_every_parameter_with_its_resolved_value(capsys):
+    pytest.importorskip("rclpy")
+    from o2o_afford_ros.node_main import main
+
+    assert main(["affordance_node", "--help", "--ros-args", "-p", "task:=fitting"]) == 0
+    out = capsys.readouterr().out
+    assert 'task = "fitting"' in out and "--ros-args" in out
+    assert all(f"  {spec.name} = " in out for spec in params.PARAMS)
+
+
+def test_o2o_node_hands_its_arguments_to_the_node(capsys):
+    pytest.importorskip("rclpy")
+    from o2o_core.cli import main
+
+    assert main(["node", "--print-parameters", "--ros-args", "-p", "top_k:=3"]) == 0
+    assert "    top_k: 3\n" in capsys.readouterr().out
+    assert main(["node", "--print-parameters", "--ros-args", "-p", "task:=juggling"]) == 2
+    assert "task must be one of" in capsys.readouterr().err
