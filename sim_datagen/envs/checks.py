@@ -12,6 +12,8 @@ thresholds the paper states (5 deg, 2 deg, 1 deg), which is stricter by about 2x
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -59,27 +61,44 @@ class PoseWatch:
     """Tracks one body's pose against a reference pose taken at construction.
 
     ``exceeded(...)`` returns a reason string as soon as the current pose leaves the
-    tolerance box, else ``None``.
+    tolerance box, else ``None``.  It runs once per simulation step, so it works on plain
+    floats (a few microseconds) and compares rotations in chord space:
+    angle > a  <=>  |q - q0| > 2 sin(a / 4) (with the sign of q chosen to match q0).
     """
 
     def __init__(self, entity):
         self.entity = entity
-        pose = entity.pose
-        self.p0 = np.array(pose.p, dtype=np.float64)
-        self.q0 = np.array(pose.q, dtype=np.float64)
+        self._body = rigid_component(entity)
+        pose = self._body.entity_pose
+        self.p0 = [float(v) for v in pose.p]
+        q = np.asarray(pose.q, dtype=np.float64)
+        self.q0 = (q / np.linalg.norm(q)).tolist()
+        self._chord_for: dict[float, float] = {}
+
+    def _chord_limit(self, max_rot_deg: float) -> float:
+        limit = self._chord_for.get(max_rot_deg)
+        if limit is None:
+            limit = self._chord_for[max_rot_deg] = 2.0 * math.sin(math.radians(max_rot_deg) / 4.0)
+        return limit
 
     def exceeded(self, max_rot_deg: float, max_xy: float | None = None,
                  max_xyz: float | None = None, min_z: float | None = None) -> str | None:
-        pose = self.entity.pose
-        p = np.asarray(pose.p, dtype=np.float64)
-        d = np.abs(p - self.p0)
-        if min_z is not None and p[2] < min_z:
+        pose = self._body.entity_pose
+        x, y, z = pose.p.tolist()
+        x0, y0, z0 = self.p0
+        if min_z is not None and z < min_z:
             return "fell"
-        if max_xy is not None and max(d[0], d[1]) > max_xy:
+        dx, dy = abs(x - x0), abs(y - y0)
+        if max_xy is not None and (dx > max_xy or dy > max_xy):
             return "drift"
-        if max_xyz is not None and d.max() > max_xyz:
+        if max_xyz is not None and (dx > max_xyz or dy > max_xyz or abs(z - z0) > max_xyz):
             return "moved"
-        if rotation_angle_deg(self.q0, pose.q) > max_rot_deg:
+        w, i, j, k = pose.q.tolist()
+        w0, i0, j0, k0 = self.q0
+        if w * w0 + i * i0 + j * j0 + k * k0 < 0:
+            w, i, j, k = -w, -i, -j, -k
+        chord = math.sqrt((w - w0) ** 2 + (i - i0) ** 2 + (j - j0) ** 2 + (k - k0) ** 2)
+        if chord > self._chord_limit(max_rot_deg):
             return "rotated"
         return None
 

@@ -9,9 +9,11 @@ The acting object starts 1 cm above the interaction point (r_T(O)) and is releas
 3. phase 2 (10000 steps): from the pose at the end of phase 1, rotation > 2 deg or any
    motion > 1e-4 m fails it.
 
-Each phase stops as soon as the trial has failed.  Phase 2 also stops early, as a
-success, once every body in the scene sleeps: a sleeping scene cannot move again
-without an outside push, so the remaining steps would change nothing.
+Each phase stops as soon as the trial has failed.  Both phases also stop early, as a
+success, once every body in the scene sleeps (checked every 50/100 steps): a sleeping
+scene cannot move again without an outside push, so the remaining steps would change
+nothing.  ``use_sleep=False`` runs every step, as the reference code (which disabled
+sleeping) did.
 """
 
 from __future__ import annotations
@@ -49,12 +51,15 @@ def drop_test(scene, entity, config: dict, min_z: float, use_sleep: bool = True)
         return False, "start_collision", {"steps": steps, "contacts": sorted(partners)}
 
     watch = PoseWatch(entity)
-    for _ in range(int(config["phase1_steps"])):
+    for i in range(int(config["phase1_steps"])):
         scene.step()
         steps += 1
         why = watch.exceeded(config["phase1_max_rot_deg"], max_xy=config["phase1_max_xy"], min_z=min_z)
         if why:
             return False, f"phase1_{why}", {"steps": steps}
+        if use_sleep and i % 50 == 49 and all_asleep(scene):
+            # nothing moves any more: phase 1 ends here as it is, phase 2 sees no motion
+            return True, "stable", {"steps": steps, "asleep_at": steps}
 
     watch = PoseWatch(entity)
     for i in range(int(config["phase2_steps"])):
@@ -63,6 +68,6 @@ def drop_test(scene, entity, config: dict, min_z: float, use_sleep: bool = True)
         why = watch.exceeded(config["phase2_max_rot_deg"], max_xyz=config["phase2_max_move"], min_z=min_z)
         if why:
             return False, f"phase2_{why}", {"steps": steps}
-        if use_sleep and i % 100 == 99 and all_asleep(scene):
+        if use_sleep and i % 50 == 49 and all_asleep(scene):
             return True, "stable", {"steps": steps, "asleep_at": steps}
     return True, "stable", {"steps": steps}

@@ -40,7 +40,7 @@ class FittingEnv(TaskEnv):
         "settle_max_steps": 20000,
         "start_tolerance": 1e-3,       # parts must hold their start position (scene check)
         "close_tolerance": 1e-4,       # closed means within this of the closed position
-        "close_still_steps": 5000,
+        "close_still_steps": 2000,     # reference: 5000; the limit-stopped part does not bounce back
         "close_max_steps": 20000,
         "close_overshoot": 0.02,       # closing drives aim this far past the closed limit
         "close_stall_steps": 2000,     # not closed and moved < stall_move over this many steps: blocked
@@ -50,6 +50,7 @@ class FittingEnv(TaskEnv):
 
     # ------------------------------------------------------------------ scene
     def _build(self, rng, split, heavy=None, open_joints=None):
+        """``heavy``/``open_joints`` (qpos indices or joint names) fix the choices (hand-built cases)."""
         from sim_datagen.physics import entity_world_meshes, make_scene
 
         cfg = self.config
@@ -65,11 +66,7 @@ class FittingEnv(TaskEnv):
         scene = make_scene(ground=False)
         scale = float(rng.uniform(*cfg["heavy_scale_range"]))
         art, link_labels = load_heavy(scene, heavy, scale)
-        # a driven part creeping to its target falls asleep short of it (PhysX sleeps on
-        # low kinetic energy, and drives do not wake it): parts never sleep while they are
-        # driven somewhere; they may sleep while held still (drop test)
         may_sleep = float(art.get_sleep_threshold())
-        art.set_sleep_threshold(0.0)
         closed = closed_positions(heavy, art, scale)
         opened = open_positions(art, closed)
         dof = len(closed)
@@ -78,27 +75,28 @@ class FittingEnv(TaskEnv):
             if not open_mask.any():
                 open_mask[int(rng.integers(dof))] = True
         else:
+            names = [j.name for j in art.active_joints]
             open_mask = np.zeros(dof, dtype=bool)
-            open_mask[list(open_joints)] = True
+            for joint in open_joints:     # qpos indices or joint names
+                open_mask[names.index(joint) if isinstance(joint, str) else int(joint)] = True
         start = np.where(open_mask, opened, closed)
 
         t0 = time.perf_counter()
         links = [link.entity for link in art.links[1:]]
         hold_joints(art, start)
-        at = lambda target: (lambda: np.abs(art.qpos - target).max() < cfg["start_tolerance"])  # noqa: E731
         ok, _ = settle(scene, links, cfg["settle_still_steps"], cfg["settle_max_steps"],
-                       extra_still=at(start), use_sleep=cfg["use_sleep"])
+                       extra_still=lambda: np.abs(art.qpos - start).max() < cfg["start_tolerance"],
+                       use_sleep=cfg["use_sleep"])
         if not ok:
             return Discard("parts_do_not_hold")
         state = scene.physx_system.pack()
         close_to = closing_targets(closed, opened, cfg["close_overshoot"])
-        hold_joints(art, close_to, set_qpos=False)
-        ok, _ = settle(scene, links, cfg["settle_still_steps"], cfg["settle_max_steps"],
-                       extra_still=at(closed), use_sleep=cfg["use_sleep"])
+        ok, _ = self._drive_closed(scene, art, closed, close_to)
         if not ok:
             return Discard("parts_cannot_close")
         scene.physx_system.unpack(state)
         hold_joints(art, start, set_qpos=False)
+        art.set_sleep_threshold(may_sleep)
         settle_s = time.perf_counter() - t0
 
         bounds = world_bounds([m for m, _ in entity_world_meshes(art)])
@@ -155,13 +153,13 @@ class FittingEnv(TaskEnv):
             meta.update(close_info)
         meta["final_pose"] = pose_dict(entity)
         t2 = time.perf_counter()
-        return ok, reason, meta, {"spawn": t1 - t0, "simulate": t2 - t1, "steps": meta["steps"]}
+        steps = meta["steps"] + meta.get("close_steps", 0)
+        return ok, reason, meta, {"spawn": t1 - t0, "simulate": t2 - t1, "steps": steps}
 
     def _close_with_object(self, sim, art, entity, closed, close_to):
         """Attach ``entity`` to the link it rests on, drive all joints closed -> (ok, reason, info)."""
         import sapien
 
-        cfg = self.config
         sim.step()
         impulses = contact_impulses(sim, entity)
         links = {link.entity.name: link for link in art.links}
@@ -175,6 +173,18 @@ class FittingEnv(TaskEnv):
             getattr(drive, f"set_limit_{axis}")(0.0, 0.0)
         drive.set_limit_twist(0.0, 0.0)
         drive.set_limit_cone(0.0, 0.0)
+        ok, steps = self._drive_closed(sim, art, closed, close_to)
+        info = {"support_link": support.name, "close_steps": steps}
+        if ok:
+            return True, "closed", info
+        return False, "blocked", {**info, "final_qpos": [float(v) for v in art.qpos]}
+
+    def _drive_closed(self, sim, art, closed, close_to) -> tuple[bool, int]:
+        """Drive every joint towards ``close_to`` -> (all within tolerance of ``closed`` for
+        ``close_still_steps``, steps).  Stops early when the parts stall while open."""
+        cfg = self.config
+        # a driven part creeping to its target falls asleep short of it (PhysX sleeps on
+        # low kinetic energy; drives do not wake it), so nothing sleeps while closing
         art.set_sleep_threshold(0.0)
         hold_joints(art, close_to, set_qpos=False)
         still = 0
@@ -186,13 +196,12 @@ class FittingEnv(TaskEnv):
             if np.abs(qpos - closed).max() < cfg["close_tolerance"]:
                 still += 1
                 if still >= cfg["close_still_steps"]:
-                    return True, "closed", {"support_link": support.name, "close_steps": step}
+                    return True, step
             else:
                 still = 0
             if step % window == 0:
                 # open and (almost) not moving over a whole window: the part is blocked
                 if still == 0 and np.abs(qpos - mark).max() < cfg["stall_move"]:
-                    break
+                    return False, step
                 mark = qpos
-        return False, "blocked", {"support_link": support.name, "close_steps": step,
-                                  "final_qpos": [float(v) for v in art.qpos]}
+        return False, int(cfg["close_max_steps"])

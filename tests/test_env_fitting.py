@@ -1,0 +1,79 @@
+"""Fitting environment: a tall item blocks the drawer, a short one fits; a small scanned run."""
+
+import numpy as np
+import pytest
+import sapien
+
+from sim_datagen.envs import LABEL_HEAVY, LABEL_PART, SceneInstance, make_env
+
+from env_small_run import small_run
+
+SPLIT = "train_cat_train_shape"
+
+
+@pytest.fixture(scope="module")
+def lib():
+    from sim_datagen.assets import AssetLibrary
+    return AssetLibrary()
+
+
+@pytest.fixture(scope="module")
+def env(lib):
+    return make_env("fitting", lib)
+
+
+@pytest.fixture(scope="module")
+def drawer_scene(env, lib):
+    """Cabinet 0 with only its drawer pulled fully open (its door stays closed)."""
+    cabinet = lib.get("cabinet", 0)
+    scene = env.build_scene(np.random.default_rng(0), SPLIT, heavy=cabinet, open_joints=["drawer_0_joint"])
+    assert isinstance(scene, SceneInstance), scene
+    return scene
+
+
+def _on_drawer(scene, lib, x_link: float):
+    """World point on drawer 0's up surface at link-frame x (outside the cabinet when open)."""
+    art = scene.extras["articulation"]
+    link = next(l for l in art.links if l.name == "drawer_0")
+    part = next(p for p in lib.get("cabinet", 0).parts if p.link == "drawer_0")
+    surface = part.up_surfaces[0]
+    return np.asarray((link.entity_pose * sapien.Pose([x_link, 0.0, surface.z])).p), surface.clearance
+
+
+def test_scene_has_an_open_part_and_labels(drawer_scene):
+    assert drawer_scene.meta["open_mask"] == [True, False]
+    assert drawer_scene.meta["joint_qpos"][0] > 0.3
+    assert {label for _, label in drawer_scene.meshes()} == {LABEL_HEAVY, LABEL_PART}
+
+
+def test_too_tall_item_blocks_the_drawer_and_a_short_one_fits(env, lib, drawer_scene):
+    point, clearance = _on_drawer(drawer_scene, lib, -0.15)
+    tall, short = lib.get("bottle", 0), lib.get("can", 0)
+    assert tall.size[2] > clearance > short.size[2]
+    blocked = env.run_trial(drawer_scene, env.make_trial(drawer_scene, point, tall, 0.0, 1.0))
+    assert blocked.label is False and blocked.reason == "blocked", blocked
+    assert blocked.meta["support_link"] == "drawer_0"
+    assert blocked.meta["final_qpos"][0] > 0.05
+    fits = env.run_trial(drawer_scene, env.make_trial(drawer_scene, point, short, 0.0, 1.0))
+    assert fits.label is True and fits.reason == "closed", fits
+    # the snapshot brought the drawer back open for the next trial
+    assert drawer_scene.extras["articulation"].qpos[0] == pytest.approx(drawer_scene.meta["joint_qpos"][0], abs=1e-4)
+
+
+def test_masks_exclude_the_top(env, drawer_scene):
+    from sim_datagen.camera import Camera
+    cam = Camera(fps_pool=2)
+    rng = np.random.default_rng(1)
+    scan = cam.scan(drawer_scene.meshes(), cam.sample_pose(rng, drawer_scene.center), n_points=2000, rng=rng)
+    app, pos = env.masks(drawer_scene, scan)
+    world_z = scan.to_world(scan.xyz)[:, 2]
+    top = drawer_scene.extras["top_z"]
+    assert not app[world_z > top - 0.05 + 1e-4].any()
+    assert app[world_z < top - 0.06].all()
+    assert not (pos & ~app).any() and pos.any()
+
+
+def test_small_run_yields_positives_and_negatives(env):
+    outcomes, _, _ = small_run(env, SPLIT, seed=3, scenes=3, trials_per_scene=8)
+    labels = [o.label for _, o in outcomes]
+    assert True in labels and False in labels, [(o.label, o.reason) for _, o in outcomes]
