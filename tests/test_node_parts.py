@@ -184,3 +184,8 @@ def test_o2o_node_hands_its_arguments_to_the_node(capsys):
     assert "    top_k: 3\n" in capsys.readouterr().out
     assert main(["node", "--print-parameters", "--ros-args", "-p", "task:=juggling"]) == 2
     assert "task must be one of" in capsys.readouterr().err
+
+
+def test_node_doc_lists_every_parameter():
+    doc = (ROOT / "docs" / "node.md").read_text()
+    assert all(f"| `{spec.name}` |" in doc for spec in params.PARAMS)
