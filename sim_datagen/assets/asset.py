@@ -60,8 +60,13 @@ class Asset:
     # articulated fields
     spec: ArticulatedSpec | None = None
     cache_dir: Path | None = None
-    urdf_source: Path | None = None                  # a user's URDF (real data), else None
     meta: dict = field(default_factory=dict)
+    # articulated assets from a user's URDF (no spec): filled by the loaders
+    real_parts: list | None = None                   # list[PartInfo]
+    real_link_meshes: dict | None = None             # link -> list[trimesh], link frame
+    urdf_factory: object = None                      # callable(collision_only: bool) -> Path
+    root_transform: np.ndarray | None = None         # [4, 4] URDF root frame in the object frame
+    real_fk: object = None                           # callable(qpos dict) -> link transforms
 
     def __post_init__(self):
         check_category(self.category)
@@ -86,6 +91,8 @@ class Asset:
         """[3] axis-aligned box size in the object frame (closed pose for articulated)."""
         if self.kind == "item":
             return np.asarray(self.visual_mesh.extents, dtype=np.float64)
+        if self.spec is None:
+            return np.asarray(self.meta["size"], dtype=np.float64)
         lo, hi = self.spec.bounds()
         return hi - lo
 
@@ -100,6 +107,8 @@ class Asset:
     def parts(self) -> list[PartInfo]:
         """Per-link semantics (articulated only), root first."""
         self._need_articulated()
+        if self.spec is None:
+            return list(self.real_parts)
         out = []
         for link in self.spec.links:
             joint = self.spec.joint_of(link.name)
@@ -113,7 +122,22 @@ class Asset:
     def link_meshes(self) -> dict[str, list[trimesh.Trimesh]]:
         """Visual meshes per link, each in its link frame (what a camera sees)."""
         self._need_articulated()
+        if self.spec is None:
+            return dict(self.real_link_meshes)
         return {link.name: link.visual_meshes() for link in self.spec.links}
+
+    def link_transforms(self, qpos: dict[str, float] | None = None) -> dict[str, np.ndarray]:
+        """Link name -> [4, 4] link frame in the object frame at ``qpos`` (joint name -> position;
+        missing joints closed)."""
+        self._need_articulated()
+        if self.spec is None:
+            return self.real_fk(qpos)
+        return self.spec.link_transforms(qpos)
+
+    def open_qpos(self, fraction: float) -> dict[str, float]:
+        """Joint name -> lo + fraction * (hi - lo) for every movable joint."""
+        return {p.joint: float(p.limits[0] + fraction * (p.limits[1] - p.limits[0]))
+                for p in self.parts if p.joint is not None}
 
     @property
     def urdf_path(self) -> Path:
@@ -127,8 +151,8 @@ class Asset:
 
     def _urdf(self, collision_only: bool) -> Path:
         self._need_articulated()
-        if self.urdf_source is not None and not collision_only:
-            return self.urdf_source
+        if self.urdf_factory is not None:
+            return self.urdf_factory(collision_only)
         from .urdf_writer import write_urdf
         root = Path(self.cache_dir) if self.cache_dir is not None else _default_cache_dir()
         folder = root / "urdf" / self.source / self.name
@@ -146,7 +170,7 @@ class Asset:
         for m in meshes:
             h.update(np.ascontiguousarray(m.vertices, dtype=np.float64).tobytes())
             h.update(np.ascontiguousarray(m.faces, dtype=np.int64).tobytes())
-        if self.kind == "articulated":
+        if self.kind == "articulated" and self.spec is not None:
             h.update(repr(self.spec.joints).encode())
             h.update(repr([l.boxes for l in self.spec.links]).encode())
         return h.hexdigest()

@@ -19,13 +19,14 @@ def asset_meshes(asset, open_fraction: float = 0.7) -> list[tuple[trimesh.Trimes
     """(mesh in the object frame, rgb) pairs of an asset; articulated parts opened."""
     if asset.kind == "item":
         return [(asset.visual_mesh, ROLE_COLORS["item"])]
-    transforms = asset.spec.link_transforms(asset.spec.open_qpos(open_fraction))
+    transforms = asset.link_transforms(asset.open_qpos(open_fraction))
+    roles = {p.link: p.role for p in asset.parts}
     out = []
-    for link in asset.spec.links:
-        for m in link.visual_meshes():
+    for name, meshes in asset.link_meshes().items():
+        for m in meshes:
             w = m.copy()
-            w.apply_transform(transforms[link.name])
-            out.append((w, ROLE_COLORS.get(link.role, ROLE_COLORS["body"])))
+            w.apply_transform(transforms[name])
+            out.append((w, ROLE_COLORS.get(roles.get(name), ROLE_COLORS["body"])))
     return out
 
 

@@ -121,14 +121,20 @@ def load_articulated(scene, asset, pose=None, scale: float = 1.0, name: str | No
 
 def _load_urdf(scene, asset, pose, scale: float):
     """Real-data articulated assets: SAPIEN's URDF loader on the collision-only variant."""
+    import sapien
     loader = scene.create_urdf_loader()
     loader.fix_root_link = True
-    loader.scale = scale
+    loader.scale = scale * float(asset.meta.get("urdf_scale", 1.0))
     loader.load_multiple_collisions_from_file = True
     art = loader.load(str(asset.urdf_collision_only_path))
     if art is None:
         raise ValueError(f"SAPIEN could not load {asset.urdf_collision_only_path}")
-    art.set_root_pose(pose)
+    root = np.eye(4) if asset.root_transform is None else np.array(asset.root_transform, dtype=np.float64)
+    root[:3, 3] *= scale
+    art.set_root_pose(pose * sapien.Pose(root))
+    closed = {p.joint: p.closed_qpos for p in asset.parts if p.joint is not None}
+    if art.dof:
+        art.set_qpos(np.asarray([closed.get(j.name, 0.0) for j in art.active_joints], dtype=np.float32))
     link_meshes = asset.link_meshes()
     for link in art.links:
         mesh_registry.register(link.entity, link_meshes.get(link.name, []), scale)
