@@ -23,6 +23,7 @@ STAMPS=$ROOT/.setup-stamps
 LOGS=$STAMPS/logs
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST PIP_DISABLE_PIP_VERSION_CHECK=1
 T0=$(date +%s)
+trap 'printf "[setup] ERROR: tools/setup.sh line %s failed: %s\n" "$LINENO" "$BASH_COMMAND" >&2' ERR
 
 say() { printf '[setup] %s\n' "$*"; }
 die() { printf '[setup] ERROR: %s\n' "$*" >&2; exit 1; }
@@ -45,7 +46,7 @@ choose_python() {
   for candidate in ${PYTHON:-} python3.11 python3; do
     if command -v "$candidate" >/dev/null 2>&1 \
        && "$candidate" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
-      command -v "$candidate"; return
+      "$candidate" -c 'import sys; print(sys.executable)'; return  # the real file, not a shim
     fi
   done
   die "Python 3.11 not found (the ROS 2 Jazzy wheels are built for CPython 3.11); set PYTHON=/path/to/python3.11"
@@ -127,7 +128,7 @@ else
   logged msgs-install cmake --install "$BUILD"
   # Files the previous build installed and this one did not (a renamed message) go.
   comm -23 <(sort -u <<<"$old_manifest") <(sort -u "$BUILD/install_manifest.txt") \
-    | while IFS= read -r f; do [ -n "$f" ] && rm -f -- "$f"; done
+    | while IFS= read -r f; do if [ -n "$f" ]; then rm -f -- "$f"; fi; done
   mark msgs "$key"
   say "o2o_afford_msgs: installed ($(elapsed))"
 fi
