@@ -1,0 +1,117 @@
+"""Pose suggestions (NMS, start poses, quaternions), PCA normals, 3-NN backends, BN folding."""
+
+import numpy as np
+import pytest
+import torch
+
+from o2o_core.inference.folding import fold_shared_mlp
+from o2o_core.inference.normals import estimate_normals
+from o2o_core.inference.poses import make_suggestions, non_max_suppression, start_position
+from o2o_core.inference.three_nn import three_nn_brute, three_nn_kdtree
+from o2o_core.inference.yaw import yaw_grid, yaw_quaternion_xyzw
+from o2o_core.tasks import get_task
+
+
+def test_nms_respects_distance_sorted_and_min_score():
+    gen = np.random.default_rng(0)
+    pts = gen.uniform(0, 0.5, (300, 3))
+    scores = gen.random(300)
+    picks = non_max_suppression(pts, scores, top_k=20, min_distance=0.08, min_score=0.1)
+    assert 0 < len(picks) <= 20
+    assert np.all(np.diff(scores[picks]) <= 0)
+    assert (scores[picks] >= 0.1).all()
+    d = np.linalg.norm(pts[picks][:, None] - pts[picks][None], axis=-1)
+    assert d[~np.eye(len(picks), dtype=bool)].min() >= 0.08
+    assert picks[0] == np.argmax(scores)
+    # every rejected candidate above the last pick's score is within min_distance of a better pick
+    for i in np.flatnonzero(scores > scores[picks[-1]]):
+        if i not in picks:
+            better = picks[scores[picks] >= scores[i]]
+            assert np.linalg.norm(pts[better] - pts[i], axis=1).min() < 0.08
+
+
+def test_nms_edge_cases():
+    pts = np.zeros((3, 3))
+    assert list(non_max_suppression(pts, np.array([0.2, 0.9, 0.5]), 5, 0.01)) == [1]
+    assert list(non_max_suppression(pts, np.array([0.2, 0.9, 0.5]), 5, 0.0)) == [1, 2, 0]
+    assert len(non_max_suppression(pts, np.array([0.2, 0.9, 0.5]), 0, 0.0)) == 0
+    assert len(non_max_suppression(pts, np.array([0.2, 0.3, 0.5]), 5, 0.0, min_score=0.6)) == 0
+    with pytest.raises(ValueError):
+        non_max_suppression(pts, np.zeros(2), 5, 0.1)
+    with pytest.raises(ValueError):
+        non_max_suppression(pts, np.zeros(3), 5, -1.0)
+
+
+def test_suggestions_are_start_poses():
+    obj = np.array([[-0.1, -0.02, -0.05], [0.1, 0.02, 0.05]], dtype=np.float32)   # 0.2 x 0.04 x 0.1 box
+    scene = np.array([[0, 0, 0], [1, 0, 0], [1.01, 0, 0], [2, 0, 0]], dtype=np.float32)
+    yaw = np.pi / 2
+    sugg = make_suggestions("pushing", scene, obj, np.array([0, 1, 2, 3]), np.array([0.3, 0.9, 0.8, 0.1]),
+                            np.array([0.0, yaw, 0.0, 0.0]), top_k=5, min_distance=0.05, min_score=0.2)
+    assert [s.point_index for s in sugg] == [1, 0]
+    best = sugg[0]
+    # turned by 90 deg the box is 0.04 x 0.2 x 0.1: pushing offset r = (-0.02 - 0.1, 0, 0.05 + 0.02)
+    np.testing.assert_allclose(best.position, [1 - 0.12, 0, 0.07], atol=1e-6)
+    np.testing.assert_allclose(best.contact_point, scene[1])
+    np.testing.assert_allclose(best.orientation_xyzw, [0, 0, np.sin(yaw / 2), np.cos(yaw / 2)])
+    assert best.score == pytest.approx(0.9) and best.yaw == pytest.approx(yaw)
+    np.testing.assert_allclose(sugg[1].position, get_task("pushing").start_center(scene[0], np.array([0.2, 0.04, 0.1])),
+                               atol=1e-6)
+    np.testing.assert_allclose(start_position("placement", np.zeros(3), obj, 0.3)[2], 0.06, atol=1e-6)
+
+
+def test_yaw_helpers():
+    np.testing.assert_allclose(yaw_grid(4), [0, np.pi / 2, np.pi, 3 * np.pi / 2], atol=1e-6)
+    assert yaw_grid(1).tolist() == [0.0]
+    with pytest.raises(ValueError):
+        yaw_grid(0)
+    q = yaw_quaternion_xyzw(1.0)
+    assert np.linalg.norm(q) == pytest.approx(1.0) and q[:2].tolist() == [0.0, 0.0]
+
+
+def test_pca_normals_face_the_sensor_or_up():
+    gen = np.random.default_rng(1)
+    plane = np.c_[gen.uniform(-1, 1, (500, 2)), np.full(500, -1.0)].astype(np.float32)
+    n = estimate_normals(plane)                               # sensor at the origin, above the plane
+    np.testing.assert_allclose(n[:, 2], 1.0, atol=1e-4)
+    wall = np.c_[np.full(400, 2.0), gen.uniform(-1, 1, (400, 2))].astype(np.float32)
+    n = estimate_normals(wall)                                # facing the origin: -x
+    np.testing.assert_allclose(n[:, 0], -1.0, atol=1e-4)
+    n = estimate_normals(plane + np.float32([0, 0, 3]), sensor_origin=None)
+    np.testing.assert_allclose(n[:, 2], 1.0, atol=1e-4)
+    assert estimate_normals(plane[:2]).tolist() == [[0, 0, 1], [0, 0, 1]]
+
+
+def test_kdtree_three_nn_equals_brute_force_with_duplicates():
+    gen = torch.Generator().manual_seed(0)
+    ref = torch.rand(300, 3, generator=gen)
+    ref = torch.cat([ref, ref[:50]])                          # exact duplicates
+    query = torch.cat([torch.rand(2000, 3, generator=gen) * 1.4 - 0.2, ref[:20]])
+    i1, d1 = three_nn_kdtree(query, ref)
+    i2, d2 = three_nn_brute(query, ref, chunk_pairs=5000)
+    torch.testing.assert_close(d1, d2, rtol=0, atol=0)
+    same_point = (ref[i1] == ref[i2]).all(dim=-1)             # ties among duplicates may swap indices
+    assert bool(same_point.all())
+    with pytest.raises(ValueError):
+        three_nn_brute(query, ref[:2])
+
+
+def test_bn_folding_matches_eval_forward():
+    from o2o_core.models.layers import shared_mlp
+
+    torch.manual_seed(0)
+    mlp = shared_mlp([6, 8, 4])
+    for m in mlp:
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.uniform_(-1, 1)
+            m.running_var.uniform_(0.5, 2)
+            m.weight.data.uniform_(0.5, 2)
+            m.bias.data.uniform_(-1, 1)
+    mlp.eval()
+    x = torch.randn(50, 6)
+    y = x
+    for w, b in fold_shared_mlp(mlp):
+        y = torch.relu(y @ w.t() + b)
+    torch.testing.assert_close(y, mlp(x), atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError):
+        fold_shared_mlp(torch.nn.Sequential(torch.nn.Linear(2, 2)))
