@@ -53,7 +53,8 @@ class Outcome:
     """Result of :func:`predict_scene`.
 
     heat: [N] f32 in [0, 1], one per valid input point (SceneInput order).
-    suggestions: best first.  inference_ms: the predictor's own time.
+    suggestions: best first.  inference_ms: the predictor's own forward-pass time plus pose
+    selection (what AffordanceResult.inference_ms means).
     timings: named stage times in ms (downsample, predict, suggest, total).
     downsampled_to: points given to the network when down-sampled, else None.
     object_size: [3] the acting object's box size (m, gravity frame).
@@ -113,6 +114,7 @@ def predict_scene(predictor, scene: SceneInput, object_xyz: np.ndarray,
     timings["suggest"] = (time.perf_counter() - t2) * 1e3
     timings["total"] = (time.perf_counter() - t0) * 1e3
     return Outcome(heat=np.clip(heat, 0.0, 1.0).astype(np.float32), suggestions=suggestions,
-                   inference_ms=float(getattr(prediction, "inference_ms", timings["predict"])),
+                   inference_ms=float(getattr(prediction, "inference_ms", timings["predict"]))
+                   + timings["suggest"],
                    timings=timings, downsampled_to=None if sample is None else len(sample),
                    object_size=geometry.box_size(object_xyz))
