@@ -58,14 +58,16 @@ class AffordanceModel(nn.Module):
             self.scene_encoder = PosNorSceneEncoder()
         else:
             self.scene_encoder = SceneEncoder(p.scene_npoints, p.scene_radii, p.scene_nsample, f, p.idw_t)
+        correlate = method not in ("ablated", "b-3branch")
         if method == "b-bbox":
             self.object_encoder = BoxObjectEncoder(f)
         else:
-            self.object_encoder = ObjectEncoder(p.object_npoints, p.object_radii, p.object_nsample, f, p.idw_t)
-        fs, fo = self.scene_encoder.out_dim, self.object_encoder.out_dim
-        self.kernel_conv = None if method in ("ablated", "b-3branch") else ObjectKernelConv(fs, fo)
+            self.object_encoder = ObjectEncoder(p.object_npoints, p.object_radii, p.object_nsample, f, p.idw_t,
+                                                per_point=correlate)
+        fs, fo, fg = self.scene_encoder.out_dim, self.object_encoder.out_dim, self.object_encoder.global_dim
+        self.kernel_conv = ObjectKernelConv(fs, fo) if correlate else None
         self.seed_branch = SeedPositionBranch(f) if method == "b-3branch" else None
-        critic_in = fs + fo + (self.kernel_conv.out_dim if self.kernel_conv is not None else 0)
+        critic_in = fs + fg + (self.kernel_conv.out_dim if self.kernel_conv is not None else 0)
         critic_in += self.seed_branch.out_dim if self.seed_branch is not None else 0
         self.critic = Critic(critic_in, hidden=f)
 
@@ -110,7 +112,10 @@ class AffordanceModel(nn.Module):
         return self.scene_encoder(centred)
 
     def encode_object(self, object_xyz: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(F_O [B, m', f], F_g [B, f]) of the acting object [B, m, 3]."""
+        """(F_O [B, m', f_o], F_g [B, f]) of the acting object [B, m, 3].
+
+        m' = m, or 26 box-lattice points for b-bbox; f_o = 0 for ablated and b-3branch.
+        """
         object_xyz = check_cloud("object_xyz", object_xyz)
         return self.object_encoder(object_xyz - box_center_size(object_xyz)[0].unsqueeze(1))
 

@@ -43,7 +43,7 @@ class BoxObjectEncoder(nn.Module):
         self.point_mlp = shared_mlp([3 + 6, 128, feat_dim])
         self.global_mlp = shared_mlp([6, 128, feat_dim])
         self.register_buffer("lattice", BOX_LATTICE.clone(), persistent=False)
-        self.out_dim = feat_dim
+        self.out_dim = self.global_dim = feat_dim
 
     @staticmethod
     def box6(xyz: torch.Tensor) -> torch.Tensor:

@@ -106,21 +106,31 @@ class SceneEncoder(_PointNet2Seg):
 
 
 class ObjectEncoder(_PointNet2Seg):
-    """Enc_object: centred object [B, m, 3] -> (F_O [B, m, f], F_g [B, f])."""
+    """Enc_object: centred object [B, m, 3] -> (F_O [B, m, f], F_g [B, f]).
 
-    def __init__(self, npoints, radii, nsample: int, feat_dim: int = 128, t: int = 3):
+    ``per_point=False`` (methods without Conv_object: ablated, b-3branch) builds only the
+    SA levels and the global head, so no parameter goes unused (DDP-safe); F_O is then an
+    empty [B, m, 0] tensor.
+    """
+
+    def __init__(self, npoints, radii, nsample: int, feat_dim: int = 128, t: int = 3, per_point: bool = True):
         super().__init__()
+        self.per_point = per_point
         self.sa = nn.ModuleList([
             SetAbstraction(npoints[0], radii[0], nsample, [3, 64, 64, 128]),
             SetAbstraction(npoints[1], radii[1], nsample, [128, 128, 128, 256]),
             SetAbstraction(None, None, None, [256, 256, 256, 256]),
         ])
-        self.fp = nn.ModuleList(FeaturePropagation(m, t) for m in
-                                [[131, 128, 128, 128], [384, 256, 128], [512, 256, 256]])
-        self.fc = shared_mlp([128, feat_dim])
+        fp_mlps = [[131, 128, 128, 128], [384, 256, 128], [512, 256, 256]] if per_point else []
+        self.fp = nn.ModuleList(FeaturePropagation(m, t) for m in fp_mlps)
+        self.fc = shared_mlp([128, feat_dim]) if per_point else None
         self.fc_global = shared_mlp([256, feat_dim])
-        self.out_dim = feat_dim
+        self.out_dim = feat_dim if per_point else 0
+        self.global_dim = feat_dim
 
     def forward(self, xyz: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         per_point, bottleneck = self._run(xyz)
-        return apply_pointwise(self.fc, per_point), self.fc_global(bottleneck.squeeze(1))
+        global_feat = self.fc_global(bottleneck.squeeze(1))
+        if self.fc is None:
+            return xyz.new_zeros(*xyz.shape[:2], 0), global_feat
+        return apply_pointwise(self.fc, per_point), global_feat
