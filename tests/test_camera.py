@@ -77,8 +77,11 @@ def test_farthest_point_sampling_is_spread_seeded_and_exact_size():
         d = np.linalg.norm(xyz[idx, None] - xyz[None, idx], axis=-1) + np.eye(len(idx)) * 9
         return d.min()
     assert min_gap(a) > 2 * min_gap(rand)
-    ops = farthest_point_indices(xyz, 200, np.random.default_rng(1), method="ops")
-    assert len(np.unique(ops)) == 200 and min_gap(ops) > 2 * min_gap(rand)
+    for method in ("open3d", "ops"):
+        other = farthest_point_indices(xyz, 200, np.random.default_rng(1), method=method)
+        assert len(np.unique(other)) == 200 and min_gap(other) > 2 * min_gap(rand)
+    with pytest.raises(ValueError, match="FPS method"):
+        farthest_point_indices(xyz, 200, rng, method="random")
     small = farthest_point_indices(xyz[:10], 25, rng)
     assert small.shape == (25,) and set(small[:10]) == set(range(10))
 

@@ -1,20 +1,22 @@
 """Farthest point sampling of a scan to a fixed number of points.
 
-Two implementations, same contract (indices, seeded start):
-  * ``'open3d'`` (default): open3d's C++ ``PointCloud.farthest_point_down_sample``.
+Three implementations, same contract (indices, seeded start):
+  * ``'fpsample'`` (default): ``fpsample.bucket_fps_kdline_sampling`` (bucket-based FPS in
+    Rust/C++, O(N log N)); same covering radius as plain FPS on our test clouds.
+  * ``'open3d'``: open3d's C++ ``PointCloud.farthest_point_down_sample`` (plain O(N·n)).
   * ``'ops'``: the network's plain-torch :func:`o2o_core.ops.farthest_point_sample`.
-Measured here (40k -> 10k points, 1 thread, same run): open3d 0.43-0.64 s, ops 2.0-2.1 s,
-so the camera uses open3d; both give farthest-point subsets.
+Measured here on a loaded machine (same run): 40k -> 10k points: open3d 0.43-0.64 s, ops
+2.0-2.1 s; 25k -> 10k points: fpsample 0.04-0.08 s, open3d 0.31-0.78 s.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-FPS_METHODS = ("open3d", "ops")
+FPS_METHODS = ("fpsample", "open3d", "ops")
 
 
-def farthest_point_indices(xyz: np.ndarray, n: int, rng: np.random.Generator, method: str = "open3d") -> np.ndarray:
+def farthest_point_indices(xyz: np.ndarray, n: int, rng: np.random.Generator, method: str = "fpsample") -> np.ndarray:
     """Indices [n] (int64) into ``xyz`` [N, 3] of a farthest-point subset; start drawn from ``rng``.
 
     If N <= n every point is kept and the rest are random repeats (so the output always
@@ -32,6 +34,11 @@ def farthest_point_indices(xyz: np.ndarray, n: int, rng: np.random.Generator, me
         extra = rng.integers(0, total, size=n - total)
         return np.concatenate([np.arange(total), extra]).astype(np.int64)
     start = int(rng.integers(total))
+    if method == "fpsample":
+        import fpsample
+
+        points = np.ascontiguousarray(xyz, np.float32)
+        return np.asarray(fpsample.bucket_fps_kdline_sampling(points, n, h=7, start_idx=start), np.int64)
     if method == "ops":
         import torch
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import functools
+
 import numpy as np
 
 
@@ -48,14 +50,21 @@ class Intrinsics:
     def pixel_rays(self) -> np.ndarray:
         """[H, W, 3] ray directions in the camera frame (x fwd, y left, z up), forward component 1.
 
-        So a hit at ray parameter t has depth t along the optical axis.
+        So a hit at ray parameter t has depth t along the optical axis.  Cached (read-only).
         """
-        v, u = np.meshgrid(np.arange(self.height) + 0.5, np.arange(self.width) + 0.5, indexing="ij")
-        return np.stack([np.ones_like(u), -(u - self.cx) / self.fx, -(v - self.cy) / self.fy], axis=-1)
+        return _pixel_rays(self.width, self.height, self.fx, self.fy, self.cx, self.cy)
 
     def to_json(self) -> dict:
         return dict(width=self.width, height=self.height, fovy_deg=self.fovy_deg, near=self.near,
                     far=self.far, fx=self.fx, fy=self.fy, cx=self.cx, cy=self.cy)
+
+
+@functools.lru_cache(maxsize=8)
+def _pixel_rays(width: int, height: int, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    v, u = np.meshgrid(np.arange(height) + 0.5, np.arange(width) + 0.5, indexing="ij")
+    rays = np.stack([np.ones_like(u), -(u - cx) / fx, -(v - cy) / fy], axis=-1)
+    rays.setflags(write=False)
+    return rays
 
 
 @dataclass

@@ -99,10 +99,18 @@ def sample_spherical_pose(rng: np.random.Generator, look_at, distance: float,
 
 def transform_points(mat44, points) -> np.ndarray:
     """Apply [4,4] ``mat44`` to points [n,3] -> [n,3] (float64)."""
-    points = np.asarray(points, float)
-    return points @ mat44[:3, :3].T + mat44[:3, 3]
+    return transform_directions(mat44, points) + np.asarray(mat44, float)[:3, 3]
 
 
 def transform_directions(mat44, dirs) -> np.ndarray:
-    """Rotate directions [n,3] by the rotation part of [4,4] ``mat44``."""
-    return np.asarray(dirs, float) @ mat44[:3, :3].T
+    """Rotate directions [n,3] by the rotation part of [4,4] ``mat44`` -> [n,3] float64.
+
+    Written as three column updates rather than a matmul: an [n,3]x[3,3] BLAS call took
+    ~100 ms for n = 200k on this loaded 2-core machine, the elementwise form a few ms.
+    """
+    dirs = np.asarray(dirs, float)
+    rot = np.asarray(mat44, float)[:3, :3]
+    out = dirs[:, 0:1] * rot[:, 0]
+    out += dirs[:, 1:2] * rot[:, 1]
+    out += dirs[:, 2:3] * rot[:, 2]
+    return out
