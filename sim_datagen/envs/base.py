@@ -83,9 +83,19 @@ class SceneInstance:
                 out.append((mesh, link_labels.get(link_name, label) if articulated else label))
         return out
 
+    def __post_init__(self):
+        # bodies asleep at the snapshot (it is taken right before construction); unpack()
+        # wakes everything, and a woken settled scene costs ~100x more per step until it
+        # falls asleep again, so restore() puts these back to sleep
+        system = self.scene.physx_system
+        self._sleepers = [c for c in system.rigid_dynamic_components if not c.kinematic and c.is_sleeping]
+        self._sleepers += [l for l in system.articulation_link_components if l.sleeping]
+
     def restore(self) -> None:
-        """Put the physics back to the snapshot taken after settling."""
+        """Put the physics back to the snapshot taken after settling (sleeping bodies asleep)."""
         self.scene.physx_system.unpack(self.state)
+        for body in self._sleepers:
+            body.put_to_sleep()
         for hook in self.extras.get("restore_hooks", ()):
             hook()
 
