@@ -13,6 +13,15 @@ TINY = Preset("tiny", n_scene=192, n_object=48, n_seeds=24, scene_npoints=(48, 2
               object_npoints=(24, 8), object_nsample=8)
 
 
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """One intra-op thread: on the shared 2-core machine two threads thrash (10x slower, measured)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def _inputs(b=2, n=TINY.n_scene, m=TINY.n_object, q=3, seed=0):
     g = torch.Generator().manual_seed(seed)
     scene = torch.rand(b, n, 3, generator=g) * torch.tensor([1.0, 0.8, 0.3])

@@ -8,6 +8,15 @@ from o2o_core.ops import (ball_query, farthest_point_sample, gather_points, grou
                           interpolate_idw, idw_weights, knn)
 
 
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """One intra-op thread: on the shared 2-core machine two threads thrash (10x slower, measured)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def _cloud(b, n, seed=0, dup=0):
     g = torch.Generator().manual_seed(seed)
     x = torch.rand(b, n, 3, generator=g)

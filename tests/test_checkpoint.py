@@ -1,0 +1,120 @@
+"""Checkpoints: bit-exact round trip, no unpickling, clear errors on wrong/corrupted/tampered files."""
+
+import json
+
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from o2o_core.checkpoint import CheckpointError, load_checkpoint, read_checkpoint_meta, save_checkpoint
+from o2o_core.models import Preset, build_model
+
+TINY = Preset("tiny", n_scene=128, n_object=32, n_seeds=16, scene_npoints=(32, 16, 8, 4), scene_nsample=8,
+              object_npoints=(16, 8), object_nsample=8)
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """One intra-op thread: on the shared 2-core machine two threads thrash."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _trained_model(method="ours", task="pushing"):
+    torch.manual_seed(0)
+    model = build_model(method, TINY, task)
+    g = torch.Generator().manual_seed(1)
+    scene, obj = torch.rand(4, 128, 3, generator=g), torch.rand(4, 32, 3, generator=g) * 0.2
+    normals = torch.nn.functional.normalize(torch.randn(4, 128, 3, generator=g), dim=-1)
+    query = torch.randint(0, 128, (4, 2), generator=g)
+    model(scene, normals, obj, query).sum().backward()      # BN running stats move off their defaults
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.01 * torch.randn(p.shape, generator=g))
+    return model.eval(), (scene, normals, obj, query)
+
+
+@pytest.mark.parametrize("method", ["ours", "b-bbox"])
+def test_round_trip_is_bit_exact(tmp_path, method):
+    model, inputs = _trained_model(method)
+    weights, meta_path = save_checkpoint(tmp_path / "run" / "ckpt", model, {"data_digest": "sha256:abc", "step": 7})
+    assert weights.name == "ckpt.safetensors" and meta_path.name == "ckpt.json"
+    for path in (weights, meta_path, tmp_path / "run" / "ckpt"):
+        loaded, meta = load_checkpoint(path)
+        a, b = model.state_dict(), loaded.state_dict()
+        assert a.keys() == b.keys()
+        assert all(torch.equal(a[k], b[k]) and a[k].dtype == b[k].dtype for k in a)
+        assert not loaded.training
+        with torch.no_grad():
+            assert torch.equal(model(*inputs), loaded(*inputs))
+    assert meta["method"] == method and meta["task"] == "pushing" and meta["preset"] == "tiny"
+    assert meta["data_digest"] == "sha256:abc" and meta["extra"]["step"] == 7
+    assert meta["config"] == model.config and len(meta["weights_sha256"]) == 64
+
+
+def test_tampered_weights_fail_clearly(tmp_path):
+    model, _ = _trained_model()
+    weights, _ = save_checkpoint(tmp_path / "c", model)
+    data = bytearray(weights.read_bytes())
+    data[-3] ^= 0x40
+    weights.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="sha256"):
+        load_checkpoint(weights)
+
+
+def test_weights_swapped_under_a_matching_sha_are_rejected(tmp_path):
+    """A file whose JSON was rewritten to match foreign weights: shapes/config mismatch is caught."""
+    model, _ = _trained_model()
+    weights, meta_path = save_checkpoint(tmp_path / "c", model)
+    state = {k: v.clone() for k, v in model.state_dict().items()}
+    first = next(iter(state))
+    state[first] = torch.zeros(3, 3)
+    meta = json.loads(meta_path.read_text())
+    save_file(state, str(weights), metadata={"format": "o2o-afford-checkpoint", "config": json.dumps(meta["config"], sort_keys=True)})
+    import hashlib
+    meta["weights_sha256"] = hashlib.sha256(weights.read_bytes()).hexdigest()
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="shape"):
+        load_checkpoint(weights)
+    # the JSON claims another method than the weights' header
+    meta["config"]["method"] = "ablated"
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="config"):
+        load_checkpoint(weights)
+
+
+def test_pickle_or_garbage_is_not_loaded(tmp_path):
+    model, _ = _trained_model()
+    weights, meta_path = save_checkpoint(tmp_path / "c", model)
+    torch.save(model.state_dict(), weights)             # a pickle under the right name
+    import hashlib
+    meta = json.loads(meta_path.read_text())
+    meta["weights_sha256"] = hashlib.sha256(weights.read_bytes()).hexdigest()
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="safetensors"):
+        load_checkpoint(weights)
+
+
+def test_missing_and_malformed_metadata(tmp_path):
+    with pytest.raises(CheckpointError, match="not found"):
+        load_checkpoint(tmp_path / "nothing.safetensors")
+    model, _ = _trained_model()
+    weights, meta_path = save_checkpoint(tmp_path / "c", model)
+    meta_path.write_text("{not json")
+    with pytest.raises(CheckpointError, match="JSON"):
+        read_checkpoint_meta(weights)
+    meta_path.write_text(json.dumps({"format": "something-else"}))
+    with pytest.raises(CheckpointError, match="not an"):
+        load_checkpoint(weights)
+    meta_path.unlink()
+    with pytest.raises(CheckpointError, match="not found"):
+        load_checkpoint(weights)
+    assert issubclass(CheckpointError, ValueError)
+
+
+def test_extra_must_be_json(tmp_path):
+    model, _ = _trained_model()
+    with pytest.raises(ValueError):
+        save_checkpoint(tmp_path / "c", model, {"bad": object()})
