@@ -50,7 +50,10 @@ def make_cabinet(rng: np.random.Generator) -> tuple[ArticulatedSpec, float, dict
                 depth = (x1 - x0) * U(rng, (0.6, 0.95)) - 0.02
                 b.drawer(opening, x1, depth, rng)
             else:
-                b.door(opening, x1, bool(rng.random() < 0.5), rng)
+                # side by side columns: hinge on the carcass side so neighbouring doors
+                # never swing into each other; one column: either side
+                hinge_plus_y = bool(rng.random() < 0.5) if columns == 1 else c == columns - 1
+                b.door(opening, x1, hinge_plus_y, rng)
                 _door_compartment(b, rng, x0, x1 - 0.002, ya, yb, z, z + h, t)
             layout.append({"column": c, "row": r, "kind": kind, "height": h})
             z += h + t

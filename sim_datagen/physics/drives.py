@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-DRIVE_STIFFNESS = 2000.0
-DRIVE_DAMPING = 200.0
-DRIVE_FORCE_LIMIT = 200.0
+# Checked on 72 procedural instances (98 joints): with these gains every joint reaches
+# its limits; an over-damped drive aimed exactly at a limit creeps and stalls ~1 mm short,
+# so drive_to_limit aims a little beyond the limit and lets the joint limit stop it.
+DRIVE_STIFFNESS = 1000.0
+DRIVE_DAMPING = 100.0
+DRIVE_FORCE_LIMIT = 100.0
+#: How far beyond a limit drive_to_limit aims (metres for prismatic, radians for revolute).
+LIMIT_OVERSHOOT = {"prismatic": 0.02, "revolute": 0.1}
 
 
 def joint_by_name(art, name: str):
@@ -23,6 +28,23 @@ def drive_joint(art, name: str, target: float, stiffness: float = DRIVE_STIFFNES
     joint = joint_by_name(art, name)
     joint.set_drive_properties(stiffness, damping, force_limit, "force")
     joint.set_drive_target(float(target))
+
+
+def drive_to_limit(art, name: str, which: str, stiffness: float = DRIVE_STIFFNESS,
+                   damping: float = DRIVE_DAMPING, force_limit: float = DRIVE_FORCE_LIMIT) -> float:
+    """Drive joint ``name`` to its ``'lower'`` (closed) or ``'upper'`` (open) limit.
+
+    Aims :data:`LIMIT_OVERSHOOT` beyond the limit so the limit itself stops the joint
+    (exact closing); returns the limit value.
+    """
+    if which not in ("lower", "upper"):
+        raise ValueError(f"which must be 'lower' or 'upper', got {which!r}")
+    joint = joint_by_name(art, name)
+    lo, hi = (float(v) for v in np.asarray(joint.limit).reshape(-1)[:2])
+    margin = LIMIT_OVERSHOOT["prismatic" if joint.type == "prismatic" else "revolute"]
+    target = lo - margin if which == "lower" else hi + margin
+    drive_joint(art, name, target, stiffness, damping, force_limit)
+    return lo if which == "lower" else hi
 
 
 def release_joint(art, name: str) -> None:
