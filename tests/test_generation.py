@@ -90,6 +90,13 @@ def test_local_generation_manifest_matches_shards_and_resume_keeps_them(tmp_path
                  show_progress=False)
 
 
+def test_target_positives_adds_shards_until_reached(tmp_path):
+    cfg = GenerationConfig(trials=20, out=str(tmp_path), target_positives=12, **SMALL)
+    manifest = generate(cfg, show_progress=False)
+    assert manifest["positives"] >= 12 and manifest["trials"] > 20 and manifest["trials"] % 20 == 0
+    assert len(TrialDataset(cfg.split_dir)) == manifest["trials"]
+
+
 def test_bad_arguments_exit_2_with_one_line(tmp_path):
     for extra, message in ((["--task", "juggling"], "unknown task"), (["--workers", "0"], "--workers"),
                            (["--backend", "spark"], "unknown backend")):

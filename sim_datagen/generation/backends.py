@@ -93,9 +93,10 @@ def run_ray(tasks, workers: int, on_done, on_progress, address: str | None = Non
         else:
             ray.init(num_cpus=workers, **kwargs)
         started = True
+    pending: dict = {}
     try:
         remote = ray.remote(num_cpus=1, max_retries=max_retries)(run_shard)
-        pending = {remote.remote(t, None): t for t in tasks}
+        pending.update({remote.remote(t, None): t for t in tasks})
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
             for ref in ready:
@@ -104,7 +105,7 @@ def run_ray(tasks, workers: int, on_done, on_progress, address: str | None = Non
                 on_progress(summary["trials"], summary["positives"])
                 on_done(task, summary)
     except BaseException:
-        for ref in list(locals().get("pending", {})):
+        for ref in list(pending):
             ray.cancel(ref, force=True)
         raise
     finally:

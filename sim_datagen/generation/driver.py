@@ -155,8 +155,9 @@ def generate(cfg: GenerationConfig, backend: str = "local", ray_address: str | N
                 positives = sum(summaries.get(t.name, {}).get("positives", 0) for t in tasks)
                 if not cfg.target_positives or positives >= cfg.target_positives or target >= max_trials:
                     break
-                rate = max(positives / max(target, 1), 0.01)
-                target = min(max_trials, target + math.ceil((cfg.target_positives - positives) / rate))
+                rate = max(positives / max(target, 1), 0.01)      # 20% margin: fewer extra waves
+                extra = math.ceil(1.2 * (cfg.target_positives - positives) / rate)
+                target = min(max_trials, target + max(extra, cfg.trials_per_shard))
         finally:
             bar.close()
             _finish_run(run, t0)
