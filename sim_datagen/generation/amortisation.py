@@ -5,7 +5,8 @@ On one scene, K trials run twice in the same process:
   * rebuilt: each trial rebuilds and re-settles the scene from its seed (``rebuild_per_trial``)
     and pays one more scan (what a pipeline without snapshots does per trial).
 The speed-up is (time per rebuilt trial) / (time per amortised trial incl. its share of the
-scene's build + settle + scan).  Both runs use the same trials, so their labels must agree.
+scene's build + settle + scan).  The camera is warmed up (one untimed scan) first: open3d's
+first ray cast in a process costs seconds.  Both runs use the same trials, so their labels must agree.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ def measure_amortisation(identity: dict, trials: int, seed: int, max_attempts: i
         if not scene:
             continue
         scene_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
         pose = camera.sample_pose(rng, scene.center)
+        camera.scan(scene.meshes(), pose, identity["n_points"], np.random.default_rng(0))  # warm-up, untimed
+        t0 = time.perf_counter()
         scan = camera.scan(scene.meshes(), pose, identity["n_points"], rng)
         applicable, possible = env.masks(scene, scan)
         scan_s = time.perf_counter() - t0

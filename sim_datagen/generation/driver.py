@@ -80,7 +80,8 @@ def _build_manifest(cfg: GenerationConfig, plan: dict, summaries: dict, runs: li
         "cost_per_trial_s": {k: v / trials for k, v in seconds.items()} if trials else {},
         "trials_per_s_per_worker": trials / seconds["total"] if trials and seconds.get("total") else None,
         "runs": runs,
-        "trials_per_s": runs[-1]["trials_per_s"] if runs else None,
+        # machine rate of the latest run that generated anything (a resume with nothing to do has none)
+        "trials_per_s": next((r["trials_per_s"] for r in reversed(runs) if r["trials"]), None),
     }
     if amortisation is not None:
         manifest["amortisation"] = amortisation
