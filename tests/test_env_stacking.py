@@ -74,3 +74,10 @@ def test_random_scenes_build_or_give_a_reason(env):
         if not r:
             assert r.reason in {"acting_never_settled", "acting_not_upright", "scene_start_collision",
                                 "scene_never_settled", "acting_tipped", "no_contact"}
+
+
+def test_small_run_yields_positives_and_negatives(env):
+    from env_small_run import small_run
+    outcomes, _, discards = small_run(env, SPLIT, seed=1, scenes=4, trials_per_scene=4, n_points=4000)
+    labels = [o.label for _, o in outcomes]
+    assert True in labels and False in labels, ([(t.meta["role"], o.label, o.reason) for t, o in outcomes], discards)

@@ -24,7 +24,7 @@ from o2o_core.tasks import task_masks
 
 from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_GROUND, LABEL_HEAVY, Discard, SceneInstance, TaskEnv, scan_points_world
-from .checks import contact_impulses, settle
+from .checks import all_asleep, contact_impulses, settle
 from .drop import DROP_DEFAULTS, drop_test
 from .heavy import (closed_positions, closing_targets, hold_joints, load_heavy, open_positions,
                     world_bounds)
@@ -91,7 +91,7 @@ class FittingEnv(TaskEnv):
             return Discard("parts_do_not_hold")
         state = scene.physx_system.pack()
         close_to = closing_targets(closed, opened, cfg["close_overshoot"])
-        ok, _ = self._drive_closed(scene, art, closed, close_to)
+        ok, _ = self._drive_closed(scene, art, closed, close_to, may_sleep)
         if not ok:
             return Discard("parts_cannot_close")
         scene.physx_system.unpack(state)
@@ -107,7 +107,7 @@ class FittingEnv(TaskEnv):
             scene, [(art, LABEL_HEAVY, heavy.name)], (bounds[0] + bounds[1]) / 2, state,
             seed=0, split=split, meta=meta, timings={"settle": settle_s},
             extras={"articulation": art, "link_labels": link_labels, "closed": closed, "start": start,
-                    "close_to": close_to,
+                    "close_to": close_to, "may_sleep": may_sleep,
                     "min_z": -0.05, "top_z": float(bounds[1][2]),
                     "restore_hooks": [lambda: hold_joints(art, start, set_qpos=False),
                                       lambda: art.set_sleep_threshold(may_sleep)]})
@@ -149,14 +149,14 @@ class FittingEnv(TaskEnv):
         meta.update(info)
         if ok:
             ok, reason, close_info = self._close_with_object(sim, art, entity, scene.extras["closed"],
-                                                             scene.extras["close_to"])
+                                                             scene.extras["close_to"], scene.extras["may_sleep"])
             meta.update(close_info)
         meta["final_pose"] = pose_dict(entity)
         t2 = time.perf_counter()
         steps = meta["steps"] + meta.get("close_steps", 0)
         return ok, reason, meta, {"spawn": t1 - t0, "simulate": t2 - t1, "steps": steps}
 
-    def _close_with_object(self, sim, art, entity, closed, close_to):
+    def _close_with_object(self, sim, art, entity, closed, close_to, may_sleep: float):
         """Attach ``entity`` to the link it rests on, drive all joints closed -> (ok, reason, info)."""
         import sapien
 
@@ -173,18 +173,19 @@ class FittingEnv(TaskEnv):
             getattr(drive, f"set_limit_{axis}")(0.0, 0.0)
         drive.set_limit_twist(0.0, 0.0)
         drive.set_limit_cone(0.0, 0.0)
-        ok, steps = self._drive_closed(sim, art, closed, close_to)
+        ok, steps = self._drive_closed(sim, art, closed, close_to, may_sleep)
         info = {"support_link": support.name, "close_steps": steps}
         if ok:
             return True, "closed", info
         return False, "blocked", {**info, "final_qpos": [float(v) for v in art.qpos]}
 
-    def _drive_closed(self, sim, art, closed, close_to) -> tuple[bool, int]:
+    def _drive_closed(self, sim, art, closed, close_to, may_sleep: float) -> tuple[bool, int]:
         """Drive every joint towards ``close_to`` -> (all within tolerance of ``closed`` for
-        ``close_still_steps``, steps).  Stops early when the parts stall while open."""
+        ``close_still_steps``, steps).  Stops early when the parts stall while open, or,
+        as a success, once everything sleeps with the parts closed (nothing can move)."""
         cfg = self.config
         # a driven part creeping to its target falls asleep short of it (PhysX sleeps on
-        # low kinetic energy; drives do not wake it), so nothing sleeps while closing
+        # low kinetic energy; drives do not wake it), so parts may only sleep once closed
         art.set_sleep_threshold(0.0)
         hold_joints(art, close_to, set_qpos=False)
         still = 0
@@ -194,10 +195,14 @@ class FittingEnv(TaskEnv):
             sim.step()
             qpos = np.array(art.qpos)
             if np.abs(qpos - closed).max() < cfg["close_tolerance"]:
+                if still == 0 and cfg["use_sleep"]:
+                    art.set_sleep_threshold(may_sleep)
                 still += 1
-                if still >= cfg["close_still_steps"]:
+                if still >= cfg["close_still_steps"] or (cfg["use_sleep"] and still % 50 == 0 and all_asleep(sim)):
                     return True, step
             else:
+                if still and cfg["use_sleep"]:
+                    art.set_sleep_threshold(0.0)
                 still = 0
             if step % window == 0:
                 # open and (almost) not moving over a whole window: the part is blocked
