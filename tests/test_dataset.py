@@ -54,6 +54,10 @@ def test_round_trip_returns_what_was_written(tmp_path):
         assert s["scene_xyz"].dtype == np.float32 and s["scene_normals"].dtype == np.float32
         assert s["applicable"].dtype == bool
         assert ds.trial_meta(i) == {"t": r["t"]}
+    # the scan cache hands out copies: changing a sample never changes the next one
+    first = ds[0]
+    first["scene_xyz"][:] = 99
+    np.testing.assert_array_equal(ds[0]["scene_xyz"], rows[0]["xyz"])
     # scans are stored once and shared by their trials
     with h5py.File(split / shard_name(0, 0)) as h5:
         assert h5["scans/xyz"].shape == (3, 64, 3) and h5["trials/object_xyz"].shape == (12, 16, 3)

@@ -20,6 +20,9 @@ import numpy as np
 from . import schema
 from .manifest import read_manifest
 
+#: Scans kept decoded per process by :meth:`TrialDataset.read_scan`.
+SCAN_CACHE_SIZE = 16
+
 
 def _str_array(values) -> np.ndarray:
     return np.array([v.decode("utf-8") if isinstance(v, bytes) else str(v) for v in values], dtype=str)
@@ -79,6 +82,7 @@ class TrialDataset:
         self.scan_index = np.concatenate(scan_index)
         self._row = np.concatenate(row)
         self._files: dict[int, object] = {}
+        self._scan_cache: dict = {}
         self._pid = os.getpid()
 
     @staticmethod
@@ -142,17 +146,30 @@ class TrialDataset:
         import h5py
 
         if os.getpid() != self._pid:   # forked into a DataLoader worker: never reuse parent handles
-            self._files, self._pid = {}, os.getpid()
+            self._files, self._scan_cache, self._pid = {}, {}, os.getpid()
         if k not in self._files:
             self._files[k] = h5py.File(self.shards[k], "r")
         return self._files[k]
 
     def read_scan(self, shard: int, scan: int) -> dict:
-        """One stored scan: xyz/normals [n,3] f32, applicable/possible [n] bool, category, meta."""
-        g = self._file(shard)[schema.SCAN_GROUP]
-        return dict(xyz=g["xyz"][scan].astype(np.float32), normals=g["normals"][scan].astype(np.float32),
-                    applicable=g["applicable"][scan].astype(bool), possible=g["possible"][scan].astype(bool),
-                    category=_str_array([g["category"][scan]])[0], meta=json.loads(g["meta"][scan]))
+        """One stored scan: xyz/normals [n,3] f32, applicable/possible [n] bool, category, meta.
+
+        The last :data:`SCAN_CACHE_SIZE` scans read are cached (trials share scans); callers get
+        fresh copies, so modifying a returned array never changes the cache.
+        """
+        key = (int(shard), int(scan))
+        cached = self._scan_cache.pop(key, None)
+        if cached is None:
+            g = self._file(shard)[schema.SCAN_GROUP]
+            cached = dict(xyz=g["xyz"][scan].astype(np.float32), normals=g["normals"][scan].astype(np.float32),
+                          applicable=g["applicable"][scan].astype(bool), possible=g["possible"][scan].astype(bool),
+                          category=_str_array([g["category"][scan]])[0], meta=g["meta"][scan])
+        self._scan_cache[key] = cached
+        while len(self._scan_cache) > SCAN_CACHE_SIZE:
+            self._scan_cache.pop(next(iter(self._scan_cache)))
+        out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in cached.items()}
+        out["meta"] = json.loads(out["meta"])
+        return out
 
     def trial_meta(self, i: int) -> dict:
         """The JSON meta of trial ``i`` (yaw, scale, object index, poses, reason)."""
@@ -193,6 +210,7 @@ class TrialDataset:
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_files"] = {}
+        state["_scan_cache"] = {}
         return state
 
     def __del__(self):
