@@ -9,7 +9,9 @@ Runs the node as its own process on a 10k-point shipped demo scan and measures, 
    report); goal: every cloud gets a result (no loss).
 3. **30 Hz flood** for ``--flood-s`` seconds: node RSS (``/proc/<pid>/status``) sampled each
    second, growth after the warm-up third (goal < 5 %); every result's latency against its
-   input (goal <= 2 inference times); the node's drop counter (/diagnostics).
+   input (goal <= 2 inference times), as a multiple of the quiet inference time of step 1
+   and of that result's own inference time (the flood itself takes CPU from inference on a
+   small machine); the node's received and drop counters (/diagnostics).
 
 Prints a table and writes ``--out`` JSON.  Medians over repeats; the reference for the
 ratios is the node's own inference time measured in the same run.
@@ -76,11 +78,12 @@ def _paced(client, demo, frame: str, rate_hz: float, duration_s: float, pid: int
 
 
 def _results_for(client, sent: dict) -> dict:
+    """{stamp: (latency ms from its publish to its result, that result's inference_ms)}."""
     got = {}
     for t, msg in client.received["result"]:
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         if key in sent:
-            got[key] = (t - sent[key]) * 1e3
+            got[key] = ((t - sent[key]) * 1e3, float(msg.inference_ms))
     return got
 
 
@@ -115,7 +118,8 @@ def run(weights: str, task: str, repeats: int, steady_s: float, flood_s: float, 
         client.spin_until(lambda: False, 1.5)
         after = client.diagnostics_values()
         got = _results_for(client, sent)
-        lat_ms = np.asarray(list(got.values()))
+        lat_ms = np.asarray([v[0] for v in got.values()])
+        own = np.asarray([v[0] / v[1] for v in got.values() if v[1] > 0])
         warm = [mb for t, mb in rss if t >= flood_s / 3]
         report["flood"] = dict(
             rate_hz=flood_hz, duration_s=flood_s, sent=len(sent), results=len(got),
@@ -123,6 +127,9 @@ def run(weights: str, task: str, repeats: int, steady_s: float, flood_s: float, 
             result_latency_ms_max=float(lat_ms.max()) if len(lat_ms) else None,
             result_latency_ms_median=float(np.median(lat_ms)) if len(lat_ms) else None,
             max_latency_in_inference_times=(float(lat_ms.max()) / lat["inference_ms_median"]) if len(lat_ms) else None,
+            max_latency_in_own_inference_times=float(own.max()) if len(own) else None,
+            flood_inference_ms_median=float(np.median([v[1] for v in got.values()])) if got else None,
+            node_scene_received=int(after.get("scene_received", 0)) - int(before.get("scene_received", 0)),
             rss_mb_after_warmup=warm[0] if warm else None, rss_mb_end=warm[-1] if warm else None,
             rss_growth_pct=(100.0 * (max(warm) - warm[0]) / warm[0]) if warm else None,
             rss_samples=[round(mb, 1) for _, mb in rss])
@@ -157,8 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"steady    {steady['rate_hz']:.2f} Hz: {steady['results']}/{steady['sent']} results, "
           f"{steady['lost']} lost {steady['note']}")
     print(f"flood     {flood['rate_hz']:.0f} Hz x {flood['duration_s']:.0f} s: {flood['results']} results of "
-          f"{flood['sent']} sent, {flood['dropped_counted']} drops counted; worst result "
-          f"{flood['max_latency_in_inference_times']:.2f} inference times after its input (goal <= 2); "
+          f"{flood['sent']} sent, {flood['node_scene_received']} received by the node, "
+          f"{flood['dropped_counted']} drops counted; worst result {flood['max_latency_in_inference_times']:.2f} "
+          f"x the quiet inference time ({flood['max_latency_in_own_inference_times']:.2f} x its own; "
+          f"median inference under flood {flood['flood_inference_ms_median']:.0f} ms) after its input (goal <= 2); "
           f"RSS {flood['rss_mb_after_warmup']:.0f} -> {flood['rss_mb_end']:.0f} MB, growth "
           f"{flood['rss_growth_pct']:.1f} % (goal < 5 %)")
     print(f"node exit code {report['node_exit_code']}; wrote {args.out}")
