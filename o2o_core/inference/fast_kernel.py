@@ -77,39 +77,63 @@ class FastKernelScorer:
         return torch.addmm(self.b1, object_feats.float().reshape(-1, object_feats.shape[-1]),
                            self.w1_object_t).reshape(*object_feats.shape[:-1], -1)
 
-    def pooled(self, scene_half: torch.Tensor, object_half: torch.Tensor,
-               nn_idx: torch.Tensor, nn_w: torch.Tensor) -> torch.Tensor:
+    def _block(self, scene_half, object_half_y, kernel_base_y, seeds, neighbours):
+        """Conv_object of one block of c seeds, one yaw -> [c, H_out] float32."""
+        c, m, hid = seeds.shape[0], kernel_base_y.shape[0], scene_half.shape[1]
+        queries = (kernel_base_y.unsqueeze(0) + seeds.unsqueeze(1)).reshape(c * m, 3)
+        idx, w = neighbours(queries)                                      # [c*m, t] each
+        h = F.embedding_bag(idx, scene_half, per_sample_weights=w.to(scene_half.dtype), mode="sum")
+        h = h.view(c, m, hid).add_(object_half_y).relu_()
+        if not self.hidden:
+            return h.amax(dim=1)
+        h = h.view(c * m, hid).to(self.compute_dtype)
+        for w_l, b_l in self.hidden[:-1]:
+            h = torch.addmm(b_l.to(h.dtype), h, w_l).relu_()
+        last_w, last_b = self.hidden[-1]
+        pre = torch.mm(h, last_w).view(c, m, -1).amax(dim=1)             # bias/ReLU after the max
+        return (pre.float() + last_b).relu_()
+
+    def pooled(self, scene_half: torch.Tensor, object_half: torch.Tensor, kernel_base: torch.Tensor,
+               seeds: torch.Tensor, neighbours, workers: int = 1) -> torch.Tensor:
         """Conv_object output for every (yaw, seed).
 
         Args:
             scene_half: [n, H] from :meth:`scene_half`.
             object_half: [Y, m, H] from :meth:`object_half`.
-            nn_idx, nn_w: [Y, k, m, 3] eq.-1 neighbours (into the n scene points) and
-                normalised weights of each kernel point at each seed.
+            kernel_base: [Y, m, 3] kernel points of each yaw relative to the seed (centred frame).
+            seeds: [k, 3] seed positions (centred frame).
+            neighbours: callable, queries [Q, 3] -> (idx [Q, t] into the n scene points,
+                normalised eq.-1 weights [Q, t]); called once per block.
+            workers: blocks run concurrently on this many threads, each with single-threaded
+                torch ops (coarse-grained parallelism: no per-op thread barrier, which
+                matters on a small, shared CPU).  1 = sequential with torch's own threads.
 
         Returns:
             [Y, k, H_out] float32.
         """
-        y_count, k, m, t = nn_idx.shape
-        hid = scene_half.shape[1]
+        y_count, k = kernel_base.shape[0], seeds.shape[0]
         out = torch.empty(y_count, k, self.out_dim, dtype=torch.float32, device=scene_half.device)
-        flat_idx = nn_idx.reshape(y_count, k * m, t)
-        flat_w = nn_w.reshape(y_count, k * m, t).to(scene_half.dtype)
-        last_w, last_b = self.hidden[-1] if self.hidden else (None, None)
-        for y in range(y_count):
-            obj = object_half[y]
-            for s in range(0, k, self.seed_chunk):
-                c = min(self.seed_chunk, k - s)
-                rows = slice(s * m, (s + c) * m)
-                h = F.embedding_bag(flat_idx[y, rows], scene_half, per_sample_weights=flat_w[y, rows],
-                                    mode="sum")                          # [c*m, H]
-                h = h.view(c, m, hid).add_(obj).relu_()
-                if not self.hidden:
-                    out[y, s:s + c] = h.amax(dim=1)
-                    continue
-                h = h.view(c * m, hid).to(self.compute_dtype)
-                for w, b in self.hidden[:-1]:
-                    h = torch.addmm(b.to(h.dtype), h, w).relu_()
-                pre = torch.mm(h, last_w).view(c, m, -1).amax(dim=1)   # bias/ReLU after the max
-                out[y, s:s + c] = (pre.float() + last_b).relu_()
+        blocks = [(y, s) for y in range(y_count) for s in range(0, k, self.seed_chunk)]
+        inference = torch.is_inference_mode_enabled()      # thread-local: pass it to the workers
+
+        def run(block):
+            y, s = block
+            with torch.inference_mode(inference), torch.no_grad():
+                out[y, s:s + self.seed_chunk] = self._block(scene_half, object_half[y], kernel_base[y],
+                                                            seeds[s:s + self.seed_chunk], neighbours)
+
+        if workers <= 1 or len(blocks) == 1:
+            for block in blocks:
+                run(block)
+            return out
+        from concurrent.futures import ThreadPoolExecutor
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            with ThreadPoolExecutor(max_workers=int(workers)) as pool:
+                for _ in pool.map(run, blocks):
+                    pass
+        finally:
+            torch.set_num_threads(threads)
         return out

@@ -3,9 +3,9 @@
 Both take the same :class:`Encodings` (the scene encoder runs once; the object branch
 runs once on a batch of Y rotated clouds) and return seed logits [Y, k]:
 
-- :func:`fast_seed_logits`: exact 3-NN of all Y·k·m kernel points at once (k-d tree on
-  CPU, chunked brute force on CUDA; three_nn.py), then :class:`FastKernelScorer`
-  (folded BN, split first layer, chunked GEMMs).
+- :func:`fast_seed_logits`: exact 3-NN of the Y·k·m kernel points block by block (one
+  k-d tree per scene on CPU, chunked brute force on CUDA; three_nn.py) inside
+  :class:`FastKernelScorer` (folded BN, split first layer, chunked GEMMs, worker threads).
 - :func:`reference_seed_logits`: the straightforward computation: brute-force 3-NN over
   all pairs, eq.-1 interpolation of the full scene features, concatenation with the
   object features and the model's own Conv_object module (full first layer, unfolded
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from o2o_core.inference.three_nn import idw_from_distances, three_nn, three_nn_brute
+from o2o_core.inference.three_nn import KdTreeNN, idw_from_distances, three_nn_brute
 
 
 @dataclass
@@ -90,22 +90,40 @@ def _model_score(model, enc: Encodings, seed_idx: torch.Tensor) -> torch.Tensor:
 
 def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
                      timings: dict | None = None) -> torch.Tensor:
-    """Seed logits [Y, k] by the fast exact path; adds ``knn_ms``/``kernel_ms`` to ``timings``."""
+    """Seed logits [Y, k] by the fast exact path; adds ``knn_ms``/``kernel_ms`` to ``timings``.
+
+    On CPU the 3-NN of each block of kernel points is a query of one k-d tree built per
+    scene, made inside the block's worker thread (``torch.get_num_threads()`` workers);
+    on CUDA it is a chunked brute force.
+    """
     if model.kernel_conv is None:
         return _model_score(model, enc, seed_idx)
-    t0 = time.perf_counter()
-    queries = kernel_queries(enc, seed_idx)                              # [Y, k, m, 3]
     t = model.preset.idw_t
-    idx, dist = three_nn(queries.reshape(-1, 3), enc.centred, t)
-    weights = idw_from_distances(dist)
-    t1 = time.perf_counter()
-    shape = (*queries.shape[:3], t)
+    t0 = time.perf_counter()
+    knn_seconds = []
+    if enc.centred.device.type == "cpu":
+        tree = KdTreeNN(enc.centred, t)
+        workers = torch.get_num_threads()
+
+        def neighbours(queries):
+            start = time.perf_counter()
+            idx, dist = tree.query(queries, workers=1)
+            knn_seconds.append(time.perf_counter() - start)
+            return idx, idw_from_distances(dist)
+    else:
+        workers = 1
+
+        def neighbours(queries):
+            idx, dist = three_nn_brute(queries, enc.centred, t)
+            return idx, idw_from_distances(dist)
     pooled = scorer.pooled(scorer.scene_half(enc.scene_feats), scorer.object_half(enc.object_feats),
-                           idx.view(shape), weights.view(shape))
+                           enc.kernel_base, enc.centred[seed_idx], neighbours, workers=workers)
     logits = critic_logits(model, enc, seed_idx, pooled)
     if timings is not None:
-        timings["knn_ms"] = timings.get("knn_ms", 0.0) + 1e3 * (t1 - t0)
-        timings["kernel_ms"] = timings.get("kernel_ms", 0.0) + 1e3 * (time.perf_counter() - t1)
+        spent = 1e3 * (time.perf_counter() - t0)
+        knn = 1e3 * sum(knn_seconds) / max(1, workers)
+        timings["knn_ms"] = timings.get("knn_ms", 0.0) + knn
+        timings["kernel_ms"] = timings.get("kernel_ms", 0.0) + spent - knn
     return logits
 
 

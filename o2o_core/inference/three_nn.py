@@ -9,8 +9,8 @@ neighbours swap, so "nearly the same neighbours" is not good enough):
   then the 3 smallest.
 - :func:`three_nn_kdtree` (the fast CPU path): a k-d tree proposes the ``t + 1`` nearest
   candidates, their squared distances are recomputed with the very same expression and
-  the ``t`` smallest are kept (stable order).  ``pykdtree`` (float32, OpenMP) is used
-  when installed, else ``scipy.spatial.cKDTree`` with all cores.
+  the ``t`` smallest are kept (stable order).  ``scipy.spatial.cKDTree``; the tree is
+  built once per scene (:class:`KdTreeNN`) and queried from worker threads.
 
 Shapes: ``query`` [Q, 3], ``ref`` [N, 3], same frame (metres).  Results:
 (idx [Q, t] long, dist [Q, t] Euclidean, ascending) as torch tensors on query's device.
@@ -59,33 +59,40 @@ def three_nn_brute(query: torch.Tensor, ref: torch.Tensor, t: int = 3,
     return idx, d2.sqrt()
 
 
-def _kdtree_candidates(query_np: np.ndarray, ref_np: np.ndarray, k: int) -> np.ndarray:
-    try:
-        from pykdtree.kdtree import KDTree
-    except ImportError:
-        KDTree = None
-    if KDTree is not None:
-        _, ii = KDTree(ref_np).query(query_np, k=k)
-    else:
-        from scipy.spatial import cKDTree
-        _, ii = cKDTree(ref_np).query(query_np, k=k, workers=-1)
-    return np.asarray(ii, dtype=np.int64).reshape(query_np.shape[0], k)
-
-
 def three_nn_kdtree(query: torch.Tensor, ref: torch.Tensor, t: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
-    """t-NN via a k-d tree on CPU, re-ranked with :func:`squared_distances` (see module doc)."""
+    """t-NN via a k-d tree on CPU (all cores), re-ranked with :func:`squared_distances`."""
     _check(query, ref, t)
-    k = min(t + 1, ref.shape[0])
-    query_c = query.detach().cpu().float().contiguous()
-    ref_c = ref.detach().cpu().float().contiguous()
-    cand = torch.from_numpy(_kdtree_candidates(query_c.numpy(), ref_c.numpy(), k))   # [Q, k]
-    cand_d2 = squared_distances(query_c.unsqueeze(1), ref_c[cand])                  # [Q, k]
-    if k > t:
-        # Stable sort: among exactly equal distances the lower candidate rank wins.
-        order = torch.sort(cand_d2, dim=1, stable=True).indices[:, :t]
-        cand = torch.gather(cand, 1, order)
-        cand_d2 = torch.gather(cand_d2, 1, order)
-    return cand.to(query.device), cand_d2.sqrt().to(query.device, query.dtype)
+    idx, dist = KdTreeNN(ref, t).query(query.detach().cpu(), workers=-1)
+    return idx.to(query.device), dist.to(query.device, query.dtype)
+
+
+class KdTreeNN:
+    """A k-d tree over ``ref`` [N, 3] (CPU) answering exact t-NN queries like :func:`three_nn_kdtree`.
+
+    Built once per scene and shared by worker threads (scipy's query releases the GIL and
+    is thread-safe); each query uses ``workers`` threads (1 inside a thread pool).
+    """
+
+    def __init__(self, ref: torch.Tensor, t: int = 3):
+        from scipy.spatial import cKDTree
+
+        _check(ref[:1], ref, t)
+        self.ref = ref.detach().cpu().float().contiguous()
+        self.t = int(t)
+        self.k = min(self.t + 1, self.ref.shape[0])
+        self.tree = cKDTree(self.ref.numpy())
+
+    def query(self, query: torch.Tensor, workers: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
+        """(idx [Q, t] long, dist [Q, t]) of ``query`` [Q, 3] (CPU float32)."""
+        query_c = query.detach().float().contiguous()
+        _, ii = self.tree.query(query_c.numpy(), k=self.k, workers=workers)
+        cand = torch.from_numpy(np.asarray(ii, dtype=np.int64).reshape(query_c.shape[0], self.k))
+        cand_d2 = squared_distances(query_c.unsqueeze(1), self.ref[cand])
+        if self.k > self.t:
+            order = torch.sort(cand_d2, dim=1, stable=True).indices[:, :self.t]
+            cand = torch.gather(cand, 1, order)
+            cand_d2 = torch.gather(cand_d2, 1, order)
+        return cand, cand_d2.sqrt()
 
 
 def three_nn(query: torch.Tensor, ref: torch.Tensor, t: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
