@@ -62,7 +62,7 @@ class AffordanceNode(Node):
         self._store = PredictorStore()
         self._model_lock = threading.Lock()
         self._last_warn: dict[str, float] = {}
-        self._object = None          # (decoded [m,3], header, source msg, to_gravity used)
+        self._object = None  # (decoded [m, 3] gravity-oriented, source msg, to_gravity used)
         self._pending_predictor = None
         try:
             self._predictor = self._load_predictor(self._values)
