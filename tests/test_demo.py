@@ -64,6 +64,18 @@ def test_demo_runs_end_to_end(weights, tmp_path):
     assert "node stopped cleanly" in run.stdout
 
 
+def test_demo_with_the_shipped_weights(tmp_path):
+    """What `make demo` runs: no --weights, the shipped o2o_core/weights/<task>.safetensors."""
+    from o2o_afford_ros.models import shipped_weights
+
+    missing = [str(shipped_weights(t)) for t in demo_scenes.DEMO_TASKS if not shipped_weights(t).is_file()]
+    if missing:
+        pytest.skip(f"shipped weights not in the repo yet: {', '.join(missing)}")
+    run = _o2o(["demo", "--repeats", "1", "--out", str(tmp_path / "out")], tmp_path)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert all((tmp_path / "out" / f"{t}.png").is_file() for t in demo_scenes.DEMO_TASKS)
+
+
 def test_demo_missing_weights_is_one_clear_line(tmp_path):
     run = _o2o(["demo", "--weights", str(tmp_path / "none.safetensors")], tmp_path, timeout=120)
     assert run.returncode == 2
