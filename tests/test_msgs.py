@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import select
 import subprocess
 import sys
 import uuid
@@ -51,8 +52,12 @@ def _start(*args, env=None) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _wait_ready(proc: subprocess.Popen) -> None:
-    """Block until the peer printed 'ready' (its endpoint exists); bounded by the peer's deadline."""
+def _wait_ready(proc: subprocess.Popen, timeout_s: float = 30.0) -> None:
+    """Block until the peer printed 'ready' (its endpoint exists), at most ``timeout_s``."""
+    readable, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    if not readable:
+        proc.kill()
+        raise AssertionError(f"peer {proc.args[2:]} printed nothing within {timeout_s} s")
     line = proc.stdout.readline()
     if line.strip() != "ready":
         _, err = proc.communicate(timeout=PEER_TIMEOUT_S)
