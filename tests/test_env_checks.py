@@ -78,3 +78,16 @@ def test_start_pose_puts_the_cambase_box_centre_at_p_plus_offset(lib, task):
     point_cb = c2w[:3, :3].T @ (point - c2w[:3, 3])
     assert centre == pytest.approx(get_task(task).start_center(point_cb, size), abs=1e-6)
     assert size == pytest.approx(cambase_box(asset, yaw, scale, c2w)[1], abs=1e-9)
+
+
+def test_make_trial_rejects_bad_input(lib):
+    env = make_env("placement", lib)
+    mug = lib.get("mug", 0)
+    with pytest.raises(ValueError, match="point_world"):
+        env.make_trial(None, [0.0, 1.0], mug, 0.0, 1.0)
+    with pytest.raises(ValueError, match="scale"):
+        env.make_trial(None, [0.0, 0.0, 0.5], mug, 0.0, -1.0)
+    with pytest.raises(ValueError, match="4x4"):
+        env.make_trial(None, [0.0, 0.0, 0.5], mug, 0.0, 1.0, cambase2world=np.eye(3))
+    with pytest.raises(ValueError, match="unknown split"):
+        env.build_scene(np.random.default_rng(0), "train")

@@ -207,7 +207,18 @@ class TaskEnv:
 
     # --------------------------------------------------------------- trials
     def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
-        raise NotImplementedError
+        """``count`` trials at random possible points, each with a random acting object
+        (category-balanced from ``split``), yaw and scale; [] when nothing is possible."""
+        candidates = np.nonzero(np.asarray(possible, dtype=bool))[0]
+        if len(candidates) == 0 or count <= 0:
+            return []
+        world = scan_points_world(scan)
+        trials = []
+        for idx in rng.choice(candidates, size=int(count), replace=len(candidates) < count):
+            asset, yaw, s = self._random_acting(rng, split)
+            trials.append(self.make_trial(scene, world[idx], asset, yaw, s, scan.cambase2world,
+                                          point_index=int(idx), rng=rng))
+        return trials
 
     def run_trial(self, scene: SceneInstance, trial: TrialSpec) -> TrialOutcome:
         """Simulate ``trial`` from the scene's snapshot; restores the snapshot afterwards."""
@@ -254,6 +265,13 @@ class TaskEnv:
         from .acting import acting_cloud
 
         c2w = np.eye(4) if cambase2world is None else np.asarray(cambase2world, dtype=np.float64)
+        point_world = np.asarray(point_world, dtype=np.float64)
+        if point_world.shape != (3,) or not np.isfinite(point_world).all():
+            raise ValueError(f"point_world must be 3 finite numbers, got {point_world.tolist()}")
+        if c2w.shape != (4, 4):
+            raise ValueError(f"cambase2world must be 4x4, got shape {c2w.shape}")
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"scale must be a positive number, got {scale}")
         rng = rng if rng is not None else np.random.default_rng(0)
         held = float(yaw) if orientation is None else np.asarray(orientation, dtype=np.float64)
         cloud = acting_cloud(acting, held, scale, c2w, self.config["object_points"], rng)
@@ -261,7 +279,7 @@ class TaskEnv:
             meta["orientation_wxyz"] = [float(v) for v in held]
         cam_yaw = float(np.arctan2(c2w[1, 0], c2w[0, 0]))
         meta = {"yaw_cambase": float(_wrap(yaw - cam_yaw)), "cambase2world": c2w.tolist(), **meta}
-        return TrialSpec(int(point_index), np.asarray(point_world, dtype=np.float64), acting,
+        return TrialSpec(int(point_index), point_world, acting,
                          float(yaw), float(scale), cloud, meta)
 
     def _random_acting(self, rng, split, heavy: bool = False):

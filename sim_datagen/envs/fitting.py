@@ -23,7 +23,7 @@ import numpy as np
 from o2o_core.tasks import task_masks
 
 from .acting import pose_dict, spawn_item, start_root_pose
-from .base import LABEL_GROUND, LABEL_HEAVY, Discard, SceneInstance, TaskEnv, scan_points_world
+from .base import LABEL_GROUND, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
 from .checks import all_asleep, contact_impulses, settle
 from .drop import DROP_DEFAULTS, drop_test
 from .heavy import (closed_positions, closing_targets, hold_joints, load_heavy, open_positions,
@@ -120,19 +120,6 @@ class FittingEnv(TaskEnv):
                           ground=np.asarray(scan.label) == LABEL_GROUND, heavy_top_z=top_cb)
 
     # ------------------------------------------------------------------ trials
-    def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
-        """``count`` trials at random possible points; [] when there are none."""
-        candidates = np.nonzero(np.asarray(possible, dtype=bool))[0]
-        if len(candidates) == 0 or count <= 0:
-            return []
-        world = scan_points_world(scan)
-        trials = []
-        for idx in rng.choice(candidates, size=int(count), replace=len(candidates) < count):
-            asset, yaw, s = self._random_acting(rng, split)
-            trials.append(self.make_trial(scene, world[idx], asset, yaw, s, scan.cambase2world,
-                                          point_index=int(idx), rng=rng))
-        return trials
-
     def _simulate(self, scene, trial):
         cfg = self.config
         t0 = time.perf_counter()

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from .acting import pose_dict, spawn_item, start_root_pose
-from .base import LABEL_CLUTTER, LABEL_HEAVY, Discard, SceneInstance, TaskEnv, scan_points_world
+from .base import LABEL_CLUTTER, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
 from .checks import contact_partners, settle
 from .drop import DROP_DEFAULTS, drop_test
 from .heavy import (closed_positions, hold_joints, load_heavy, open_positions, surface_below,
@@ -123,19 +123,6 @@ class PlacementEnv(TaskEnv):
                                      "min_z": min_z, "top_z": float(bounds[1][2])})
 
     # ------------------------------------------------------------------ trials
-    def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
-        """``count`` trials at random possible (up-facing) points; [] when there are none."""
-        candidates = np.nonzero(np.asarray(possible, dtype=bool))[0]
-        if len(candidates) == 0 or count <= 0:
-            return []
-        world = scan_points_world(scan)
-        trials = []
-        for idx in rng.choice(candidates, size=int(count), replace=len(candidates) < count):
-            asset, yaw, s = self._random_acting(rng, split)
-            trials.append(self.make_trial(scene, world[idx], asset, yaw, s, scan.cambase2world,
-                                          point_index=int(idx), rng=rng))
-        return trials
-
     def _simulate(self, scene, trial):
         t0 = time.perf_counter()
         c2w = np.asarray(trial.meta["cambase2world"])

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from .acting import pose_dict, spawn_item, start_root_pose
-from .base import LABEL_ITEM, Discard, SceneInstance, TaskEnv, scan_points_world
+from .base import LABEL_ITEM, Discard, SceneInstance, TaskEnv
 from .checks import contact_partners, settle, tilt_cos
 
 
@@ -64,19 +64,6 @@ class PushingEnv(TaskEnv):
                              scene.physx_system.pack(), seed=0, split=split, meta=meta,
                              timings={"settle": time.perf_counter() - t0},
                              extras={"scene_entity": entity})
-
-    def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
-        """``count`` trials at random scan points (all points are possible)."""
-        candidates = np.nonzero(np.asarray(possible, dtype=bool))[0]
-        if len(candidates) == 0 or count <= 0:
-            return []
-        world = scan_points_world(scan)
-        trials = []
-        for idx in rng.choice(candidates, size=int(count), replace=len(candidates) < count):
-            asset, yaw, s = self._random_acting(rng, split)
-            trials.append(self.make_trial(scene, world[idx], asset, yaw, s, scan.cambase2world,
-                                          point_index=int(idx), rng=rng))
-        return trials
 
     def _simulate(self, scene, trial):
         cfg = self.config
