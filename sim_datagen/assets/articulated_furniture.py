@@ -61,15 +61,17 @@ def make_cabinet(rng: np.random.Generator) -> tuple[ArticulatedSpec, float, dict
 
 
 def _door_compartment(b: ArticulatedBuilder, rng, x0, x1, y0, y1, z0, z1, t):
-    """Floor surface and 0-2 shelves inside a door compartment."""
+    """Floor surface and 0-2 shelves inside a door compartment (every gap >= 10 cm)."""
     h = z1 - z0
-    shelves = int(rng.integers(0, 3)) if h > 0.3 else 0
-    cuts = sorted(rng.uniform(0.3, 0.8, size=shelves) * h) if shelves else []
-    levels = [z0] + [z0 + c for c in cuts] + [z1]
-    b.floor_surface(x0, x1, y0, y1, z0, levels[1] - z0)
-    for k, zt in enumerate(levels[1:-1], start=1):
-        clearance = levels[k + 1] - zt - (t if k + 1 < len(levels) - 1 else 0.0)
-        b.shelf(x0, x1 - 0.01, y0, y1, zt, t * 0.8, clearance)
+    board = t * 0.8
+    most = int(np.clip((h - 0.10) // (0.10 + board), 0, 2))
+    shelves = int(rng.integers(0, most + 1)) if h > 0.3 else 0
+    gaps = split_heights(rng, h - shelves * board, shelves + 1, 0.10)
+    z = z0
+    b.floor_surface(x0, x1, y0, y1, z0, gaps[0])
+    for k in range(shelves):
+        z += gaps[k] + board                       # top of shelf k
+        b.shelf(x0, x1 - 0.01, y0, y1, z, board, gaps[k + 1])
 
 
 def make_table(rng: np.random.Generator) -> tuple[ArticulatedSpec, float, dict]:
