@@ -18,7 +18,8 @@ def register(subparsers) -> None:
     p.add_argument("--backend", default="local", help="local (processes) | ray")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster instead of starting a local one")
     p.add_argument("--seed", type=int, default=0, help="master seed; shard seeds derive from it (default 0)")
-    p.add_argument("--trials-per-shard", type=int, default=200)
+    p.add_argument("--trials-per-shard", type=int, default=100,
+                   help="labelled trials per shard file (default 100); a killed worker loses at most its shard")
     p.add_argument("--trials-per-scene", type=int, default=25,
                    help="trials simulated from one built, settled and scanned scene (default 25)")
     p.add_argument("--points", type=int, default=10000, help="scan points after FPS, n (default 10000)")

@@ -39,7 +39,7 @@ class GenerationConfig:
     out: str
     seed: int = 0
     workers: int = 1
-    trials_per_shard: int = 200
+    trials_per_shard: int = 100
     trials_per_scene: int = 25
     n_points: int = 10000
     object_points: int = 1000
