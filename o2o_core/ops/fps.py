@@ -2,7 +2,7 @@
 
 Frame-free: works on any ``[B, N, 3]`` positions (metres).  The loop runs k iterations
 of fully vectorised [B, N] work, so it costs O(k·N) per cloud; on this 2-core CPU
-k = 1000 of N = 10000 takes a few tens of milliseconds (``o2o_core.ops`` docstring).
+k = 1000 of N = 10000 takes ~0.1 s (``python -m o2o_core.models.benchmark``).
 """
 
 from __future__ import annotations

@@ -1,0 +1,149 @@
+"""Benchmark of the network's training step and of the point ops (not a test).
+
+    python -m o2o_core.models.benchmark [--preset small] [--batch 32] [--repeats 5]
+                                        [--threads 0] [--device cpu|cuda] [--skip-ops] [--bf16]
+
+Training step: forward + BCE + backward + Adam on random clouds of the preset's sizes,
+median over ``--repeats`` (after one warm-up).  In the same run it measures fp32 GEMM
+throughput and counts the FLOPs of every Linear layer of the forward pass (hooks), so the
+step is reported against a floor: 3 x forward-Linear FLOPs (forward + two backward GEMMs)
+over the measured GEMM rate.  Point ops: FPS, 3-NN by k-d tree vs brute force (same run,
+ratio), ball query at the preset's first SA level.  The last line printed is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import torch
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def _median_s(fn, repeats: int, device: torch.device) -> float:
+    fn()
+    _sync(device)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        _sync(device)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def gemm_gflops(device: torch.device, repeats: int = 5) -> float:
+    """Measured fp32 GEMM throughput (GFLOP/s) at a point-MLP-like shape [65536,128] x [128,128]."""
+    a = torch.randn(65536, 128, device=device)
+    b = torch.randn(128, 128, device=device)
+    sec = _median_s(lambda: a @ b, repeats, device)
+    return 2 * 65536 * 128 * 128 / sec / 1e9
+
+
+def forward_linear_flops(model: torch.nn.Module, run) -> int:
+    """FLOPs (2 per multiply-add) of all nn.Linear layers during ``run()``."""
+    total = [0]
+
+    def hook(mod, inp, _out):
+        total[0] += 2 * inp[0].numel() // mod.in_features * mod.in_features * mod.out_features
+
+    handles = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, torch.nn.Linear)]
+    try:
+        with torch.no_grad():
+            run()
+    finally:
+        for h in handles:
+            h.remove()
+    return total[0]
+
+
+def bench_train_step(preset: str, batch: int, repeats: int, device: torch.device, method: str = "ours",
+                     bf16: bool = False) -> dict:
+    from . import build_model, get_preset
+
+    p = get_preset(preset)
+    g = torch.Generator().manual_seed(0)
+    scene = (torch.rand(batch, p.n_scene, 3, generator=g) * torch.tensor([1.2, 0.8, 0.4])).to(device)
+    normals = torch.nn.functional.normalize(torch.randn(batch, p.n_scene, 3, generator=g), dim=-1).to(device)
+    obj = ((torch.rand(batch, p.n_object, 3, generator=g) - 0.5) * 0.2).to(device)
+    query = torch.randint(0, p.n_scene, (batch, 1), generator=g).to(device)
+    labels = torch.randint(0, 2, (batch, 1), generator=g).float().to(device)
+    model = build_model(method, p).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+
+    def step():
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+            logits = model(scene, normals, obj, query)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits.float(), labels)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    flops = forward_linear_flops(model, lambda: model(scene, normals, obj, query))
+    step_s = _median_s(step, repeats, device)
+    rate = gemm_gflops(device)
+    floor_s = 3 * flops / (rate * 1e9)
+    return {"train_step_ms": 1e3 * step_s, "train_forward_gflop": flops / 1e9, "gemm_gflops": rate,
+            "train_floor_ms": 1e3 * floor_s, "train_step_over_floor": step_s / floor_s,
+            "train_autocast_bf16": bf16, "batch": batch, "preset": p.name, "method": method, "n_scene": p.n_scene, "n_object": p.n_object}
+
+
+def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
+    from ..ops import ball_query, farthest_point_sample, knn
+    from . import get_preset
+
+    p = get_preset(preset)
+    g = torch.Generator().manual_seed(1)
+    scene = torch.rand(1, 10000, 3, generator=g).to(device)
+    queries = torch.rand(1, 200000, 3, generator=g).to(device)
+    batch_scene = torch.rand(32, p.n_scene, 3, generator=g).to(device)
+    out = {
+        "fps_10000_to_1000_ms": 1e3 * _median_s(lambda: farthest_point_sample(scene, 1000), repeats, device),
+        f"fps_b32_{p.n_scene}_to_{p.scene_npoints[0]}_ms":
+            1e3 * _median_s(lambda: farthest_point_sample(batch_scene, p.scene_npoints[0]), repeats, device),
+        f"ball_query_b32_{p.scene_npoints[0]}x{p.n_scene}_ms":
+            1e3 * _median_s(lambda: ball_query(batch_scene[:, :p.scene_npoints[0]], batch_scene,
+                                               p.scene_radii[0], p.scene_nsample), repeats, device),
+    }
+    brute_s = _median_s(lambda: knn(queries, scene, 3, backend="brute"), max(1, repeats // 2), device)
+    out["knn3_200k_into_10k_brute_ms"] = 1e3 * brute_s
+    if device.type == "cpu":
+        tree_s = _median_s(lambda: knn(queries, scene, 3, backend="kdtree"), repeats, device)
+        out["knn3_200k_into_10k_kdtree_ms"] = 1e3 * tree_s
+        out["knn_kdtree_speedup"] = brute_s / tree_s
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="small")
+    ap.add_argument("--method", default="ours")
+    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: leave torch's default)")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--skip-ops", action="store_true")
+    ap.add_argument("--bf16", action="store_true", help="train step under torch.autocast(bfloat16)")
+    args = ap.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    result = {"device": str(device), "threads": torch.get_num_threads(), "torch": torch.__version__}
+    if device.type == "cuda":
+        result["device_name"] = torch.cuda.get_device_name(device)
+    result.update(bench_train_step(args.preset, args.batch, args.repeats, device, args.method, args.bf16))
+    print(f"train step {result['train_step_ms']:.0f} ms (floor {result['train_floor_ms']:.0f} ms)", flush=True)
+    if not args.skip_ops:
+        result.update(bench_ops(args.preset, args.repeats, device))
+    print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in result.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
