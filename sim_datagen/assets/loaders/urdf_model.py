@@ -20,6 +20,10 @@ import trimesh.transformations as tf
 from .coacd_cache import cached_convex_parts, file_digest, load_mesh
 
 
+#: Name of the link added above a joint-less URDF's only link.
+EMPTY_ROOT = "o2o_root"
+
+
 def _origin(elem) -> np.ndarray:
     """4x4 of a URDF ``<origin xyz rpy>`` child of ``elem`` (identity when absent)."""
     o = elem.find("origin") if elem is not None else None
@@ -189,6 +193,14 @@ def write_collision_only(model: UrdfModel, out_path, cache_dir) -> Path:
                 m = ET.SubElement(geo, "mesh", {"filename": str(obj)})
                 if mesh.get("scale"):
                     m.set("scale", mesh.get("scale"))
+    if not model.joints:
+        # SAPIEN loads a joint-less URDF as a plain actor; a fixed joint below an empty
+        # root keeps it an articulation (fixed base, no dof) like every heavy object
+        robot = tree.getroot()
+        ET.SubElement(robot, "link", {"name": EMPTY_ROOT})
+        joint = ET.SubElement(robot, "joint", {"name": f"{EMPTY_ROOT}_joint", "type": "fixed"})
+        ET.SubElement(joint, "parent", {"link": EMPTY_ROOT})
+        ET.SubElement(joint, "child", {"link": model.root})
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     data = ET.tostring(tree.getroot(), encoding="unicode").encode()
