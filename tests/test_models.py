@@ -190,3 +190,15 @@ def test_bad_construction_and_missing_normals():
     with pytest.raises(ValueError, match="normals"):
         build_model("b-posnor", TINY)(scene, None, obj, query)
     assert Preset.from_dict(TINY.to_dict()) == TINY
+
+
+def test_cuda_forward_matches_cpu():
+    if not torch.cuda.is_available():
+        pytest.skip("no CUDA device on this machine: the model's CUDA path runs only where one exists")
+    torch.manual_seed(2)
+    model = build_model("ours", TINY, "placement").eval()
+    inputs = _inputs(seed=4)
+    with torch.no_grad():
+        cpu = model(*inputs)
+        gpu = model.cuda()(*[t.cuda() for t in inputs])
+    assert torch.allclose(gpu.cpu(), cpu, atol=1e-3)

@@ -174,3 +174,16 @@ def test_neighbour_bad_inputs():
         knn(torch.zeros(1, 4, 3), torch.zeros(1, 5, 3), 3, backend="gpu")
     with pytest.raises(ValueError):
         ball_query(torch.zeros(1, 4, 3), torch.zeros(1, 5, 3), 0.0, 4)
+
+
+def test_cuda_ops_match_cpu():
+    if not torch.cuda.is_available():
+        pytest.skip("no CUDA device on this machine: the CUDA paths (brute-force kNN, FPS on GPU) run only where one exists")
+    ref, query = _cloud(2, 500, seed=11, dup=20), _cloud(2, 300, seed=12)
+    d_cpu, _ = knn(query, ref, 3, backend="kdtree")
+    d_gpu, i_gpu = knn(query.cuda(), ref.cuda(), 3)
+    assert i_gpu.is_cuda and torch.allclose(d_gpu.cpu(), d_cpu, atol=1e-5)
+    assert torch.equal(farthest_point_sample(ref.cuda(), 64).cpu(), farthest_point_sample(ref, 64))
+    feats = torch.randn(2, 500, 5)
+    assert torch.allclose(interpolate_idw(query.cuda(), ref.cuda(), feats.cuda()).cpu(),
+                          interpolate_idw(query, ref, feats), atol=1e-4)

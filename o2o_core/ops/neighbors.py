@@ -26,8 +26,9 @@ import torch
 
 #: CPU problems with more query x reference pairs than this use the k-d tree.
 KDTREE_MIN_PAIRS = 1 << 20
-#: Brute force keeps at most this many pairwise distances in memory at once.
+#: Brute force keeps at most this many pairwise distances in memory at once (CPU / CUDA).
 BRUTE_CHUNK_PAIRS = 1 << 24
+BRUTE_CHUNK_PAIRS_CUDA = 1 << 26
 BACKENDS = ("auto", "brute", "kdtree")
 
 
@@ -49,7 +50,8 @@ def _knn_brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> torch.Tensor:
     batch, q, _ = query.shape
     n = ref.shape[1]
     idx = torch.empty(batch, q, k, dtype=torch.long, device=query.device)
-    chunk = max(1, BRUTE_CHUNK_PAIRS // max(1, n * batch))
+    budget = BRUTE_CHUNK_PAIRS_CUDA if query.device.type == "cuda" else BRUTE_CHUNK_PAIRS
+    chunk = max(1, budget // max(1, n * batch))
     for s in range(0, q, chunk):
         d2 = torch.cdist(query[:, s:s + chunk], ref, compute_mode="donot_use_mm_for_euclid_dist")
         idx[:, s:s + chunk] = torch.topk(d2, k, dim=-1, largest=False, sorted=True).indices
