@@ -25,6 +25,25 @@ from .base import LABEL_ITEM, Discard, SceneInstance, TaskEnv
 from .checks import contact_partners, settle, tilt_cos
 
 
+def add_ground_plane(scene, friction: float | None):
+    """Collision-only ground at z = 0; ``friction`` (static = dynamic) overrides the default.
+
+    The reference code created its ground without the 4.0/4.0 object material (SAPIEN
+    0.8's scene default applied); with 4.0 a pushed object slides only when the push acts
+    below ~1/8 of its width, so most pushes topple it.  Hence the option.
+    """
+    import sapien
+
+    material = None
+    if friction is not None:
+        if not friction >= 0:
+            raise ValueError(f"ground_friction must be >= 0, got {friction}")
+        material = sapien.physx.PhysxMaterial(float(friction), float(friction), 0.01)
+    ground = scene.add_ground(0.0, render=False, material=material)
+    ground.set_name("ground")
+    return ground
+
+
 class PushingEnv(TaskEnv):
     task = "pushing"
     DEFAULTS = {
@@ -38,13 +57,15 @@ class PushingEnv(TaskEnv):
         "settle_max_steps": 20000,
         "rest_still_steps": 500,      # after the push: still steps that count as resting
         "max_steps": 20000,
+        "ground_friction": None,      # None: the paper's 4.0 (the global default material)
     }
 
     def _build(self, rng, split, item=None, yaw: float | None = None, scale: float | None = None):
         from sim_datagen.physics import entity_world_meshes, make_scene
 
         cfg = self.config
-        scene = make_scene()                # invisible ground plane at z = 0
+        scene = make_scene(ground=False)
+        add_ground_plane(scene, cfg["ground_friction"])       # invisible, at z = 0
         item = item if item is not None else self.assets.sample(rng, split, heavy=False)
         yaw = float(rng.uniform(0, 2 * np.pi)) if yaw is None else float(yaw)
         scale = float(rng.uniform(*cfg["scene_scale_range"])) if scale is None else float(scale)
