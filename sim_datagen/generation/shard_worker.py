@@ -76,11 +76,11 @@ def run_shard(shard: ShardTask, progress=None) -> dict:
     t_start = time.perf_counter()
     identity = shard.identity
     env, camera = env_and_camera(identity)
+    seconds = Counter(setup=time.perf_counter() - t_start)   # env + camera creation (once per process)
     rng = np.random.default_rng(shard.seed)
     config = {**identity, "shard": {"index": shard.index, "name": shard.name, "seed": shard.seed,
                                     "quota": shard.quota}}
     writer = ShardWriter(shard.path, identity["task"], identity["split"], shard.name, GENERATOR_VERSION, config)
-    seconds = Counter()
     discards, scene_discards = Counter(), Counter()
     scene_cats: dict = {}
     object_cats: dict = {}
@@ -91,7 +91,9 @@ def run_shard(shard: ShardTask, progress=None) -> dict:
             raise RuntimeError(f"shard {shard.name}: {identity['max_scene_attempts']} scene attempts gave "
                                f"{writer.num_trials} of {shard.quota} trials (scene discards "
                                f"{dict(scene_discards)}, trial discards {dict(discards)})")
+        t0 = time.perf_counter()
         scene = env.build_scene(rng, identity["split"])
+        seconds["build_call"] += time.perf_counter() - t0   # build + settle as seen from here
         if not scene:
             scene_discards[scene.reason] += 1
             continue
@@ -103,7 +105,9 @@ def run_shard(shard: ShardTask, progress=None) -> dict:
         applicable, possible = env.masks(scene, scan)
         seconds["scan"] += time.perf_counter() - t0
         count = min(identity["trials_per_scene"], shard.quota - writer.num_trials)
+        t0 = time.perf_counter()
         trials = env.sample_trials(scene, scan, applicable, possible, rng, count, identity["split"])
+        seconds["sample"] += time.perf_counter() - t0      # acting objects + their clouds
         if not trials:
             scene_discards["no_trials_sampled"] += 1
             continue
