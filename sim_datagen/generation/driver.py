@@ -79,6 +79,9 @@ def _build_manifest(cfg: GenerationConfig, plan: dict, summaries: dict, runs: li
         "seconds": seconds,
         "cost_per_trial_s": {k: v / trials for k, v in seconds.items()} if trials else {},
         "trials_per_s_per_worker": trials / seconds["total"] if trials and seconds.get("total") else None,
+        # steady state: without the once-per-process imports and env/camera creation
+        "trials_per_s_per_worker_excl_setup": (trials / (seconds["total"] - seconds.get("setup", 0.0))
+                                               if trials and seconds.get("total") else None),
         "runs": runs,
         # machine rate of the latest run that generated anything (a resume with nothing to do has none)
         "trials_per_s": next((r["trials_per_s"] for r in reversed(runs) if r["trials"]), None),
