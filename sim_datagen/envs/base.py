@@ -140,9 +140,11 @@ class TrialOutcome:
 class TaskEnv:
     """Shared machinery of the four environments; subclasses implement the task.
 
-    Subclasses define ``task`` (name), ``DEFAULTS`` (config), ``_build(rng, split, **kw)``
-    returning a SceneInstance or Discard, ``sample_trials`` and ``_simulate(scene, trial)``
-    returning (label, reason, meta).
+    Subclasses define ``task`` (name), ``DEFAULTS`` (config options and their defaults),
+    ``_build(rng, split, **kw)`` returning a SceneInstance or Discard, and
+    ``_simulate(scene, trial)`` returning (label, reason, meta, timings) after putting
+    the acting object into ``scene.extras['acting_entity']`` (removed by ``_cleanup``);
+    stacking also overrides ``sample_trials``.  Unknown config keys are a ValueError.
     """
 
     task: str = ""
