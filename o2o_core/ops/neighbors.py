@@ -10,7 +10,7 @@ Backends (``backend=``):
 - ``"kdtree"``: ``scipy.spatial.cKDTree`` per cloud with ``workers=-1``; on CPU it wins by
   orders of magnitude at the paper's sizes (1M queries into 10k points: ~0.5 s versus
   ~30 s brute force on this machine).
-- ``"auto"`` (default): kdtree on CPU when Q·N exceeds :data:`KDTREE_MIN_PAIRS`,
+- ``"auto"`` (default): kdtree on CPU when Q·N per cloud exceeds :data:`KDTREE_MIN_PAIRS`,
   brute force otherwise and always on CUDA.
 
 Both backends return the same neighbours up to ties between equidistant points; the
@@ -24,8 +24,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-#: CPU problems with more query x reference pairs than this use the k-d tree.
-KDTREE_MIN_PAIRS = 1 << 20
+#: CPU problems with more query x reference pairs per cloud than this use the k-d tree
+#: (measured: at 256 x 1024 pairs, batch 32, the tree is ~4x faster; at 64 x 128 brute force wins).
+KDTREE_MIN_PAIRS = 1 << 15
 #: Brute force keeps at most this many pairwise distances in memory at once (CPU / CUDA).
 BRUTE_CHUNK_PAIRS = 1 << 24
 BRUTE_CHUNK_PAIRS_CUDA = 1 << 26
@@ -52,8 +53,11 @@ def _knn_brute(query: torch.Tensor, ref: torch.Tensor, k: int) -> torch.Tensor:
     idx = torch.empty(batch, q, k, dtype=torch.long, device=query.device)
     budget = BRUTE_CHUNK_PAIRS_CUDA if query.device.type == "cuda" else BRUTE_CHUNK_PAIRS
     chunk = max(1, budget // max(1, n * batch))
+    # GEMM-based distances on CUDA (fast; only near-ties within ~1e-6 m may reorder, and the
+    # returned distances are recomputed exactly); the exact difference form on CPU.
+    mode = "use_mm_for_euclid_dist" if query.device.type == "cuda" else "donot_use_mm_for_euclid_dist"
     for s in range(0, q, chunk):
-        d2 = torch.cdist(query[:, s:s + chunk], ref, compute_mode="donot_use_mm_for_euclid_dist")
+        d2 = torch.cdist(query[:, s:s + chunk], ref, compute_mode=mode)
         idx[:, s:s + chunk] = torch.topk(d2, k, dim=-1, largest=False, sorted=True).indices
     return idx
 
