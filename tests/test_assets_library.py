@@ -101,21 +101,30 @@ def test_determinism_across_processes():
     assert outs == {AssetLibrary().get("bowl", 7).digest()}
 
 
-def test_sample_is_category_balanced_and_respects_split():
+def test_sample_is_category_balanced_and_respects_split(monkeypatch):
     lib = AssetLibrary(pool_size=40)
     rng = np.random.default_rng(0)
-    for split in SPLITS:
+    for split in SPLITS:                        # real draws: right split and kind
         for heavy in (False, True):
-            counts = {}
-            for _ in range(60 if not heavy else 30):
+            for _ in range(3):
                 a = lib.sample(rng, split, heavy)
                 assert a.split == split and (a.kind == "articulated") == heavy
-                counts[a.category] = counts.get(a.category, 0) + 1
+    picked = []                                 # balance: count (category, index) choices cheaply
+    monkeypatch.setattr(lib, "get", lambda c, i, seed=0: picked.append((c, i)) or (c, i))
+    for split in SPLITS:
+        for heavy in (False, True):
+            picked.clear()
+            for _ in range(2000):
+                lib.sample(rng, split, heavy)
+            counts = {}
+            for c, i in picked:
+                assert shape_split(c, i) == split
+                counts[c] = counts.get(c, 0) + 1
             expected = categories_for_split(split, heavy)
             assert set(counts) == set(expected)
-            assert max(counts.values()) < 5 * min(counts.values())
-    test_cat = {a.category for a in (lib.sample(rng, "test_cat", h) for h in (0, 1) * 20)}
-    assert test_cat <= TEST_CATEGORIES
+            share = np.array(list(counts.values())) / 2000
+            assert np.all(np.abs(share - 1 / len(expected)) < 0.04), counts
+    assert set(categories_for_split("test_cat")) == TEST_CATEGORIES
 
 
 def test_shape_split_is_about_75_25():

@@ -189,11 +189,6 @@ def normalize_item_frame(visual: trimesh.Trimesh, parts: list[trimesh.Trimesh]):
     """
     lo, hi = visual.bounds
     shift = np.array([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
-    visual = visual.copy()
-    visual.apply_translation(shift)
-    moved = []
-    for p in parts:
-        q = p.copy()
-        q.apply_translation(shift)
-        moved.append(q)
-    return visual, moved
+    def moved(mesh):       # a new mesh from arrays: much cheaper than Trimesh.copy()
+        return trimesh.Trimesh(np.asarray(mesh.vertices) + shift, np.asarray(mesh.faces), process=False)
+    return moved(visual), [moved(p) for p in parts]

@@ -25,8 +25,20 @@ RING_SEGMENTS = 16
 
 
 def hull(points: np.ndarray) -> trimesh.Trimesh:
-    """Convex hull of ``points`` [k, 3] as a watertight trimesh (float64, outward faces)."""
-    return trimesh.convex.convex_hull(np.asarray(points, dtype=np.float64))
+    """Convex hull of ``points`` [k, 3] as a watertight trimesh (float64, outward faces).
+
+    Straight from qhull (scipy) with faces turned to agree with qhull's outward facet
+    normals: ~20x faster than ``trimesh.convex.convex_hull`` for the few-point pieces here.
+    """
+    from scipy.spatial import ConvexHull
+    pts = np.asarray(points, dtype=np.float64)
+    h = ConvexHull(pts)
+    faces = h.simplices.copy()
+    a, b, c = pts[faces[:, 0]], pts[faces[:, 1]], pts[faces[:, 2]]
+    flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), h.equations[:, :3]) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    used, inverse = np.unique(faces, return_inverse=True)
+    return trimesh.Trimesh(pts[used], inverse.reshape(-1, 3), process=False)
 
 
 def loft(bottom: np.ndarray, top: np.ndarray) -> trimesh.Trimesh:
@@ -81,18 +93,17 @@ def wall_ring(r_in0: float, r_out0: float, z0: float, r_in1: float, r_out1: floa
     """A band of a (possibly tapered) round wall as ``segments`` convex annular sectors.
 
     Inner/outer radii at the bottom (z0) and top (z1) of the band.  Adjacent sectors share
-    their side faces, so the ring is closed while its inside stays empty.
+    their side faces, so the ring is closed while its inside stays empty.  Each sector is
+    the loft between its two side quads; all sectors share one face template.
     """
-    pieces = []
-    step = 2 * np.pi / segments
-    for k in range(segments):
-        a = np.array([k * step, (k + 1) * step])
-        quads = []
-        for ang in a:  # the sector's cross-section quad at each of its two side angles
-            rz = np.array([(r_in0, z0), (r_out0, z0), (r_out1, z1), (r_in1, z1)])
-            quads.append(np.stack([rz[:, 0] * np.cos(ang), rz[:, 0] * np.sin(ang), rz[:, 1]], 1))
-        pieces.append(loft(quads[0], quads[1]))
-    return pieces
+    rz = np.array([(r_in0, z0), (r_out0, z0), (r_out1, z1), (r_in1, z1)], dtype=np.float64)
+    ang = np.arange(segments + 1) * (2 * np.pi / segments)
+    quads = np.stack([rz[None, :, 0] * np.cos(ang)[:, None], rz[None, :, 0] * np.sin(ang)[:, None],
+                      np.broadcast_to(rz[None, :, 1], (segments + 1, 4))], axis=2)     # [n+1, 4, 3]
+    first = loft(quads[0], quads[1])
+    faces = np.asarray(first.faces)
+    return [first] + [trimesh.Trimesh(np.concatenate([quads[k], quads[k + 1]]), faces, process=False)
+                      for k in range(1, segments)]
 
 
 def profile_wall_rings(outer: list[tuple[float, float]], thickness: float, floor: float,
@@ -172,12 +183,12 @@ def revolved_body(outer: list[tuple[float, float]], segments: int = VISUAL_SEGME
 
 def revolved_container(outer: list[tuple[float, float]], thickness: float, floor: float,
                        segments: int = VISUAL_SEGMENTS) -> Manifold:
-    """Open-top container: the outer profile minus the cavity (walls ``thickness``, floor ``floor``)."""
+    """Open-top container: one revolve of its wall cross-section (outer profile up, inner
+    profile down, floor ``floor`` thick, walls ``thickness`` thick measured horizontally).
+    No boolean operation is needed, so this is fast and exactly watertight."""
     inner = [(max(r - thickness, 1e-3), z) for r, z in _resample_from(outer, outer[0][1] + floor)]
-    top = outer[-1][1]
-    cavity = revolve([(0.0, inner[0][1])] + inner + [(inner[-1][0], top + 0.01), (0.0, top + 0.01)],
-                     segments)
-    return revolved_body(outer, segments) - cavity
+    section = [(0.0, outer[0][1])] + list(outer) + inner[::-1] + [(0.0, inner[0][1])]
+    return revolve(section, segments)
 
 
 def box_solid(center, size) -> Manifold:
