@@ -13,8 +13,9 @@
 #   5. A check that the result imports and resolves.
 #
 # Steps 2-4 are skipped when the content hash of their inputs is unchanged (stamps in
-# .setup-stamps/, keyed also on this script and on the venv's identity), so a second run
-# only does the check. Environment: VENV (default .venv), PYTHON (interpreter for a new venv).
+# .setup-stamps/, keyed also on the step's own code and on the venv's identity), so a
+# second run only does the check. The message package goes into place file by file by
+# rename, so processes already using the venv are not disturbed by a rebuild. Environment: VENV (default .venv), PYTHON (interpreter for a new venv).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 ROOT=$PWD
@@ -95,62 +96,79 @@ export PATH=$VENV/bin:$PATH VIRTUAL_ENV=$VENV
 # A recreated venv (new inode/mtime of pyvenv.cfg) invalidates every stamp.
 VENV_ID="$VENV $(stat -c '%i %Y' "$VENV/pyvenv.cfg")"
 
-# stamp_key FILE... -> hash of this script, the venv identity and the files' names + contents
-stamp_key() { { echo "$VENV_ID"; sha256sum tools/setup.sh "$@"; } | sha256sum | cut -d' ' -f1; }
-fresh() { [ -f "$STAMPS/$1.stamp" ] && [ "$(cat "$STAMPS/$1.stamp")" = "$2" ]; }
-mark() { mkdir -p "$STAMPS"; echo "$2" >"$STAMPS/$1.stamp"; }
+# Each step is a function; it reruns when its stamp key changes: the venv identity, the
+# step's own code (`declare -f`, so editing one step does not redo the others) and the
+# names + contents of its input files.
+stamp_key() {  # STEP FILE...
+  local step=$1; shift
+  { echo "$VENV_ID"; declare -f "$step"; sha256sum "$@"; } | sha256sum | cut -d' ' -f1
+}
+run_step() {  # STEP DESCRIPTION FILE...
+  local step=$1 what=$2; shift 2
+  local key; key=$(stamp_key "$step" "$@")
+  if [ -f "$STAMPS/$step.stamp" ] && [ "$(cat "$STAMPS/$step.stamp")" = "$key" ]; then
+    say "$what: up to date"
+    return
+  fi
+  local t0; t0=$(date +%s)
+  "$step"
+  mkdir -p "$STAMPS"
+  echo "$key" >"$STAMPS/$step.stamp"
+  say "$what: installed in $(( $(date +%s) - t0 )) s"
+}
 
-key=$(stamp_key requirements.txt constraints.txt)
-if fresh pip "$key"; then
-  say "Python packages: up to date"
-else
+python_packages() {
   say "installing Python packages from requirements.txt + constraints.txt (clean venv: several minutes; log: .setup-stamps/logs/pip.log)"
   logged pip-bootstrap "$PY" -m pip install --upgrade pip setuptools wheel -c constraints.txt
   logged pip "$PY" -m pip install --progress-bar off -r requirements.txt -c constraints.txt
-  mark pip "$key"
-  say "Python packages: installed ($(elapsed))"
-fi
+}
 
 # ---------------------------------------------------------------- 3. o2o_afford_msgs
-mapfile -t msg_files < <(find msg_schemas -path msg_schemas/build -prune -o -type f -print | LC_ALL=C sort)
-key=$(stamp_key constraints.txt "${msg_files[@]}")
 BUILD=$ROOT/msg_schemas/build
-if fresh msgs "$key"; then
-  say "o2o_afford_msgs: up to date"
-else
+message_package() {
   say "building o2o_afford_msgs (msg_schemas/) with CMake into $VENV"
+  local old_manifest
   old_manifest=$(cat "$BUILD/install_manifest.txt" 2>/dev/null || true)
   rm -rf "$BUILD"
-  export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV
-  logged msgs-configure cmake -S msg_schemas -B "$BUILD" -DCMAKE_BUILD_TYPE=Release \
+  AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV logged msgs-configure \
+    cmake -S msg_schemas -B "$BUILD" -DCMAKE_BUILD_TYPE=Release \
     -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$PY"
-  logged msgs-build cmake --build "$BUILD" -j "$(nproc)"
-  logged msgs-install cmake --install "$BUILD"
+  AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV logged msgs-build \
+    cmake --build "$BUILD" -j "$(nproc)"
+  DESTDIR=$BUILD/stage logged msgs-install cmake --install "$BUILD"
+  # Into place by rename (a new inode per file): a process of the shared venv that has the
+  # old library loaded keeps it, instead of seeing it rewritten under it (cmake --install
+  # overwrites in place).
+  local f
+  while IFS= read -r f; do
+    [ -n "$f" ] || continue
+    mkdir -p "$(dirname "$f")"
+    cp -P --preserve=mode,timestamps "$BUILD/stage$f" "$f.o2o-new"
+    mv -f "$f.o2o-new" "$f"
+  done < <(sort -u "$BUILD/install_manifest.txt")
   # Files the previous build installed and this one did not (a renamed message) go.
   comm -23 <(sort -u <<<"$old_manifest") <(sort -u "$BUILD/install_manifest.txt") \
     | while IFS= read -r f; do if [ -n "$f" ]; then rm -f -- "$f"; fi; done
-  mark msgs "$key"
-  say "o2o_afford_msgs: installed ($(elapsed))"
-fi
+}
 
 # ---------------------------------------------------------------- 4. this project
-key=$(stamp_key setup.py)
-if fresh project "$key"; then
-  say "o2o_afford_ros (editable install): up to date"
-else
+editable_install() {
   say "installing o2o_afford_ros into $VENV (editable: o2o_core, sim_datagen, o2o_afford_ros)"
   logged pip-project "$PY" -m pip install --no-deps --no-build-isolation -e .
-  mark project "$key"
-fi
-mapfile -t ament_files < <(ls -d setup.py package.xml tools/install_ament_files.py resource/* scripts/* config/* | LC_ALL=C sort)
-key=$(stamp_key "${ament_files[@]}")
-if fresh ament "$key"; then
-  say "ament index files: up to date"
-else
+}
+ament_index_files() {
   say "installing the ament index files of o2o_afford_ros into $VENV"
   "$PY" tools/install_ament_files.py
-  mark ament "$key"
-fi
+}
+
+files_of() { find "$@" -type f ! -path 'msg_schemas/build/*' | LC_ALL=C sort; }
+mapfile -t msg_files < <(files_of msg_schemas)
+mapfile -t ament_files < <(files_of setup.py package.xml tools/install_ament_files.py resource scripts config)
+
+run_step python_packages "Python packages" requirements.txt constraints.txt
+run_step message_package "o2o_afford_msgs" constraints.txt "${msg_files[@]}"
+run_step editable_install "o2o_afford_ros (editable install)" setup.py
+run_step ament_index_files "ament index files" "${ament_files[@]}"
 
 # ---------------------------------------------------------------- 5. check
 "$PY" - <<'EOF' || die "the installed environment does not work (see above)"
