@@ -45,11 +45,12 @@ class ArticulatedBuilder:
 
     # -------------------------------------------------------------- body parts
     def carcass(self, depth: float, width: float, height: float, wall: float, base: float = 0.0,
-                back: float | None = None, front_frame: bool = False):
+                back: float | None = None):
         """Open-front box: sides, top, bottom (on a plinth of height ``base``) and back.
 
-        ``front_frame`` adds nothing here; the front is the openings'.  Returns the inner
-        box (x0, x1, y0, y1, z0, z1) in the body frame.
+        The front (+x) stays open for drawers and doors; ``back`` is the back panel's
+        thickness (default ``wall``).  Returns the inner box (x0, x1, y0, y1, z0, z1) in
+        the body frame.
         """
         D, W, H, t = depth, width, height, wall
         b = t if back is None else back

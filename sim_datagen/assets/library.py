@@ -78,6 +78,7 @@ class AssetLibrary:
             raise ValueError(f"pool_size must be >= 4, got {pool_size}")
         self.pool_size = int(pool_size)
         self._memo: "OrderedDict[tuple, Asset]" = OrderedDict()
+        self._indices: dict[tuple[str, str], list[int]] = {}
 
     # ------------------------------------------------------------------ lookup
     def real_count(self, category: str) -> int:
@@ -110,8 +111,11 @@ class AssetLibrary:
 
     def indices(self, category: str, split: str) -> list[int]:
         """Instance indices of ``category`` that belong to ``split``."""
-        n = self.real_count(category) or (self.pool_size if self.procedural else 0)
-        return [i for i in range(n) if shape_split(category, i) == split]
+        key = (category, split)
+        if key not in self._indices:
+            n = self.real_count(category) or (self.pool_size if self.procedural else 0)
+            self._indices[key] = [i for i in range(n) if shape_split(category, i) == split]
+        return self._indices[key]
 
     def categories(self, split: str, heavy: bool | None = None) -> tuple[str, ...]:
         """Categories with at least one instance in ``split``."""
