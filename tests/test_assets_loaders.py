@@ -127,3 +127,14 @@ def test_folder_and_yaml_catalogue_feed_the_library(tmp_path):
     bad.write_text("assets:\n  - {path: data/misc/odd.obj}\n")
     with pytest.raises(ValueError, match="category"):
         load_catalog(bad)
+
+
+def test_prepare_command_caches_everything_once(tmp_path):
+    from o2o_core.cli import main
+    root = tmp_path / "data"
+    write_partnet_cabinet(root / "partnet" / "100")
+    write_l_shape(root / "files" / "kettle" / "odd.obj")
+    cache = tmp_path / "cache"
+    assert main(["assets", "prepare", "--catalog", str(root), "--cache-dir", str(cache), "--quiet"]) == 0
+    assert list((cache / "coacd").glob("*.npz")) and list((cache / "real").rglob("*_collision.urdf"))
+    assert main(["assets", "prepare", "--catalog", str(tmp_path / "nothing"), "--quiet"]) == 2

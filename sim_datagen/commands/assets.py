@@ -4,6 +4,7 @@
     o2o assets gallery --category cabinet,table --count 4 --out furniture.png
     o2o assets export  --category cabinet --index 3 --out DIR
     o2o assets bench   [--count 20] [--out bench.json]
+    o2o assets prepare --catalog DIR_OR_YAML [--cache-dir C]   # offline: decompose + write URDFs once
 """
 
 from __future__ import annotations
@@ -66,6 +67,23 @@ def _bench(args) -> int:
     return 0
 
 
+def _prepare(args) -> int:
+    """Load every catalogue entry once: coacd decompositions and collision URDFs get cached."""
+    from tqdm import tqdm
+    lib = _library(args)
+    todo = [(c, i) for c, entries in sorted(lib.catalog.entries.items()) for i in range(len(entries))]
+    if not todo:
+        raise ValueError(f"no usable assets in {args.catalog}; skipped: {lib.catalog.skipped}")
+    for category, index in tqdm(todo, desc="prepare", disable=args.quiet):
+        asset = lib.get(category, index)
+        if asset.kind == "articulated":
+            asset.urdf_collision_only_path
+    for reason in lib.catalog.skipped:
+        print(f"skipped: {reason}")
+    print(f"prepared {len(todo)} assets")
+    return 0
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser("assets", help="look at, export and time the asset library",
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -101,4 +119,9 @@ def register(subparsers) -> None:
     b.add_argument("--out", default=None, help="also write the numbers as JSON")
     b.add_argument("--quiet", action="store_true")
     b.set_defaults(func=_bench)
+    r = sub.add_parser("prepare", help="offline: convex-decompose and cache every catalogue asset")
+    r.add_argument("--catalog", required=True, help="YAML catalogue or folder of real data")
+    r.add_argument("--cache-dir", default=None, help="where decompositions / URDFs are cached")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=_prepare)
     parser.set_defaults(func=lambda args: parser.print_help() or 2)
