@@ -103,6 +103,22 @@ class PoseWatch:
         return None
 
 
+    def moved_since_last(self, max_rot_deg: float, max_move: float) -> bool:
+        """True when the body moved >= ``max_move`` (any axis) or turned >= ``max_rot_deg``
+        since the last call (or construction); the current pose becomes the reference."""
+        pose = self._body.entity_pose
+        p = pose.p.tolist()
+        w, i, j, k = pose.q.tolist()
+        w0, i0, j0, k0 = self.q0
+        if w * w0 + i * i0 + j * j0 + k * k0 < 0:
+            w, i, j, k = -w, -i, -j, -k
+        chord = math.sqrt((w - w0) ** 2 + (i - i0) ** 2 + (j - j0) ** 2 + (k - k0) ** 2)
+        moved = (max(abs(a - b) for a, b in zip(p, self.p0)) >= max_move
+                 or chord >= self._chord_limit(max_rot_deg))
+        self.p0, self.q0 = p, [w, i, j, k]
+        return moved
+
+
 def rigid_component(entity):
     """The PhysX rigid-body component of a SAPIEN entity (dynamic, static or link)."""
     import sapien.physx as px
@@ -207,20 +223,14 @@ def settle(scene, entities, still_steps: int, max_steps: int, max_step_move: flo
     consecutive still steps, or early once every body sleeps (nothing can move any more)
     and ``extra_still()`` holds.  Returns (settled, steps taken).
     """
-    prev = [(np.array(e.pose.p), np.array(e.pose.q)) for e in entities]
+    watches = [PoseWatch(e) for e in entities]
     still = 0
     for step in range(1, max_steps + 1):
         scene.step()
         ok = True
-        cur = []
-        for entity, (p0, q0) in zip(entities, prev):
-            pose = entity.pose
-            p, q = np.array(pose.p), np.array(pose.q)
-            cur.append((p, q))
-            if ok and (np.abs(p - p0).max() >= max_step_move
-                       or rotation_angle_deg(q0, q) >= max_step_rot_deg):
+        for watch in watches:
+            if watch.moved_since_last(max_step_rot_deg, max_step_move):
                 ok = False
-        prev = cur
         if ok and extra_still is not None:
             ok = bool(extra_still())
         still = still + 1 if ok else 0

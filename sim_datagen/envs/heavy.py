@@ -83,6 +83,28 @@ def hold_joints(art, targets: np.ndarray, set_qpos: bool = True) -> None:
         art.set_qvel(np.zeros(len(joints), dtype=np.float32))
 
 
+def exposed_up_samples(meshes, count: int, rng: np.random.Generator, min_clearance: float = 0.05,
+                       candidates: int = 32) -> np.ndarray:
+    """[k <= count, 3] random up-facing surface points with at least ``min_clearance`` of free
+    space straight above them (no face of ``meshes`` closer along +z).
+
+    Up-facing faces hidden inside geometry (a table leg's top under the table top, a tray
+    bottom inside a closed drawer) have no such space; dropping an item there only produces
+    a start collision.
+    """
+    pts = up_facing_samples(meshes, max(candidates, count), rng)
+    if len(pts) == 0:
+        return pts
+    merged = trimesh.util.concatenate(list(meshes))
+    origins = pts + np.array([0.0, 0.0, 1e-3])
+    ups = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
+    hits, ray_idx, _ = merged.ray.intersects_location(origins, ups, multiple_hits=False)
+    free = np.ones(len(pts), dtype=bool)
+    if len(hits):
+        free[ray_idx[(hits[:, 2] - origins[ray_idx, 2]) < min_clearance]] = False
+    return pts[free][:count]
+
+
 def up_facing_samples(meshes, count: int, rng: np.random.Generator, min_normal_z: float = 0.95,
                       max_z: float | None = None) -> np.ndarray:
     """[k <= count, 3] random points on up-facing faces of world meshes (area-weighted)."""

@@ -20,10 +20,10 @@ import numpy as np
 
 from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_CLUTTER, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
-from .checks import contact_partners, settle
+from .checks import all_asleep, contact_partners, settle
 from .drop import DROP_DEFAULTS, drop_test
-from .heavy import (closed_positions, hold_joints, load_heavy, open_positions, surface_below,
-                    up_facing_samples, world_bounds)
+from .heavy import (closed_positions, exposed_up_samples, hold_joints, load_heavy, open_positions,
+                    surface_below, world_bounds)
 
 #: Below the heavy object's bottom by this much an object has fallen off.
 FALL_MARGIN = 0.05
@@ -67,13 +67,15 @@ class PlacementEnv(TaskEnv):
         if clutter is None:
             clutter = int(rng.integers(cfg["max_clutter"] + 1))
         plan = clutter if isinstance(clutter, (list, tuple)) else [None] * int(clutter)
+        min_z = -FALL_MARGIN * max(scale, 1.0)
         t_settle = time.perf_counter()
         items, removed = [], {"start_collision": 0, "fell": 0, "no_surface": 0}
         for i, fixed in enumerate(plan):
             surfaces = [m for m, _ in entity_world_meshes(art)]
-            surfaces += [m for item in items for m, _ in entity_world_meshes(item[0])]
+            surfaces += [m for item in items if item[0].pose.p[2] > min_z      # not the fallen ones
+                         for m, _ in entity_world_meshes(item[0])]
             if fixed is None:
-                pts = up_facing_samples(surfaces, 1, rng)
+                pts = exposed_up_samples(surfaces, 1, rng)
                 asset = self.assets.sample(rng, split, heavy=False)
                 yaw = float(rng.uniform(0, 2 * np.pi))
                 s = float(rng.uniform(*cfg["clutter_scale_range"]))
@@ -91,15 +93,16 @@ class PlacementEnv(TaskEnv):
                 removed["start_collision"] += 1
                 continue
             items.append((entity, asset, s))
-            for _ in range(int(cfg["clutter_drop_steps"])):
+            for step in range(1, int(cfg["clutter_drop_steps"]) + 1):
                 scene.step()
+                if cfg["use_sleep"] and step % 50 == 0 and all_asleep(scene):
+                    break          # everything rests: the remaining steps would change nothing
         watch = [e for e, _, _ in items] + [link.entity for link in art.links[1:]]
         ok, steps = settle(scene, watch, cfg["settle_still_steps"], cfg["settle_max_steps"],
                            use_sleep=cfg["use_sleep"])
         settle_s = time.perf_counter() - t_settle
         if not ok:
             return Discard("scene_never_settled")
-        min_z = -FALL_MARGIN * max(scale, 1.0)
         kept = []
         for entity, asset, s in items:
             if entity.pose.p[2] < min_z:      # fell off: lies on the catch plane, touches nothing kept
