@@ -41,3 +41,8 @@ def test_bad_category_is_one_clear_error(capsys):
     assert "unknown category 'teapot'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["assets", "export", "--category", "mug"])          # --index and --out are required
+
+
+def test_check_sweep_passes_on_a_few_instances(capsys):
+    assert main(["assets", "check", "--count", "1", "--category", "can,safe", "--quiet"]) == 0
+    assert "0 failures" in capsys.readouterr().out

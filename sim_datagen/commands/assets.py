@@ -5,6 +5,7 @@
     o2o assets export  --category cabinet --index 3 --out DIR
     o2o assets bench   [--count 20] [--out bench.json]
     o2o assets prepare --catalog DIR_OR_YAML [--cache-dir C]   # offline: decompose + write URDFs once
+    o2o assets check   [--count 12] [--category C]             # physics sanity sweep
 """
 
 from __future__ import annotations
@@ -84,6 +85,34 @@ def _prepare(args) -> int:
     return 0
 
 
+def _check(args) -> int:
+    """Physics sanity over ``count`` instances per category; exit 1 if any fails."""
+    from tqdm import tqdm
+
+    from o2o_core.categories import ALL_CATEGORIES, is_heavy
+    from sim_datagen.physics.sanity import item_settles, joints_open_close
+    if args.count < 1:
+        raise ValueError(f"--count must be >= 1, got {args.count}")
+    lib = _library(args)
+    cats = _categories(args.category) if args.category else list(ALL_CATEGORIES)
+    failures, joints, items = [], 0, 0
+    for c, i in tqdm([(c, i) for c in cats for i in range(args.count)], desc="check", disable=args.quiet):
+        asset = lib.get(c, i, args.seed)
+        if is_heavy(c):
+            joints += sum(p.joint is not None for p in asset.parts)
+            failures += [f"{asset.name}: {r}" for r in joints_open_close(asset)]
+        else:
+            items += 1
+            reason = item_settles(asset)
+            if reason:
+                failures.append(f"{asset.name}: {reason}")
+    for f in failures:
+        print(f)
+    print(f"checked {items} items and {joints} joints of {len(cats) * args.count - items} articulated "
+          f"assets: {len(failures)} failures")
+    return 1 if failures else 0
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser("assets", help="look at, export and time the asset library",
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -124,4 +153,10 @@ def register(subparsers) -> None:
     r.add_argument("--cache-dir", default=None, help="where decompositions / URDFs are cached")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=_prepare)
+    k = sub.add_parser("check", help="physics sanity sweep: items settle, joints open and close")
+    k.add_argument("--count", type=int, default=12, help="instances per category")
+    k.add_argument("--category", default=None, help="only these categories (comma-separated)")
+    k.add_argument("--quiet", action="store_true")
+    common(k)
+    k.set_defaults(func=_check)
     parser.set_defaults(func=lambda args: parser.print_help() or 2)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-# Checked on 72 procedural instances (98 joints): with these gains every joint reaches
-# its limits; an over-damped drive aimed exactly at a limit creeps and stalls ~1 mm short,
-# so drive_to_limit aims a little beyond the limit and lets the joint limit stop it.
+# With these gains every joint of the procedural library reaches its limits
+# (`o2o assets check --count 12`: 72 articulated instances, 99 joints, 0 failures); an
+# over-damped drive aimed exactly at a limit creeps and stalls ~1 mm short, so
+# drive_to_limit aims a little beyond the limit and lets the joint limit stop it.
 DRIVE_STIFFNESS = 1000.0
 DRIVE_DAMPING = 100.0
 DRIVE_FORCE_LIMIT = 100.0
