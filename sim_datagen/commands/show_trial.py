@@ -58,6 +58,10 @@ def draw_trial(sample: dict, meta: dict, scan_meta: dict, task: str, out: str, z
     xyz, app, pos = sample["scene_xyz"], sample["applicable"], sample["possible"]
     c2w = np.asarray(scan_meta.get("cambase2world", np.eye(4)))
     start, final = acting_clouds(task, sample, meta, c2w)
+    scene_motion = None
+    if "scene_start_pose" in meta and "scene_final_pose" in meta:
+        ends = np.array([meta["scene_start_pose"]["p"], meta["scene_final_pose"]["p"]], float)
+        scene_motion = ends @ np.linalg.inv(c2w)[:3, :3].T + np.linalg.inv(c2w)[:3, 3]
     colours = np.where(pos[:, None], [0.2, 0.7, 0.3], np.where(app[:, None], [0.45, 0.65, 0.95], [0.7, 0.7, 0.7]))
     fig = plt.figure(figsize=(13, 6.5))
     point = sample["point"]
@@ -65,10 +69,13 @@ def draw_trial(sample: dict, meta: dict, scan_meta: dict, task: str, out: str, z
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         keep = np.ones(len(xyz), bool) if lim is None else (np.abs(xyz - point) < lim).all(1)
         ax.scatter(*xyz[keep].T, c=colours[keep], s=1.5 if lim is None else 4, depthshade=False)
-        ax.scatter(*start.T, c="orange", s=2 if lim is None else 5, label="acting object, start")
+        ax.scatter(*start.T, c="orange", s=2 if lim is None else 5, alpha=0.35, label="acting object, start")
         if final is not None:
-            ax.scatter(*final.T, c="purple", s=2 if lim is None else 5, alpha=0.5, label="acting object, final")
+            ax.scatter(*final.T, c="purple", s=2 if lim is None else 5, alpha=0.8, label="acting object, final")
         ax.scatter(*point, c="red", s=80, marker="*", label="interaction point")
+        if scene_motion is not None:      # pushing/stacking: where the scene object went
+            ax.quiver(*scene_motion[0], *(scene_motion[1] - scene_motion[0]), color="black",
+                      arrow_length_ratio=0.2, linewidth=2, label="scene object motion")
         if lim is not None:
             centre = np.concatenate([xyz[keep], start]).mean(0) if keep.any() else point
             for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
@@ -79,7 +86,7 @@ def draw_trial(sample: dict, meta: dict, scan_meta: dict, task: str, out: str, z
             for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), (lo + hi) / 2):
                 setter(c - half, c + half)
         ax.view_init(elev=25, azim=200)      # looking roughly along cambase +x, like the camera
-        ax.set_xlabel("x (cambase, m)"), ax.set_ylabel("y"), ax.set_zlabel("z up (m)")
+        ax.set_xlabel("x (cambase, m)"), ax.set_ylabel("y"), ax.set_zlabel("z")
         ax.set_title(title)
         if k == 0:
             ax.legend(loc="upper left", fontsize=8, markerscale=3)
