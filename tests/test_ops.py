@@ -40,7 +40,7 @@ def _fps_reference(x: np.ndarray, k: int, start: int) -> list[int]:
 @pytest.mark.parametrize("n,k,dup", [(50, 10, 0), (40, 40, 10), (7, 12, 3), (1, 4, 0)])
 def test_fps_matches_reference(n, k, dup):
     x = _cloud(2, n, seed=n, dup=dup)
-    got = farthest_point_sample(x, k)
+    got = farthest_point_sample(x, k, backend="torch")
     assert got.shape == (2, k) and got.dtype == torch.long
     for b in range(2):
         assert got[b].tolist() == _fps_reference(x[b].double().numpy(), k, 0)
@@ -54,12 +54,28 @@ def test_fps_seeded_start_is_reproducible_and_spread():
     b = farthest_point_sample(x, 20, start=None, generator=torch.Generator().manual_seed(5))
     assert torch.equal(a, b)
     starts = torch.tensor([3, 7, 11])
-    c = farthest_point_sample(x, 20, start=starts)
+    c = farthest_point_sample(x, 20, start=starts, backend="torch")
     assert torch.equal(c[:, 0], starts)
     # farthest-point property: the 2nd pick is the farthest point from the start
     for i in range(3):
         d = (x[i] - x[i, starts[i]]).norm(dim=-1)
         assert c[i, 1] == torch.argmax(d)
+
+
+@pytest.mark.parametrize("n,k,dup", [(500, 100, 0), (300, 280, 150), (9, 20, 4)])
+def test_fps_open3d_backend_gives_the_same_set(n, k, dup):
+    x = _cloud(3, n, seed=k, dup=dup)
+    starts = torch.tensor([0, 4, 8])
+    ref = farthest_point_sample(x, k, start=starts, backend="torch")
+    fast = farthest_point_sample(x, k, start=starts, backend="open3d")
+    assert fast.shape == (3, k)
+    for b in range(3):
+        assert set(fast[b].tolist()) == set(ref[b].tolist())
+        assert int(starts[b]) in fast[b].tolist()
+        if k <= n:
+            assert len(set(fast[b].tolist())) == k                      # never repeats, duplicates or not
+            assert fast[b].tolist() == sorted(fast[b].tolist())          # ascending index order
+    assert torch.equal(farthest_point_sample(x, k, start=starts), fast)  # auto picks open3d on CPU
 
 
 def test_fps_bad_inputs():
@@ -71,6 +87,8 @@ def test_fps_bad_inputs():
         farthest_point_sample(torch.zeros(1, 5, 3), 0)
     with pytest.raises(ValueError):
         farthest_point_sample(torch.zeros(1, 5, 3), 2, start=9)
+    with pytest.raises(ValueError):
+        farthest_point_sample(torch.zeros(1, 5, 3), 2, backend="magic")
 
 
 def _knn_reference(q, r, k):
@@ -183,7 +201,7 @@ def test_cuda_ops_match_cpu():
     d_cpu, _ = knn(query, ref, 3, backend="kdtree")
     d_gpu, i_gpu = knn(query.cuda(), ref.cuda(), 3)
     assert i_gpu.is_cuda and torch.allclose(d_gpu.cpu(), d_cpu, atol=1e-5)
-    assert torch.equal(farthest_point_sample(ref.cuda(), 64).cpu(), farthest_point_sample(ref, 64))
+    assert torch.equal(farthest_point_sample(ref.cuda(), 64).cpu(), farthest_point_sample(ref, 64, backend="torch"))
     feats = torch.randn(2, 500, 5)
     assert torch.allclose(interpolate_idw(query.cuda(), ref.cuda(), feats.cuda()).cpu(),
                           interpolate_idw(query, ref, feats), atol=1e-4)
