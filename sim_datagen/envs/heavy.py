@@ -31,6 +31,43 @@ def load_heavy(scene, asset, scale: float = 1.0):
     return art, labels
 
 
+def has_movable_part(asset) -> bool:
+    """True when the articulated asset has a prismatic or revolute joint."""
+    return any(p.joint is not None for p in asset.parts)
+
+
+def load_static_heavy(scene, asset, scale: float = 1.0):
+    """A heavy asset without movable parts (a table) as one static body at the origin.
+
+    A fixed-base articulation joins PhysX's simulation islands: an object landing on it
+    wakes every item resting on it, and each trial then pays for all of them until they
+    fall asleep again.  A static body wakes nothing.  Same boxes, same visual meshes.
+    Returns (entity, {}) -- no link labels, everything is LABEL_HEAVY.
+    """
+    import sapien
+
+    from sim_datagen.physics import mesh_registry
+
+    if asset.spec is None or has_movable_part(asset):
+        raise ValueError(f"{asset.name} needs an articulation (movable parts or a URDF)")
+    spec = asset.spec.scaled(float(scale))
+    offsets = spec.link_offsets()
+    builder = scene.create_actor_builder()
+    material = sapien.physx.get_default_material()
+    visuals = []
+    for link in spec.links:
+        off = offsets[link.name]
+        for box in link.boxes:
+            builder.add_box_collision(sapien.Pose((np.asarray(box.center) + off).tolist()),
+                                      [v / 2 for v in box.size], material)
+        for mesh in link.visual_meshes():
+            visuals.append(mesh.copy().apply_translation(off))
+    builder.set_physx_body_type("static")
+    entity = builder.build(name=asset.name)
+    mesh_registry.register(entity, visuals, 1.0)
+    return entity, {}
+
+
 def movable_joints(art) -> list:
     """The articulation's 1-dof joints, in qpos order."""
     return list(art.active_joints)

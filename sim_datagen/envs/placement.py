@@ -1,10 +1,10 @@
 """Placement: put the acting object stably on a cluttered heavy object (paper sec. 4.1).
 
-Scene: a fixed heavy object of the split's heavy categories at the origin, each part
-closed or opened to a random degree with equal probability, then 0..``max_clutter``
-clutter items (the split's item categories) dropped one by one on random up-facing
-surfaces and left to settle; an item that collides at its start is removed, as is one
-that falls off.  The whole scene must come to rest (5000 still steps within 20000),
+Scene: a fixed heavy object of the split's heavy categories at the origin (one static
+body when it has no movable parts), each part closed or opened to a random degree with
+equal probability, then 0..``max_clutter`` clutter items (the split's item categories)
+dropped one by one on random exposed up-facing surfaces and left to settle; an item
+that collides at its start is removed, as is one that falls off.  The whole scene must come to rest (5000 still steps within 20000),
 else the scene is discarded.
 
 Trial: the acting object (random yaw and scale) starts with its cambase box centre at
@@ -22,8 +22,8 @@ from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_CLUTTER, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
 from .checks import all_asleep, contact_partners, settle
 from .drop import DROP_DEFAULTS, drop_test
-from .heavy import (closed_positions, exposed_up_samples, hold_joints, load_heavy, open_positions,
-                    surface_below, world_bounds)
+from .heavy import (closed_positions, exposed_up_samples, has_movable_part, hold_joints, load_heavy,
+                    load_static_heavy, open_positions, surface_below, world_bounds)
 
 #: Below the heavy object's bottom by this much an object has fallen off.
 FALL_MARGIN = 0.05
@@ -55,14 +55,20 @@ class PlacementEnv(TaskEnv):
         add_ground(scene, CATCH_PLANE_Z).set_name("catch_plane")   # far below: fallen items come to rest
         heavy = heavy if heavy is not None else self.assets.sample(rng, split, heavy=True)
         scale = float(rng.uniform(*cfg["heavy_scale_range"]))
-        art, link_labels = load_heavy(scene, heavy, scale)
-        closed = closed_positions(heavy, art, scale)
-        opened = open_positions(art, closed)
-        if joint_fractions is None:
-            joint_fractions = [float(rng.uniform()) if rng.uniform() < cfg["open_probability"] else 0.0
-                               for _ in closed]
-        qpos = closed + np.asarray(joint_fractions, dtype=np.float64) * (opened - closed)
-        hold_joints(art, qpos)
+        articulated = heavy.spec is None or has_movable_part(heavy)
+        if articulated:
+            art, link_labels = load_heavy(scene, heavy, scale)
+            closed = closed_positions(heavy, art, scale)
+            opened = open_positions(art, closed)
+            if joint_fractions is None:
+                joint_fractions = [float(rng.uniform()) if rng.uniform() < cfg["open_probability"] else 0.0
+                                   for _ in closed]
+            qpos = closed + np.asarray(joint_fractions, dtype=np.float64) * (opened - closed)
+            hold_joints(art, qpos)
+            part_entities = [link.entity for link in art.links[1:]]
+        else:                                   # no parts: a static body (wakes no clutter)
+            art, link_labels = load_static_heavy(scene, heavy, scale)
+            part_entities = []
 
         if clutter is None:
             clutter = int(rng.integers(cfg["max_clutter"] + 1))
@@ -97,7 +103,7 @@ class PlacementEnv(TaskEnv):
                 scene.step()
                 if cfg["use_sleep"] and step % 50 == 0 and all_asleep(scene):
                     break          # everything rests: the remaining steps would change nothing
-        watch = [e for e, _, _ in items] + [link.entity for link in art.links[1:]]
+        watch = [e for e, _, _ in items] + part_entities
         ok, steps = settle(scene, watch, cfg["settle_still_steps"], cfg["settle_max_steps"],
                            use_sleep=cfg["use_sleep"])
         settle_s = time.perf_counter() - t_settle
@@ -115,14 +121,14 @@ class PlacementEnv(TaskEnv):
         bodies = [(art, LABEL_HEAVY, heavy.name)] + [(e, LABEL_CLUTTER, e.name) for e, _, _ in kept]
         meta = {
             "scene_category": heavy.category, "scene_index": heavy.index, "scene_seed": heavy.seed,
-            "scene_scale": scale, "joint_qpos": [float(v) for v in art.qpos],
+            "scene_scale": scale, "joint_qpos": [float(v) for v in art.qpos] if articulated else [],
             "clutter": [{"category": a.category, "index": a.index, "scale": s, "pose": pose_dict(e)}
                         for e, a, s in kept],
             "clutter_removed": removed, "settle_steps": steps,
         }
         return SceneInstance(scene, bodies, (bounds[0] + bounds[1]) / 2, scene.physx_system.pack(),
                              seed=0, split=split, meta=meta, timings={"settle": settle_s},
-                             extras={"articulation": art, "link_labels": link_labels,
+                             extras={"heavy": art, "link_labels": link_labels,
                                      "min_z": min_z, "top_z": float(bounds[1][2])})
 
     # ------------------------------------------------------------------ trials
