@@ -64,10 +64,16 @@ class LinkSpec:
     boxes: list[BoxShape]
     visuals: list[trimesh.Trimesh] | None = None     # None: the boxes are the visual too
     up_surfaces: list[UpSurface] = field(default_factory=list)
+    _box_meshes: tuple | None = field(default=None, repr=False, compare=False)
 
     def visual_meshes(self) -> list[trimesh.Trimesh]:
-        """Visual meshes in the link frame (what a camera sees)."""
-        return list(self.visuals) if self.visuals is not None else [b.mesh() for b in self.boxes]
+        """Visual meshes in the link frame (what a camera sees); built once, then shared."""
+        if self.visuals is not None:
+            return list(self.visuals)
+        key = tuple(self.boxes)
+        if self._box_meshes is None or self._box_meshes[0] != key:
+            self._box_meshes = (key, [b.mesh() for b in self.boxes])
+        return list(self._box_meshes[1])
 
 
 @dataclass(frozen=True)

@@ -120,7 +120,11 @@ class Asset:
         return out
 
     def link_meshes(self) -> dict[str, list[trimesh.Trimesh]]:
-        """Visual meshes per link, each in its link frame (what a camera sees)."""
+        """Visual meshes per link, each in its link frame (what a camera sees).
+
+        The meshes are shared with the asset (as is ``visual_mesh``): copy before changing
+        one in place.
+        """
         self._need_articulated()
         if self.spec is None:
             return dict(self.real_link_meshes)

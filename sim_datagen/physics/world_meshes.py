@@ -42,12 +42,10 @@ def _entity_meshes(entity) -> list[tuple[trimesh.Trimesh, str]]:
     else:
         component = entity.find_component_by_type(sapien.physx.PhysxRigidBaseComponent)
         meshes = _shape_meshes(component) if component is not None else []
-    out = []
-    for m in meshes:
-        w = m.copy()
-        w.apply_transform(world)
-        out.append((w, entity.name))
-    return out
+    R, t = world[:3, :3], world[:3, 3]
+    # new meshes from transformed arrays: much cheaper than Trimesh.copy() + apply_transform
+    return [(trimesh.Trimesh(np.asarray(m.vertices) @ R.T + t, np.asarray(m.faces), process=False), entity.name)
+            for m in meshes]
 
 
 def entity_world_meshes(obj) -> list[tuple[trimesh.Trimesh, str]]:
