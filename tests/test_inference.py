@@ -22,6 +22,7 @@ def _predictor(method="ours", dtype="fp32", task="placement", scene=None, seed=0
     pred = Predictor(model, device="cpu", dtype=dtype, seed_chunk=5)
     if scene is not None:  # spread the logits so probability differences are meaningful
         calibrate_logits(model, pred.predict(scene[0], scene[2], scene_normals=scene[1]).seed_logits)
+        pred = Predictor(model, device="cpu", dtype=dtype, seed_chunk=5)   # it copies the weights
     return pred
 
 

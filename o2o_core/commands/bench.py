@@ -24,6 +24,8 @@ def register(subparsers) -> None:
                    help="time the reference on a subset of seeds (scaled linearly) when it would take "
                         "longer than S seconds (default 60)")
     p.add_argument("--seed", type=int, default=0, help="seed of the scene, object and random weights")
+    p.add_argument("--threads", type=int, default=None, metavar="T",
+                   help="torch CPU threads (default: torch's default, one per core)")
     p.set_defaults(func=_run)
 
 
@@ -38,6 +40,12 @@ def _run(args) -> int:
         raise ValueError(f"--yaw-samples must be >= 1, got {args.yaw_samples}")
     if not args.reference_budget > 0:
         raise ValueError(f"--reference-budget must be > 0, got {args.reference_budget}")
+    if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {args.threads}")
+        import torch
+
+        torch.set_num_threads(args.threads)
     result = run_benchmark(preset=args.preset, device=args.device, yaw_samples=args.yaw_samples,
                            repeats=args.repeats, bf16=args.bf16, reference_budget_s=args.reference_budget,
                            seed=args.seed)

@@ -91,6 +91,7 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
     pred = Predictor(model, device=device, dtype="fp32")
     calib = pred.predict(scene, obj, scene_normals=normals, num_seeds=min(k, 128))
     calibrate_logits(model, calib.seed_logits)
+    pred = Predictor(model, device=device, dtype="fp32")        # rebuilt: it copies the weights
 
     _log("warm-up, then the fast path (fp32)")
     pred.predict(scene, obj, scene_normals=normals)

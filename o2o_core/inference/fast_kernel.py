@@ -27,6 +27,7 @@ import torch
 import torch.nn.functional as F
 
 from o2o_core.inference.folding import fold_shared_mlp
+from o2o_core.inference.parallel import run_tasks
 
 #: Seeds per GEMM block: 16 seeds x 1000 points x 128 channels = 8 MB of float32.
 DEFAULT_SEED_CHUNK = 16
@@ -77,11 +78,11 @@ class FastKernelScorer:
         return torch.addmm(self.b1, object_feats.float().reshape(-1, object_feats.shape[-1]),
                            self.w1_object_t).reshape(*object_feats.shape[:-1], -1)
 
-    def _block(self, scene_half, object_half_y, kernel_base_y, seeds, neighbours):
-        """Conv_object of one block of c seeds, one yaw -> [c, H_out] float32."""
+    def _block(self, scene_half, object_half_y, kernel_base_y, seeds, neighbours, y, s):
+        """Conv_object of one block of c seeds (``s``: first seed), yaw ``y`` -> [c, H_out] float32."""
         c, m, hid = seeds.shape[0], kernel_base_y.shape[0], scene_half.shape[1]
         queries = (kernel_base_y.unsqueeze(0) + seeds.unsqueeze(1)).reshape(c * m, 3)
-        idx, w = neighbours(queries)                                      # [c*m, t] each
+        idx, w = neighbours(queries, y, slice(s, s + c))                  # [c*m, t] each
         h = F.embedding_bag(idx, scene_half, per_sample_weights=w.to(scene_half.dtype), mode="sum")
         h = h.view(c, m, hid).add_(object_half_y).relu_()
         if not self.hidden:
@@ -102,8 +103,8 @@ class FastKernelScorer:
             object_half: [Y, m, H] from :meth:`object_half`.
             kernel_base: [Y, m, 3] kernel points of each yaw relative to the seed (centred frame).
             seeds: [k, 3] seed positions (centred frame).
-            neighbours: callable, queries [Q, 3] -> (idx [Q, t] into the n scene points,
-                normalised eq.-1 weights [Q, t]); called once per block.
+            neighbours: callable (queries [c*m, 3], yaw y, seed slice) -> (idx [c*m, t] into
+                the n scene points, normalised eq.-1 weights [c*m, t]); called once per block.
             workers: blocks run concurrently on this many threads, each with single-threaded
                 torch ops (coarse-grained parallelism: no per-op thread barrier, which
                 matters on a small, shared CPU).  1 = sequential with torch's own threads.
@@ -114,26 +115,12 @@ class FastKernelScorer:
         y_count, k = kernel_base.shape[0], seeds.shape[0]
         out = torch.empty(y_count, k, self.out_dim, dtype=torch.float32, device=scene_half.device)
         blocks = [(y, s) for y in range(y_count) for s in range(0, k, self.seed_chunk)]
-        inference = torch.is_inference_mode_enabled()      # thread-local: pass it to the workers
 
-        def run(block):
-            y, s = block
-            with torch.inference_mode(inference), torch.no_grad():
+        def task(y, s):
+            def run():
                 out[y, s:s + self.seed_chunk] = self._block(scene_half, object_half[y], kernel_base[y],
-                                                            seeds[s:s + self.seed_chunk], neighbours)
+                                                            seeds[s:s + self.seed_chunk], neighbours, y, s)
+            return run
 
-        if workers <= 1 or len(blocks) == 1:
-            for block in blocks:
-                run(block)
-            return out
-        from concurrent.futures import ThreadPoolExecutor
-
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
-            with ThreadPoolExecutor(max_workers=int(workers)) as pool:
-                for _ in pool.map(run, blocks):
-                    pass
-        finally:
-            torch.set_num_threads(threads)
+        run_tasks([task(y, s) for y, s in blocks], workers)
         return out

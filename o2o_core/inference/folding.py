@@ -51,3 +51,30 @@ def fold_shared_mlp(mlp: nn.Sequential) -> list[tuple[torch.Tensor, torch.Tensor
         out.append(fold_linear_bn(lin, bn))
         i = j + 1
     return out
+
+
+def fold_model_batchnorm(model: nn.Module) -> nn.Module:
+    """A deep copy of ``model`` (eval mode) with every Linear -> BatchNorm1d pair folded.
+
+    Inside each ``nn.Sequential`` a Linear directly followed by a BatchNorm1d becomes one
+    Linear with bias (:func:`fold_linear_bn`) and the BatchNorm becomes ``nn.Identity``:
+    the same function in eval mode, one pass over the activations fewer per layer.
+    """
+    import copy
+
+    folded = copy.deepcopy(model).eval()
+    for seq in folded.modules():
+        if not isinstance(seq, nn.Sequential):
+            continue
+        names = list(seq._modules)
+        for a, b in zip(names[:-1], names[1:]):
+            lin, bn = seq._modules[a], seq._modules[b]
+            if isinstance(lin, nn.Linear) and isinstance(bn, nn.BatchNorm1d):
+                w, bias = fold_linear_bn(lin, bn)
+                new = nn.Linear(lin.in_features, lin.out_features, bias=True).to(w.device)
+                with torch.no_grad():
+                    new.weight.copy_(w)
+                    new.bias.copy_(bias)
+                seq._modules[a] = new
+                seq._modules[b] = nn.Identity()
+    return folded

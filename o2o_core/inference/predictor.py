@@ -46,7 +46,7 @@ class Prediction:
         yaws: [Y] the yaws searched (radians; yaws[0] = 0 = the object as given).
         applicable: [n] bool task mask.
         inference_ms: wall time of the whole ``predict`` call.
-        timings: per-stage milliseconds (normals, encode, fps, knn, kernel, interpolate).
+        timings: per-stage milliseconds (normals, encoders + seed FPS, knn, kernel, interpolate).
         task: the model's task.
     """
 
@@ -95,17 +95,22 @@ class Predictor:
         dtype: 'fp32' or 'bf16' (bf16: the kernel MLP's hidden layers in bfloat16).
         model_id: digest of the weights (default: computed from the state dict).
         seed_chunk: seeds per GEMM block of the fast path.
+
+    The fast path works on copies of the weights made here (BN folded): build a new
+    Predictor after changing the model's weights.
     """
 
     def __init__(self, model, device: str = "auto", dtype: str = "fp32", model_id: str | None = None,
                  seed_chunk: int | None = None):
         from o2o_core.inference.fast_kernel import DEFAULT_SEED_CHUNK, FastKernelScorer
+        from o2o_core.inference.folding import fold_model_batchnorm
 
         if dtype not in DTYPES:
             raise ValueError(f"unknown dtype {dtype!r}; expected one of {', '.join(DTYPES)}")
         self.device = resolve_device(device)
         self.dtype = dtype
         self.model = model.to(self.device).eval()
+        self.fast_model = fold_model_batchnorm(self.model)   # BN folded everywhere (fast path only)
         self.task = model.task
         self.model_id = model_id or weights_digest(model)
         chunk = seed_chunk or (DEFAULT_SEED_CHUNK if self.device.type == "cpu" else 256)
@@ -150,6 +155,7 @@ class Predictor:
             reference: use the straightforward reference path (for checks and ``o2o bench``).
         """
         from o2o_core.inference.normals import estimate_normals
+        from o2o_core.inference.parallel import default_workers
         from o2o_core.inference.seed_scoring import encode, fast_seed_logits, reference_seed_logits
         from o2o_core.inference.yaw import rotate_about_z, yaw_grid
         from o2o_core.ops import farthest_point_sample, idw_weights
@@ -175,21 +181,22 @@ class Predictor:
             t0 = time.perf_counter()
             scene_t = torch.from_numpy(scene).to(dev)
             objects = rotate_about_z(torch.from_numpy(obj).to(dev), torch.from_numpy(yaws))
-            enc = encode(self.model, scene_t, torch.from_numpy(normals).to(dev), objects)
-            t1 = time.perf_counter()
-            seed_idx = farthest_point_sample(scene_t.unsqueeze(0), k)[0]
+            net = self.model if reference else self.fast_model
+            enc, seed_idx = encode(net, scene_t, torch.from_numpy(normals).to(dev), objects,
+                                   side_task=lambda: farthest_point_sample(scene_t.unsqueeze(0), k)[0],
+                                   workers=default_workers(dev))
             t2 = time.perf_counter()
             if reference:
                 logits = reference_seed_logits(self.model, enc, seed_idx)
             else:
-                logits = fast_seed_logits(self.model, self.scorer, enc, seed_idx, timings)
+                logits = fast_seed_logits(self.fast_model, self.scorer, enc, seed_idx, timings)
             t3 = time.perf_counter()
             nn_idx, nn_w = idw_weights(scene_t.unsqueeze(0), scene_t[seed_idx].unsqueeze(0), t_idw)
             full = (logits.float()[:, nn_idx[0]] * nn_w[0].unsqueeze(0)).sum(dim=-1)      # [Y, n]
             heat = torch.sigmoid(full.max(dim=0).values).cpu().numpy()
             probs = torch.sigmoid(logits.float()).cpu().numpy()                         # [Y, k]
             t4 = time.perf_counter()
-        timings.update(encode_ms=1e3 * (t1 - t0), fps_ms=1e3 * (t2 - t1),
+        timings.update(encode_and_fps_ms=1e3 * (t2 - t0),
                        seed_scoring_ms=1e3 * (t3 - t2), interpolate_ms=1e3 * (t4 - t3))
         heat = np.where(applicable, heat, 0.0).astype(np.float32)
         best = probs.argmax(axis=0)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
+from o2o_core.inference.parallel import run_tasks
 from o2o_core.inference.three_nn import KdTreeNN, idw_from_distances, three_nn_brute
 
 
@@ -54,14 +55,25 @@ class Encodings:
 
 
 def encode(model, scene_xyz: torch.Tensor, scene_normals: torch.Tensor | None,
-           objects: torch.Tensor) -> Encodings:
-    """Run Enc_scene once on scene [n, 3] and Enc_object once on the batch objects [Y, m, 3]."""
+           objects: torch.Tensor, side_task=None, workers: int = 1) -> tuple[Encodings, object]:
+    """Run Enc_scene once on scene [n, 3] and Enc_object once on the batch objects [Y, m, 3].
+
+    The two encoders (the object one followed by ``side_task()``, if given, e.g. the FPS
+    of the seeds) run as two tasks on ``workers`` threads (parallel.py).  Returns the
+    encodings and ``side_task``'s result.
+    """
     normals = scene_normals.unsqueeze(0) if scene_normals is not None else None
-    scene_feats = model.encode_scene(scene_xyz.unsqueeze(0), normals)[0]
-    object_feats, object_global = model.encode_object(objects)
+
+    def scene_task():
+        return model.encode_scene(scene_xyz.unsqueeze(0), normals)[0]
+
+    def object_task():
+        return model.encode_object(objects), (side_task() if side_task is not None else None)
+
+    scene_feats, ((object_feats, object_global), side) = run_tasks([scene_task, object_task], workers)
     base = model.kernel_points(objects) + model.object_offset(objects).unsqueeze(1)
     centred = scene_xyz - model.scene_center(scene_xyz.unsqueeze(0))[0]
-    return Encodings(scene_xyz, centred, scene_feats, objects, object_feats, object_global, base)
+    return Encodings(scene_xyz, centred, scene_feats, objects, object_feats, object_global, base), side
 
 
 def kernel_queries(enc: Encodings, seed_idx: torch.Tensor) -> torch.Tensor:
@@ -92,9 +104,10 @@ def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
                      timings: dict | None = None) -> torch.Tensor:
     """Seed logits [Y, k] by the fast exact path; adds ``knn_ms``/``kernel_ms`` to ``timings``.
 
-    On CPU the 3-NN of each block of kernel points is a query of one k-d tree built per
-    scene, made inside the block's worker thread (``torch.get_num_threads()`` workers);
-    on CUDA it is a chunked brute force.
+    On CPU one k-d tree per scene proposes 3-NN candidates of all Y·k·m kernel points in
+    one multi-threaded call; each block re-ranks its own (exactly) inside its worker thread
+    (``torch.get_num_threads()`` workers).  On CUDA the 3-NN is a chunked brute force.
+    ``knn_ms`` is the candidate search; the per-block re-ranking counts in ``kernel_ms``.
     """
     if model.kernel_conv is None:
         return _model_score(model, enc, seed_idx)
@@ -104,16 +117,17 @@ def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
     if enc.centred.device.type == "cpu":
         tree = KdTreeNN(enc.centred, t)
         workers = torch.get_num_threads()
+        cand = tree.candidates(kernel_queries(enc, seed_idx).reshape(-1, 3))      # one parallel call
+        cand = cand.view(*enc.kernel_base.shape[:1], seed_idx.shape[0], -1, cand.shape[-1])
+        knn_seconds.append(time.perf_counter() - t0)
 
-        def neighbours(queries):
-            start = time.perf_counter()
-            idx, dist = tree.query(queries, workers=1)
-            knn_seconds.append(time.perf_counter() - start)
+        def neighbours(queries, y, seeds):
+            idx, dist = tree.rerank(queries, cand[y, seeds].reshape(queries.shape[0], -1))
             return idx, idw_from_distances(dist)
     else:
         workers = 1
 
-        def neighbours(queries):
+        def neighbours(queries, y, seeds):
             idx, dist = three_nn_brute(queries, enc.centred, t)
             return idx, idw_from_distances(dist)
     pooled = scorer.pooled(scorer.scene_half(enc.scene_feats), scorer.object_half(enc.object_feats),
@@ -121,7 +135,7 @@ def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
     logits = critic_logits(model, enc, seed_idx, pooled)
     if timings is not None:
         spent = 1e3 * (time.perf_counter() - t0)
-        knn = 1e3 * sum(knn_seconds) / max(1, workers)
+        knn = 1e3 * sum(knn_seconds)
         timings["knn_ms"] = timings.get("knn_ms", 0.0) + knn
         timings["kernel_ms"] = timings.get("kernel_ms", 0.0) + spent - knn
     return logits

@@ -9,8 +9,8 @@ neighbours swap, so "nearly the same neighbours" is not good enough):
   then the 3 smallest.
 - :func:`three_nn_kdtree` (the fast CPU path): a k-d tree proposes the ``t + 1`` nearest
   candidates, their squared distances are recomputed with the very same expression and
-  the ``t`` smallest are kept (stable order).  ``scipy.spatial.cKDTree``; the tree is
-  built once per scene (:class:`KdTreeNN`) and queried from worker threads.
+  the ``t`` smallest are kept (stable order).  ``pykdtree`` (or scipy's ``cKDTree``),
+  built once per scene (:class:`KdTreeNN`).
 
 Shapes: ``query`` [Q, 3], ``ref`` [N, 3], same frame (metres).  Results:
 (idx [Q, t] long, dist [Q, t] Euclidean, ascending) as torch tensors on query's device.
@@ -62,37 +62,53 @@ def three_nn_brute(query: torch.Tensor, ref: torch.Tensor, t: int = 3,
 def three_nn_kdtree(query: torch.Tensor, ref: torch.Tensor, t: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
     """t-NN via a k-d tree on CPU (all cores), re-ranked with :func:`squared_distances`."""
     _check(query, ref, t)
-    idx, dist = KdTreeNN(ref, t).query(query.detach().cpu(), workers=-1)
+    idx, dist = KdTreeNN(ref, t).query(query.detach().cpu())
     return idx.to(query.device), dist.to(query.device, query.dtype)
 
 
 class KdTreeNN:
-    """A k-d tree over ``ref`` [N, 3] (CPU) answering exact t-NN queries like :func:`three_nn_kdtree`.
+    """A k-d tree over ``ref`` [N, 3] (CPU) answering exact t-NN queries.
 
-    Built once per scene and shared by worker threads (scipy's query releases the GIL and
-    is thread-safe); each query uses ``workers`` threads (1 inside a thread pool).
+    :meth:`candidates` proposes the t + 1 nearest points of many queries in one call
+    (``pykdtree``, float32 and OpenMP over all cores, when installed; else scipy's
+    ``cKDTree`` with all cores); :meth:`rerank` recomputes their squared distances with
+    :func:`squared_distances` and keeps the t smallest (stable), so the result equals
+    :func:`three_nn_brute`'s.  ``rerank`` is cheap and can run per block in worker threads.
     """
 
     def __init__(self, ref: torch.Tensor, t: int = 3):
-        from scipy.spatial import cKDTree
-
         _check(ref[:1], ref, t)
         self.ref = ref.detach().cpu().float().contiguous()
         self.t = int(t)
         self.k = min(self.t + 1, self.ref.shape[0])
-        self.tree = cKDTree(self.ref.numpy())
+        try:
+            from pykdtree.kdtree import KDTree
+            self._tree, self._pykdtree = KDTree(self.ref.numpy()), True
+        except ImportError:
+            from scipy.spatial import cKDTree
+            self._tree, self._pykdtree = cKDTree(self.ref.numpy()), False
 
-    def query(self, query: torch.Tensor, workers: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
-        """(idx [Q, t] long, dist [Q, t]) of ``query`` [Q, 3] (CPU float32)."""
-        query_c = query.detach().float().contiguous()
-        _, ii = self.tree.query(query_c.numpy(), k=self.k, workers=workers)
-        cand = torch.from_numpy(np.asarray(ii, dtype=np.int64).reshape(query_c.shape[0], self.k))
-        cand_d2 = squared_distances(query_c.unsqueeze(1), self.ref[cand])
+    def candidates(self, query: torch.Tensor) -> torch.Tensor:
+        """[Q, t + 1] long candidate indices (t + 1 nearest by the tree) of ``query`` [Q, 3]."""
+        q = np.ascontiguousarray(query.detach().cpu().float().numpy())
+        if self._pykdtree:
+            _, ii = self._tree.query(q, k=self.k)
+        else:
+            _, ii = self._tree.query(q, k=self.k, workers=-1)
+        return torch.from_numpy(np.asarray(ii, dtype=np.int64).reshape(q.shape[0], self.k))
+
+    def rerank(self, query: torch.Tensor, cand: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(idx [Q, t] long, dist [Q, t]) from candidates ``cand`` [Q, t + 1] of ``query`` [Q, 3]."""
+        cand_d2 = squared_distances(query.detach().float().unsqueeze(1), self.ref[cand])
         if self.k > self.t:
             order = torch.sort(cand_d2, dim=1, stable=True).indices[:, :self.t]
             cand = torch.gather(cand, 1, order)
             cand_d2 = torch.gather(cand_d2, 1, order)
         return cand, cand_d2.sqrt()
+
+    def query(self, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(idx [Q, t] long, dist [Q, t]) of ``query`` [Q, 3]."""
+        return self.rerank(query, self.candidates(query))
 
 
 def three_nn(query: torch.Tensor, ref: torch.Tensor, t: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
