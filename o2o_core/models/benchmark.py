@@ -111,12 +111,17 @@ def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
             1e3 * _median_s(lambda: ball_query(batch_scene[:, :p.scene_npoints[0]], batch_scene,
                                                p.scene_radii[0], p.scene_nsample), repeats, device),
     }
-    brute_s = _median_s(lambda: knn(queries, scene, 3, backend="brute"), max(1, repeats // 2), device)
-    out["knn3_200k_into_10k_brute_ms"] = 1e3 * brute_s
+    # brute force is timed on the first 1/10 of the queries and scaled linearly (it is
+    # linear in Q); the k-d tree on all of them
+    sub = queries[:, : queries.shape[1] // 10]
+    brute_s = 10 * _median_s(lambda: knn(sub, scene, 3, backend="brute"), max(1, repeats // 2), device)
+    out["knn3_200k_into_10k_brute_ms_scaled_from_20k"] = 1e3 * brute_s
     if device.type == "cpu":
         tree_s = _median_s(lambda: knn(queries, scene, 3, backend="kdtree"), repeats, device)
         out["knn3_200k_into_10k_kdtree_ms"] = 1e3 * tree_s
         out["knn_kdtree_speedup"] = brute_s / tree_s
+        out["fps_10000_to_1000_torch_ms"] = 1e3 * _median_s(
+            lambda: farthest_point_sample(scene, 1000, backend="torch"), repeats, device)
     return out
 
 
