@@ -4,8 +4,8 @@ Scene: a fixed heavy object of the split's heavy categories at the origin (one s
 body when it has no movable parts), each part closed or opened to a random degree with
 equal probability, then 0..``max_clutter`` clutter items (the split's item categories)
 dropped one by one on random exposed up-facing surfaces and left to settle; an item
-that collides at its start is removed, as is one that falls off.  The whole scene must come to rest (5000 still steps within 20000),
-else the scene is discarded.
+that collides at its start is removed, as is one that falls off.  The whole scene must
+come to rest (5000 still steps within 20000), else the scene is discarded.
 
 Trial: the acting object (random yaw and scale) starts with its cambase box centre at
 p + r_T(O) (1 cm above p) and is released; :func:`~.drop.drop_test` decides.
