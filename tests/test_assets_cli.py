@@ -15,7 +15,7 @@ def test_gallery_writes_a_png_with_every_tile(tmp_path):
                  "--columns", "2", "--out", str(out), "--quiet"]) == 0
     img = np.asarray(Image.open(out).convert("RGB"))
     assert img.shape[1] == 128 and img.shape[0] > 2 * 64
-    tiles = [img[28 + r * 82: 28 + r * 82 + 64, c * 64:(c + 1) * 64] for r in range(2) for c in range(2)]
+    tiles = [img[28 + r * 94: 28 + r * 94 + 64, c * 64:(c + 1) * 64] for r in range(2) for c in range(2)]
     assert all((t < 240).any(axis=2).mean() > 0.05 for t in tiles)       # something drawn in each tile
 
 

@@ -83,16 +83,18 @@ def gallery(assets: list, columns: int = 4, tile: int = 256, title: str | None =
     columns = max(1, min(columns, len(assets)))
     rows = (len(assets) + columns - 1) // columns
     head = 28 if title else 0
-    canvas = Image.new("RGB", (columns * tile, rows * (tile + 18) + head), "white")
+    label = 30                                    # two text lines under each tile
+    canvas = Image.new("RGB", (columns * tile, rows * (tile + label) + head), "white")
     draw = ImageDraw.Draw(canvas)
     if title:
         draw.text((8, 8), title, fill=(0, 0, 0))
     for k, asset in enumerate(assets):
         r, c = divmod(k, columns)
         img = Image.fromarray(render(asset_meshes(asset), tile))
-        x, y = c * tile, head + r * (tile + 18)
+        x, y = c * tile, head + r * (tile + label)
         canvas.paste(img, (x, y))
         s = asset.size
-        draw.text((x + 4, y + tile + 2), f"{asset.name}  {s[0]:.2f}x{s[1]:.2f}x{s[2]:.2f} m",
-                  fill=(40, 40, 40))
+        draw.text((x + 4, y + tile + 1), asset.name, fill=(40, 40, 40))
+        draw.text((x + 4, y + tile + 14), f"{s[0]:.2f} x {s[1]:.2f} x {s[2]:.2f} m ({asset.split})",
+                  fill=(90, 90, 90))
     return canvas
