@@ -10,7 +10,7 @@ The acting object starts 1 cm above the interaction point (r_T(O)) and is releas
    motion > 1e-4 m fails it.
 
 Each phase stops as soon as the trial has failed.  Both phases also stop early, as a
-success, once every body in the scene sleeps (checked every 50/100 steps): a sleeping
+success, once every body in the scene sleeps (checked every 10 steps): a sleeping
 scene cannot move again without an outside push, so the remaining steps would change
 nothing.  ``use_sleep=False`` runs every step, as the reference code (which disabled
 sleeping) did.
@@ -57,7 +57,7 @@ def drop_test(scene, entity, config: dict, min_z: float, use_sleep: bool = True)
         why = watch.exceeded(config["phase1_max_rot_deg"], max_xy=config["phase1_max_xy"], min_z=min_z)
         if why:
             return False, f"phase1_{why}", {"steps": steps}
-        if use_sleep and i % 50 == 49 and all_asleep(scene):
+        if use_sleep and i % 10 == 9 and all_asleep(scene):
             # nothing moves any more: phase 1 ends here as it is, phase 2 sees no motion
             return True, "stable", {"steps": steps, "asleep_at": steps}
 
@@ -68,6 +68,6 @@ def drop_test(scene, entity, config: dict, min_z: float, use_sleep: bool = True)
         why = watch.exceeded(config["phase2_max_rot_deg"], max_xyz=config["phase2_max_move"], min_z=min_z)
         if why:
             return False, f"phase2_{why}", {"steps": steps}
-        if use_sleep and i % 50 == 49 and all_asleep(scene):
+        if use_sleep and i % 10 == 9 and all_asleep(scene):
             return True, "stable", {"steps": steps, "asleep_at": steps}
     return True, "stable", {"steps": steps}
