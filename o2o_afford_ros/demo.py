@@ -6,7 +6,8 @@
    object for each demo task (placement: a cluttered table; fitting: a cabinet with an open
    drawer), switches the node's ``task`` parameter, publishes ``object_cloud`` and then
    ``scene_cloud`` a few times, and receives ``result``;
-3. writes ``<out>/<task>.png`` (heatmap over the scene, top suggestions marked), prints the
+3. writes ``<out>/<task>.png`` (heatmap over the scene, top suggestions marked) and
+   ``<out>/summary.json`` (poses, scores, latencies, scene provenance), prints the
    top poses with scores and the end-to-end latency (publish -> result received, median
    over repeats after one warm-up) next to the node's inference time;
 4. stops the node with SIGINT and checks it exits cleanly.
@@ -14,6 +15,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -119,6 +121,19 @@ def report_task(task: str, summary: dict, out_dir: Path, description: str) -> Pa
     return path
 
 
+def task_record(task: str, summary: dict, demo) -> dict:
+    """JSON-able summary of one task for ``<out>/summary.json``."""
+    result = summary["result"]
+    return dict(task=task, scene=demo.meta, model_id=result.model_id, points=int(len(summary["xyz"])),
+                latency_ms_median=summary["latency_ms"], inference_ms_median=summary["inference_ms"],
+                suggestions=[dict(score=float(s.score), point_index=int(s.point_index),
+                                  position=[s.pose.position.x, s.pose.position.y, s.pose.position.z],
+                                  orientation_xyzw=[s.pose.orientation.x, s.pose.orientation.y,
+                                                    s.pose.orientation.z, s.pose.orientation.w],
+                                  contact_point=[s.contact_point.x, s.contact_point.y, s.contact_point.z])
+                             for s in result.suggestions])
+
+
 def run_demo(weights: dict[str, str], source: str = "auto", out_dir: str | Path = "demo_out",
              repeats: int = 3, timeout: float = 60.0, seed: int = 0, save: bool = False,
              tasks: tuple[str, ...] | None = None) -> int:
@@ -147,7 +162,7 @@ def run_demo(weights: dict[str, str], source: str = "auto", out_dir: str | Path 
     proc = start_node(namespace, {"task": tasks[0], "weights": paths[tasks[0]], "trigger": "topic"}, log_path)
     print(f"node started (pid {proc.pid}, namespace {namespace}, log {log_path})")
     client = AffordanceClient(namespace, node_name="demo_publisher")
-    failures = []
+    failures, records = [], []
     try:
         if not client.wait_for_node(timeout=90.0):
             raise RuntimeError(f"node did not come up in 90 s (exit code {proc.poll()}); log:\n{_tail(log_path)}")
@@ -160,6 +175,7 @@ def run_demo(weights: dict[str, str], source: str = "auto", out_dir: str | Path 
             if summary["result"].task != task:
                 failures.append(f"{task}: result says task {summary['result'].task!r}")
             report_task(task, summary, out_dir, scenes[task].describe().split(": ", 1)[1])
+            records.append(task_record(task, summary, scenes[task]))
     except RuntimeError as exc:
         failures.append(str(exc))
     finally:
@@ -171,5 +187,6 @@ def run_demo(weights: dict[str, str], source: str = "auto", out_dir: str | Path 
     if failures:
         print("\nDEMO FAILED:\n  " + "\n  ".join(failures), file=sys.stderr)
         return 1
-    print(f"\ndemo done in {total:.1f} s: node stopped cleanly; pictures in {out_dir}/")
+    (out_dir / "summary.json").write_text(json.dumps(dict(tasks=records, total_s=total), indent=2) + "\n")
+    print(f"\ndemo done in {total:.1f} s: node stopped cleanly; pictures and summary.json in {out_dir}/")
     return 0

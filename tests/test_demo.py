@@ -7,6 +7,7 @@ so it checks the demo's plumbing whether or not trained weights have shipped.
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import subprocess
@@ -62,6 +63,9 @@ def test_demo_runs_end_to_end(weights, tmp_path):
         assert f"== {task}" in run.stdout
     assert "#1 score" in run.stdout and "end-to-end latency" in run.stdout
     assert "node stopped cleanly" in run.stdout
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert [t["task"] for t in summary["tasks"]] == list(demo_scenes.DEMO_TASKS)
+    assert all(t["suggestions"] and t["latency_ms_median"] > 0 for t in summary["tasks"])
 
 
 def test_demo_with_the_shipped_weights(tmp_path):
