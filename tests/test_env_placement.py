@@ -115,3 +115,19 @@ def test_small_run_yields_positives_and_negatives(env):
     for trial, _ in outcomes:
         assert trial.object_xyz.shape == (1000, 3) and trial.object_xyz.dtype == np.float32
         assert trial.point_index >= 0
+
+
+def test_sleep_shortcut_gives_the_labels_of_the_full_step_count(lib, table_scene):
+    """use_sleep=False runs all 2000 + 10000 steps, as the reference code; same labels."""
+    full = make_env("placement", lib, {"use_sleep": False})
+    top = table_scene.extras["top_z"]
+    hx = lib.get("table", 0).size[0] / 2
+    for point, asset, yaw in (([-0.15, 0.0, top], lib.get("mug", 0), 0.4),
+                              ([hx - 0.01, -0.6, top], lib.get("kettle", 0), np.pi)):
+        trial = full.make_trial(table_scene, point, asset, yaw, 1.0)
+        fast = make_env("placement", lib).run_trial(table_scene, trial)
+        slow = full.run_trial(table_scene, trial)
+        assert slow.label == fast.label, (slow, fast)
+        if slow.label:
+            assert slow.meta["steps"] == 12001 and fast.meta["steps"] < 1000
+            assert slow.meta["final_pose"]["p"] == pytest.approx(fast.meta["final_pose"]["p"], abs=1e-6)
