@@ -200,4 +200,5 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
     finished = max(step + 1, start_step) if len(sampler) else start_step
     return {"step": finished, "train_seconds": train_seconds,
             "samples_per_s": float(np.median(rates)) if rates else math.nan,
-            "checkpoint": str(run_dir / "checkpoint.safetensors"), "val": last_val}
+            "checkpoint": str(run_dir / "checkpoint.safetensors"), "val": last_val,
+            "hardware": extra_base["hardware"]}

@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# The run behind docs/RESULTS.md: simulate data for all four tasks, train the five methods
+# per task, evaluate, and ship `ours` as o2o_core/weights/<task>.*.
+#
+#   tools/results_pipeline.sh data|train|eval|ship|all      (from the repository root, venv active)
+#
+# Sizes are set for the 2-core development machine (see docs/RESULTS.md); override with
+# the environment: DATA (default data), RUNS (runs), STEPS (train steps per run),
+# EVAL_TRIALS / TRAIN_TRIALS_<TASK>, WORKERS (datagen processes), PARALLEL (concurrent trainings).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+DATA=${DATA:-data}
+RUNS=${RUNS:-runs}
+STEPS=${STEPS:-100}
+WORKERS=${WORKERS:-2}
+PARALLEL=${PARALLEL:-2}
+EVAL_TRIALS=${EVAL_TRIALS:-200}
+TASKS=${TASKS:-"placement fitting pushing stacking"}
+METHODS=${METHODS:-"ours b-posnor b-bbox b-3branch ablated"}
+POINTS="--points 1024 --object-points 256"          # the small preset's n; objects subsampled to m=128
+
+train_trials() {  # labelled training trials per task (low positive rates get more)
+  case "$1" in
+    pushing) echo "${TRAIN_TRIALS_PUSHING:-900}" ;;
+    stacking) echo "${TRAIN_TRIALS_STACKING:-700}" ;;
+    *) echo "${TRAIN_TRIALS_OTHER:-600}" ;;
+  esac
+}
+
+stage_data_eval() {
+  for task in $TASKS; do
+    for split in train_cat_test_shape test_cat; do
+      o2o datagen --task "$task" --split "$split" --trials "$EVAL_TRIALS" --out "$DATA" --workers "$WORKERS" \
+        --seed 1 --trials-per-scene 10 --trials-per-shard 50 $POINTS --no-progress \
+        --target-positives 24 --max-trials $((EVAL_TRIALS * 2))
+    done
+  done
+}
+
+stage_data_train() {
+  for task in $TASKS; do
+    o2o datagen --task "$task" --split train_cat_train_shape --trials "$(train_trials "$task")" --out "$DATA" \
+      --workers "$WORKERS" --seed 0 --trials-per-scene 20 --trials-per-shard 50 $POINTS --no-progress \
+      --target-positives 120 --max-trials $((2 * $(train_trials "$task")))
+  done
+}
+
+train_one() {  # task method
+  local out="$RUNS/$1-$2"
+  local resume=""
+  [ -f "$out/train_state.pt" ] && resume="--resume"
+  o2o train --task "$1" --method "$2" --data "$DATA" --out "$out" --steps "$STEPS" --threads 1 \
+    --checkpoint-every $((STEPS / 4)) --val-every $((STEPS / 4)) --val-size 96 --log-every 5 \
+    --no-progress $resume > "$RUNS/logs/train-$1-$2.log" 2>&1
+}
+
+stage_train() {
+  mkdir -p "$RUNS/logs"
+  local jobs=()
+  for task in $TASKS; do for method in $METHODS; do jobs+=("$task $method"); done; done
+  local running=0
+  for job in "${jobs[@]}"; do
+    train_one $job &
+    running=$((running + 1))
+    if [ "$running" -ge "$PARALLEL" ]; then wait -n; running=$((running - 1)); fi
+  done
+  wait
+}
+
+stage_eval() {
+  mkdir -p "$RUNS/eval"
+  for task in $TASKS; do
+    runs=()
+    for method in $METHODS; do runs+=("$RUNS/$task-$method"); done
+    o2o eval --task "$task" --data "$DATA" --runs "${runs[@]}" --out "$RUNS/eval/$task.json" \
+      --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval/$task.md"
+  done
+  o2o eval --from-reports "$RUNS"/eval/*.json --markdown "$RUNS/eval/comparison.md"
+  o2o eval --from-reports "$RUNS"/eval/*.json --ablation --markdown "$RUNS/eval/ablation.md"
+}
+
+stage_ship() {
+  for task in $TASKS; do
+    python -m o2o_core.training.ship --run "$RUNS/$task-ours" --report "$RUNS/eval/$task.json" \
+      --dest o2o_core/weights
+  done
+}
+
+case "${1:-all}" in
+  data) stage_data_eval; stage_data_train ;;
+  data-eval) stage_data_eval ;;
+  data-train) stage_data_train ;;
+  train) stage_train ;;
+  eval) stage_eval ;;
+  ship) stage_ship ;;
+  all) stage_data_eval; stage_data_train; stage_train; stage_eval; stage_ship ;;
+  *) echo "usage: $0 data|data-eval|data-train|train|eval|ship|all" >&2; exit 2 ;;
+esac
