@@ -7,11 +7,10 @@ BN statistics drawn at random, critic calibrated on this scene so the heatmap sp
 the same process; ratios are what to compare across machines.
 
 The reference (seed_scoring.reference_seed_logits) is timed on all k seeds when it is
-expected to take at most ``reference_budget_s``; otherwise on the first k' FPS seeds
-(the FPS order is deterministic, so these are the same seeds the full run uses) and its
-seed-scoring time is scaled by k / k'.  ``max_abs_diff`` then compares the heatmaps of
-the fast path and the reference built from those same k' seeds; ``max_abs_diff_seeds``
-compares the per-seed probabilities of the full fast run with the reference's.
+expected to take at most ``reference_budget_s``; otherwise on k' FPS seeds and its
+seed-scoring time is scaled by k / k' (the per-seed cost is constant).  ``max_abs_diff``
+then compares the heatmaps of the fast path and the reference both built from the same
+k' seeds, ``max_abs_diff_seeds`` their per-seed probabilities.
 """
 
 from __future__ import annotations
@@ -110,7 +109,7 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
     reference_ms = ref.inference_ms - ref_scoring + ref_scoring * k / ref_k
     fast_same = fast if ref_k == k else pred.predict(scene, obj, scene_normals=normals, num_seeds=ref_k)
     max_abs_diff = float(np.abs(fast_same.heatmap - ref.heatmap).max())
-    max_abs_diff_seeds = float(np.abs(fast.seed_scores[:ref_k] - ref.seed_scores).max())
+    max_abs_diff_seeds = float(np.abs(fast_same.seed_scores - ref.seed_scores).max())
 
     _log("floor: FLOPs of the object-kernel MLP / measured GEMM throughput")
     widths = [model.kernel_conv.mlp[0].in_features] + [
