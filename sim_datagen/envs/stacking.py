@@ -4,9 +4,11 @@ Scene (built in reverse, as the reference code does):
 
 1. the acting object (random yaw and scale) is dropped on a visible ground at the origin
    and must rest upright (its z axis within cos >= 1 - 1e-4 of world z);
-2. the scene object (random yaw and scale) is dropped 1 cm above a random up-facing
-   point of the acting object; a start collision, a scene that never rests, an acting
-   object that tips, or no contact between the two discards the scene;
+2. the scene object (random yaw and scale) is dropped from 1 cm above the acting
+   object's top, over a random point of the central ``drop_region`` of its footprint
+   (up to ``drop_attempts`` drops from the resting acting object); a start collision, a
+   scene that never rests, an acting object that tips, or no contact between the two
+   after the last attempt discards the scene;
 3. the scene is rebuilt with the ground and the scene object **held** (kinematic) at its
    settled pose, the acting object removed; that is what the camera scans.
 
@@ -16,7 +18,8 @@ object at exactly its settled pose; **negatives** put the acting object (same
 orientation and height) with its box centre over other ground points.  Every trial is
 simulated the same way: the scene object is released and both bodies are watched for
 ``max_steps``; any motion above 1 deg or 1e-4 m labels the trial negative.  A start
-collision of the acting object with the scene object is a failure.
+overlap (> 1 mm) of the acting object with the scene object at the start is a failure;
+their resting contact at the positive is not.
 """
 
 from __future__ import annotations
