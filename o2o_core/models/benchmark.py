@@ -1,7 +1,7 @@
 """Benchmark of the network's training step and of the point ops (not a test).
 
     python -m o2o_core.models.benchmark [--preset small] [--batch 32] [--repeats 5]
-                                        [--threads 0] [--device cpu|cuda] [--skip-ops] [--bf16]
+                                        [--threads 0] [--device cpu|cuda] [--skip-ops] [--bf16] [--bf16-ab]
 
 Training step: forward + BCE + backward + Adam on random clouds of the preset's sizes,
 median over ``--repeats`` (after one warm-up).  In the same run it measures fp32 GEMM
@@ -64,7 +64,7 @@ def forward_linear_flops(model: torch.nn.Module, run) -> int:
 
 
 def bench_train_step(preset: str, batch: int, repeats: int, device: torch.device, method: str = "ours",
-                     bf16: bool = False) -> dict:
+                     bf16: bool = False, bf16_ab: bool = False) -> dict:
     from . import build_model, get_preset
 
     p = get_preset(preset)
@@ -77,21 +77,39 @@ def bench_train_step(preset: str, batch: int, repeats: int, device: torch.device
     model = build_model(method, p).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
 
-    def step():
-        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+    def step_in(use_bf16: bool):
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=use_bf16):
             logits = model(scene, normals, obj, query)
         loss = torch.nn.functional.binary_cross_entropy_with_logits(logits.float(), labels)
         opt.zero_grad()
         loss.backward()
         opt.step()
 
+    def step():
+        step_in(bf16)
+
     flops = forward_linear_flops(model, lambda: model(scene, normals, obj, query))
     step_s = _median_s(step, repeats, device)
+    extra = {}
+    if bf16_ab:   # fp32 and bf16-autocast steps interleaved on the same model, same run
+        times = {False: [], True: []}
+        for mode in (False, True):
+            step_in(mode)
+        for _ in range(repeats):
+            for mode in (False, True):
+                t0 = time.perf_counter()
+                step_in(mode)
+                _sync(device)
+                times[mode].append(time.perf_counter() - t0)
+        extra = {"ab_fp32_step_ms": 1e3 * statistics.median(times[False]),
+                 "ab_bf16_step_ms": 1e3 * statistics.median(times[True]),
+                 "ab_bf16_speedup": statistics.median(times[False]) / statistics.median(times[True])}
     rate = gemm_gflops(device)
     floor_s = 3 * flops / (rate * 1e9)
     return {"train_step_ms": 1e3 * step_s, "train_forward_gflop": flops / 1e9, "gemm_gflops": rate,
             "train_floor_ms": 1e3 * floor_s, "train_step_over_floor": step_s / floor_s,
-            "train_autocast_bf16": bf16, "batch": batch, "preset": p.name, "method": method, "n_scene": p.n_scene, "n_object": p.n_object}
+            "train_autocast_bf16": bf16, "batch": batch, "preset": p.name, "method": method, "n_scene": p.n_scene,
+            "n_object": p.n_object, **extra}
 
 
 def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
@@ -135,6 +153,7 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--skip-ops", action="store_true")
     ap.add_argument("--bf16", action="store_true", help="train step under torch.autocast(bfloat16)")
+    ap.add_argument("--bf16-ab", action="store_true", help="also time fp32 vs bf16-autocast steps interleaved")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -142,7 +161,8 @@ def main(argv=None) -> int:
     result = {"device": str(device), "threads": torch.get_num_threads(), "torch": torch.__version__}
     if device.type == "cuda":
         result["device_name"] = torch.cuda.get_device_name(device)
-    result.update(bench_train_step(args.preset, args.batch, args.repeats, device, args.method, args.bf16))
+    result.update(bench_train_step(args.preset, args.batch, args.repeats, device, args.method, args.bf16,
+                                   args.bf16_ab))
     print(f"train step {result['train_step_ms']:.0f} ms (floor {result['train_floor_ms']:.0f} ms)", flush=True)
     if not args.skip_ops:
         result.update(bench_ops(args.preset, args.repeats, device))
