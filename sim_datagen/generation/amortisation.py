@@ -1,12 +1,14 @@
 """Measure what the physics snapshot saves: amortised trials vs rebuilding the scene per trial.
 
-On one scene, K trials run twice in the same process:
-  * amortised: the scene is built, settled and scanned once; each trial restores the snapshot;
-  * rebuilt: each trial rebuilds and re-settles the scene from its seed (``rebuild_per_trial``)
+The same K trials (spread over scenes of ``trials_per_scene`` trials each, as in generation)
+run twice in the same process:
+  * amortised: each scene is built, settled and scanned once; each trial restores the snapshot;
+  * rebuilt: each trial rebuilds and re-settles its scene from the seed (``rebuild_per_trial``)
     and pays one more scan (what a pipeline without snapshots does per trial).
 The speed-up is (time per rebuilt trial) / (time per amortised trial incl. its share of the
-scene's build + settle + scan).  The camera is warmed up (one untimed scan) first: open3d's
-first ray cast in a process costs seconds.  Both runs use the same trials, so their labels must agree.
+scenes' build + settle + scan).  Both runs use the same trials, so their labels must agree
+(``labels_agree`` is the fraction that does: a determinism check of the environment).
+The camera is warmed up (one untimed scan) first: open3d's first ray cast costs seconds.
 """
 
 from __future__ import annotations
@@ -18,44 +20,65 @@ import numpy as np
 from .shard_worker import env_and_camera
 
 
-def measure_amortisation(identity: dict, trials: int, seed: int, max_attempts: int = 50) -> dict:
-    """Run the measurement with ``trials`` trials on the first usable scene; returns a JSON-able dict."""
-    env, camera = env_and_camera(identity)
-    rng = np.random.default_rng([int(seed), 0xA307])
+def _scene_with_trials(env, camera, identity, rng, count, max_attempts):
     for _ in range(max_attempts):
         t0 = time.perf_counter()
         scene = env.build_scene(rng, identity["split"])
         if not scene:
             continue
-        scene_s = time.perf_counter() - t0
-        pose = camera.sample_pose(rng, scene.center)
-        camera.scan(scene.meshes(), pose, identity["n_points"], np.random.default_rng(0))  # warm-up, untimed
+        build_s = time.perf_counter() - t0
         t0 = time.perf_counter()
+        pose = camera.sample_pose(rng, scene.center)
         scan = camera.scan(scene.meshes(), pose, identity["n_points"], rng)
         applicable, possible = env.masks(scene, scan)
         scan_s = time.perf_counter() - t0
-        specs = env.sample_trials(scene, scan, applicable, possible, rng, trials, identity["split"])
+        specs = env.sample_trials(scene, scan, applicable, possible, rng, count, identity["split"])
         if specs:
-            break
-    else:
-        raise RuntimeError(f"no usable scene in {max_attempts} attempts for the amortisation measurement")
+            return scene, specs, build_s, scan_s
+    raise RuntimeError(f"no usable scene in {max_attempts} attempts for the amortisation measurement")
+
+
+def measure_amortisation(identity: dict, trials: int, seed: int, max_attempts: int = 50) -> dict:
+    """Time ``trials`` trials both ways (see module doc); returns a JSON-able dict."""
+    if trials < 1:
+        raise ValueError(f"amortisation measurement needs >= 1 trial, got {trials}")
+    env, camera = env_and_camera(identity)
+    rng = np.random.default_rng([int(seed), 0xA307])
+    per_scene = int(identity["trials_per_scene"])
     was = env.rebuild_per_trial
+    totals = {"scene_s": 0.0, "scan_s": 0.0, "amortised_sim_s": 0.0, "rebuilt_s": 0.0}
+    labels, scenes, done = [], 0, 0
+    warmed = False
     try:
-        env.rebuild_per_trial = False
-        t0 = time.perf_counter()
-        amortised = [env.run_trial(scene, t).label for t in specs]
-        sim_s = time.perf_counter() - t0
-        env.rebuild_per_trial = True
-        t0 = time.perf_counter()
-        rebuilt = [env.run_trial(scene, t).label for t in specs]
-        rebuild_s = time.perf_counter() - t0 + scan_s * len(specs)
+        while done < trials:
+            scene, specs, build_s, scan_s = _scene_with_trials(env, camera, identity, rng,
+                                                               min(per_scene, trials - done), max_attempts)
+            if not warmed:     # the first scan of a process is slow: time a second one instead
+                pose = camera.sample_pose(np.random.default_rng(0), scene.center)
+                camera.scan(scene.meshes(), pose, identity["n_points"], np.random.default_rng(0))
+                t0 = time.perf_counter()
+                camera.scan(scene.meshes(), pose, identity["n_points"], np.random.default_rng(0))
+                scan_s, warmed = time.perf_counter() - t0, True
+            env.rebuild_per_trial = False
+            t0 = time.perf_counter()
+            amortised = [env.run_trial(scene, t).label for t in specs]
+            totals["amortised_sim_s"] += time.perf_counter() - t0
+            env.rebuild_per_trial = True
+            t0 = time.perf_counter()
+            rebuilt = [env.run_trial(scene, t).label for t in specs]
+            totals["rebuilt_s"] += time.perf_counter() - t0 + scan_s * len(specs)
+            totals["scene_s"] += build_s
+            totals["scan_s"] += scan_s
+            labels += list(zip(amortised, rebuilt))
+            scenes += 1
+            done += len(specs)
     finally:
         env.rebuild_per_trial = was
-    k = len(specs)
-    per_amortised = (scene_s + scan_s + sim_s) / k
-    per_rebuilt = rebuild_s / k
-    return {"trials": k, "scene_build_settle_s": scene_s, "scan_s": scan_s,
+    per_amortised = (totals["scene_s"] + totals["scan_s"] + totals["amortised_sim_s"]) / done
+    per_rebuilt = totals["rebuilt_s"] / done
+    return {"trials": done, "scenes": scenes, "trials_per_scene": per_scene,
+            "scene_build_settle_s": totals["scene_s"], "scan_s": totals["scan_s"],
             "amortised_s_per_trial": per_amortised, "rebuilt_s_per_trial": per_rebuilt,
             "speedup": per_rebuilt / per_amortised,
-            "labels_agree": float(np.mean([a == b for a, b in zip(amortised, rebuilt)])),
-            "positives": int(sum(bool(a) for a in amortised if a is not None))}
+            "labels_agree": float(np.mean([a == b for a, b in labels])),
+            "positives": int(sum(bool(a) for a, _ in labels if a is not None))}
