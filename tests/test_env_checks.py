@@ -59,6 +59,12 @@ def test_acting_cloud_is_cambase_box_centred_and_oriented(lib):
     assert np.abs(centre).max() < 1e-6
     # yaw equal to the camera's azimuth: in cambase the box is axis-aligned as in the object frame
     assert size == pytest.approx(box.size * 1.3, abs=0.01)
+    # every sample lies on a face of the (single convex) box
+    on_face = (np.abs(cloud) / (size / 2)).max(axis=1)
+    assert on_face == pytest.approx(np.ones(500), abs=1e-5)
+    # the same generator state gives the same cloud
+    assert np.array_equal(acting_cloud(box, 0.7, 1.3, c2w, 500, np.random.default_rng(3)),
+                          acting_cloud(box, 0.7, 1.3, c2w, 500, np.random.default_rng(3)))
     turned = acting_cloud(box, 0.7 + np.pi / 2, 1.0, c2w, 500, rng)
     assert box_center_and_size(turned)[1] == pytest.approx(box.size[[1, 0, 2]], abs=0.01)
     with pytest.raises(ValueError, match="positive"):

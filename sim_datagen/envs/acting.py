@@ -9,8 +9,9 @@ this box's centre lands on ``p + r_T(O)``.
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
-import trimesh
 
 from .checks import quat_to_matrix, yaw_quat
 
@@ -40,19 +41,48 @@ def cambase_box(asset, orientation, scale: float, cambase2world: np.ndarray):
     return (lo + hi) / 2, hi - lo
 
 
+#: Per-asset surface samplers kept in memory (most recently used).
+_SAMPLER_CACHE_SIZE = 512
+_samplers: "OrderedDict[tuple, tuple[np.ndarray, np.ndarray]]" = OrderedDict()
+
+
+def _surface_sampler(asset) -> tuple[np.ndarray, np.ndarray]:
+    """(triangles [F, 3, 3] object frame, cumulative face-area fractions [F]) of the collision parts."""
+    key = (asset.source, asset.category, asset.index, asset.seed)
+    hit = _samplers.get(key)
+    if hit is not None:
+        _samplers.move_to_end(key)
+        return hit
+    if not asset.collision_parts:
+        raise ValueError(f"asset {asset.name} has no collision parts")
+    tris = np.concatenate([np.asarray(p.triangles, dtype=np.float64) for p in asset.collision_parts])
+    areas = 0.5 * np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1)
+    cdf = np.cumsum(areas)
+    _samplers[key] = (tris, cdf / cdf[-1])
+    while len(_samplers) > _SAMPLER_CACHE_SIZE:
+        _samplers.popitem(last=False)
+    return _samplers[key]
+
+
 def acting_cloud(asset, orientation, scale: float, cambase2world: np.ndarray, count: int,
                  rng: np.random.Generator) -> np.ndarray:
     """[count, 3] float32 surface samples of the collision geometry, cambase, box-centred.
 
-    Orientation (yaw or quaternion) and scale are applied, so the cloud looks as the
+    Area-weighted uniform samples over the collision parts' triangles (drawn with ``rng``);
+    orientation (yaw or quaternion) and scale are applied, so the cloud looks as the
     object is held relative to the camera.
     """
     if count <= 0:
         raise ValueError(f"object point count must be positive, got {count}")
-    mesh = trimesh.util.concatenate([p.copy() for p in asset.collision_parts])
-    pts, _ = trimesh.sample.sample_surface(mesh, int(count), seed=int(rng.integers(2**31 - 1)))
+    tris, cdf = _surface_sampler(asset)
+    faces = np.minimum(np.searchsorted(cdf, rng.random(int(count)), side="right"), len(cdf) - 1)
+    u, v = rng.random(int(count)), rng.random(int(count))
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    t = tris[faces]
+    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
     rot_cb = np.asarray(cambase2world, dtype=np.float64)[:3, :3].T @ _rotation(orientation)
-    pts = (np.asarray(pts, dtype=np.float64) * scale) @ rot_cb.T
+    pts = (pts * scale) @ rot_cb.T
     lo, hi = pts.min(0), pts.max(0)
     return (pts - (lo + hi) / 2).astype(np.float32)
 
