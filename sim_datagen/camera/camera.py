@@ -19,6 +19,11 @@ from .intrinsics import DepthImage, Intrinsics
 from .pose import ALTITUDE_RANGE_DEG, CameraPose, sample_spherical_pose, transform_directions, transform_points
 
 DEFAULT_DISTANCE = 4.0
+
+
+class EmptyScanError(ValueError):
+    """The camera saw no mesh from the chosen pose."""
+
 BACKENDS = ("open3d", "sapien")
 
 
@@ -125,7 +130,7 @@ class Camera:
         image = self.render(meshes, pose)
         xyz, normals, label, pixel = self.backproject(image, pose)
         if xyz.shape[0] == 0:
-            raise ValueError("the camera sees no mesh from this pose (empty scan)")
+            raise EmptyScanError("the camera sees no mesh from this pose (empty scan)")
         pool = np.arange(xyz.shape[0])
         if self.fps_pool and xyz.shape[0] > self.fps_pool * n_points:
             pool = np.sort(rng.choice(xyz.shape[0], self.fps_pool * n_points, replace=False))

@@ -15,6 +15,7 @@ from collections import Counter
 import numpy as np
 
 from o2o_core.data import ShardWriter
+from sim_datagen.camera import EmptyScanError
 
 from .plan import GENERATOR_VERSION, ShardTask
 
@@ -101,7 +102,11 @@ def run_shard(shard: ShardTask, progress=None) -> dict:
         seconds["settle"] += scene.timings.get("settle", 0.0)
         t0 = time.perf_counter()
         pose = camera.sample_pose(rng, scene.center)
-        scan = camera.scan(scene.meshes(), pose, identity["n_points"], rng)
+        try:
+            scan = camera.scan(scene.meshes(), pose, identity["n_points"], rng)
+        except EmptyScanError:
+            scene_discards["empty_scan"] += 1
+            continue
         applicable, possible = env.masks(scene, scan)
         seconds["scan"] += time.perf_counter() - t0
         count = min(identity["trials_per_scene"], shard.quota - writer.num_trials)
