@@ -80,6 +80,9 @@ def test_local_generation_manifest_matches_shards_and_resume_keeps_them(tmp_path
         assert sample["possible"][sample["point_index"]]
     uids = [ds.trial_meta(i)["uid"] for i in range(len(ds))]
     assert len(set(uids)) == len(uids)
+    from sim_datagen.generation.report import HEADER, manifest_row
+    row = manifest_row(read_manifest(split))
+    assert row.startswith("| placement | test_cat | 50 |") and row.count("|") == HEADER.splitlines()[0].count("|")
     before = _contents(split)
     again = generate(GenerationConfig(trials=50, out=str(tmp_path), workers=1, **SMALL), show_progress=False)
     assert again["runs"][-1]["shards_written"] == 0 and again["runs"][-1]["shards_kept"] == 3
