@@ -5,14 +5,16 @@
 #   tools/results_pipeline.sh data|train|eval|ship|all      (from the repository root, venv active)
 #
 # Sizes are set for the 2-core development machine (see docs/RESULTS.md); override with
-# the environment: DATA (default data), RUNS (runs), STEPS (train steps per run),
+# the environment: DATA (default data), RUNS (runs), STEPS (train steps per run; several
+# values, e.g. "60 120", train every run to the first, then resume every run to the next, so
+# all methods always have equal steps when the time runs out),
 # EVAL_TRIALS / TRAIN_TRIALS_<TASK>, WORKERS (datagen processes), PARALLEL (concurrent trainings).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
-STEPS=${STEPS:-100}
+STEPS=${STEPS:-"60 120"}
 WORKERS=${WORKERS:-2}
 PARALLEL=${PARALLEL:-2}
 EVAL_TRIALS=${EVAL_TRIALS:-200}
@@ -22,9 +24,10 @@ POINTS="--points 1024 --object-points 256"          # the small preset's n; obje
 
 train_trials() {  # labelled training trials per task (low positive rates get more)
   case "$1" in
-    pushing) echo "${TRAIN_TRIALS_PUSHING:-900}" ;;
-    stacking) echo "${TRAIN_TRIALS_STACKING:-700}" ;;
-    *) echo "${TRAIN_TRIALS_OTHER:-600}" ;;
+    pushing) echo "${TRAIN_TRIALS_PUSHING:-3000}" ;;
+    stacking) echo "${TRAIN_TRIALS_STACKING:-2500}" ;;
+    fitting) echo "${TRAIN_TRIALS_FITTING:-2000}" ;;
+    *) echo "${TRAIN_TRIALS_OTHER:-1500}" ;;
   esac
 }
 
@@ -42,30 +45,35 @@ stage_data_train() {
   for task in $TASKS; do
     o2o datagen --task "$task" --split train_cat_train_shape --trials "$(train_trials "$task")" --out "$DATA" \
       --workers "$WORKERS" --seed 0 --trials-per-scene 20 --trials-per-shard 50 $POINTS --no-progress \
-      --target-positives 120 --max-trials $((2 * $(train_trials "$task")))
+      --target-positives 300 --max-trials $((2 * $(train_trials "$task")))
   done
 }
 
-train_one() {  # task method
+EVERY=${EVERY:-20}       # checkpoint + validation interval (steps)
+
+train_one() {  # task method steps
   local out="$RUNS/$1-$2"
   local resume=""
   [ -f "$out/train_state.pt" ] && resume="--resume"
-  o2o train --task "$1" --method "$2" --data "$DATA" --out "$out" --steps "$STEPS" --threads 1 \
-    --checkpoint-every $((STEPS / 4)) --val-every $((STEPS / 4)) --val-size 96 --log-every 5 \
-    --no-progress $resume > "$RUNS/logs/train-$1-$2.log" 2>&1
+  o2o train --task "$1" --method "$2" --data "$DATA" --out "$out" --steps "$3" --threads 1 \
+    --checkpoint-every "$EVERY" --val-every "$EVERY" --val-size 128 --log-every 5 \
+    --no-progress $resume >> "$RUNS/logs/train-$1-$2.log" 2>&1
 }
 
 stage_train() {
   mkdir -p "$RUNS/logs"
-  local jobs=()
-  for task in $TASKS; do for method in $METHODS; do jobs+=("$task $method"); done; done
-  local running=0
-  for job in "${jobs[@]}"; do
-    train_one $job &
-    running=$((running + 1))
-    if [ "$running" -ge "$PARALLEL" ]; then wait -n; running=$((running - 1)); fi
+  for steps in $STEPS; do
+    local running=0
+    for task in $TASKS; do
+      for method in $METHODS; do
+        train_one "$task" "$method" "$steps" &
+        running=$((running + 1))
+        if [ "$running" -ge "$PARALLEL" ]; then wait -n || echo "a training job failed (see $RUNS/logs)" >&2; running=$((running - 1)); fi
+      done
+    done
+    wait
+    echo "all runs trained to step $steps at $(date -u +%H:%M:%S)"
   done
-  wait
 }
 
 stage_eval() {
@@ -74,7 +82,10 @@ stage_eval() {
     runs=()
     for method in $METHODS; do runs+=("$RUNS/$task-$method"); done
     o2o eval --task "$task" --data "$DATA" --runs "${runs[@]}" --out "$RUNS/eval/$task.json" \
-      --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval/$task.md"
+      --threads 2 --no-progress > "$RUNS/eval/$task.md"
+    # figures (Fig. 5 / Fig. 6 style) of the shipped method only; 8 trials just to pick scenes
+    o2o eval --task "$task" --data "$DATA" --runs "$RUNS/$task-ours" --max-trials 8 --threads 2 \
+      --no-progress --figures "$RUNS/figures" --figure-count 3 > /dev/null
   done
   o2o eval --from-reports "$RUNS"/eval/*.json --markdown "$RUNS/eval/comparison.md"
   o2o eval --from-reports "$RUNS"/eval/*.json --ablation --markdown "$RUNS/eval/ablation.md"
