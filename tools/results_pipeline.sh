@@ -31,12 +31,18 @@ train_trials() {  # labelled training trials per task (low positive rates get mo
   esac
 }
 
+eval_size() {  # trials, positives target and cap per evaluation split (rare successes get more trials)
+  case "$1" in
+    pushing|stacking) echo "--trials 400 --target-positives 40 --max-trials 800" ;;
+    *) echo "--trials $EVAL_TRIALS --target-positives 24 --max-trials $((EVAL_TRIALS * 2))" ;;
+  esac
+}
+
 stage_data_eval() {
   for task in $TASKS; do
     for split in train_cat_test_shape test_cat; do
-      o2o datagen --task "$task" --split "$split" --trials "$EVAL_TRIALS" --out "$DATA" --workers "$WORKERS" \
-        --seed 1 --trials-per-scene 10 --trials-per-shard 50 $POINTS --no-progress \
-        --target-positives 24 --max-trials $((EVAL_TRIALS * 2))
+      o2o datagen --task "$task" --split "$split" $(eval_size "$task") --out "$DATA" --workers "$WORKERS" \
+        --seed 1 --trials-per-scene 10 --trials-per-shard 50 $POINTS --no-progress
     done
   done
 }
