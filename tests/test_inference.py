@@ -43,6 +43,18 @@ def test_fast_path_equals_reference_and_model(scene, method):
     np.testing.assert_allclose(fast.seed_logits[0], logits.numpy(), atol=2e-4, rtol=1e-4)
 
 
+def test_brute_force_block_path_equals_kdtree_path(scene):
+    """The CUDA path's per-block brute-force 3-NN, run on CPU, gives the same result."""
+    xyz, normals, obj = scene
+    pred = _predictor(scene=scene)
+    brute = Predictor(pred.model, device="cpu", seed_chunk=7, knn="brute")
+    a = pred.predict(xyz, obj, scene_normals=normals, yaw_samples=2)
+    b = brute.predict(xyz, obj, scene_normals=normals, yaw_samples=2)
+    np.testing.assert_allclose(a.seed_logits, b.seed_logits, atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="knn"):
+        Predictor(pred.model, device="cpu", knn="faiss")
+
+
 def test_fast_path_on_random_clouds():
     gen = np.random.default_rng(3)
     xyz = gen.uniform(-0.5, 0.5, (TINY.n_scene, 3)).astype(np.float32)

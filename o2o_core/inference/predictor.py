@@ -95,13 +95,14 @@ class Predictor:
         dtype: 'fp32' or 'bf16' (bf16: the kernel MLP's hidden layers in bfloat16).
         model_id: digest of the weights (default: computed from the state dict).
         seed_chunk: seeds per GEMM block of the fast path.
+        knn: 3-NN of the fast path: 'auto' (k-d tree on CPU, brute force on CUDA), 'kdtree', 'brute'.
 
     The fast path works on copies of the weights made here (BN folded): build a new
     Predictor after changing the model's weights.
     """
 
     def __init__(self, model, device: str = "auto", dtype: str = "fp32", model_id: str | None = None,
-                 seed_chunk: int | None = None):
+                 seed_chunk: int | None = None, knn: str = "auto"):
         from o2o_core.inference.fast_kernel import DEFAULT_SEED_CHUNK, FastKernelScorer
         from o2o_core.inference.folding import fold_model_batchnorm
 
@@ -112,6 +113,9 @@ class Predictor:
         self.model = model.to(self.device).eval()
         self.fast_model = fold_model_batchnorm(self.model)   # BN folded everywhere (fast path only)
         self.task = model.task
+        if knn not in ("auto", "kdtree", "brute"):
+            raise ValueError(f"knn must be auto, kdtree or brute, got {knn!r}")
+        self.knn = knn
         self.model_id = model_id or weights_digest(model)
         chunk = seed_chunk or (DEFAULT_SEED_CHUNK if self.device.type == "cpu" else 256)
         self.scorer = None
@@ -189,7 +193,7 @@ class Predictor:
             if reference:
                 logits = reference_seed_logits(self.model, enc, seed_idx)
             else:
-                logits = fast_seed_logits(self.fast_model, self.scorer, enc, seed_idx, timings)
+                logits = fast_seed_logits(self.fast_model, self.scorer, enc, seed_idx, timings, knn=self.knn)
             t3 = time.perf_counter()
             nn_idx, nn_w = idw_weights(scene_t.unsqueeze(0), scene_t[seed_idx].unsqueeze(0), t_idw)
             full = (logits.float()[:, nn_idx[0]] * nn_w[0].unsqueeze(0)).sum(dim=-1)      # [Y, n]

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from o2o_core.inference.parallel import run_tasks
+from o2o_core.inference.parallel import default_workers, run_tasks
 from o2o_core.inference.three_nn import KdTreeNN, idw_from_distances, three_nn_brute
 
 
@@ -101,20 +101,27 @@ def _model_score(model, enc: Encodings, seed_idx: torch.Tensor) -> torch.Tensor:
 
 
 def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
-                     timings: dict | None = None) -> torch.Tensor:
+                     timings: dict | None = None, knn: str = "auto") -> torch.Tensor:
     """Seed logits [Y, k] by the fast exact path; adds ``knn_ms``/``kernel_ms`` to ``timings``.
 
     On CPU one k-d tree per scene proposes 3-NN candidates of all Y·k·m kernel points in
     one multi-threaded call; each block re-ranks its own (exactly) inside its worker thread
     (``torch.get_num_threads()`` workers).  On CUDA the 3-NN is a chunked brute force.
     ``knn_ms`` is the candidate search; the per-block re-ranking counts in ``kernel_ms``.
+    ``knn``: 'auto' (as just said), 'kdtree' (CPU only) or 'brute' (forces the CUDA
+    path's per-block brute force, e.g. to check it on a CPU).
     """
+    if knn not in ("auto", "kdtree", "brute"):
+        raise ValueError(f"knn must be auto, kdtree or brute, got {knn!r}")
+    if knn == "kdtree" and enc.centred.device.type != "cpu":
+        raise ValueError("the k-d tree 3-NN runs on CPU only; use knn='brute' or 'auto' on CUDA")
     if model.kernel_conv is None:
         return _model_score(model, enc, seed_idx)
     t = model.preset.idw_t
     t0 = time.perf_counter()
     knn_seconds = []
-    if enc.centred.device.type == "cpu":
+    use_tree = knn == "kdtree" or (knn == "auto" and enc.centred.device.type == "cpu")
+    if use_tree:
         tree = KdTreeNN(enc.centred, t)
         workers = torch.get_num_threads()
         cand = tree.candidates(kernel_queries(enc, seed_idx).reshape(-1, 3))      # one parallel call
@@ -125,7 +132,7 @@ def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
             idx, dist = tree.rerank(queries, cand[y, seeds].reshape(queries.shape[0], -1))
             return idx, idw_from_distances(dist)
     else:
-        workers = 1
+        workers = default_workers(enc.centred.device)
 
         def neighbours(queries, y, seeds):
             idx, dist = three_nn_brute(queries, enc.centred, t)
