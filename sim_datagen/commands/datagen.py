@@ -20,8 +20,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="master seed; shard seeds derive from it (default 0)")
     p.add_argument("--trials-per-shard", type=int, default=100,
                    help="labelled trials per shard file (default 100); a killed worker loses at most its shard")
-    p.add_argument("--trials-per-scene", type=int, default=25,
-                   help="trials simulated from one built, settled and scanned scene (default 25)")
+    p.add_argument("--trials-per-scene", type=int, default=50,
+                   help="trials simulated from one built, settled and scanned scene (default 50)")
     p.add_argument("--points", type=int, default=10000, help="scan points after FPS, n (default 10000)")
     p.add_argument("--object-points", type=int, default=1000, help="acting-object cloud size, m (default 1000)")
     p.add_argument("--camera", default="open3d", help="camera backend: open3d (CPU) | sapien (Vulkan)")

@@ -40,7 +40,7 @@ class GenerationConfig:
     seed: int = 0
     workers: int = 1
     trials_per_shard: int = 100
-    trials_per_scene: int = 25
+    trials_per_scene: int = 50
     n_points: int = 10000
     object_points: int = 1000
     camera: dict = field(default_factory=lambda: {"backend": "open3d"})
