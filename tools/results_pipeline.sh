@@ -50,8 +50,7 @@ stage_data_eval() {
 stage_data_train() {
   for task in $TASKS; do
     o2o datagen --task "$task" --split train_cat_train_shape --trials "$(train_trials "$task")" --out "$DATA" \
-      --workers "$WORKERS" --seed 0 --trials-per-scene 20 --trials-per-shard 50 $POINTS --no-progress \
-      --target-positives 300 --max-trials $((2 * $(train_trials "$task")))
+      --workers "$WORKERS" --seed 0 --trials-per-scene 20 --trials-per-shard 50 $POINTS --no-progress
   done
 }
 
