@@ -89,7 +89,10 @@ class FastKernelScorer:
             return h.amax(dim=1)
         h = h.view(c * m, hid).to(self.compute_dtype)
         for w_l, b_l in self.hidden[:-1]:
-            h = torch.addmm(b_l.to(h.dtype), h, w_l).relu_()
+            if h.dtype == torch.float32:   # mm + in-place bias is ~2x faster than addmm on CPU fp32
+                h = torch.mm(h, w_l).add_(b_l).relu_()
+            else:                          # bf16: addmm (elementwise bf16 ops are the slow part)
+                h = torch.addmm(b_l.to(h.dtype), h, w_l).relu_()
         last_w, last_b = self.hidden[-1]
         pre = torch.mm(h, last_w).view(c, m, -1).amax(dim=1)             # bias/ReLU after the max
         return (pre.float() + last_b).relu_()
