@@ -49,6 +49,8 @@ def measure_amortisation(identity: dict, trials: int, seed: int, max_attempts: i
     totals = {"scene_s": 0.0, "scan_s": 0.0, "amortised_sim_s": 0.0, "rebuilt_s": 0.0}
     labels, scenes, done = [], 0, 0
     warmed = False
+    _scene_with_trials(env, camera, identity, np.random.default_rng([int(seed), 0xA308]), 1, max_attempts)
+    # ^ untimed warm-up scene: lazy imports and first-use caches would otherwise count as build cost
     try:
         while done < trials:
             scene, specs, build_s, scan_s = _scene_with_trials(env, camera, identity, rng,
