@@ -25,7 +25,7 @@ POINTS="--points 1024 --object-points 256"          # the small preset's n; obje
 train_trials() {  # labelled training trials per task (low positive rates get more)
   case "$1" in
     pushing) echo "${TRAIN_TRIALS_PUSHING:-3000}" ;;
-    stacking) echo "${TRAIN_TRIALS_STACKING:-2500}" ;;
+    stacking) echo "${TRAIN_TRIALS_STACKING:-20000}" ;;   # ~100 trials/s: cheap to get more positives
     fitting) echo "${TRAIN_TRIALS_FITTING:-2000}" ;;
     *) echo "${TRAIN_TRIALS_OTHER:-1500}" ;;
   esac
