@@ -104,8 +104,8 @@ def run(weights: str, task: str, repeats: int, steady_s: float, flood_s: float, 
     try:
         if not client.wait_for_node(90.0):
             raise RuntimeError(f"node did not start; see {log}")
-        client.publish_object(demo.object_xyz, "bench")
-        client.spin_until(lambda: False, 0.5)
+        if not client.publish_object(demo.object_xyz, "bench", confirm_timeout=30.0):
+            raise RuntimeError("the node did not report the object cloud")
         report["latency"] = lat = _latency(client, demo, "bench", repeats, 120.0)
         inference_s = lat["inference_ms_median"] / 1e3
         rate = min(1.0, 1.0 / (1.5 * inference_s))

@@ -77,8 +77,19 @@ class AffordanceClient:
         extra = {} if normals is None else {f"normal_{c}": normals[:, i] for i, c in enumerate("xyz")}
         return create_cloud_with_fields(self.header(frame_id, stamp), xyz, extra)
 
-    def publish_object(self, xyz: np.ndarray, frame_id: str = "base_link") -> None:
+    def publish_object(self, xyz: np.ndarray, frame_id: str = "base_link",
+                       confirm_timeout: float = 0.0) -> bool:
+        """Publish the acting object's cloud.
+
+        With ``confirm_timeout`` > 0, wait until the node's /diagnostics count it as received
+        (so a scene published next cannot overtake it) -> whether that was seen in time.
+        """
+        before = int(self.diagnostics_values().get("object_received", 0))
         self.object_pub.publish(self.cloud(xyz, frame_id))
+        if confirm_timeout <= 0:
+            return True
+        return self.spin_until(
+            lambda: int(self.diagnostics_values().get("object_received", 0)) > before, confirm_timeout)
 
     def publish_scene(self, xyz_or_msg, frame_id: str = "base_link", normals=None):
         """Publish a scene cloud (array or ready message) -> its header stamp."""

@@ -75,8 +75,8 @@ def run_task(client, demo, repeats: int, timeout: float) -> dict:
     """Publish ``demo``'s object and scene ``repeats`` + 1 times -> summary dict (last result)."""
     from o2o_afford_ros.pointcloud2 import read_points_numpy
 
-    client.publish_object(demo.object_xyz, FRAME)
-    client.spin_until(lambda: False, 0.5)  # let the object arrive before the first scene
+    if not client.publish_object(demo.object_xyz, FRAME, confirm_timeout=timeout):
+        raise RuntimeError(f"the node did not report the {demo.task} object cloud within {timeout:.0f} s")
     latencies, inference = [], []
     result = None
     for i in range(repeats + 1):

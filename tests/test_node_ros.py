@@ -103,8 +103,8 @@ def test_01_scene_before_any_object_is_reported(client, node):
 def test_02_topic_round_trip(client):
     rng = np.random.default_rng(1)
     xyz, normals = table_scene(rng)
-    client.publish_object(rng.uniform(-0.05, 0.05, (N_OBJECT, 3)).astype(np.float32), "base_link")
-    client.spin_until(lambda: False, 0.5)
+    assert client.publish_object(rng.uniform(-0.05, 0.05, (N_OBJECT, 3)).astype(np.float32), "base_link",
+                                 confirm_timeout=30.0), "the node never counted the object cloud"
     msg = client.cloud(xyz, "table_frame", normals=normals)
     client.publish_scene(msg)
     got = client.wait_result(msg.header.stamp, 60.0,
