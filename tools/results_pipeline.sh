@@ -2,7 +2,7 @@
 # The run behind docs/RESULTS.md: simulate data for all four tasks, train the five methods
 # per task, evaluate, and ship `ours` as o2o_core/weights/<task>.*.
 #
-#   tools/results_pipeline.sh data|train|eval|ship|all      (from the repository root, venv active)
+#   tools/results_pipeline.sh data|train|train-ours|eval|ship|all   (repository root, venv active)
 #
 # Sizes are set for the 2-core development machine (see docs/RESULTS.md); override with
 # the environment: DATA (default data), RUNS (runs), STEPS (train steps per run; several
@@ -81,24 +81,34 @@ stage_train() {
   done
 }
 
+TABLE_STEP=${TABLE_STEP:-120}   # the comparison uses every method's checkpoint of this step
+OURS_STEPS=${OURS_STEPS:-200}   # the shipped `ours` trains on to this step
+
+stage_train_ours() {
+  METHODS=ours STEPS="$OURS_STEPS" PARALLEL=1 stage_train
+}
+
 stage_eval() {
-  mkdir -p "$RUNS/eval"
+  local step
+  step=$(printf "%07d" "$TABLE_STEP")
+  mkdir -p "$RUNS/eval$TABLE_STEP" "$RUNS/eval$OURS_STEPS"
   for task in $TASKS; do
     runs=()
-    for method in $METHODS; do runs+=("$RUNS/$task-$method"); done
-    o2o eval --task "$task" --data "$DATA" --runs "${runs[@]}" --out "$RUNS/eval/$task.json" \
-      --threads 2 --no-progress > "$RUNS/eval/$task.md"
-    # figures (Fig. 5 / Fig. 6 style) of the shipped method only; 8 trials just to pick scenes
-    o2o eval --task "$task" --data "$DATA" --runs "$RUNS/$task-ours" --max-trials 8 --threads 2 \
-      --no-progress --figures "$RUNS/figures" --figure-count 3 > /dev/null
+    for method in $METHODS; do runs+=("$RUNS/$task-$method/checkpoints/step-$step.safetensors"); done
+    o2o eval --task "$task" --data "$DATA" --runs "${runs[@]}" --out "$RUNS/eval$TABLE_STEP/$task.json" \
+      --threads 1 --no-progress > "$RUNS/eval$TABLE_STEP/$task.md"
   done
-  o2o eval --from-reports "$RUNS"/eval/*.json --markdown "$RUNS/eval/comparison.md"
-  o2o eval --from-reports "$RUNS"/eval/*.json --ablation --markdown "$RUNS/eval/ablation.md"
+  for task in $TASKS; do   # the shipped method at its last step, with Fig. 5 / Fig. 6-style figures
+    o2o eval --task "$task" --data "$DATA" --runs "$RUNS/$task-ours" --out "$RUNS/eval$OURS_STEPS/$task.json" \
+      --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval$OURS_STEPS/$task.md"
+  done
+  o2o eval --from-reports "$RUNS/eval$TABLE_STEP"/*.json --markdown "$RUNS/eval$TABLE_STEP/comparison.md"
+  o2o eval --from-reports "$RUNS/eval$TABLE_STEP"/*.json --ablation --markdown "$RUNS/eval$TABLE_STEP/ablation.md"
 }
 
 stage_ship() {
   for task in $TASKS; do
-    python -m o2o_core.training.ship --run "$RUNS/$task-ours" --report "$RUNS/eval/$task.json" \
+    python -m o2o_core.training.ship --run "$RUNS/$task-ours" --report "$RUNS/eval$OURS_STEPS/$task.json" \
       --dest o2o_core/weights
   done
 }
@@ -108,8 +118,9 @@ case "${1:-all}" in
   data-eval) stage_data_eval ;;
   data-train) stage_data_train ;;
   train) stage_train ;;
+  train-ours) stage_train_ours ;;
   eval) stage_eval ;;
   ship) stage_ship ;;
-  all) stage_data_eval; stage_data_train; stage_train; stage_eval; stage_ship ;;
-  *) echo "usage: $0 data|data-eval|data-train|train|eval|ship|all" >&2; exit 2 ;;
+  all) stage_data_eval; stage_data_train; stage_train; stage_train_ours; stage_eval; stage_ship ;;
+  *) echo "usage: $0 data|data-eval|data-train|train|train-ours|eval|ship|all" >&2; exit 2 ;;
 esac
