@@ -152,3 +152,22 @@ def test_from_checkpoint_and_default(tmp_path):
     np.testing.assert_array_equal(a.heatmap, b.heatmap)
     with pytest.raises(ValueError, match="unknown task"):
         Predictor.default("juggling")
+
+
+def test_dense_scene_is_encoded_at_the_trained_density():
+    """A scene denser than the preset's n_scene is encoded on its FPS subset of n_scene points;
+    every input point still gets a score, and the subset points score exactly as if the
+    subset had been given (the model sees the density it was trained at)."""
+    from o2o_core.ops import farthest_point_sample
+
+    xyz, normals = table_scan(4 * TINY.n_scene, items=3, seed=2, dense=60000)
+    obj = mug_cloud(3 * TINY.n_object, seed=2)
+    pred = _predictor()
+    dense = pred.predict(xyz, obj, scene_normals=normals)
+    rows = farthest_point_sample(torch.from_numpy(xyz)[None], TINY.n_scene)[0].numpy()
+    obj_rows = farthest_point_sample(torch.from_numpy(obj)[None], TINY.n_object)[0].numpy()
+    sub = pred.predict(xyz[rows], obj[obj_rows], scene_normals=normals[rows])
+    assert dense.heatmap.shape == (len(xyz),)
+    np.testing.assert_array_equal(dense.seed_index, rows[sub.seed_index])
+    np.testing.assert_allclose(dense.seed_logits, sub.seed_logits, atol=1e-5, rtol=1e-5)
+    np.testing.assert_allclose(dense.heatmap[rows], sub.heatmap, atol=1e-5, rtol=0)

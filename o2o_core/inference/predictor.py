@@ -11,7 +11,11 @@ Frames: cambase (z up, metres) for every input and output.  ``predict``:
    task's applicable mask (``o2o_core.tasks.task_masks``);
 3. turns the acting cloud to ``yaw_samples`` yaws (yaw.py) and runs the scene encoder once
    and the object encoder once on the batch of Y clouds;
-4. picks k seeds by FPS on the scene, scores every (yaw, seed) by the fast exact path
+   The network sees the point density it was trained at: a scene with more points than
+   the preset's ``n_scene`` is encoded on an FPS subset of ``n_scene`` points (and an acting
+   cloud above ``n_object`` on an FPS subset of its own); every input point still gets a
+   score through step 5;
+4. picks k seeds by FPS on the encoded points, scores every (yaw, seed) by the fast exact path
    (fast_kernel.py; ``reference=True`` gives the straightforward path instead);
 5. interpolates each yaw's seed logits to all n points (eq. 1), takes the max over yaws,
    applies the sigmoid and zeroes the points that are not applicable.
@@ -183,10 +187,18 @@ class Predictor:
         dev = self.device
         with torch.inference_mode():
             t0 = time.perf_counter()
-            scene_t = torch.from_numpy(scene).to(dev)
-            objects = rotate_about_z(torch.from_numpy(obj).to(dev), torch.from_numpy(yaws))
+            scene_all = torch.from_numpy(scene).to(dev)
+            enc_rows = _density_subset(scene_all, self.model.preset.n_scene)     # [n'] or None
+            scene_t = scene_all if enc_rows is None else scene_all[enc_rows]
+            normals_t = torch.from_numpy(normals).to(dev)
+            normals_t = normals_t if enc_rows is None else normals_t[enc_rows]
+            obj_t = torch.from_numpy(obj).to(dev)
+            obj_rows = _density_subset(obj_t, self.model.preset.n_object)
+            obj_t = obj_t if obj_rows is None else obj_t[obj_rows]
+            k = min(k, scene_t.shape[0])
+            objects = rotate_about_z(obj_t, torch.from_numpy(yaws))
             net = self.model if reference else self.fast_model
-            enc, seed_idx = encode(net, scene_t, torch.from_numpy(normals).to(dev), objects,
+            enc, seed_idx = encode(net, scene_t, normals_t, objects,
                                    side_task=lambda: farthest_point_sample(scene_t.unsqueeze(0), k)[0],
                                    workers=default_workers(dev))
             t2 = time.perf_counter()
@@ -195,7 +207,9 @@ class Predictor:
             else:
                 logits = fast_seed_logits(self.fast_model, self.scorer, enc, seed_idx, timings, knn=self.knn)
             t3 = time.perf_counter()
-            nn_idx, nn_w = idw_weights(scene_t.unsqueeze(0), scene_t[seed_idx].unsqueeze(0), t_idw)
+            nn_idx, nn_w = idw_weights(scene_all.unsqueeze(0), scene_t[seed_idx].unsqueeze(0), t_idw)
+            if enc_rows is not None:
+                seed_idx = enc_rows[seed_idx]            # indices into the caller's scene
             full = (logits.float()[:, nn_idx[0]] * nn_w[0].unsqueeze(0)).sum(dim=-1)      # [Y, n]
             heat = torch.sigmoid(full.max(dim=0).values).cpu().numpy()
             probs = torch.sigmoid(logits.float()).cpu().numpy()                         # [Y, k]
@@ -228,3 +242,17 @@ class Predictor:
         return make_suggestions(self.task, scene, obj, res.seed_index[keep], res.best_scores[keep],
                                 res.best_yaw[keep], top_k=positive_int("top_k", top_k, 0),
                                 min_distance=float(min_distance), min_score=float(min_score))
+
+
+def _density_subset(xyz: torch.Tensor, size: int) -> torch.Tensor | None:
+    """Rows of an FPS subset of ``xyz`` [N, 3] with ``size`` points, or None when N <= size.
+
+    The encoders' ball radii and sample counts were trained at the preset's point count;
+    feeding a denser cloud changes what every ball sees, so the Predictor encodes an
+    evenly spread subset of the trained size (deterministic: FPS from point 0).
+    """
+    if xyz.shape[0] <= size:
+        return None
+    from o2o_core.ops import farthest_point_sample
+
+    return farthest_point_sample(xyz.unsqueeze(0), size)[0]
