@@ -9,12 +9,6 @@ from sim_datagen.envs.acting import acting_cloud, cambase_box, start_root_pose
 from sim_datagen.envs.checks import quat_to_matrix, rotation_angle_deg, tilt_cos, yaw_of, yaw_quat
 
 
-@pytest.fixture(scope="module")
-def lib():
-    from sim_datagen.assets import AssetLibrary
-    return AssetLibrary()
-
-
 def _cambase(azimuth: float) -> np.ndarray:
     """A cambase2world with the camera at some place, forward axis at ``azimuth``."""
     m = np.eye(4)

@@ -12,12 +12,6 @@ SPLIT = "train_cat_train_shape"
 
 
 @pytest.fixture(scope="module")
-def lib():
-    from sim_datagen.assets import AssetLibrary
-    return AssetLibrary()
-
-
-@pytest.fixture(scope="module")
 def env(lib):
     return make_env("pushing", lib)
 
