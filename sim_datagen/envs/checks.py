@@ -129,6 +129,17 @@ def rigid_component(entity):
     raise ValueError(f"entity {entity.name!r} has no PhysX rigid body")
 
 
+def _contacts_of(scene, entity):
+    """Yield (other body, contact) for every contact of ``entity``'s rigid body after the last step."""
+    body = rigid_component(entity)
+    for contact in scene.get_contacts():
+        b0, b1 = contact.bodies
+        if b0 is body:
+            yield b1, contact
+        elif b1 is body:
+            yield b0, contact
+
+
 def contact_partners(scene, entity, min_impulse_sq: float | None = 1e-4,
                      max_penetration: float = 1e-3) -> set[str]:
     """Names of entities touching ``entity`` after the last step.
@@ -137,16 +148,8 @@ def contact_partners(scene, entity, min_impulse_sq: float | None = 1e-4,
     (the reference code's rule; None: ignore impulses, e.g. where resting contact is
     expected) or penetrates deeper than ``max_penetration`` metres.
     """
-    body = rigid_component(entity)
     partners: set[str] = set()
-    for contact in scene.get_contacts():
-        b0, b1 = contact.bodies
-        if b0 is body:
-            other = b1
-        elif b1 is body:
-            other = b0
-        else:
-            continue
+    for other, contact in _contacts_of(scene, entity):
         for point in contact.points:
             imp = np.asarray(point.impulse)
             pushed = min_impulse_sq is not None and float(imp @ imp) > min_impulse_sq
@@ -163,15 +166,7 @@ def touching(scene, entity, other_name: str, max_separation: float = 1e-3) -> bo
     mug at 1/500 s), below :func:`contact_partners`' start-collision threshold, so this
     test asks for any contact point closer than ``max_separation`` with a push.
     """
-    body = rigid_component(entity)
-    for contact in scene.get_contacts():
-        b0, b1 = contact.bodies
-        if b0 is body:
-            other = b1
-        elif b1 is body:
-            other = b0
-        else:
-            continue
+    for other, contact in _contacts_of(scene, entity):
         if other.entity.name != other_name:
             continue
         for point in contact.points:

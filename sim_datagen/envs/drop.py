@@ -50,24 +50,19 @@ def drop_test(scene, entity, config: dict, min_z: float, use_sleep: bool = True)
     if partners:
         return False, "start_collision", {"steps": steps, "contacts": sorted(partners)}
 
-    watch = PoseWatch(entity)
-    for i in range(int(config["phase1_steps"])):
-        scene.step()
-        steps += 1
-        why = watch.exceeded(config["phase1_max_rot_deg"], max_xy=config["phase1_max_xy"], min_z=min_z)
-        if why:
-            return False, f"phase1_{why}", {"steps": steps}
-        if use_sleep and i % 10 == 9 and all_asleep(scene):
-            # nothing moves any more: phase 1 ends here as it is, phase 2 sees no motion
-            return True, "stable", {"steps": steps, "asleep_at": steps}
-
-    watch = PoseWatch(entity)
-    for i in range(int(config["phase2_steps"])):
-        scene.step()
-        steps += 1
-        why = watch.exceeded(config["phase2_max_rot_deg"], max_xyz=config["phase2_max_move"], min_z=min_z)
-        if why:
-            return False, f"phase2_{why}", {"steps": steps}
-        if use_sleep and i % 10 == 9 and all_asleep(scene):
-            return True, "stable", {"steps": steps, "asleep_at": steps}
+    phases = (("phase1", config["phase1_steps"], config["phase1_max_rot_deg"],
+               {"max_xy": config["phase1_max_xy"]}),
+              ("phase2", config["phase2_steps"], config["phase2_max_rot_deg"],
+               {"max_xyz": config["phase2_max_move"]}))
+    for name, count, max_rot, limits in phases:
+        watch = PoseWatch(entity)
+        for i in range(int(count)):
+            scene.step()
+            steps += 1
+            why = watch.exceeded(max_rot, min_z=min_z, **limits)
+            if why:
+                return False, f"{name}_{why}", {"steps": steps}
+            if use_sleep and i % 10 == 9 and all_asleep(scene):
+                # nothing moves any more: the remaining steps would see no motion
+                return True, "stable", {"steps": steps, "asleep_at": steps}
     return True, "stable", {"steps": steps}
