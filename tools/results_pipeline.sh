@@ -2,7 +2,7 @@
 # The run behind docs/RESULTS.md: simulate data for all four tasks, train the five methods
 # per task, evaluate, and ship `ours` as o2o_core/weights/<task>.*.
 #
-#   tools/results_pipeline.sh data|train|train-ours|eval|ship|all   (repository root, venv active)
+#   tools/results_pipeline.sh data|data-val|data-eval|data-train|train|train-ours|eval|ship|all   (repository root, venv active)
 #
 # Sizes are set for the 2-core development machine (see docs/RESULTS.md); override with
 # the environment: DATA (default data), RUNS (runs), STEPS (train steps per run; several
@@ -14,6 +14,11 @@ cd "$(dirname "$0")/.."
 
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
+# The tables are computed on EVAL_DATA: its own seed, so it shares no scene with the
+# validation subset that training logs (DATA/<task>/train_cat_test_shape).  With
+# EVAL_DATA=DATA the tables use the validation data's splits, as before.
+EVAL_DATA=${EVAL_DATA:-data-eval}
+EVAL_SEED=${EVAL_SEED:-2}
 STEPS=${STEPS:-"60 120"}
 WORKERS=${WORKERS:-2}
 PARALLEL=${PARALLEL:-2}
@@ -31,18 +36,36 @@ train_trials() {  # labelled training trials per task (low positive rates get mo
   esac
 }
 
-eval_size() {  # trials, positives target and cap per evaluation split (rare successes get more trials)
+val_size() {  # the validation splits under DATA (training logs AP on 128 of their trials)
   case "$1" in
     pushing|stacking) echo "--trials 400 --target-positives 40 --max-trials 800" ;;
     *) echo "--trials $EVAL_TRIALS --target-positives 24 --max-trials $((EVAL_TRIALS * 2))" ;;
   esac
 }
 
+eval_size() {  # the evaluation splits under EVAL_DATA: >= ~80-100 positives where the cap allows
+  case "$1" in
+    placement) echo "--trials 400" ;;
+    fitting) echo "--trials 600 --target-positives 100 --max-trials 1200" ;;
+    pushing) echo "--trials 1000 --target-positives 80 --max-trials 2400" ;;
+    stacking) echo "--trials 1200 --target-positives 100 --max-trials 2000" ;;
+  esac
+}
+
+stage_data_val() {
+  for task in $TASKS; do
+    for split in train_cat_test_shape test_cat; do
+      o2o datagen --task "$task" --split "$split" $(val_size "$task") --out "$DATA" --workers "$WORKERS" \
+        --seed 1 --trials-per-scene 10 --trials-per-shard 50 $POINTS --no-progress
+    done
+  done
+}
+
 stage_data_eval() {
   for task in $TASKS; do
     for split in train_cat_test_shape test_cat; do
-      o2o datagen --task "$task" --split "$split" $(eval_size "$task") --out "$DATA" --workers "$WORKERS" \
-        --seed 1 --trials-per-scene 10 --trials-per-shard 50 $POINTS --no-progress
+      o2o datagen --task "$task" --split "$split" $(eval_size "$task") --out "$EVAL_DATA" --workers "$WORKERS" \
+        --seed "$EVAL_SEED" --trials-per-scene 10 --trials-per-shard 50 $POINTS --no-progress
     done
   done
 }
@@ -95,11 +118,11 @@ stage_eval() {
   for task in $TASKS; do
     runs=()
     for method in $METHODS; do runs+=("$RUNS/$task-$method/checkpoints/step-$step.safetensors"); done
-    o2o eval --task "$task" --data "$DATA" --runs "${runs[@]}" --out "$RUNS/eval$TABLE_STEP/$task.json" \
+    o2o eval --task "$task" --data "$EVAL_DATA" --runs "${runs[@]}" --out "$RUNS/eval$TABLE_STEP/$task.json" \
       --threads 1 --no-progress > "$RUNS/eval$TABLE_STEP/$task.md"
   done
   for task in $TASKS; do   # the shipped method at its last step, with Fig. 5 / Fig. 6-style figures
-    o2o eval --task "$task" --data "$DATA" --runs "$RUNS/$task-ours" --out "$RUNS/eval$OURS_STEPS/$task.json" \
+    o2o eval --task "$task" --data "$EVAL_DATA" --runs "$RUNS/$task-ours" --out "$RUNS/eval$OURS_STEPS/$task.json" \
       --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval$OURS_STEPS/$task.md"
   done
   o2o eval --from-reports "$RUNS/eval$TABLE_STEP"/*.json --markdown "$RUNS/eval$TABLE_STEP/comparison.md"
@@ -114,13 +137,14 @@ stage_ship() {
 }
 
 case "${1:-all}" in
-  data) stage_data_eval; stage_data_train ;;
+  data) stage_data_val; stage_data_train; stage_data_eval ;;
+  data-val) stage_data_val ;;
   data-eval) stage_data_eval ;;
   data-train) stage_data_train ;;
   train) stage_train ;;
   train-ours) stage_train_ours ;;
   eval) stage_eval ;;
   ship) stage_ship ;;
-  all) stage_data_eval; stage_data_train; stage_train; stage_train_ours; stage_eval; stage_ship ;;
-  *) echo "usage: $0 data|data-eval|data-train|train|train-ours|eval|ship|all" >&2; exit 2 ;;
+  all) stage_data_val; stage_data_train; stage_data_eval; stage_train; stage_train_ours; stage_eval; stage_ship ;;
+  *) echo "usage: $0 data|data-val|data-eval|data-train|train|train-ours|eval|ship|all" >&2; exit 2 ;;
 esac
