@@ -47,10 +47,32 @@ def test_brute_force_block_path_equals_kdtree_path(scene):
     """The CUDA path's per-block brute-force 3-NN, run on CPU, gives the same result."""
     xyz, normals, obj = scene
     pred = _predictor(scene=scene)
+    kdtree = Predictor(pred.model, device="cpu", seed_chunk=5, knn="kdtree")
     brute = Predictor(pred.model, device="cpu", seed_chunk=7, knn="brute")
-    a = pred.predict(xyz, obj, scene_normals=normals, yaw_samples=2)
+    a = kdtree.predict(xyz, obj, scene_normals=normals, yaw_samples=2)
     b = brute.predict(xyz, obj, scene_normals=normals, yaw_samples=2)
     np.testing.assert_allclose(a.seed_logits, b.seed_logits, atol=1e-5, rtol=1e-5)
+
+
+def test_native_path_equals_kdtree_path(scene):
+    """The native kernels (C 3-NN + fused first layer / max-pool) agree with the torch path.
+
+    The 3-NN is bit-identical (test_native_kernels.py); the fused first layer sums in
+    another order, so logits agree to float rounding, as the fast path does with the reference.
+    """
+    from o2o_core import native
+
+    if native.load() is None:
+        pytest.skip("the native kernels do not build here (no C compiler); the k-d tree path is the default")
+    xyz, normals, obj = scene
+    pred = _predictor(scene=scene)
+    for dtype, atol in (("fp32", 1e-4), ("bf16", 5e-2)):
+        nat = Predictor(pred.model, device="cpu", dtype=dtype, seed_chunk=5, knn="native")
+        kdtree = Predictor(pred.model, device="cpu", dtype=dtype, seed_chunk=5, knn="kdtree")
+        a = nat.predict(xyz, obj, scene_normals=normals, yaw_samples=3)
+        b = kdtree.predict(xyz, obj, scene_normals=normals, yaw_samples=3)
+        np.testing.assert_array_equal(a.seed_index, b.seed_index)
+        np.testing.assert_allclose(a.seed_logits, b.seed_logits, atol=atol, rtol=1e-4, err_msg=dtype)
     with pytest.raises(ValueError, match="knn"):
         Predictor(pred.model, device="cpu", knn="faiss")
 

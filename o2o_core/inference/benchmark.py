@@ -67,6 +67,17 @@ def average_precision(scores: np.ndarray, labels: np.ndarray) -> float:
     return float(100.0 * (precision * hits).sum() / hits.sum())
 
 
+def _knn_used(pred) -> str:
+    """Which 3-NN the Predictor's fast path runs: native | kdtree | brute."""
+    from o2o_core.inference.seed_scoring import native_kernels
+
+    if pred.device.type != "cpu" or pred.knn == "brute":
+        return "brute"
+    if pred.knn == "kdtree":
+        return "kdtree"
+    return "native" if native_kernels(pred.knn, pred.device) is not None else "kdtree"
+
+
 def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int = 1, repeats: int = 5,
                   bf16: bool = False, reference_budget_s: float = 60.0, seed: int = 0) -> dict:
     """Run the benchmark and return the result dict (what ``o2o bench`` prints as JSON)."""
@@ -133,10 +144,19 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
         "floor_split_ms": round(1e3 * kernel_mlp_flops(widths, points, split=True) / fp32_rate, 2),
         "gemm_gflops_fp32": round(fp32_rate / 1e9, 1),
         "fast_timings_ms": {key: round(val, 1) for key, val in fast.timings.items()},
+        "knn": _knn_used(pred),
         "model": "randomly initialised (seeded), critic calibrated on the bench scene; not trained",
     }
     if pred.device.type == "cuda":
         result["device_name"] = torch.cuda.get_device_name(pred.device)
+    if result["knn"] == "native":
+        _log("the same fast path with the k-d tree 3-NN instead of the native search")
+        pred_kd = Predictor(model, device=device, dtype="fp32", knn="kdtree")
+        pred_kd.predict(scene, obj, scene_normals=normals)
+        kd_ms, kd = _median_predict(pred_kd, scene, normals, obj, repeats, "fast fp32, k-d tree")
+        result.update(latency_kdtree_ms=round(kd_ms, 2), native_speedup_vs_kdtree=round(kd_ms / fast_ms, 2),
+                      kdtree_timings_ms={key: round(val, 1) for key, val in kd.timings.items()},
+                      max_abs_diff_native_vs_kdtree=float(np.abs(kd.heatmap - fast.heatmap).max()))
     if bf16:
         _log("bf16 fast path")
         pred_bf = Predictor(model, device=device, dtype="bf16")
@@ -151,7 +171,8 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
                       bf16_ap_change_points=round(ap_fp32 - ap_bf16, 3),
                       bf16_ap_note="AP of the bf16 heatmap at finding the fp32 heatmap's points >= 0.5 "
                                    "(fp32 itself scores 100); labelled-data AP needs trained weights",
-                      floor_bf16_ms=round(1e3 * flops / bf_rate, 2), gemm_gflops_bf16=round(bf_rate / 1e9, 1))
+                      floor_bf16_ms=round(1e3 * flops / bf_rate, 2), gemm_gflops_bf16=round(bf_rate / 1e9, 1),
+                      bf16_timings_ms={key: round(val, 1) for key, val in bf.timings.items()})
     if yaw_samples > 1:
         _log(f"yaw search with {yaw_samples} yaws")
         pred.predict(scene, obj, scene_normals=normals, yaw_samples=yaw_samples)
@@ -159,4 +180,9 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
                                     yaw_samples=yaw_samples)
         result.update(yaw_samples=yaw_samples, latency_yaw_ms=round(yaw_ms, 2),
                       yaw_cost_ratio=round(yaw_ms / fast_ms, 2))
+        if bf16:
+            pred_bf.predict(scene, obj, scene_normals=normals, yaw_samples=yaw_samples)
+            yaw_bf_ms, _ = _median_predict(pred_bf, scene, normals, obj, repeats, f"fast bf16 {yaw_samples} yaws",
+                                           yaw_samples=yaw_samples)
+            result.update(latency_yaw_bf16_ms=round(yaw_bf_ms, 2), yaw_cost_ratio_bf16=round(yaw_bf_ms / bf_ms, 2))
     return result

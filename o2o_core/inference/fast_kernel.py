@@ -16,6 +16,10 @@ points gathers a 2f-wide concatenation and runs the full first layer.  Here, exa
    ``x -> relu(x + b)`` is monotonic (also in float rounding).
 4. ``compute_dtype=torch.bfloat16`` runs layers 2..L in bf16 (AMX on this CPU; tensor
    cores on CUDA); the first layer and the pooling result stay float32.
+5. With the native kernels (``native_lib``, CPU only; o2o_core/native/kernel_mlp.c) the
+   memory-bound steps are fused: the interpolated first layer with its bias and ReLU is
+   one pass that writes the layer-2 input directly (float32 or bf16), and the max-pool
+   over the m kernel points is one pass.  The GEMMs stay torch's (oneDNN / AMX).
 
 Shapes: scene points n, kernel points m (m' = 26 for b-bbox), seeds k, yaws Y,
 hidden width H (128).
@@ -40,10 +44,12 @@ class FastKernelScorer:
         kernel_conv: the model's ``ObjectKernelConv`` (its MLP must be Linear/BN/ReLU blocks).
         compute_dtype: dtype of layers 2..L (float32 or bfloat16).
         seed_chunk: seeds per block.
+        native_lib: the compiled kernels (``o2o_core.native.load()``) for the fused CPU
+            steps, or None for plain torch ops (any device).
     """
 
     def __init__(self, kernel_conv, compute_dtype: torch.dtype = torch.float32,
-                 seed_chunk: int = DEFAULT_SEED_CHUNK):
+                 seed_chunk: int = DEFAULT_SEED_CHUNK, native_lib=None):
         if compute_dtype not in (torch.float32, torch.bfloat16):
             raise ValueError(f"compute_dtype must be float32 or bfloat16, got {compute_dtype}")
         if int(seed_chunk) < 1:
@@ -60,9 +66,12 @@ class FastKernelScorer:
         self.compute_dtype = compute_dtype
         self.seed_chunk = int(seed_chunk)
         self.out_dim = layers[-1][0].shape[0]
+        self.native = native_lib
 
     def to(self, device) -> "FastKernelScorer":
-        """Move the weights to ``device`` (returns self)."""
+        """Move the weights to ``device`` (returns self; the native kernels are CPU only)."""
+        if torch.device(device).type != "cpu":
+            self.native = None
         self.w1_scene_t = self.w1_scene_t.to(device)
         self.w1_object_t = self.w1_object_t.to(device)
         self.b1 = self.b1.to(device)
@@ -83,10 +92,13 @@ class FastKernelScorer:
         c, m, hid = seeds.shape[0], kernel_base_y.shape[0], scene_half.shape[1]
         queries = (kernel_base_y.unsqueeze(0) + seeds.unsqueeze(1)).reshape(c * m, 3)
         idx, w = neighbours(queries, y, slice(s, s + c))                  # [c*m, t] each
-        h = F.embedding_bag(idx, scene_half, per_sample_weights=w.to(scene_half.dtype), mode="sum")
-        h = h.view(c, m, hid).add_(object_half_y).relu_()
+        if self.native is not None:
+            h = self._native_layer1(idx, w, scene_half, object_half_y, c * m)
+        else:
+            h = F.embedding_bag(idx, scene_half, per_sample_weights=w.to(scene_half.dtype), mode="sum")
+            h = h.view(c, m, hid).add_(object_half_y).relu_()
         if not self.hidden:
-            return h.amax(dim=1)
+            return self._max_pool(h, c, m)
         h = h.view(c * m, hid).to(self.compute_dtype)
         for w_l, b_l in self.hidden[:-1]:
             if h.dtype == torch.float32:   # mm + in-place bias is ~2x faster than addmm on CPU fp32
@@ -94,8 +106,31 @@ class FastKernelScorer:
             else:                          # bf16: addmm (elementwise bf16 ops are the slow part)
                 h = torch.addmm(b_l.to(h.dtype), h, w_l).relu_()
         last_w, last_b = self.hidden[-1]
-        pre = torch.mm(h, last_w).view(c, m, -1).amax(dim=1)             # bias/ReLU after the max
-        return (pre.float() + last_b).relu_()
+        pre = self._max_pool(torch.mm(h, last_w), c, m)                  # bias/ReLU after the max
+        return (pre + last_b).relu_()
+
+    def _native_layer1(self, idx, w, scene_half, object_half_y, rows):
+        """Fused eq.-1 interpolation + object half + ReLU -> [rows, H] in the layer-2 dtype."""
+        dtype = self.compute_dtype if self.hidden else torch.float32
+        idx, w = idx.contiguous(), w.float().contiguous()
+        a, b = scene_half.float().contiguous(), object_half_y.float().contiguous()
+        out = torch.empty(rows, a.shape[1], dtype=dtype)
+        status = self.native.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), rows, idx.shape[1], a.data_ptr(),
+                                            b.data_ptr(), b.shape[0], a.shape[1], out.data_ptr(),
+                                            int(dtype == torch.bfloat16))
+        if status != 0:
+            raise RuntimeError(f"o2o_idw_layer1 failed with status {status}")
+        return out
+
+    def _max_pool(self, x, c, m):
+        """Max over the m kernel points: x [c*m, H] (or [c, m, H]) -> [c, H] float32."""
+        if self.native is None or x.dtype not in (torch.float32, torch.bfloat16):
+            return x.view(c, m, -1).amax(dim=1).float()
+        x = x.contiguous()
+        out = torch.empty(c, x.shape[-1], dtype=torch.float32)
+        fn = self.native.o2o_max_pool_bf16 if x.dtype == torch.bfloat16 else self.native.o2o_max_pool_f32
+        fn(x.data_ptr(), c, m, x.shape[-1], out.data_ptr())
+        return out
 
     def pooled(self, scene_half: torch.Tensor, object_half: torch.Tensor, kernel_base: torch.Tensor,
                seeds: torch.Tensor, neighbours, workers: int = 1) -> torch.Tensor:

@@ -99,7 +99,10 @@ class Predictor:
         dtype: 'fp32' or 'bf16' (bf16: the kernel MLP's hidden layers in bfloat16).
         model_id: digest of the weights (default: computed from the state dict).
         seed_chunk: seeds per GEMM block of the fast path.
-        knn: 3-NN of the fast path: 'auto' (k-d tree on CPU, brute force on CUDA), 'kdtree', 'brute'.
+        knn: 3-NN of the fast path: 'auto' (the native C kernels on CPU when they build, else
+            the k-d tree; brute force on CUDA), 'native', 'kdtree', 'brute' (seed_scoring.py).
+            'native' also fuses the kernel MLP's memory-bound steps (fast_kernel.py);
+            'kdtree' and 'brute' are plain torch apart from the tree.
 
     The fast path works on copies of the weights made here (BN folded): build a new
     Predictor after changing the model's weights.
@@ -117,14 +120,17 @@ class Predictor:
         self.model = model.to(self.device).eval()
         self.fast_model = fold_model_batchnorm(self.model)   # BN folded everywhere (fast path only)
         self.task = model.task
-        if knn not in ("auto", "kdtree", "brute"):
-            raise ValueError(f"knn must be auto, kdtree or brute, got {knn!r}")
+        from o2o_core.inference.seed_scoring import KNN_MODES, native_kernels
+
+        if knn not in KNN_MODES:
+            raise ValueError(f"knn must be one of {', '.join(KNN_MODES)}, got {knn!r}")
         self.knn = knn
         self.model_id = model_id or weights_digest(model)
         chunk = seed_chunk or (DEFAULT_SEED_CHUNK if self.device.type == "cpu" else 256)
         self.scorer = None
         if model.kernel_conv is not None:
-            self.scorer = FastKernelScorer(model.kernel_conv, DTYPES[dtype], chunk).to(self.device)
+            self.scorer = FastKernelScorer(model.kernel_conv, DTYPES[dtype], chunk,
+                                           native_lib=native_kernels(knn, self.device)).to(self.device)
 
     # ------------------------------------------------------------------ construction
     @classmethod

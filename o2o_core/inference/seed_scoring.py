@@ -3,8 +3,9 @@
 Both take the same :class:`Encodings` (the scene encoder runs once; the object branch
 runs once on a batch of Y rotated clouds) and return seed logits [Y, k]:
 
-- :func:`fast_seed_logits`: exact 3-NN of the Y·k·m kernel points block by block (one
-  k-d tree per scene on CPU, chunked brute force on CUDA; three_nn.py) inside
+- :func:`fast_seed_logits`: exact 3-NN of the Y·k·m kernel points block by block (the
+  grouped local search in C on CPU, kernel_knn.py, or one k-d tree per scene; chunked
+  brute force on CUDA; three_nn.py) inside
   :class:`FastKernelScorer` (folded BN, split first layer, chunked GEMMs, worker threads).
 - :func:`reference_seed_logits`: the straightforward computation: brute-force 3-NN over
   all pairs, eq.-1 interpolation of the full scene features, concatenation with the
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 import torch
 
 from o2o_core.inference.parallel import default_workers, run_tasks
+from o2o_core.inference.kernel_knn import KernelNN, group_points
 from o2o_core.inference.three_nn import KdTreeNN, idw_from_distances, three_nn_brute
 
 
@@ -100,28 +102,64 @@ def _model_score(model, enc: Encodings, seed_idx: torch.Tensor) -> torch.Tensor:
     return torch.stack(rows)
 
 
+KNN_MODES = ("auto", "native", "kdtree", "brute")
+
+
+def native_kernels(knn: str, device: torch.device):
+    """The compiled kernels when ``knn`` asks for (or 'auto' allows) the native search, else None."""
+    if device.type != "cpu" or knn not in ("auto", "native"):
+        return None
+    from o2o_core import native
+
+    return native.load(required=knn == "native")
+
+
 def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
                      timings: dict | None = None, knn: str = "auto") -> torch.Tensor:
     """Seed logits [Y, k] by the fast exact path; adds ``knn_ms``/``kernel_ms`` to ``timings``.
 
-    On CPU one k-d tree per scene proposes 3-NN candidates of all Y·k·m kernel points in
-    one multi-threaded call; each block re-ranks its own (exactly) inside its worker thread
-    (``torch.get_num_threads()`` workers).  On CUDA the 3-NN is a chunked brute force.
-    ``knn_ms`` is the candidate search; the per-block re-ranking counts in ``kernel_ms``.
-    ``knn``: 'auto' (as just said), 'kdtree' (CPU only) or 'brute' (forces the CUDA
-    path's per-block brute force, e.g. to check it on a CPU).
+    ``knn`` picks the exact 3-NN of the Y·k·m kernel points (all give the same neighbours):
+
+    - 'native' (CPU): the grouped local search in C (kernel_knn.py), per block of seeds
+      inside the worker threads;
+    - 'kdtree' (CPU): one k-d tree per scene proposes candidates for all kernel points in
+      one multi-threaded call; each block re-ranks its own;
+    - 'brute': chunked brute force per block (the CUDA path; forces it on a CPU for checks);
+    - 'auto': native on CPU when the C kernels build (else kdtree), brute on CUDA.
+
+    ``knn_ms`` is the time of the neighbour search: the candidate call (kdtree), or the
+    worker threads' search time summed and divided by the number of workers (native);
+    the rest of the seed scoring counts as ``kernel_ms``.
     """
-    if knn not in ("auto", "kdtree", "brute"):
-        raise ValueError(f"knn must be auto, kdtree or brute, got {knn!r}")
-    if knn == "kdtree" and enc.centred.device.type != "cpu":
-        raise ValueError("the k-d tree 3-NN runs on CPU only; use knn='brute' or 'auto' on CUDA")
+    if knn not in KNN_MODES:
+        raise ValueError(f"knn must be one of {', '.join(KNN_MODES)}, got {knn!r}")
+    device = enc.centred.device
+    if knn in ("kdtree", "native") and device.type != "cpu":
+        raise ValueError(f"the {knn} 3-NN runs on CPU only; use knn='brute' or 'auto' on CUDA")
     if model.kernel_conv is None:
         return _model_score(model, enc, seed_idx)
     t = model.preset.idw_t
     t0 = time.perf_counter()
-    knn_seconds = []
-    use_tree = knn == "kdtree" or (knn == "auto" and enc.centred.device.type == "cpu")
-    if use_tree:
+    knn_seconds: list[float] = []
+    kernel_base = enc.kernel_base
+    object_half = scorer.object_half(enc.object_feats)
+    lib = native_kernels(knn, device)
+    if lib is not None:
+        workers = torch.get_num_threads()
+        # Group the kernel points once (yaws turn the cloud rigidly, so one grouping fits
+        # all); the max-pool over kernel points does not care about their order.
+        order, starts = group_points(kernel_base[0].numpy())
+        perm = torch.from_numpy(order)
+        kernel_base, object_half = kernel_base[:, perm], object_half[:, perm]
+        search = KernelNN(enc.centred, t, lib)
+        seeds_xyz = enc.centred[seed_idx]
+
+        def neighbours(queries, y, seeds):
+            tick = time.perf_counter()
+            idx, dist = search.query(kernel_base[y], starts, seeds_xyz[seeds])
+            knn_seconds.append((time.perf_counter() - tick) / workers)
+            return idx, idw_from_distances(dist)
+    elif knn in ("auto", "kdtree") and device.type == "cpu":
         tree = KdTreeNN(enc.centred, t)
         workers = torch.get_num_threads()
         cand = tree.candidates(kernel_queries(enc, seed_idx).reshape(-1, 3))      # one parallel call
@@ -132,19 +170,19 @@ def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
             idx, dist = tree.rerank(queries, cand[y, seeds].reshape(queries.shape[0], -1))
             return idx, idw_from_distances(dist)
     else:
-        workers = default_workers(enc.centred.device)
+        workers = default_workers(device)
 
         def neighbours(queries, y, seeds):
             idx, dist = three_nn_brute(queries, enc.centred, t)
             return idx, idw_from_distances(dist)
-    pooled = scorer.pooled(scorer.scene_half(enc.scene_feats), scorer.object_half(enc.object_feats),
-                           enc.kernel_base, enc.centred[seed_idx], neighbours, workers=workers)
+    pooled = scorer.pooled(scorer.scene_half(enc.scene_feats), object_half,
+                           kernel_base, enc.centred[seed_idx], neighbours, workers=workers)
     logits = critic_logits(model, enc, seed_idx, pooled)
     if timings is not None:
         spent = 1e3 * (time.perf_counter() - t0)
-        knn = 1e3 * sum(knn_seconds)
-        timings["knn_ms"] = timings.get("knn_ms", 0.0) + knn
-        timings["kernel_ms"] = timings.get("kernel_ms", 0.0) + spent - knn
+        knn_ms = 1e3 * sum(knn_seconds)
+        timings["knn_ms"] = timings.get("knn_ms", 0.0) + knn_ms
+        timings["kernel_ms"] = timings.get("kernel_ms", 0.0) + spent - knn_ms
     return logits
 
 
