@@ -81,16 +81,32 @@ def test_fused_layer1_equals_torch_and_rounds_bf16_like_torch():
     idx, w, a, b = _layer1_inputs()
     q, h = idx.shape[0], a.shape[1]
     expect = (F.embedding_bag(idx, a, per_sample_weights=w, mode="sum").view(-1, b.shape[0], h) + b).relu()
+
+    def run(a_in, out):
+        return LIB.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), q, 3, a_in.data_ptr(), int(a_in.dtype == torch.bfloat16),
+                                  b.data_ptr(), b.shape[0], h, out.data_ptr(), int(out.dtype == torch.bfloat16))
+
     out = torch.empty(q, h)
-    assert LIB.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), q, 3, a.data_ptr(), b.data_ptr(), b.shape[0], h,
-                              out.data_ptr(), 0) == 0
+    assert run(a, out) == 0
     torch.testing.assert_close(out, expect.reshape(q, h), rtol=1e-6, atol=1e-6)
     out_bf = torch.empty(q, h, dtype=torch.bfloat16)
-    LIB.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), q, 3, a.data_ptr(), b.data_ptr(), b.shape[0], h,
-                       out_bf.data_ptr(), 1)
+    run(a, out_bf)
     assert torch.equal(out_bf, out.to(torch.bfloat16))           # round to nearest even, as torch
-    assert LIB.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), q, 3, a.data_ptr(), b.data_ptr(), b.shape[0], 2048,
+    a_bf = a.to(torch.bfloat16)                                   # bf16 scene half (the bf16 path)
+    expect_bf = (F.embedding_bag(idx, a_bf.float(), per_sample_weights=w, mode="sum").view(-1, b.shape[0], h) + b).relu()
+    run(a_bf, out)
+    torch.testing.assert_close(out, expect_bf.reshape(q, h), rtol=1e-6, atol=1e-6)
+    assert LIB.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), q, 3, a.data_ptr(), 0, b.data_ptr(), b.shape[0], 2048,
                               out.data_ptr(), 0) == -1           # H above the stack buffer: refused
+
+
+@needs_lib
+def test_bias_relu_bf16_equals_torch():
+    x = torch.randn(300, 128).to(torch.bfloat16)
+    bias = torch.randn(128)
+    expect = (x.float() + bias).relu().to(torch.bfloat16)
+    LIB.o2o_bias_relu_bf16(x.data_ptr(), 300, 128, bias.data_ptr())
+    assert torch.equal(x, expect)
 
 
 @needs_lib

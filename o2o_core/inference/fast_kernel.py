@@ -79,8 +79,15 @@ class FastKernelScorer:
         return self
 
     def scene_half(self, scene_feats: torch.Tensor) -> torch.Tensor:
-        """``W1s F_S``: scene features [n, f_s] -> [n, H] float32 (no bias)."""
-        return scene_feats.float() @ self.w1_scene_t
+        """``W1s F_S``: scene features [n, f_s] -> [n, H] (no bias).
+
+        float32; bfloat16 when the hidden layers run in bf16 with the native kernels (the
+        fused first layer then gathers half the bytes per kernel point).
+        """
+        half = scene_feats.float() @ self.w1_scene_t
+        if self.native is not None and self.compute_dtype == torch.bfloat16 and self.hidden:
+            return half.to(torch.bfloat16)
+        return half
 
     def object_half(self, object_feats: torch.Tensor) -> torch.Tensor:
         """``W1o F_O + b1``: object features [Y, m, f_o] -> [Y, m, H] float32."""
@@ -103,6 +110,9 @@ class FastKernelScorer:
         for w_l, b_l in self.hidden[:-1]:
             if h.dtype == torch.float32:   # mm + in-place bias is ~2x faster than addmm on CPU fp32
                 h = torch.mm(h, w_l).add_(b_l).relu_()
+            elif self.native is not None:  # bf16: bias-free GEMM, then one fused pass for bias + ReLU
+                h = torch.mm(h, w_l)
+                self.native.o2o_bias_relu_bf16(h.data_ptr(), h.shape[0], h.shape[1], b_l.float().contiguous().data_ptr())
             else:                          # bf16: addmm (elementwise bf16 ops are the slow part)
                 h = torch.addmm(b_l.to(h.dtype), h, w_l).relu_()
         last_w, last_b = self.hidden[-1]
@@ -113,11 +123,13 @@ class FastKernelScorer:
         """Fused eq.-1 interpolation + object half + ReLU -> [rows, H] in the layer-2 dtype."""
         dtype = self.compute_dtype if self.hidden else torch.float32
         idx, w = idx.contiguous(), w.float().contiguous()
-        a, b = scene_half.float().contiguous(), object_half_y.float().contiguous()
+        a, b = scene_half.contiguous(), object_half_y.float().contiguous()
+        if a.dtype not in (torch.float32, torch.bfloat16):
+            a = a.float()
         out = torch.empty(rows, a.shape[1], dtype=dtype)
         status = self.native.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), rows, idx.shape[1], a.data_ptr(),
-                                            b.data_ptr(), b.shape[0], a.shape[1], out.data_ptr(),
-                                            int(dtype == torch.bfloat16))
+                                            int(a.dtype == torch.bfloat16), b.data_ptr(), b.shape[0],
+                                            a.shape[1], out.data_ptr(), int(dtype == torch.bfloat16))
         if status != 0:
             raise RuntimeError(f"o2o_idw_layer1 failed with status {status}")
         return out

@@ -96,7 +96,8 @@ class Predictor:
     Args:
         model: the network (put in eval mode here).
         device: 'auto' | 'cpu' | 'cuda'.
-        dtype: 'fp32' or 'bf16' (bf16: the kernel MLP's hidden layers in bfloat16).
+        dtype: 'fp32' or 'bf16' (bf16: the encoders under bf16 autocast and the kernel MLP's
+            hidden layers in bfloat16; the critic and the interpolation stay float32).
         model_id: digest of the weights (default: computed from the state dict).
         seed_chunk: seeds per GEMM block of the fast path.
         knn: 3-NN of the fast path: 'auto' (the native C kernels on CPU when they build, else
@@ -206,7 +207,8 @@ class Predictor:
             net = self.model if reference else self.fast_model
             enc, seed_idx = encode(net, scene_t, normals_t, objects,
                                    side_task=lambda: farthest_point_sample(scene_t.unsqueeze(0), k)[0],
-                                   workers=default_workers(dev))
+                                   workers=default_workers(dev),
+                                   autocast_bf16=self.dtype == "bf16" and not reference)
             t2 = time.perf_counter()
             if reference:
                 logits = reference_seed_logits(self.model, enc, seed_idx)

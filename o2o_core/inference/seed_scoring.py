@@ -57,22 +57,42 @@ class Encodings:
 
 
 def encode(model, scene_xyz: torch.Tensor, scene_normals: torch.Tensor | None,
-           objects: torch.Tensor, side_task=None, workers: int = 1) -> tuple[Encodings, object]:
-    """Run Enc_scene once on scene [n, 3] and Enc_object once on the batch objects [Y, m, 3].
+           objects: torch.Tensor, side_task=None, workers: int = 1,
+           autocast_bf16: bool = False) -> tuple[Encodings, object]:
+    """Run Enc_scene once on scene [n, 3] and Enc_object on the batch objects [Y, m, 3].
 
-    The two encoders (the object one followed by ``side_task()``, if given, e.g. the FPS
-    of the seeds) run as two tasks on ``workers`` threads (parallel.py).  Returns the
-    encodings and ``side_task``'s result.
+    The scene encoder, the object encoder (on ``workers`` chunks of the Y yaws, so a yaw
+    search keeps every thread busy) and ``side_task()``, if given (e.g. the FPS of the
+    seeds), run as separate tasks on ``workers`` threads (parallel.py).  Returns the
+    encodings and ``side_task``'s result.  ``autocast_bf16`` runs both encoders under
+    bf16 autocast (the Predictor's bf16 mode, CPU); their features come back float32.
     """
     normals = scene_normals.unsqueeze(0) if scene_normals is not None else None
+    device_type = scene_xyz.device.type
+
+    def autocast():      # autocast is thread-local: entered inside each worker task
+        return torch.autocast(device_type, dtype=torch.bfloat16, enabled=autocast_bf16)
 
     def scene_task():
-        return model.encode_scene(scene_xyz.unsqueeze(0), normals)[0]
+        with autocast():
+            return model.encode_scene(scene_xyz.unsqueeze(0), normals)[0].float()
 
-    def object_task():
-        return model.encode_object(objects), (side_task() if side_task is not None else None)
+    def object_task(rows):
+        def run():
+            with autocast():
+                feats, glob = model.encode_object(objects[rows])
+            return feats.float(), glob.float()
+        return run
 
-    scene_feats, ((object_feats, object_global), side) = run_tasks([scene_task, object_task], workers)
+    chunks = torch.arange(objects.shape[0]).tensor_split(max(1, min(int(workers), objects.shape[0])))
+    tasks = [scene_task] + [object_task(rows) for rows in chunks]
+    if side_task is not None:
+        tasks.append(side_task)
+    done = run_tasks(tasks, workers)
+    scene_feats, encoded = done[0], done[1:1 + len(chunks)]
+    side = done[-1] if side_task is not None else None
+    object_feats = torch.cat([feats for feats, _ in encoded])
+    object_global = torch.cat([glob for _, glob in encoded])
     base = model.kernel_points(objects) + model.object_offset(objects).unsqueeze(1)
     centred = scene_xyz - model.scene_center(scene_xyz.unsqueeze(0))[0]
     return Encodings(scene_xyz, centred, scene_feats, objects, object_feats, object_global, base), side

@@ -104,8 +104,10 @@ def _bind(lib: ctypes.CDLL) -> ctypes.CDLL:
     i64 = ctypes.c_int64
     lib.o2o_kernel_knn.argtypes = [p, p, p, p, p, i64, p, i64, p, i64, p, i64, ctypes.c_int, p, p]
     lib.o2o_kernel_knn.restype = ctypes.c_int
-    lib.o2o_idw_layer1.argtypes = [p, p, i64, ctypes.c_int, p, p, i64, i64, p, ctypes.c_int]
+    lib.o2o_idw_layer1.argtypes = [p, p, i64, ctypes.c_int, p, ctypes.c_int, p, i64, i64, p, ctypes.c_int]
     lib.o2o_idw_layer1.restype = ctypes.c_int
+    lib.o2o_bias_relu_bf16.argtypes = [p, i64, i64, p]
+    lib.o2o_bias_relu_bf16.restype = None
     for name in ("o2o_max_pool_bf16", "o2o_max_pool_f32"):
         getattr(lib, name).argtypes = [p, i64, i64, i64, p]
         getattr(lib, name).restype = None

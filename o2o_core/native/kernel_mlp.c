@@ -4,8 +4,11 @@
  *
  *   o2o_idw_layer1: h1[r] = relu(sum_l w[r, l] * A[idx[r, l]] + B[r mod m])
  *       the first layer of Conv_object with its scene half interpolated by eq. 1
- *       (A = W1s F_S on the n scene points, B = W1o F_O + b1 on the m kernel points),
- *       written as float32 or bfloat16 (round to nearest even, as torch converts);
+ *       (A = W1s F_S on the n scene points, float32 or bfloat16; B = W1o F_O + b1 on the
+ *       m kernel points), written as float32 or bfloat16 (round to nearest even, as torch
+ *       converts);
+ *   o2o_bias_relu_bf16: x = relu(x + b) in place on bfloat16 rows (the hidden layers'
+ *       epilogue after a bias-free bf16 GEMM; torch's bf16 elementwise ops are slow);
  *   o2o_max_pool_bf16 / o2o_max_pool_f32: out[s, h] = max_j x[s, j, h] (the max-pool
  *       over the m kernel points of each seed; bf16 input, float32 output).
  *
@@ -31,24 +34,28 @@ static inline float from_bf16(uint16_t b) {
 }
 
 /*
- * idx, w: [q, t] (int64 scene rows, float32 weights); A: [n, H]; B: [m, H];
- * out: [q, H] float32 (bf16 == 0) or bfloat16 bits (bf16 != 0).  Row r uses B[r % m].
- * Returns 0, or -1 if H > 1024 or t < 1.
+ * idx, w: [q, t] (int64 scene rows, float32 weights); A: [n, H] float32 (a_bf16 == 0) or
+ * bfloat16 bits (a_bf16 != 0); B: [m, H] float32; out: [q, H] float32 (bf16 == 0) or
+ * bfloat16 bits (bf16 != 0).  Row r uses B[r % m].  Returns 0, or -1 if H > 1024 or t < 1.
  */
-int o2o_idw_layer1(const int64_t *idx, const float *w, int64_t q, int t, const float *A, const float *B,
-                   int64_t m, int64_t H, void *out, int bf16) {
+int o2o_idw_layer1(const int64_t *idx, const float *w, int64_t q, int t, const void *A, int a_bf16,
+                   const float *B, int64_t m, int64_t H, void *out, int bf16) {
     if (H > 1024 || t < 1 || m < 1) return -1;
     float acc[1024];
     for (int64_t r = 0; r < q; ++r) {
         const int64_t *ir = idx + r * t;
         const float *wr = w + r * t;
-        const float *a0 = A + ir[0] * H;
-        const float w0 = wr[0];
-        for (int64_t h = 0; h < H; ++h) acc[h] = w0 * a0[h];
-        for (int l = 1; l < t; ++l) {
-            const float *al = A + ir[l] * H;
+        for (int l = 0; l < t; ++l) {
             const float wl = wr[l];
-            for (int64_t h = 0; h < H; ++h) acc[h] += wl * al[h];
+            if (a_bf16) {
+                const uint16_t *al = (const uint16_t *)A + ir[l] * H;
+                if (l == 0) for (int64_t h = 0; h < H; ++h) acc[h] = wl * from_bf16(al[h]);
+                else for (int64_t h = 0; h < H; ++h) acc[h] += wl * from_bf16(al[h]);
+            } else {
+                const float *al = (const float *)A + ir[l] * H;
+                if (l == 0) for (int64_t h = 0; h < H; ++h) acc[h] = wl * al[h];
+                else for (int64_t h = 0; h < H; ++h) acc[h] += wl * al[h];
+            }
         }
         const float *b = B + (r % m) * H;
         if (bf16) {
@@ -66,6 +73,17 @@ int o2o_idw_layer1(const int64_t *idx, const float *w, int64_t q, int t, const f
         }
     }
     return 0;
+}
+
+/* x: [rows, H] bfloat16 bits, in place: x = bf16(relu(x + b)), b: [H] float32. */
+void o2o_bias_relu_bf16(uint16_t *x, int64_t rows, int64_t H, const float *b) {
+    for (int64_t r = 0; r < rows; ++r) {
+        uint16_t *row = x + r * H;
+        for (int64_t h = 0; h < H; ++h) {
+            float v = from_bf16(row[h]) + b[h];
+            row[h] = to_bf16(v > 0.0f ? v : 0.0f);
+        }
+    }
 }
 
 /* x: [c, m, H] bfloat16 bits -> out: [c, H] float32, the max over m. */
