@@ -170,6 +170,15 @@ run_step message_package "o2o_afford_msgs" constraints.txt "${msg_files[@]}"
 run_step editable_install "o2o_afford_ros (editable install)" setup.py
 run_step ament_index_files "ament index files" "${ament_files[@]}"
 
+# The fast path's C kernels (o2o_core/native): compiled once into the user cache, so the
+# first prediction does not pay ~1 s for it.  Without a C compiler inference still works
+# (the k-d tree path), so a failure here is a warning.
+if lib=$("$PY" -c "from o2o_core import native; print(native.build())" 2>&1); then
+  say "native inference kernels: $lib"
+else
+  say "warning: the native inference kernels did not build; inference falls back to the k-d tree path: $lib"
+fi
+
 # ---------------------------------------------------------------- 5. check
 "$PY" - <<'EOF' || die "the installed environment does not work (see above)"
 import os
