@@ -1,0 +1,115 @@
+"""Markdown tables for docs/RESULTS.md from what a results run left on disk.
+
+    python -m o2o_core.evaluation.results_tables --data data --eval-data data-eval --runs runs \\
+        [--table-step 400] [--curve-every 40] > tables.md
+
+Prints four sections (each a Markdown table), all read from files, none typed in:
+
+- data: trials, positives, positive rate, scenes and generation wall time (summed over the
+  generation runs that wrote it) of every split, from each split's ``manifest.json`` (training + validation under ``--data``, evaluation under
+  ``--eval-data``);
+- training: per run, the training wall time to ``--table-step`` (``wall_s`` in log.csv),
+  the last step and the median samples/s;
+- learning curves: validation AP (%) of every run every ``--curve-every`` steps (log.csv);
+- the step of every run (all methods must share ``--table-step`` for a fair table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from o2o_core.tasks import TASK_NAMES
+from o2o_core.training.data_paths import EVAL_SPLITS, TRAIN_SPLIT
+
+METHODS = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
+
+
+def read_log(run: Path) -> list[dict]:
+    """Rows of RUN/log.csv as dicts of floats (empty cells -> nan)."""
+    path = run / "log.csv"
+    if not path.is_file():
+        return []
+    with path.open() as f:
+        return [{k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()}
+                for row in csv.DictReader(f)]
+
+
+def data_table(data: Path, eval_data: Path | None) -> str:
+    """Markdown: one row per (task, split) found under ``data`` and ``eval_data``."""
+    lines = ["| task | split | use | trials | positives | positive rate | scenes | generation wall s |",
+             "|---|---|---|---|---|---|---|---|"]
+    sources = [(data, TRAIN_SPLIT, "training")] + [(data, s, "validation") for s in EVAL_SPLITS]
+    if eval_data is not None:
+        sources += [(eval_data, s, "evaluation") for s in EVAL_SPLITS]
+    for task in TASK_NAMES:
+        for root, split, use in sources:
+            path = root / task / split / "manifest.json"
+            if not path.is_file():
+                continue
+            m = json.loads(path.read_text())
+            lines.append(f"| {task} | {split} | {use} | {m['trials']} | {m['positives']} | "
+                         f"{100 * m['positives'] / max(1, m['trials']):.1f} % | {m['scenes']} | "
+                         f"{sum(run.get('wall_s', 0.0) for run in m.get('runs', [])):.0f} |")
+    return "\n".join(lines)
+
+
+def _at_step(rows: list[dict], step: int, key: str) -> float:
+    hits = [r[key] for r in rows if int(r["step"]) == step]
+    return hits[-1] if hits else math.nan
+
+
+def training_table(runs: Path, table_step: int) -> str:
+    """Markdown: per run the wall time to ``table_step``, its last step and median samples/s."""
+    lines = ["| task | method | train s (to step %d) | last step | samples/s (median) |" % table_step,
+             "|---|---|---|---|---|"]
+    for task in TASK_NAMES:
+        for method in METHODS:
+            rows = read_log(runs / f"{task}-{method}")
+            if not rows:
+                continue
+            rates = [r["samples_per_s"] for r in rows if not math.isnan(r["samples_per_s"])]
+            wall = _at_step(rows, table_step, "wall_s")
+            lines.append(f"| {task} | {method} | {wall:.0f} | {int(rows[-1]['step'])} | "
+                         f"{np.median(rates):.1f} |")
+    return "\n".join(lines)
+
+
+def curves_table(runs: Path, every: int, last: int) -> str:
+    """Markdown: validation AP (%) every ``every`` steps up to ``last``."""
+    steps = list(range(every, last + 1, every))
+    lines = ["| task | method | " + " | ".join(map(str, steps)) + " |", "|---|---|" + "---|" * len(steps)]
+    for task in TASK_NAMES:
+        for method in METHODS:
+            rows = read_log(runs / f"{task}-{method}")
+            if not rows:
+                continue
+            cells = [_at_step(rows, s, "val_ap") for s in steps]
+            lines.append(f"| {task} | {method} | " + " | ".join("" if math.isnan(c) else f"{100 * c:.1f}"
+                                                               for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--eval-data", type=Path, default=None)
+    parser.add_argument("--runs", type=Path, default=Path("runs"))
+    parser.add_argument("--table-step", type=int, required=True)
+    parser.add_argument("--curve-every", type=int, default=40)
+    parser.add_argument("--curve-last", type=int, default=None, help="last step of the curves (default: table step)")
+    args = parser.parse_args(argv)
+    print("### Data\n\n" + data_table(args.data, args.eval_data) + "\n")
+    print("### Training\n\n" + training_table(args.runs, args.table_step) + "\n")
+    print("### Learning curves (validation AP %)\n\n"
+          + curves_table(args.runs, args.curve_every, args.curve_last or args.table_step) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,22 @@
+"""o2o_core.evaluation.results_tables renders RESULTS.md's tables from manifests and logs."""
+
+import json
+
+from o2o_core.evaluation.results_tables import curves_table, data_table, training_table
+
+
+def test_tables_read_manifests_and_logs(tmp_path):
+    split = tmp_path / "data" / "fitting" / "train_cat_train_shape"
+    split.mkdir(parents=True)
+    split.joinpath("manifest.json").write_text(json.dumps(
+        {"trials": 200, "positives": 30, "scenes": 10, "runs": [{"wall_s": 40.0}, {"wall_s": 2.4}]}))
+    run = tmp_path / "runs" / "fitting-ours"
+    run.mkdir(parents=True)
+    run.joinpath("log.csv").write_text(
+        "step,wall_s,lr,loss,accuracy,samples_per_s,val_loss,val_accuracy,val_ap,val_f_score\n"
+        "20,10.0,0.001,0.6,0.7,30.0,0.5,0.8,0.61,0.5\n"
+        "40,21.0,0.001,0.5,0.8,34.0,0.4,0.8,0.72,0.6\n")
+    data = data_table(tmp_path / "data", None)
+    assert "| fitting | train_cat_train_shape | training | 200 | 30 | 15.0 % | 10 | 42 |" in data
+    assert "| fitting | ours | 21 | 40 | 32.0 |" in training_table(tmp_path / "runs", 40)
+    assert "| fitting | ours | 61.0 | 72.0 |" in curves_table(tmp_path / "runs", 20, 40)
