@@ -111,27 +111,40 @@ stage_train_ours() {
   METHODS=ours STEPS="$OURS_STEPS" PARALLEL=1 stage_train
 }
 
-stage_eval() {
-  local step
+eval_comparison() {  # task: every method at TABLE_STEP
+  local runs=() step
   step=$(printf "%07d" "$TABLE_STEP")
+  for method in $METHODS; do runs+=("$RUNS/$1-$method/checkpoints/step-$step.safetensors"); done
+  o2o eval --task "$1" --data "$EVAL_DATA" --runs "${runs[@]}" --out "$RUNS/eval$TABLE_STEP/$1.json" \
+    --threads 1 --no-progress > "$RUNS/eval$TABLE_STEP/$1.md"
+}
+
+eval_shipped() {  # task: the shipped method at OURS_STEPS, with Fig. 5 / Fig. 6-style figures
+  local ckpt
+  ckpt="$RUNS/$1-ours/checkpoints/step-$(printf "%07d" "$OURS_STEPS").safetensors"
+  o2o eval --task "$1" --data "$EVAL_DATA" --runs "$ckpt" --out "$RUNS/eval$OURS_STEPS/$1.json" \
+    --threads 1 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval$OURS_STEPS/$1.md"
+}
+
+stage_eval() {  # PARALLEL evaluations at a time, one thread each
   mkdir -p "$RUNS/eval$TABLE_STEP" "$RUNS/eval$OURS_STEPS"
-  for task in $TASKS; do
-    runs=()
-    for method in $METHODS; do runs+=("$RUNS/$task-$method/checkpoints/step-$step.safetensors"); done
-    o2o eval --task "$task" --data "$EVAL_DATA" --runs "${runs[@]}" --out "$RUNS/eval$TABLE_STEP/$task.json" \
-      --threads 1 --no-progress > "$RUNS/eval$TABLE_STEP/$task.md"
+  local running=0 job task
+  for job in eval_comparison eval_shipped; do
+    for task in $TASKS; do
+      "$job" "$task" &
+      running=$((running + 1))
+      if [ "$running" -ge "$PARALLEL" ]; then wait -n || echo "an evaluation failed" >&2; running=$((running - 1)); fi
+    done
   done
-  for task in $TASKS; do   # the shipped method at its last step, with Fig. 5 / Fig. 6-style figures
-    o2o eval --task "$task" --data "$EVAL_DATA" --runs "$RUNS/$task-ours" --out "$RUNS/eval$OURS_STEPS/$task.json" \
-      --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval$OURS_STEPS/$task.md"
-  done
+  wait
   o2o eval --from-reports "$RUNS/eval$TABLE_STEP"/*.json --markdown "$RUNS/eval$TABLE_STEP/comparison.md"
   o2o eval --from-reports "$RUNS/eval$TABLE_STEP"/*.json --ablation --markdown "$RUNS/eval$TABLE_STEP/ablation.md"
 }
 
 stage_ship() {
   for task in $TASKS; do
-    python -m o2o_core.training.ship --run "$RUNS/$task-ours" --report "$RUNS/eval$OURS_STEPS/$task.json" \
+    python -m o2o_core.training.ship --run "$RUNS/$task-ours/checkpoints/step-$(printf "%07d" "$OURS_STEPS").safetensors" \
+      --report "$RUNS/eval$OURS_STEPS/$task.json" \
       --dest o2o_core/weights
   done
 }
