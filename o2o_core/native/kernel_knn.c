@@ -160,6 +160,16 @@ static float sweep_dt(const float *sx, const float *sy, const float *sz, const i
     return sqrtf(k.d2[t - 1]);
 }
 
+/* The t nearest of q among n candidates (SoA x, y, z, idx), warm-started by the t points
+ * of ``prev``; d2buf [n] receives the squared distances (reused by the caller). */
+static void nearest(topt *out, const topt *prev, const float *xyz, float qx, float qy, float qz,
+                    const float *x, const float *y, const float *z, const int32_t *idx, int64_t n,
+                    float *d2buf) {
+    topt_init(out, prev->t);
+    distances(qx, qy, qz, x, y, z, n, d2buf);
+    push_all(out, d2buf, idx, n, known_bound(prev, xyz, qx, qy, qz));
+}
+
 /* Copy the entries p with d2[p] <= r2 (in order) from (x, y, z, idx) to the out arrays;
  * returns their count.  AVX-512 compress stores where available. */
 static int64_t select_within(const float *d2, const float *x, const float *y, const float *z,
@@ -249,9 +259,7 @@ int o2o_kernel_knn(const float *xyz, const float *sx, const float *sy, const flo
             /* 3: d_t of the group centre over C_s, then the group's own candidates. */
             const float qx = gc[3 * g] + ox, qy = gc[3 * g + 1] + oy, qz = gc[3 * g + 2] + oz;
             topt kg;
-            topt_init(&kg, t);
-            distances(qx, qy, qz, cx, cy, cz, nc, cd);
-            push_all(&kg, cd, ci, nc, known_bound(&prev, xyz, qx, qy, qz));
+            nearest(&kg, &prev, xyz, qx, qy, qz, cx, cy, cz, ci, nc, cd);
             prev = kg;
             float rg = grow(sqrtf(kg.d2[t - 1]) + 2.0f * gr[g]);
             float rg2 = rg * rg;
@@ -260,9 +268,7 @@ int o2o_kernel_knn(const float *xyz, const float *sx, const float *sy, const flo
             for (int64_t j = gstart[g]; j < gstart[g + 1]; ++j) {
                 const float px = base[3 * j] + ox, py = base[3 * j + 1] + oy, pz = base[3 * j + 2] + oz;
                 topt kq;
-                topt_init(&kq, t);
-                distances(px, py, pz, gx, gy, gz, ng, gd);
-                push_all(&kq, gd, gi, ng, known_bound(&prev, xyz, px, py, pz));
+                nearest(&kq, &prev, xyz, px, py, pz, gx, gy, gz, gi, ng, gd);
                 prev = kq;
                 int64_t row = (s * m + j) * t;
                 for (int l = 0; l < t; ++l) { out_idx[row + l] = kq.idx[l]; out_d2[row + l] = kq.d2[l]; }
