@@ -2,7 +2,7 @@
 
 import json
 
-from o2o_core.evaluation.results_tables import curves_table, data_table, training_table
+from o2o_core.evaluation.results_tables import curves_table, data_table, training_table, verdict_table
 
 
 def test_tables_read_manifests_and_logs(tmp_path):
@@ -20,3 +20,14 @@ def test_tables_read_manifests_and_logs(tmp_path):
     assert "| fitting | train_cat_train_shape | training | 200 | 30 | 15.0 % | 10 | 42 |" in data
     assert "| fitting | ours | 21 | 40 | 32.0 |" in training_table(tmp_path / "runs", 40)
     assert "| fitting | ours | 61.0 | 72.0 |" in curves_table(tmp_path / "runs", 20, 40)
+
+
+def test_verdict_table_compares_ours_with_the_best_other_method(tmp_path):
+    def run(method, ap_shape, ap_cat):
+        return {"method": method, "metrics": {"train_cat_test_shape": {"ap": ap_shape}, "test_cat": {"ap": ap_cat}}}
+    report = tmp_path / "fitting.json"
+    report.write_text(json.dumps({"task": "fitting", "runs": [run("ours", 0.8, 0.5), run("b-bbox", 0.7, 0.6),
+                                                                 run("ablated", 0.75, 0.55)]}))
+    table = verdict_table([report])
+    assert "| fitting | train_cat_test_shape | 80.0 | ablated | 75.0 | +5.0 | yes |" in table
+    assert "| fitting | test_cat | 50.0 | b-bbox | 60.0 | -10.0 | no |" in table

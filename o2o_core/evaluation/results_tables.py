@@ -11,7 +11,8 @@ Prints four sections (each a Markdown table), all read from files, none typed in
 - training: per run, the training wall time to ``--table-step`` (``wall_s`` in log.csv),
   the last step and the median samples/s;
 - learning curves: validation AP (%) of every run every ``--curve-every`` steps (log.csv);
-- the step of every run (all methods must share ``--table-step`` for a fair table).
+- with ``--reports`` (``o2o eval --out`` JSON files): whether ``ours`` has the best AP of
+  all methods on each split of each task, with its margin over the best other method.
 """
 
 from __future__ import annotations
@@ -95,6 +96,24 @@ def curves_table(runs: Path, every: int, last: int) -> str:
     return "\n".join(lines)
 
 
+def verdict_table(reports: list[Path]) -> str:
+    """Markdown: per task and split, ours' AP minus the best other method's (points), and who that is."""
+    lines = ["| task | split | ours AP (%) | best other method | its AP (%) | ours - best (points) | ours best? |",
+             "|---|---|---|---|---|---|---|"]
+    for path in reports:
+        report = json.loads(Path(path).read_text())
+        runs = {r["method"]: r for r in report["runs"]}
+        if "ours" not in runs or len(runs) < 2:
+            continue
+        for split in EVAL_SPLITS:
+            ours = 100 * runs["ours"]["metrics"][split]["ap"]
+            name, best = max(((m, 100 * r["metrics"][split]["ap"]) for m, r in runs.items() if m != "ours"),
+                             key=lambda item: item[1])
+            lines.append(f"| {report['task']} | {split} | {ours:.1f} | {name} | {best:.1f} | {ours - best:+.1f} | "
+                         f"{'yes' if ours > best else 'no'} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", type=Path, default=Path("data"))
@@ -103,7 +122,10 @@ def main(argv=None) -> int:
     parser.add_argument("--table-step", type=int, required=True)
     parser.add_argument("--curve-every", type=int, default=40)
     parser.add_argument("--curve-last", type=int, default=None, help="last step of the curves (default: table step)")
+    parser.add_argument("--reports", nargs="*", type=Path, default=[], help="o2o eval --out reports (verdict table)")
     args = parser.parse_args(argv)
+    if args.reports:
+        print("### Does ours have the best AP?\n\n" + verdict_table(args.reports) + "\n")
     print("### Data\n\n" + data_table(args.data, args.eval_data) + "\n")
     print("### Training\n\n" + training_table(args.runs, args.table_step) + "\n")
     print("### Learning curves (validation AP %)\n\n"
