@@ -2,7 +2,10 @@
 
 import json
 
-from o2o_core.evaluation.results_tables import curves_table, data_table, training_table, verdict_table
+import numpy as np
+
+from o2o_core.evaluation.results_tables import (bootstrap_ap_difference, curves_table, data_table,
+                                                training_table, verdict_table)
 
 
 def test_tables_read_manifests_and_logs(tmp_path):
@@ -29,5 +32,16 @@ def test_verdict_table_compares_ours_with_the_best_other_method(tmp_path):
     report.write_text(json.dumps({"task": "fitting", "runs": [run("ours", 0.8, 0.5), run("b-bbox", 0.7, 0.6),
                                                                  run("ablated", 0.75, 0.55)]}))
     table = verdict_table([report])
-    assert "| fitting | train_cat_test_shape | 80.0 | ablated | 75.0 | +5.0 | yes |" in table
-    assert "| fitting | test_cat | 50.0 | b-bbox | 60.0 | -10.0 | no |" in table
+    assert "| fitting | train_cat_test_shape | 80.0 | ablated | 75.0 | +5.0 |  | yes |" in table
+    assert "| fitting | test_cat | 50.0 | b-bbox | 60.0 | -10.0 |  | no |" in table
+
+
+def test_bootstrap_interval_brackets_the_observed_difference():
+    rng = np.random.default_rng(0)
+    labels = (rng.random(400) < 0.3).astype(int)
+    good = labels + rng.normal(0, 0.5, 400)          # informative scores
+    bad = rng.normal(0, 1, 400)                      # uninformative
+    lo, hi = bootstrap_ap_difference(good, bad, labels, draws=300)
+    assert 0 < lo < hi                                # good beats bad, clearly
+    lo, hi = bootstrap_ap_difference(good, good, labels, draws=50)
+    assert lo == hi == 0

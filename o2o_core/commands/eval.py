@@ -98,6 +98,9 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
                                   scene_points=trained.get("scene_points"), object_points=trained.get("object_points"),
                                   progress=progress, desc=f"{config['method']} {split}")
             entry["metrics"][split] = binary_metrics(result["scores"], result["labels"])
+            entry.setdefault("per_trial", {})[split] = {      # for paired bootstrap intervals
+                "trial": result["trials"].tolist(), "label": result["labels"].tolist(),
+                "score": [round(float(x), 6) for x in result["scores"]]}
         report["runs"].append(entry)
         if figures:
             _figures(model, task, datasets, Path(figures) / f"{task}-{config['method']}", device, figure_count, seed)

@@ -96,10 +96,49 @@ def curves_table(runs: Path, every: int, last: int) -> str:
     return "\n".join(lines)
 
 
+def _ap(scores: np.ndarray, labels: np.ndarray) -> float:
+    order = np.argsort(-scores, kind="stable")
+    hits = labels[order].astype(np.float64)
+    if hits.sum() == 0:
+        return math.nan
+    precision = np.cumsum(hits) / np.arange(1, len(hits) + 1)
+    return float((precision * hits).sum() / hits.sum())
+
+
+def bootstrap_ap_difference(a: np.ndarray, b: np.ndarray, labels: np.ndarray, draws: int = 1000,
+                            seed: int = 0) -> tuple[float, float]:
+    """95 % interval of AP(a) - AP(b) in points, resampling trials with replacement (paired).
+
+    ``a``, ``b``: scores [T] of two methods on the same trials; ``labels`` [T] in {0, 1}.
+    """
+    rng = np.random.default_rng(seed)
+    diffs = []
+    for _ in range(draws):
+        rows = rng.integers(0, len(labels), len(labels))
+        diffs.append(_ap(a[rows], labels[rows]) - _ap(b[rows], labels[rows]))
+    lo, hi = np.nanpercentile(np.asarray(diffs) * 100, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def _paired(run_a: dict, run_b: dict, split: str):
+    """(scores a, scores b, labels) on the trials both runs scored, or None without per-trial data."""
+    ta, tb = (run.get("per_trial", {}).get(split) for run in (run_a, run_b))
+    if not ta or not tb:
+        return None
+    b_by_trial = dict(zip(tb["trial"], tb["score"]))
+    keep = [i for i, t in enumerate(ta["trial"]) if t in b_by_trial]
+    a = np.asarray([ta["score"][i] for i in keep])
+    b = np.asarray([b_by_trial[ta["trial"][i]] for i in keep])
+    return a, b, np.asarray([ta["label"][i] for i in keep])
+
+
 def verdict_table(reports: list[Path]) -> str:
-    """Markdown: per task and split, ours' AP minus the best other method's (points), and who that is."""
-    lines = ["| task | split | ours AP (%) | best other method | its AP (%) | ours - best (points) | ours best? |",
-             "|---|---|---|---|---|---|---|"]
+    """Markdown: per task and split, ours' AP minus the best other method's (points), who that
+    is, and a paired-bootstrap 95 % interval of the difference when the reports hold per-trial
+    scores (``o2o eval`` writes them)."""
+    lines = ["| task | split | ours AP (%) | best other method | its AP (%) | ours - best (points) "
+             "| 95 % interval (bootstrap) | ours best? |",
+             "|---|---|---|---|---|---|---|---|"]
     for path in reports:
         report = json.loads(Path(path).read_text())
         runs = {r["method"]: r for r in report["runs"]}
@@ -109,8 +148,10 @@ def verdict_table(reports: list[Path]) -> str:
             ours = 100 * runs["ours"]["metrics"][split]["ap"]
             name, best = max(((m, 100 * r["metrics"][split]["ap"]) for m, r in runs.items() if m != "ours"),
                              key=lambda item: item[1])
+            paired = _paired(runs["ours"], runs[name], split)
+            interval = "" if paired is None else "{:+.1f} .. {:+.1f}".format(*bootstrap_ap_difference(*paired))
             lines.append(f"| {report['task']} | {split} | {ours:.1f} | {name} | {best:.1f} | {ours - best:+.1f} | "
-                         f"{'yes' if ours > best else 'no'} |")
+                         f"{interval} | {'yes' if ours > best else 'no'} |")
     return "\n".join(lines)
 
 
