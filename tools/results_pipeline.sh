@@ -122,12 +122,12 @@ eval_comparison() {  # task: every method at TABLE_STEP
 eval_shipped() {  # task: the shipped method at OURS_STEPS, with Fig. 5 / Fig. 6-style figures
   local ckpt
   ckpt="$RUNS/$1-ours/checkpoints/step-$(printf "%07d" "$OURS_STEPS").safetensors"
-  o2o eval --task "$1" --data "$EVAL_DATA" --runs "$ckpt" --out "$RUNS/eval$OURS_STEPS/$1.json" \
-    --threads 1 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval$OURS_STEPS/$1.md"
+  o2o eval --task "$1" --data "$EVAL_DATA" --runs "$ckpt" --out "$RUNS/eval$OURS_STEPS-ours/$1.json" \
+    --threads 1 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval$OURS_STEPS-ours/$1.md"
 }
 
 stage_eval() {  # PARALLEL evaluations at a time, one thread each
-  mkdir -p "$RUNS/eval$TABLE_STEP" "$RUNS/eval$OURS_STEPS"
+  mkdir -p "$RUNS/eval$TABLE_STEP" "$RUNS/eval$OURS_STEPS-ours"
   local running=0 job task
   for job in eval_comparison eval_shipped; do
     for task in $TASKS; do
@@ -144,7 +144,7 @@ stage_eval() {  # PARALLEL evaluations at a time, one thread each
 stage_ship() {
   for task in $TASKS; do
     python -m o2o_core.training.ship --run "$RUNS/$task-ours/checkpoints/step-$(printf "%07d" "$OURS_STEPS").safetensors" \
-      --report "$RUNS/eval$OURS_STEPS/$task.json" \
+      --report "$RUNS/eval$OURS_STEPS-ours/$task.json" \
       --dest o2o_core/weights
   done
 }
