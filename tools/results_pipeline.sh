@@ -2,7 +2,7 @@
 # The run behind docs/RESULTS.md: simulate data for all four tasks, train the five methods
 # per task, evaluate, and ship `ours` as o2o_core/weights/<task>.*.
 #
-#   tools/results_pipeline.sh data|data-val|data-eval|data-train|train|train-ours|eval|ship|all   (repository root, venv active)
+#   tools/results_pipeline.sh data|data-val|data-eval|data-train|train|train-ours|eval|ship|bf16|all   (repository root, venv active)
 #
 # Sizes are set for the 2-core development machine (see docs/RESULTS.md); override with
 # the environment: DATA (default data), RUNS (runs), STEPS (train steps per run; several
@@ -149,6 +149,10 @@ stage_ship() {
   done
 }
 
+stage_bf16() {  # the bf16 inference path's AP change against fp32, with the shipped weights
+  python -m o2o_core.inference.bf16_check --data "$EVAL_DATA" --max-trials 150 --out "$RUNS/bf16_check.json"
+}
+
 case "${1:-all}" in
   data) stage_data_val; stage_data_train; stage_data_eval ;;
   data-val) stage_data_val ;;
@@ -158,6 +162,7 @@ case "${1:-all}" in
   train-ours) stage_train_ours ;;
   eval) stage_eval ;;
   ship) stage_ship ;;
-  all) stage_data_val; stage_data_train; stage_data_eval; stage_train; stage_train_ours; stage_eval; stage_ship ;;
-  *) echo "usage: $0 data|data-val|data-eval|data-train|train|train-ours|eval|ship|all" >&2; exit 2 ;;
+  bf16) stage_bf16 ;;
+  all) stage_data_val; stage_data_train; stage_data_eval; stage_train; stage_train_ours; stage_eval; stage_ship; stage_bf16 ;;
+  *) echo "usage: $0 data|data-val|data-eval|data-train|train|train-ours|eval|ship|bf16|all" >&2; exit 2 ;;
 esac
