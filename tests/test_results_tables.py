@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from o2o_core.evaluation.results_tables import (bootstrap_ap_difference, curves_table, data_table,
-                                                training_table, verdict_table)
+                                                training_table, verdict_table, ablation_margin_table)
 
 
 def test_tables_read_manifests_and_logs(tmp_path):
@@ -34,6 +34,7 @@ def test_verdict_table_compares_ours_with_the_best_other_method(tmp_path):
     table = verdict_table([report])
     assert "| fitting | train_cat_test_shape | 80.0 | ablated | 75.0 | +5.0 |  | yes |" in table
     assert "| fitting | test_cat | 50.0 | b-bbox | 60.0 | -10.0 |  | no |" in table
+    assert "| fitting | test_cat | 50.0 | 55.0 | -5.0 |  |" in ablation_margin_table([report])
 
 
 def test_bootstrap_interval_brackets_the_observed_difference():

@@ -12,7 +12,8 @@ Prints four sections (each a Markdown table), all read from files, none typed in
   the last step and the median samples/s;
 - learning curves: validation AP (%) of every run every ``--curve-every`` steps (log.csv);
 - with ``--reports`` (``o2o eval --out`` JSON files): whether ``ours`` has the best AP of
-  all methods on each split of each task, with its margin over the best other method.
+  all methods on each split of each task, with its margin over the best other method, and
+  its margin over the ablation (both with paired-bootstrap 95 % intervals).
 """
 
 from __future__ import annotations
@@ -155,6 +156,23 @@ def verdict_table(reports: list[Path]) -> str:
     return "\n".join(lines)
 
 
+def ablation_margin_table(reports: list[Path]) -> str:
+    """Markdown: ours' AP minus the ablation's, with the paired-bootstrap 95 % interval."""
+    lines = ["| task | split | ours AP (%) | ablated AP (%) | ours - ablated (points) | 95 % interval (bootstrap) |",
+             "|---|---|---|---|---|---|"]
+    for path in reports:
+        report = json.loads(Path(path).read_text())
+        runs = {r["method"]: r for r in report["runs"]}
+        if "ours" not in runs or "ablated" not in runs:
+            continue
+        for split in EVAL_SPLITS:
+            ours, abl = (100 * runs[m]["metrics"][split]["ap"] for m in ("ours", "ablated"))
+            paired = _paired(runs["ours"], runs["ablated"], split)
+            interval = "" if paired is None else "{:+.1f} .. {:+.1f}".format(*bootstrap_ap_difference(*paired))
+            lines.append(f"| {report['task']} | {split} | {ours:.1f} | {abl:.1f} | {ours - abl:+.1f} | {interval} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", type=Path, default=Path("data"))
@@ -167,6 +185,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.reports:
         print("### Does ours have the best AP?\n\n" + verdict_table(args.reports) + "\n")
+        print("### Ours against the ablation\n\n" + ablation_margin_table(args.reports) + "\n")
     print("### Data\n\n" + data_table(args.data, args.eval_data) + "\n")
     print("### Training\n\n" + training_table(args.runs, args.table_step) + "\n")
     print("### Learning curves (validation AP %)\n\n"
