@@ -124,7 +124,7 @@ def task_masks(task: str, xyz: np.ndarray, normals: np.ndarray | None = None,
         xyz: [n, 3] scan points, cambase.
         normals: [n, 3] unit normals, cambase; needed by placement and fitting.
         ground: [n] bool, points on the ground; needed by stacking.  ``None`` estimates it
-            as the points within :data:`GROUND_TOLERANCE` of the lowest point (inference).
+            (inference; :func:`estimate_ground`).
         heavy_top_z: fitting only, the z of the heavy object's top; ``None`` takes the
             highest scan point (inference, where the scene is the heavy object).
 
@@ -149,6 +149,25 @@ def task_masks(task: str, xyz: np.ndarray, normals: np.ndarray | None = None,
     if name == "pushing":
         return everything, everything.copy()
     if ground is None:
-        ground = xyz[:, 2] < xyz[:, 2].min() + GROUND_TOLERANCE if n else everything
+        ground = estimate_ground(xyz, normals) if n else everything
     ground = np.asarray(ground, dtype=bool)
     return ground, ground.copy()
+
+
+def estimate_ground(xyz: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
+    """[n] bool: the scan points on the ground (stacking at inference, without labels).
+
+    The ground is the lowest *up-facing* surface: its level is the 2nd percentile of the
+    up-facing points' z (robust to the few points below it, e.g. on the sides of a ground
+    slab or from depth noise), and the points within :data:`GROUND_TOLERANCE` of that level
+    that face up are the ground.  Without normals (or with fewer than 3 up-facing points)
+    every point counts as up-facing.  A "lowest point + tolerance" rule picked the ground
+    slab's side faces instead of its top in our simulated scans.
+    """
+    xyz = np.asarray(xyz)
+    z = xyz[:, 2]
+    up = up_facing(normals) if normals is not None else np.ones(len(z), dtype=bool)
+    if up.sum() < 3:
+        up = np.ones(len(z), dtype=bool)
+    level = float(np.percentile(z[up], 2, method="lower"))
+    return up & (np.abs(z - level) <= GROUND_TOLERANCE)

@@ -132,7 +132,11 @@ def test_masks_zero_non_applicable_and_estimated_normals(scene):
     xyz, normals, obj = scene
     pred = _predictor("ours", task="stacking", seed=2)
     res = pred.predict(xyz, obj)                                  # normals estimated
-    ground = xyz[:, 2] < xyz[:, 2].min() + 0.01
+    from o2o_core.inference.normals import estimate_normals
+    from o2o_core.tasks import estimate_ground
+
+    ground = estimate_ground(xyz, estimate_normals(xyz, sensor_origin=(0.0, 0.0, 0.0)))
+    assert 0 < ground.sum() < len(ground)
     np.testing.assert_array_equal(res.applicable, ground)
     assert (res.heatmap[~ground] == 0).all() and (res.heatmap[ground] > 0).all()
     assert ((res.heatmap >= 0) & (res.heatmap <= 1)).all()

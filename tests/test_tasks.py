@@ -41,6 +41,17 @@ def test_masks():
     assert app.tolist() == [True, False, False, False] and (app == pos).all()
     with pytest.raises(ValueError, match="unknown task"):
         tasks.task_masks("juggling", xyz, normals)
+    # A scanned ground slab: its up-facing top at z = 0 and a few side-face points down to
+    # -2 cm; the ground is the top, not the lowest points.
+    rng = np.random.default_rng(1)
+    top = np.c_[rng.uniform(-1, 1, (200, 2)), np.zeros(200)]
+    side = np.c_[np.full(10, 1.0), rng.uniform(-1, 1, 10), -rng.uniform(0, 0.02, 10)]
+    box = np.c_[rng.uniform(-0.1, 0.1, (30, 2)), np.full(30, 0.2)]          # an item's top
+    slab = np.vstack([top, side, box]).astype(np.float32)
+    up = np.tile([0, 0, 1.0], (240, 1)).astype(np.float32)
+    up[200:210] = [1, 0, 0]
+    app, _ = tasks.task_masks("stacking", slab, up)
+    assert app[:200].all() and not app[200:].any()
     with pytest.raises(ValueError, match="normals"):
         tasks.task_masks("placement", xyz)
 
