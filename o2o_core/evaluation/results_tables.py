@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from o2o_core.evaluation.metrics import average_precision
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.data_paths import EVAL_SPLITS, TRAIN_SPLIT
 
@@ -97,15 +98,6 @@ def curves_table(runs: Path, every: int, last: int) -> str:
     return "\n".join(lines)
 
 
-def _ap(scores: np.ndarray, labels: np.ndarray) -> float:
-    order = np.argsort(-scores, kind="stable")
-    hits = labels[order].astype(np.float64)
-    if hits.sum() == 0:
-        return math.nan
-    precision = np.cumsum(hits) / np.arange(1, len(hits) + 1)
-    return float((precision * hits).sum() / hits.sum())
-
-
 def bootstrap_ap_difference(a: np.ndarray, b: np.ndarray, labels: np.ndarray, draws: int = 1000,
                             seed: int = 0) -> tuple[float, float]:
     """95 % interval of AP(a) - AP(b) in points, resampling trials with replacement (paired).
@@ -116,7 +108,7 @@ def bootstrap_ap_difference(a: np.ndarray, b: np.ndarray, labels: np.ndarray, dr
     diffs = []
     for _ in range(draws):
         rows = rng.integers(0, len(labels), len(labels))
-        diffs.append(_ap(a[rows], labels[rows]) - _ap(b[rows], labels[rows]))
+        diffs.append(average_precision(a[rows], labels[rows]) - average_precision(b[rows], labels[rows]))
     lo, hi = np.nanpercentile(np.asarray(diffs) * 100, [2.5, 97.5])
     return float(lo), float(hi)
 
