@@ -19,7 +19,6 @@ Prints four sections (each a Markdown table), all read from files, none typed in
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 from pathlib import Path
@@ -28,19 +27,18 @@ import numpy as np
 
 from o2o_core.evaluation.metrics import average_precision
 from o2o_core.tasks import TASK_NAMES
+from o2o_core.training.logger import read_log
 from o2o_core.training.data_paths import EVAL_SPLITS, TRAIN_SPLIT
 
 METHODS = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
 
 
-def read_log(run: Path) -> list[dict]:
-    """Rows of RUN/log.csv as dicts of floats (empty cells -> nan)."""
+def read_run_log(run: Path) -> list[dict]:
+    """Rows of RUN/log.csv (o2o_core.training.logger.read_log) with empty cells as nan."""
     path = run / "log.csv"
     if not path.is_file():
         return []
-    with path.open() as f:
-        return [{k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()}
-                for row in csv.DictReader(f)]
+    return [{k: (math.nan if v is None else v) for k, v in row.items()} for row in read_log(path)]
 
 
 def data_table(data: Path, eval_data: Path | None) -> str:
@@ -73,7 +71,7 @@ def training_table(runs: Path, table_step: int) -> str:
              "|---|---|---|---|---|"]
     for task in TASK_NAMES:
         for method in METHODS:
-            rows = read_log(runs / f"{task}-{method}")
+            rows = read_run_log(runs / f"{task}-{method}")
             if not rows:
                 continue
             rates = [r["samples_per_s"] for r in rows if not math.isnan(r["samples_per_s"])]
@@ -89,7 +87,7 @@ def curves_table(runs: Path, every: int, last: int) -> str:
     lines = ["| task | method | " + " | ".join(map(str, steps)) + " |", "|---|---|" + "---|" * len(steps)]
     for task in TASK_NAMES:
         for method in METHODS:
-            rows = read_log(runs / f"{task}-{method}")
+            rows = read_run_log(runs / f"{task}-{method}")
             if not rows:
                 continue
             cells = [_at_step(rows, s, "val_ap") for s in steps]

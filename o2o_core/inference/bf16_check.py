@@ -37,20 +37,30 @@ def heatmap_scores(pred, dataset, indices) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(scores), np.asarray(labels)
 
 
-def check_split(task: str, data: Path, split: str, weights: str | None, max_trials: int, seed: int = 0) -> dict:
-    """fp32 and bf16 AP (%) of one split and their difference (points)."""
-    from o2o_core.data import TrialDataset
-    from o2o_core.evaluation.metrics import average_precision
+def load_predictors(task: str, weights: str | None) -> dict:
+    """{'fp32': Predictor, 'bf16': Predictor} of ``weights`` (default: the task's shipped ones)."""
     from o2o_core.inference.predictor import Predictor
 
+    return {dtype: (Predictor.from_checkpoint(weights, device="cpu", dtype=dtype) if weights
+                    else Predictor.default(task, device="cpu", dtype=dtype)) for dtype in ("fp32", "bf16")}
+
+
+def check_split(task: str, data: Path, split: str, weights: str | None, max_trials: int, seed: int = 0,
+                predictors: dict | None = None) -> dict:
+    """fp32 and bf16 AP (%) of one split and their difference (points).
+
+    ``predictors`` (from :func:`load_predictors`) saves loading the weights again per split.
+    """
+    from o2o_core.data import TrialDataset
+    from o2o_core.evaluation.metrics import average_precision
+
+    predictors = predictors or load_predictors(task, weights)
     dataset = TrialDataset(split_path(data, task, split))
     rng = np.random.default_rng([seed, len(dataset)])
     indices = np.sort(rng.permutation(len(dataset))[:max_trials])
     result = {"task": task, "split": split, "trials": int(len(indices))}
     per_dtype = {}
-    for dtype in ("fp32", "bf16"):
-        pred = (Predictor.from_checkpoint(weights, device="cpu", dtype=dtype) if weights
-                else Predictor.default(task, device="cpu", dtype=dtype))
+    for dtype, pred in predictors.items():
         per_dtype[dtype], labels = heatmap_scores(pred, dataset, indices)
         result[f"ap_{dtype}"] = round(100 * average_precision(per_dtype[dtype], labels), 3)
     result["positives"] = int(labels.sum())
@@ -72,8 +82,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     results = []
     for task in args.tasks:
+        predictors = load_predictors(task, args.weights)
         for split in EVAL_SPLITS:
-            r = check_split(task, args.data, split, args.weights, args.max_trials, args.seed)
+            r = check_split(task, args.data, split, args.weights, args.max_trials, args.seed, predictors)
             results.append(r)
             print(json.dumps(r), flush=True)
     worst = max(results, key=lambda r: abs(r["ap_change_points"]))
