@@ -12,7 +12,7 @@ import torch.nn.functional as F
 
 from o2o_core import native
 from o2o_core.inference.kernel_knn import KernelNN, group_points
-from o2o_core.inference.three_nn import three_nn_brute
+from o2o_core.inference.three_nn import idw_from_distances, three_nn_brute
 
 LIB = native.load()
 needs_lib = pytest.mark.skipif(LIB is None, reason="the native kernels do not build here (no C compiler)")
@@ -21,7 +21,8 @@ needs_lib = pytest.mark.skipif(LIB is None, reason="the native kernels do not bu
 def _brute_check(scene, base, seeds, t, group_size=16):
     order, starts = group_points(base.numpy(), group_size)
     grouped = base[torch.from_numpy(order)]
-    idx, dist = KernelNN(scene, t, LIB).query(grouped, starts, seeds)
+    search = KernelNN(scene, t, LIB)
+    idx, dist = search.query(grouped, starts, seeds)
     queries = (grouped.unsqueeze(0) + seeds.unsqueeze(1)).reshape(-1, 3)
     ib, db = three_nn_brute(queries, scene, t)
     torch.testing.assert_close(dist, db, rtol=0, atol=0)          # bit-identical distances
@@ -29,6 +30,13 @@ def _brute_check(scene, base, seeds, t, group_size=16):
     # then hold the same points, perhaps in another order.
     for r in (idx != ib).any(dim=1).nonzero()[:, 0].tolist():
         assert sorted(map(tuple, scene[idx[r]].tolist())) == sorted(map(tuple, scene[ib[r]].tolist())), r
+    # The 16-lane search (AVX-512 builds) and the scalar one give the same rows, bit for bit.
+    idx_s, dist_s = search.query(grouped, starts, seeds, vector=False)
+    assert torch.equal(idx, idx_s) and torch.equal(dist, dist_s)
+    # The eq.-1 weights computed in C are idw_from_distances' (up to the rounding of the sum).
+    idx_w, w = search.query(grouped, starts, seeds, weights=True)
+    assert torch.equal(idx_w, idx)
+    torch.testing.assert_close(w, idw_from_distances(dist), rtol=2e-6, atol=1e-7)
     return idx, ib
 
 
@@ -98,6 +106,43 @@ def test_fused_layer1_equals_torch_and_rounds_bf16_like_torch():
     torch.testing.assert_close(out, expect_bf.reshape(q, h), rtol=1e-6, atol=1e-6)
     assert LIB.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), q, 3, a.data_ptr(), 0, b.data_ptr(), b.shape[0], 2048,
                               out.data_ptr(), 0) == -1           # H above the stack buffer: refused
+
+
+def _layer1_in_order(idx, w, a, b):
+    """The fused layer's arithmetic spelled out in float32 numpy, in the kernel's order:
+    acc = w0*a0, then acc + w_l*a_l for l = 1..t-1, then + b, then max(., 0)."""
+    idx, w, a, b = idx.numpy(), w.numpy(), a.float().numpy(), b.numpy()
+    acc = w[:, :1] * a[idx[:, 0]]
+    for col in range(1, idx.shape[1]):
+        acc = acc + w[:, col:col + 1] * a[idx[:, col]]
+    acc = acc + np.tile(b, (idx.shape[0] // b.shape[0], 1))
+    return torch.from_numpy(np.where(acc > 0, acc, np.float32(0)))
+
+
+@needs_lib
+@pytest.mark.parametrize("h", [128, 40])          # 128: the 16-lane kernels (AVX-512); 40: scalar loops
+def test_fused_kernels_compute_exactly_the_spelled_out_arithmetic(h):
+    idx, w, a, b = _layer1_inputs(h=h)
+    q = idx.shape[0]
+    for a_in in (a, a.to(torch.bfloat16)):
+        expect = _layer1_in_order(idx, w, a_in, b)
+        for out_dtype in (torch.float32, torch.bfloat16):
+            out = torch.empty(q, h, dtype=out_dtype)
+            assert LIB.o2o_idw_layer1(idx.data_ptr(), w.data_ptr(), q, 3, a_in.data_ptr(),
+                                      int(a_in.dtype == torch.bfloat16), b.data_ptr(), b.shape[0], h,
+                                      out.data_ptr(), int(out_dtype == torch.bfloat16)) == 0
+            assert torch.equal(out, expect.to(out_dtype)), (a_in.dtype, out_dtype)
+    x = torch.randn(70, h).to(torch.bfloat16)
+    bias = torch.randn(h)
+    expect = (x.float() + bias).relu().to(torch.bfloat16)
+    LIB.o2o_bias_relu_bf16(x.data_ptr(), 70, h, bias.data_ptr())
+    assert torch.equal(x, expect)
+    for dtype in (torch.float32, torch.bfloat16):
+        y = torch.randn(3, 41, h).to(dtype)
+        out = torch.empty(3, h)
+        fn = LIB.o2o_max_pool_bf16 if dtype == torch.bfloat16 else LIB.o2o_max_pool_f32
+        fn(y.data_ptr(), 3, 41, h, out.data_ptr())
+        assert torch.equal(out, y.amax(dim=1).float())
 
 
 @needs_lib

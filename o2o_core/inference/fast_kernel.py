@@ -37,6 +37,11 @@ from o2o_core.inference.parallel import run_tasks
 DEFAULT_SEED_CHUNK = 16
 
 
+def block_queries(kernel_base_y: torch.Tensor, seeds: torch.Tensor) -> torch.Tensor:
+    """Kernel points of one block: base [m, 3] + seeds [c, 3] -> [c*m, 3], row ``i*m + j``."""
+    return (kernel_base_y.unsqueeze(0) + seeds.unsqueeze(1)).reshape(-1, 3)
+
+
 class FastKernelScorer:
     """Folded, split weights of one model's Conv_object; see the module docstring.
 
@@ -97,8 +102,7 @@ class FastKernelScorer:
     def _block(self, scene_half, object_half_y, kernel_base_y, seeds, neighbours, y, s):
         """Conv_object of one block of c seeds (``s``: first seed), yaw ``y`` -> [c, H_out] float32."""
         c, m, hid = seeds.shape[0], kernel_base_y.shape[0], scene_half.shape[1]
-        queries = (kernel_base_y.unsqueeze(0) + seeds.unsqueeze(1)).reshape(c * m, 3)
-        idx, w = neighbours(queries, y, slice(s, s + c))                  # [c*m, t] each
+        idx, w = neighbours(kernel_base_y, seeds, y, slice(s, s + c))     # [c*m, t] each
         if self.native is not None:
             h = self._native_layer1(idx, w, scene_half, object_half_y, c * m)
         else:
@@ -153,8 +157,10 @@ class FastKernelScorer:
             object_half: [Y, m, H] from :meth:`object_half`.
             kernel_base: [Y, m, 3] kernel points of each yaw relative to the seed (centred frame).
             seeds: [k, 3] seed positions (centred frame).
-            neighbours: callable (queries [c*m, 3], yaw y, seed slice) -> (idx [c*m, t] into
-                the n scene points, normalised eq.-1 weights [c*m, t]); called once per block.
+            neighbours: callable (kernel base [m, 3] of yaw y, seeds [c, 3] of the block, y,
+                seed slice) -> (idx [c*m, t] into the n scene points, normalised eq.-1
+                weights [c*m, t]) of the queries ``base[j] + seeds[i]`` (row ``i*m + j``;
+                :func:`block_queries`); called once per block.
             workers: blocks run concurrently on this many threads, each with single-threaded
                 torch ops (coarse-grained parallelism: no per-op thread barrier, which
                 matters on a small, shared CPU).  1 = sequential with torch's own threads.

@@ -50,6 +50,11 @@ def group_points(points: np.ndarray, group_size: int = GROUP_SIZE) -> tuple[np.n
     return order, starts
 
 
+def vector_lanes(lib) -> int:
+    """Kernel points the library's search handles per vector step: 16 (AVX-512 build) or 1."""
+    return int(lib.o2o_kernel_knn_vector_lanes())
+
+
 class KernelNN:
     """Exact t-NN of kernel points into one scene, with the C kernel.
 
@@ -75,17 +80,23 @@ class KernelNN:
         self._sidx = order.astype(np.int32)
         self.n, self.t, self._lib = xyz.shape[0], int(t), lib
 
-    def query(self, base: torch.Tensor, starts: np.ndarray, seeds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def query(self, base: torch.Tensor, starts: np.ndarray, seeds: torch.Tensor,
+              vector: bool = True, weights: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """t-NN of every kernel point ``base[j] + seeds[s]``.
 
         Args:
             base: [m, 3] kernel points relative to the seed, ordered by groups.
             starts: [G + 1] int64 group boundaries into ``base`` (from :func:`group_points`).
             seeds: [c, 3] seed positions.
+            vector: search 16 kernel points per step where the library has AVX-512
+                (:func:`vector_lanes`); False forces the scalar search (same result).
+            weights: return the eq.-1 weights instead of the distances.
 
         Returns:
             (idx [c*m, t] int64 scene indices, dist [c*m, t] float32), row ``s*m + j``,
-            nearest first.
+            nearest first; with ``weights``, (idx, w [c*m, t]) where
+            ``w = idw_from_distances(dist)`` computed in C (the same float32 operations;
+            the sum of the t reciprocals may round differently from torch's, by an ulp).
         """
         b = np.ascontiguousarray(base.detach().cpu().float().numpy())
         s = np.ascontiguousarray(seeds.detach().cpu().float().numpy())
@@ -95,11 +106,14 @@ class KernelNN:
         d2 = torch.empty(c * m, self.t, dtype=torch.float32)
         if c == 0:
             return idx, d2
+        w = torch.empty_like(d2) if weights else None
         sx, sy, sz = self._sorted
         status = self._lib.o2o_kernel_knn(
             self._xyz.ctypes.data, sx.ctypes.data, sy.ctypes.data, sz.ctypes.data, self._sidx.ctypes.data, self.n,
             b.ctypes.data, m, st.ctypes.data, st.shape[0] - 1, s.ctypes.data, c, self.t,
-            idx.data_ptr(), d2.data_ptr())
+            idx.data_ptr(), d2.data_ptr(), int(bool(vector)), w.data_ptr() if weights else None)
         if status != 0:
             raise RuntimeError(f"o2o_kernel_knn failed with status {status} (m={m}, groups={st.shape[0] - 1})")
+        if weights:
+            return idx, w
         return idx, d2.sqrt_()        # torch's sqrt, as three_nn_brute takes it

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import torch
 
+from o2o_core.inference.fast_kernel import block_queries
 from o2o_core.inference.parallel import default_workers, run_tasks
 from o2o_core.inference.kernel_knn import KernelNN, group_points
 from o2o_core.inference.three_nn import KdTreeNN, idw_from_distances, three_nn_brute
@@ -172,13 +173,12 @@ def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
         perm = torch.from_numpy(order)
         kernel_base, object_half = kernel_base[:, perm], object_half[:, perm]
         search = KernelNN(enc.centred, t, lib)
-        seeds_xyz = enc.centred[seed_idx]
 
-        def neighbours(queries, y, seeds):
+        def neighbours(base, seeds, y, rows):
             tick = time.perf_counter()
-            idx, dist = search.query(kernel_base[y], starts, seeds_xyz[seeds])
+            idx, w = search.query(base, starts, seeds, weights=True)      # eq.-1 weights from C
             knn_seconds.append((time.perf_counter() - tick) / workers)
-            return idx, idw_from_distances(dist)
+            return idx, w
     elif knn in ("auto", "kdtree") and device.type == "cpu":
         tree = KdTreeNN(enc.centred, t)
         workers = torch.get_num_threads()
@@ -186,14 +186,15 @@ def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
         cand = cand.view(*enc.kernel_base.shape[:1], seed_idx.shape[0], -1, cand.shape[-1])
         knn_seconds.append(time.perf_counter() - t0)
 
-        def neighbours(queries, y, seeds):
-            idx, dist = tree.rerank(queries, cand[y, seeds].reshape(queries.shape[0], -1))
+        def neighbours(base, seeds, y, rows):
+            queries = block_queries(base, seeds)
+            idx, dist = tree.rerank(queries, cand[y, rows].reshape(queries.shape[0], -1))
             return idx, idw_from_distances(dist)
     else:
         workers = default_workers(device)
 
-        def neighbours(queries, y, seeds):
-            idx, dist = three_nn_brute(queries, enc.centred, t)
+        def neighbours(base, seeds, y, rows):
+            idx, dist = three_nn_brute(block_queries(base, seeds), enc.centred, t)
             return idx, idw_from_distances(dist)
     pooled = scorer.pooled(scorer.scene_half(enc.scene_feats), object_half,
                            kernel_base, enc.centred[seed_idx], neighbours, workers=workers)

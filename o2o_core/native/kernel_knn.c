@@ -18,7 +18,10 @@
  *      points of every group centre and of every kernel point;
  *   3. per group g: d_t(g) exactly over C_s, then C_g = points of C_s within
  *      d_t(g) + 2 r_g of g: it holds the t nearest points of every kernel point of g;
- *   4. per kernel point of g: the t nearest among C_g.
+ *   4. per kernel point of g: the t nearest among C_g.  With AVX-512 (and ``vector`` set)
+ *      the group's kernel points run 16 at a time, one per vector lane: every candidate of
+ *      C_g is compared with all 16 at once and inserted into 16 sorted top-t lists held in
+ *      registers (branch-free blends), instead of one scalar search per kernel point.
  * All radii get a small relative and absolute margin against float rounding; the final
  * squared distances use the reference's expression, so results are exact.
  *
@@ -194,6 +197,91 @@ static int64_t select_within(const float *d2, const float *x, const float *y, co
     return k;
 }
 
+
+#if defined(__AVX512F__)
+/* Lanes where (d, i) precedes (D, I): smaller distance, then lower index (see before()). */
+static inline __mmask16 before16(__m512 d, __m512i i, __m512 D, __m512i I) {
+    __mmask16 lt = _mm512_cmp_ps_mask(d, D, _CMP_LT_OQ);
+    __mmask16 eq = _mm512_cmp_ps_mask(d, D, _CMP_EQ_OQ);
+    return lt | (eq & _mm512_cmplt_epi32_mask(i, I));
+}
+
+/* Squared distances from the 16 lane queries to one candidate: the scalar expression. */
+static inline __m512 dist16(__m512 qx, __m512 qy, __m512 qz, float px, float py, float pz) {
+    __m512 dx = _mm512_sub_ps(qx, _mm512_set1_ps(px));
+    __m512 dy = _mm512_sub_ps(qy, _mm512_set1_ps(py));
+    __m512 dz = _mm512_sub_ps(qz, _mm512_set1_ps(pz));
+    return _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
+}
+
+/* Insert (d, id) into each lane's sorted top-t list (D, I) where it belongs (branch-free:
+ * a mispredicted early exit costs more than the blends). */
+static inline __attribute__((always_inline)) void insert16(__m512 *D, __m512i *I, int t, __m512 d, __m512i id) {
+    __mmask16 below = before16(d, id, D[t - 1], I[t - 1]);
+    for (int l = t - 1; l >= 1; --l) {             /* shift down where (d, id) goes above l */
+        __mmask16 above = before16(d, id, D[l - 1], I[l - 1]);
+        D[l] = _mm512_mask_mov_ps(_mm512_mask_mov_ps(D[l], below, d), above, D[l - 1]);
+        I[l] = _mm512_mask_mov_epi32(_mm512_mask_mov_epi32(I[l], below, id), above, I[l - 1]);
+        below = above;
+    }
+    D[0] = _mm512_mask_mov_ps(D[0], below, d);
+    I[0] = _mm512_mask_mov_epi32(I[0], below, id);
+}
+
+/*
+ * Stage 4 for up to 16 kernel points at once: lane l is kernel point j0 + l (cnt <= 16 of
+ * them), query q_l = base[j0 + l] + (ox, oy, oz).  Every candidate (gx, gy, gz, gi)[p] is
+ * measured against all lanes with the scalar path's expression and rounding, then
+ * inserted into each lane's sorted top-t list (D, I: [t] vectors) where it belongs.
+ * The result is the same (d2, index) order as the scalar search.  Always inlined, so a
+ * constant ``t`` unrolls the insertion and keeps the lists in registers.
+ */
+static inline __attribute__((always_inline)) void
+nearest16(const float *base, int64_t j0, int64_t cnt, float ox, float oy, float oz, const float *gx,
+          const float *gy, const float *gz, const int32_t *gi, int64_t ng, int t, int64_t *out_idx,
+          float *out_d2) {
+    float qx[16], qy[16], qz[16];
+    for (int l = 0; l < 16; ++l) {
+        const float *b = base + 3 * (j0 + (l < cnt ? l : 0));     /* idle lanes repeat lane 0 */
+        qx[l] = b[0] + ox; qy[l] = b[1] + oy; qz[l] = b[2] + oz;
+    }
+    const __m512 QX = _mm512_loadu_ps(qx), QY = _mm512_loadu_ps(qy), QZ = _mm512_loadu_ps(qz);
+    /* Two independent lists (even and odd candidates) double the work in flight; they
+     * are merged at the end, which gives the same top t (a total order). */
+    __m512 D[O2O_T_MAX], E[O2O_T_MAX];
+    __m512i I[O2O_T_MAX], J[O2O_T_MAX];
+    for (int l = 0; l < t; ++l) {
+        D[l] = E[l] = _mm512_set1_ps(INFINITY);
+        I[l] = J[l] = _mm512_set1_epi32(INT32_MAX);
+    }
+    int64_t p = 0;
+    for (; p + 2 <= ng; p += 2) {
+        insert16(D, I, t, dist16(QX, QY, QZ, gx[p], gy[p], gz[p]), _mm512_set1_epi32(gi[p]));
+        insert16(E, J, t, dist16(QX, QY, QZ, gx[p + 1], gy[p + 1], gz[p + 1]), _mm512_set1_epi32(gi[p + 1]));
+    }
+    if (p < ng) insert16(D, I, t, dist16(QX, QY, QZ, gx[p], gy[p], gz[p]), _mm512_set1_epi32(gi[p]));
+    for (int l = 0; l < t; ++l) insert16(D, I, t, E[l], J[l]);
+    float dd[O2O_T_MAX][16];
+    int32_t ii[O2O_T_MAX][16];
+    for (int l = 0; l < t; ++l) { _mm512_storeu_ps(dd[l], D[l]); _mm512_storeu_si512(ii[l], I[l]); }
+    for (int64_t q = 0; q < cnt; ++q)
+        for (int l = 0; l < t; ++l) { out_idx[q * t + l] = ii[l][q]; out_d2[q * t + l] = dd[l][q]; }
+}
+
+/* Stage 4 for kernel points j0 .. j1 - 1 of one group, 16 lanes at a time. */
+static void nearest_group16(const float *base, int64_t j0, int64_t j1, float ox, float oy, float oz,
+                            const float *gx, const float *gy, const float *gz, const int32_t *gi, int64_t ng,
+                            int t, int64_t *out_idx, float *out_d2) {
+    for (int64_t j = j0; j < j1; j += 16) {
+        int64_t cnt = j1 - j < 16 ? j1 - j : 16;
+        int64_t *oi = out_idx + (j - j0) * t;
+        float *od = out_d2 + (j - j0) * t;
+        if (t == 3) nearest16(base, j, cnt, ox, oy, oz, gx, gy, gz, gi, ng, 3, oi, od);
+        else nearest16(base, j, cnt, ox, oy, oz, gx, gy, gz, gi, ng, t, oi, od);
+    }
+}
+#endif
+
 /*
  * o2o_kernel_knn: exact t-NN of the kernel points of c seeds.
  *
@@ -205,11 +293,20 @@ static int64_t select_within(const float *d2, const float *x, const float *y, co
  *   out_d2: [c * m, t] float32 squared distances (the caller takes the square root, with the
  *           same sqrt as the reference: torch's vectorised sqrt is not always sqrtf's).
  *
+ *   out_w: NULL, or [c * m, t] float32 receiving the eq.-1 weights of each row:
+ *          r_l = 1 / (sqrt(d2_l) + 1e-8), w_l = r_l / sum_l r_l (o2o_core.inference.three_nn.
+ *          idw_from_distances in float32), so the caller skips a pass of torch ops.
+ *   vector: nonzero runs stage 4 on 16 kernel points at once where the library was built
+ *           with AVX-512 (see o2o_kernel_knn_vector_lanes); 0 forces the scalar search.
+ *           Both give the same result.
+ *
  * Returns 0, or -1 on bad arguments, -2 when out of memory.
  */
 int o2o_kernel_knn(const float *xyz, const float *sx, const float *sy, const float *sz, const int32_t *sidx, int64_t n,
                    const float *base, int64_t m, const int64_t *gstart, int64_t G,
-                   const float *seeds, int64_t c, int t, int64_t *out_idx, float *out_d2) {
+                   const float *seeds, int64_t c, int t, int64_t *out_idx, float *out_d2, int vector,
+                   float *out_w) {
+    (void)vector;                 /* unused without AVX-512 */
     if (t < 1 || t > O2O_T_MAX || n < t || m < 1 || G < 1 || gstart[0] != 0 || gstart[G] != m) return -1;
     float *gc = malloc(sizeof(float) * 3 * G), *gr = malloc(sizeof(float) * G);
     float *cx = malloc(sizeof(float) * n), *cy = malloc(sizeof(float) * n), *cz = malloc(sizeof(float) * n);
@@ -249,12 +346,11 @@ int o2o_kernel_knn(const float *xyz, const float *sx, const float *sy, const flo
         topt prev;     /* the t nearest points of the last point searched: a warm start */
         float rs = grow(sweep_dt(sx, sy, sz, sidx, n, t, ks_x, ks_y, ks_z, &prev) + extra);
         float rs2 = rs * rs;
-        int64_t lo = lower_bound(sx, n, ks_x - rs), nc = 0;
-        for (int64_t p = lo; p < n && sx[p] <= ks_x + rs; ++p) {
-            if (sqdist(ks_x, ks_y, ks_z, sx[p], sy[p], sz[p]) <= rs2) {
-                cx[nc] = sx[p]; cy[nc] = sy[p]; cz[nc] = sz[p]; ci[nc] = sidx[p]; ++nc;
-            }
-        }
+        /* the x slab |x - ks_x| <= rs of the sorted scene, then the ball inside it */
+        int64_t lo = lower_bound(sx, n, ks_x - rs), hi = lo;
+        while (hi < n && sx[hi] <= ks_x + rs) ++hi;
+        distances(ks_x, ks_y, ks_z, sx + lo, sy + lo, sz + lo, hi - lo, cd);
+        int64_t nc = select_within(cd, sx + lo, sy + lo, sz + lo, sidx + lo, hi - lo, rs2, cx, cy, cz, ci);
         for (int64_t g = 0; g < G; ++g) {
             /* 3: d_t of the group centre over C_s, then the group's own candidates. */
             const float qx = gc[3 * g] + ox, qy = gc[3 * g + 1] + oy, qz = gc[3 * g + 2] + oz;
@@ -265,6 +361,14 @@ int o2o_kernel_knn(const float *xyz, const float *sx, const float *sy, const flo
             float rg2 = rg * rg;
             int64_t ng = select_within(cd, cx, cy, cz, ci, nc, rg2, gx, gy, gz, gi);
             /* 4: every kernel point of the group. */
+#if defined(__AVX512F__)
+            if (vector) {
+                int64_t row = (s * m + gstart[g]) * t;
+                nearest_group16(base, gstart[g], gstart[g + 1], ox, oy, oz, gx, gy, gz, gi, ng, t,
+                                out_idx + row, out_d2 + row);
+                continue;
+            }
+#endif
             for (int64_t j = gstart[g]; j < gstart[g + 1]; ++j) {
                 const float px = base[3 * j] + ox, py = base[3 * j + 1] + oy, pz = base[3 * j + 2] + oz;
                 topt kq;
@@ -275,7 +379,23 @@ int o2o_kernel_knn(const float *xyz, const float *sx, const float *sy, const flo
             }
         }
     }
+    if (out_w) {
+        for (int64_t r = 0; r < c * m; ++r) {
+            float rec[O2O_T_MAX], sum = 0.0f;
+            for (int l = 0; l < t; ++l) { rec[l] = 1.0f / (sqrtf(out_d2[r * t + l]) + 1e-8f); sum += rec[l]; }
+            for (int l = 0; l < t; ++l) out_w[r * t + l] = rec[l] / sum;
+        }
+    }
 done:
     free(gc); free(gr); free(cx); free(cy); free(cz); free(cd); free(ci); free(gx); free(gy); free(gz); free(gi); free(gd);
     return status;
+}
+
+/* Kernel points per vector step of stage 4 in this build: 16 with AVX-512, else 1 (scalar). */
+int o2o_kernel_knn_vector_lanes(void) {
+#if defined(__AVX512F__)
+    return 16;
+#else
+    return 1;
+#endif
 }
