@@ -202,3 +202,34 @@ def test_cuda_forward_matches_cpu():
         cpu = model(*inputs)
         gpu = model.cuda()(*[t.cuda() for t in inputs])
     assert torch.allclose(gpu.cpu(), cpu, atol=1e-3)
+
+
+@pytest.mark.parametrize("folded", [False, True])
+def test_set_abstraction_inference_form_is_the_same_function(folded):
+    """The split-first-layer / pool-before-ReLU form equals the plain one (float rounding
+    aside), with BN folded (pool moves before bias+ReLU) or not (only the split); with
+    gradients recorded the plain form runs, bit for bit."""
+    from o2o_core.inference.folding import fold_model_batchnorm
+    from o2o_core.models.pointnet2 import use_inference_form
+
+    torch.manual_seed(0)
+    model = build_model("ours", TINY, "placement").eval()
+    for mod in model.modules():                                   # BN statistics away from identity
+        if isinstance(mod, torch.nn.BatchNorm1d):
+            mod.running_mean.uniform_(-0.2, 0.2)
+            mod.running_var.uniform_(0.5, 2.0)
+            mod.weight.data.uniform_(-1.5, 1.5)                   # negative scales: no pool reordering
+    if folded:
+        model = fold_model_batchnorm(model)
+    scene, _, obj, _ = _inputs()
+    with torch.no_grad():
+        plain = (model.encode_scene(scene, None), *model.encode_object(obj))
+        use_inference_form(model)
+        fast = (model.encode_scene(scene, None), *model.encode_object(obj))
+    for a, b in zip(plain, fast):
+        torch.testing.assert_close(b, a, rtol=1e-5, atol=1e-5)
+        assert not torch.equal(a, torch.zeros_like(a))
+    grad_run = model.encode_object(obj)[0]                        # grad mode: plain form
+    use_inference_form(model, False)
+    assert torch.equal(grad_run, model.encode_object(obj)[0])
+    grad_run.sum().backward()

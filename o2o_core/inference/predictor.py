@@ -113,13 +113,15 @@ class Predictor:
                  seed_chunk: int | None = None, knn: str = "auto"):
         from o2o_core.inference.fast_kernel import DEFAULT_SEED_CHUNK, FastKernelScorer
         from o2o_core.inference.folding import fold_model_batchnorm
+        from o2o_core.models.pointnet2 import use_inference_form
 
         if dtype not in DTYPES:
             raise ValueError(f"unknown dtype {dtype!r}; expected one of {', '.join(DTYPES)}")
         self.device = resolve_device(device)
         self.dtype = dtype
         self.model = model.to(self.device).eval()
-        self.fast_model = fold_model_batchnorm(self.model)   # BN folded everywhere (fast path only)
+        # BN folded everywhere, set abstractions in their inference form (fast path only)
+        self.fast_model = use_inference_form(fold_model_batchnorm(self.model))
         self.task = model.task
         from o2o_core.inference.seed_scoring import KNN_MODES, native_kernels
 

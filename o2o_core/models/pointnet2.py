@@ -33,14 +33,30 @@ class SetAbstraction(nn.Module):
     forward(xyz [B, N, 3], feats [B, N, C]) -> (new_xyz [B, S, 3], new_feats [B, S, C_out]).
     ``npoint=None`` is the global level: one centre at the origin, every point grouped,
     absolute positions as the offsets (the cloud is zero-centred).
+
+    ``inference_form`` (off by default; :func:`use_inference_form`) computes the same
+    function with fewer operations when no gradient is recorded:
+
+    - the first layer ``W [x_k - c; f_k] + b`` is split by input block into a per-point
+      part ``Wa x_k + Wb f_k`` (N rows, not S·K) that is then gathered, minus a per-centre
+      part ``Wa c - b`` (S rows); computed in float32 even under autocast, because the two
+      parts nearly cancel for points close to the centre;
+    - when the last Linear has no BatchNorm after it (a BN-folded model), its bias and
+      ReLU move after the max-pool (``max_k relu(z_k + b) = relu(max_k z_k + b)``, exact
+      because both maps are monotonic, also in float rounding), and the pool is ``amax``.
+
+    Equal to the plain form up to float rounding (tested).
     """
 
     def __init__(self, npoint: int | None, radius: float | None, nsample: int | None, mlp: list[int]):
         super().__init__()
         self.npoint, self.radius, self.nsample = npoint, radius, nsample
         self.mlp = shared_mlp([mlp[0] + 3] + list(mlp[1:]))
+        self.inference_form = False
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.inference_form and not torch.is_grad_enabled():
+            return self._forward_inference(xyz, feats)
         if self.npoint is None:
             new_xyz = xyz.new_zeros(xyz.shape[0], 1, 3)
             grouped = torch.cat([xyz, feats], dim=-1).unsqueeze(1)          # [B, 1, N, 3+C]
@@ -51,6 +67,46 @@ class SetAbstraction(nn.Module):
             rel = group_points(xyz, idx) - new_xyz.unsqueeze(2)            # [B, S, K, 3]
             grouped = torch.cat([rel, group_points(feats, idx)], dim=-1)  # [B, S, K, 3+C]
         return new_xyz, apply_pointwise(self.mlp, grouped).max(dim=2).values
+
+    def _forward_inference(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The ``inference_form`` of :meth:`forward` (see the class docstring)."""
+        mods = list(self.mlp.children())
+        first, rest = mods[0], mods[1:]
+        if self.npoint is None:
+            new_xyz = xyz.new_zeros(xyz.shape[0], 1, 3)
+            h = first(torch.cat([xyz, feats], dim=-1).unsqueeze(1))        # [B, 1, N, c1]
+        else:
+            centers = farthest_point_sample(xyz, self.npoint)              # [B, S]
+            new_xyz = gather_points(xyz, centers)                          # [B, S, 3]
+            idx = ball_query(new_xyz, xyz, self.radius, self.nsample)      # [B, S, K]
+            with torch.autocast(xyz.device.type, enabled=False):
+                w = first.weight.float()
+                per_point = xyz.float() @ w[:, :3].t() + feats.float() @ w[:, 3:].t()     # [B, N, c1]
+                per_centre = new_xyz.float() @ w[:, :3].t()                              # [B, S, c1]
+                if first.bias is not None:
+                    per_centre = per_centre - first.bias.float()
+                h = group_points(per_point, idx) - per_centre.unsqueeze(2)             # [B, S, K, c1]
+        lead = h.shape[:-1]
+        h = h.reshape(-1, h.shape[-1])
+        defer = (len(rest) >= 3 and isinstance(rest[-3], nn.Linear) and isinstance(rest[-2], nn.Identity)
+                 and isinstance(rest[-1], nn.ReLU))
+        for mod in (rest[:-3] if defer else rest):
+            h = mod(h)
+        if not defer:
+            return new_xyz, h.reshape(*lead, -1).amax(dim=2)
+        last = rest[-3]
+        pooled = nn.functional.linear(h, last.weight).reshape(*lead, -1).amax(dim=2)
+        if last.bias is not None:
+            pooled = pooled + last.bias.to(pooled.dtype)
+        return new_xyz, pooled.relu_()
+
+
+def use_inference_form(model: nn.Module, enabled: bool = True) -> nn.Module:
+    """Switch every :class:`SetAbstraction` in ``model`` to (or off) its inference form; returns ``model``."""
+    for mod in model.modules():
+        if isinstance(mod, SetAbstraction):
+            mod.inference_form = bool(enabled)
+    return model
 
 
 class FeaturePropagation(nn.Module):
