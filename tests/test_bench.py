@@ -12,7 +12,8 @@ def test_bench_tiny_prints_json_last_line(capsys):
     result = json.loads(out[-1])
     for key in ("latency_ms", "reference_ms", "floor_ms", "speedup", "max_abs_diff", "device", "n_scene",
                 "n_object", "n_seeds", "feat_dim", "latency_bf16_ms", "bf16_max_abs_diff",
-                "bf16_ap_change_points", "latency_yaw_ms", "yaw_cost_ratio", "reference_scaled"):
+                "bf16_ap_change_points", "latency_yaw_ms", "yaw_cost_ratio", "reference_scaled", "yaw_extra_ms",
+                "yaw_extra_for_4x_ms", "yaw_extra_ms_bf16", "native_vector_lanes"):
         assert key in result, key
     assert (result["n_scene"], result["n_object"], result["n_seeds"]) == (512, 64, 32)
     assert result["max_abs_diff"] <= 1e-4

@@ -181,6 +181,12 @@ def test_gather_and_group():
         gather_points(x, idx.float())
     with pytest.raises(ValueError):
         gather_points(x[0], idx)
+    for bad in (5, -1):            # would be another batch's row in the flattened lookup
+        with pytest.raises(IndexError):
+            gather_points(x, torch.tensor([[0, 1], [2, bad]]))
+    x.requires_grad_(True)
+    group_points(x, idx).sum().backward()          # every picked row gets its count
+    assert torch.equal(x.grad[0, :, 0], torch.tensor([1.0, 2.0, 0.0, 0.0, 1.0]))
 
 
 def test_neighbour_bad_inputs():

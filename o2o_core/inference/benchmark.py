@@ -67,6 +67,16 @@ def average_precision(scores: np.ndarray, labels: np.ndarray) -> float:
     return float(100.0 * (precision * hits).sum() / hits.sum())
 
 
+def _yaw_split(yaw_ms: float, one_ms: float, yaws: int) -> dict:
+    """What each extra yaw costs, and what it may cost for a Y-yaw search within 4x one yaw.
+
+    ``yaw_extra_ms`` = (Y-yaw latency - one-yaw latency) / (Y - 1);
+    ``yaw_extra_for_4x_ms`` = 3 * one-yaw latency / (Y - 1) (the issue's goal: 8 yaws <= 4x).
+    """
+    return {"yaw_extra_ms": round((yaw_ms - one_ms) / (yaws - 1), 2),
+            "yaw_extra_for_4x_ms": round(3.0 * one_ms / (yaws - 1), 2)}
+
+
 def _knn_used(pred) -> str:
     """Which 3-NN the Predictor's fast path runs: native | kdtree | brute."""
     from o2o_core.inference.seed_scoring import native_kernels
@@ -76,6 +86,15 @@ def _knn_used(pred) -> str:
     if pred.knn == "kdtree":
         return "kdtree"
     return "native" if native_kernels(pred.knn, pred.device) is not None else "kdtree"
+
+
+def _native_lanes(pred) -> int | None:
+    """Kernel points per step of the native 3-NN (16 with AVX-512, 1 scalar), None without it."""
+    from o2o_core.inference.kernel_knn import vector_lanes
+    from o2o_core.inference.seed_scoring import native_kernels
+
+    lib = native_kernels(pred.knn, pred.device)
+    return vector_lanes(lib) if lib is not None else None
 
 
 def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int = 1, repeats: int = 5,
@@ -145,6 +164,7 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
         "gemm_gflops_fp32": round(fp32_rate / 1e9, 1),
         "fast_timings_ms": {key: round(val, 1) for key, val in fast.timings.items()},
         "knn": _knn_used(pred),
+        "native_vector_lanes": _native_lanes(pred),
         "model": "randomly initialised (seeded), critic calibrated on the bench scene; not trained",
     }
     if pred.device.type == "cuda":
@@ -172,6 +192,7 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
                       bf16_ap_note="AP of the bf16 heatmap at finding the fp32 heatmap's points >= 0.5 "
                                    "(fp32 itself scores 100); labelled-data AP needs trained weights",
                       floor_bf16_ms=round(1e3 * flops / bf_rate, 2), gemm_gflops_bf16=round(bf_rate / 1e9, 1),
+                      floor_split_bf16_ms=round(1e3 * kernel_mlp_flops(widths, points, split=True) / bf_rate, 2),
                       bf16_timings_ms={key: round(val, 1) for key, val in bf.timings.items()})
     if yaw_samples > 1:
         _log(f"yaw search with {yaw_samples} yaws")
@@ -179,10 +200,11 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
         yaw_ms, _ = _median_predict(pred, scene, normals, obj, repeats, f"fast {yaw_samples} yaws",
                                     yaw_samples=yaw_samples)
         result.update(yaw_samples=yaw_samples, latency_yaw_ms=round(yaw_ms, 2),
-                      yaw_cost_ratio=round(yaw_ms / fast_ms, 2))
+                      yaw_cost_ratio=round(yaw_ms / fast_ms, 2), **_yaw_split(yaw_ms, fast_ms, yaw_samples))
         if bf16:
             pred_bf.predict(scene, obj, scene_normals=normals, yaw_samples=yaw_samples)
             yaw_bf_ms, _ = _median_predict(pred_bf, scene, normals, obj, repeats, f"fast bf16 {yaw_samples} yaws",
                                            yaw_samples=yaw_samples)
-            result.update(latency_yaw_bf16_ms=round(yaw_bf_ms, 2), yaw_cost_ratio_bf16=round(yaw_bf_ms / bf_ms, 2))
+            result.update(latency_yaw_bf16_ms=round(yaw_bf_ms, 2), yaw_cost_ratio_bf16=round(yaw_bf_ms / bf_ms, 2),
+                          **{f"{key}_bf16": val for key, val in _yaw_split(yaw_bf_ms, bf_ms, yaw_samples).items()})
     return result

@@ -37,9 +37,10 @@ class SetAbstraction(nn.Module):
     ``inference_form`` (off by default; :func:`use_inference_form`) computes the same
     function with fewer operations when no gradient is recorded:
 
-    - the first layer ``W [x_k - c; f_k] + b`` is split by input block into a per-point
-      part ``Wa x_k + Wb f_k`` (N rows, not S·K) that is then gathered, minus a per-centre
-      part ``Wa c - b`` (S rows); computed in float32 even under autocast, because the two
+    - where the first layer does not widen its input (every level but the first), it is
+      split by input block: ``W [x_k - c; f_k] + b`` becomes a per-point part
+      ``Wa x_k + Wb f_k`` (N rows, not S·K) that is then gathered, minus a per-centre part
+      ``Wa c - b`` (S rows); computed in float32 even under autocast, because the two
       parts nearly cancel for points close to the centre;
     - when the last Linear has no BatchNorm after it (a BN-folded model), its bias and
       ReLU move after the max-pool (``max_k relu(z_k + b) = relu(max_k z_k + b)``, exact
@@ -79,13 +80,13 @@ class SetAbstraction(nn.Module):
             centers = farthest_point_sample(xyz, self.npoint)              # [B, S]
             new_xyz = gather_points(xyz, centers)                          # [B, S, 3]
             idx = ball_query(new_xyz, xyz, self.radius, self.nsample)      # [B, S, K]
-            with torch.autocast(xyz.device.type, enabled=False):
-                w = first.weight.float()
-                per_point = xyz.float() @ w[:, :3].t() + feats.float() @ w[:, 3:].t()     # [B, N, c1]
-                per_centre = new_xyz.float() @ w[:, :3].t()                              # [B, S, c1]
-                if first.bias is not None:
-                    per_centre = per_centre - first.bias.float()
-                h = group_points(per_point, idx) - per_centre.unsqueeze(2)             # [B, S, K, c1]
+            if first.in_features < first.out_features:
+                # a narrow input (the first level: 3 + 3) is cheaper to gather than the
+                # wider split layer, so this layer runs as in forward()
+                rel = group_points(xyz, idx) - new_xyz.unsqueeze(2)
+                h = first(torch.cat([rel, group_points(feats, idx)], dim=-1))  # [B, S, K, c1]
+            else:
+                h = _split_first_layer(first, xyz, feats, new_xyz, idx)    # [B, S, K, c1]
         lead = h.shape[:-1]
         h = h.reshape(-1, h.shape[-1])
         defer = (len(rest) >= 3 and isinstance(rest[-3], nn.Linear) and isinstance(rest[-2], nn.Identity)
@@ -99,6 +100,21 @@ class SetAbstraction(nn.Module):
         if last.bias is not None:
             pooled = pooled + last.bias.to(pooled.dtype)
         return new_xyz, pooled.relu_()
+
+
+def _split_first_layer(first: nn.Linear, xyz, feats, new_xyz, idx) -> torch.Tensor:
+    """``first([x_k - c; f_k])`` for every centre c and grouped point k, as gathered
+    per-point part minus per-centre part (float32, autocast off).
+
+    xyz [B, N, 3], feats [B, N, C], new_xyz [B, S, 3], idx [B, S, K] -> [B, S, K, c1].
+    """
+    with torch.autocast(xyz.device.type, enabled=False):
+        w = first.weight.float()
+        per_point = xyz.float() @ w[:, :3].t() + feats.float() @ w[:, 3:].t()     # [B, N, c1]
+        per_centre = new_xyz.float() @ w[:, :3].t()                              # [B, S, c1]
+        if first.bias is not None:
+            per_centre = per_centre - first.bias.float()
+        return group_points(per_point, idx) - per_centre.unsqueeze(2)
 
 
 def use_inference_form(model: nn.Module, enabled: bool = True) -> nn.Module:
