@@ -246,21 +246,11 @@ nearest16(const float *base, int64_t j0, int64_t cnt, float ox, float oy, float 
         qx[l] = b[0] + ox; qy[l] = b[1] + oy; qz[l] = b[2] + oz;
     }
     const __m512 QX = _mm512_loadu_ps(qx), QY = _mm512_loadu_ps(qy), QZ = _mm512_loadu_ps(qz);
-    /* Two independent lists (even and odd candidates) double the work in flight; they
-     * are merged at the end, which gives the same top t (a total order). */
-    __m512 D[O2O_T_MAX], E[O2O_T_MAX];
-    __m512i I[O2O_T_MAX], J[O2O_T_MAX];
-    for (int l = 0; l < t; ++l) {
-        D[l] = E[l] = _mm512_set1_ps(INFINITY);
-        I[l] = J[l] = _mm512_set1_epi32(INT32_MAX);
-    }
-    int64_t p = 0;
-    for (; p + 2 <= ng; p += 2) {
+    __m512 D[O2O_T_MAX];
+    __m512i I[O2O_T_MAX];
+    for (int l = 0; l < t; ++l) { D[l] = _mm512_set1_ps(INFINITY); I[l] = _mm512_set1_epi32(INT32_MAX); }
+    for (int64_t p = 0; p < ng; ++p)
         insert16(D, I, t, dist16(QX, QY, QZ, gx[p], gy[p], gz[p]), _mm512_set1_epi32(gi[p]));
-        insert16(E, J, t, dist16(QX, QY, QZ, gx[p + 1], gy[p + 1], gz[p + 1]), _mm512_set1_epi32(gi[p + 1]));
-    }
-    if (p < ng) insert16(D, I, t, dist16(QX, QY, QZ, gx[p], gy[p], gz[p]), _mm512_set1_epi32(gi[p]));
-    for (int l = 0; l < t; ++l) insert16(D, I, t, E[l], J[l]);
     float dd[O2O_T_MAX][16];
     int32_t ii[O2O_T_MAX][16];
     for (int l = 0; l < t; ++l) { _mm512_storeu_ps(dd[l], D[l]); _mm512_storeu_si512(ii[l], I[l]); }

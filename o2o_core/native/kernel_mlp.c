@@ -88,6 +88,27 @@ static void idw_layer1_simd16(const int64_t *idx, const float *w, int64_t q, int
         }
     }
 }
+
+/* The max-pools for H % 16 == 0: x [c, m, H] (bfloat16 bits if bf16, else float32) ->
+ * out [c, H] float32.  Blocks of 128 channels stay in registers while the m rows stream by
+ * in memory order; each step is ``v > o ? v : o``, as the scalar loops. */
+static void max_pool_simd16(const void *x, int bf16, int64_t c, int64_t m, int64_t H, float *out) {
+    for (int64_t s = 0; s < c; ++s)
+        for (int64_t h0 = 0; h0 < H; h0 += 128) {
+            const int nv = (int)((H - h0 < 128 ? H - h0 : 128) / 16);
+            const int64_t base = s * m * H + h0;
+            __m512 o[8];
+            for (int v = 0; v < nv; ++v)
+                o[v] = bf16 ? load_bf16((const uint16_t *)x + base + 16 * v) : _mm512_loadu_ps((const float *)x + base + 16 * v);
+            for (int64_t j = 1; j < m; ++j)
+                for (int v = 0; v < nv; ++v) {
+                    const int64_t at = base + j * H + 16 * v;
+                    __m512 e = bf16 ? load_bf16((const uint16_t *)x + at) : _mm512_loadu_ps((const float *)x + at);
+                    o[v] = _mm512_mask_mov_ps(o[v], _mm512_cmp_ps_mask(e, o[v], _CMP_GT_OQ), e);
+                }
+            for (int v = 0; v < nv; ++v) _mm512_storeu_ps(out + s * H + h0 + 16 * v, o[v]);
+        }
+}
 #endif
 
 /*
@@ -160,22 +181,7 @@ void o2o_bias_relu_bf16(uint16_t *x, int64_t rows, int64_t H, const float *b) {
 /* x: [c, m, H] bfloat16 bits -> out: [c, H] float32, the max over m. */
 void o2o_max_pool_bf16(const uint16_t *x, int64_t c, int64_t m, int64_t H, float *out) {
 #ifdef O2O_SIMD16
-    if (H % 16 == 0) {       /* blocks of 128 channels in registers, rows in memory order */
-        for (int64_t s = 0; s < c; ++s)
-            for (int64_t h0 = 0; h0 < H; h0 += 128) {
-                const int nv = (int)((H - h0 < 128 ? H - h0 : 128) / 16);
-                const uint16_t *xs = x + s * m * H + h0;
-                __m512 o[8];
-                for (int v = 0; v < nv; ++v) o[v] = load_bf16(xs + 16 * v);
-                for (int64_t j = 1; j < m; ++j)
-                    for (int v = 0; v < nv; ++v) {      /* v > o ? v : o, as the scalar loop */
-                        __m512 e = load_bf16(xs + j * H + 16 * v);
-                        o[v] = _mm512_mask_mov_ps(o[v], _mm512_cmp_ps_mask(e, o[v], _CMP_GT_OQ), e);
-                    }
-                for (int v = 0; v < nv; ++v) _mm512_storeu_ps(out + s * H + h0 + 16 * v, o[v]);
-            }
-        return;
-    }
+    if (H % 16 == 0) { max_pool_simd16(x, 1, c, m, H, out); return; }
 #endif
     for (int64_t s = 0; s < c; ++s) {
         float *o = out + s * H;
@@ -194,22 +200,7 @@ void o2o_max_pool_bf16(const uint16_t *x, int64_t c, int64_t m, int64_t H, float
 /* x: [c, m, H] float32 -> out: [c, H] float32, the max over m. */
 void o2o_max_pool_f32(const float *x, int64_t c, int64_t m, int64_t H, float *out) {
 #ifdef O2O_SIMD16
-    if (H % 16 == 0) {       /* as o2o_max_pool_bf16 */
-        for (int64_t s = 0; s < c; ++s)
-            for (int64_t h0 = 0; h0 < H; h0 += 128) {
-                const int nv = (int)((H - h0 < 128 ? H - h0 : 128) / 16);
-                const float *xs = x + s * m * H + h0;
-                __m512 o[8];
-                for (int v = 0; v < nv; ++v) o[v] = _mm512_loadu_ps(xs + 16 * v);
-                for (int64_t j = 1; j < m; ++j)
-                    for (int v = 0; v < nv; ++v) {
-                        __m512 e = _mm512_loadu_ps(xs + j * H + 16 * v);
-                        o[v] = _mm512_mask_mov_ps(o[v], _mm512_cmp_ps_mask(e, o[v], _CMP_GT_OQ), e);
-                    }
-                for (int v = 0; v < nv; ++v) _mm512_storeu_ps(out + s * H + h0 + 16 * v, o[v]);
-            }
-        return;
-    }
+    if (H % 16 == 0) { max_pool_simd16(x, 0, c, m, H, out); return; }
 #endif
     for (int64_t s = 0; s < c; ++s) {
         float *o = out + s * H;
