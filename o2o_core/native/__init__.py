@@ -104,9 +104,8 @@ def _bind(lib: ctypes.CDLL) -> ctypes.CDLL:
     i64 = ctypes.c_int64
     lib.o2o_kernel_knn.argtypes = [p, p, p, p, p, i64, p, i64, p, i64, p, i64, ctypes.c_int, p, p, ctypes.c_int, p]
     lib.o2o_kernel_knn.restype = ctypes.c_int
-    for name in ("o2o_kernel_knn_vector_lanes", "o2o_mlp_simd_lanes"):
-        getattr(lib, name).argtypes = []
-        getattr(lib, name).restype = ctypes.c_int
+    lib.o2o_kernel_knn_vector_lanes.argtypes = []
+    lib.o2o_kernel_knn_vector_lanes.restype = ctypes.c_int
     lib.o2o_idw_layer1.argtypes = [p, p, i64, ctypes.c_int, p, ctypes.c_int, p, i64, i64, p, ctypes.c_int]
     lib.o2o_idw_layer1.restype = ctypes.c_int
     lib.o2o_bias_relu_bf16.argtypes = [p, i64, i64, p]

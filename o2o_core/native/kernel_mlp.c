@@ -212,12 +212,3 @@ void o2o_max_pool_f32(const float *x, int64_t c, int64_t m, int64_t H, float *ou
         }
     }
 }
-
-/* Channels per instruction of the functions above in this build: 16 (AVX-512, H % 16 == 0) or 1. */
-int o2o_mlp_simd_lanes(void) {
-#ifdef O2O_SIMD16
-    return 16;
-#else
-    return 1;
-#endif
-}
