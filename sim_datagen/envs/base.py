@@ -153,6 +153,10 @@ class TaskEnv:
         "object_points": 1000,         # m, samples of the acting object's cloud
         "rebuild_per_trial": False,    # rebuild the scene for every trial (speed-up measurement)
         "use_sleep": True,             # stop watching once every body sleeps (exact shortcut)
+        # The slow, reference-faithful path that ``o2o audit`` compares against: PhysX
+        # sleeping disabled on every dynamic body and link, no early exits, every check
+        # every step, the full step counts.  Combine with ``rebuild_per_trial``.
+        "reference_mode": False,
         "acting_scale_range": (0.8, 1.2),
     }
 
