@@ -3,7 +3,7 @@ SHELL := /bin/bash
 VENV  ?= .venv
 PY    := $(VENV)/bin/python
 
-# All ROS traffic stays on this machine (DESIGN.md): loopback discovery only.
+# All ROS traffic stays on this machine: loopback discovery only (docs/architecture.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RAY_USAGE_STATS_ENABLED := 0
 # Larger Fast DDS shared-memory segment so 10k-point clouds are not dropped.
