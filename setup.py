@@ -1,6 +1,6 @@
 """One Python distribution (ament_python style) installing o2o_core, sim_datagen and
 o2o_afford_ros, the `o2o` console command, and the ament index entries that
-`ros2 run o2o_afford_ros affordance_node` resolves (DESIGN.md)."""
+`ros2 run o2o_afford_ros affordance_node` resolves (README.md, "Using it from ROS 2")."""
 
 from glob import glob
 
