@@ -2,7 +2,8 @@
 
 All poses are SAPIEN world poses (z up, metres); quaternions are SAPIEN's ``wxyz``.
 Stability is judged by pose tolerances (position, rotation), never by PhysX sleeping
-or velocities (DESIGN.md).  The thresholds are the reference code's.
+or velocities: some contact configurations keep rocking at tiny amplitude forever
+(docs/architecture.md).  The thresholds are the reference code's.
 
 A note on angles: the reference code compares ``Quaternion.absolute_distance(q0, q1)
 / pi * 180`` with its thresholds, which is a chord distance between quaternions (about
