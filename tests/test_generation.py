@@ -152,7 +152,7 @@ def test_killed_worker_resumes_without_loss_or_duplicates(tmp_path):
 @pytest.mark.ray
 def test_ray_backend_writes_the_same_shards_as_local(tmp_path):
     if os.environ.get("O2O_IN_NETNS") != "1":
-        pytest.skip("Ray may only start inside a private network namespace here (DESIGN.md); "
+        pytest.skip("Ray may only start inside a private network namespace (docs/architecture.md); "
                     "run through tools/hermetic.sh, which sets O2O_IN_NETNS=1")
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     local = generate(GenerationConfig(trials=40, out=str(tmp_path / "local"), workers=2, **SMALL), show_progress=False)
