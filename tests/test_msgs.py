@@ -183,7 +183,7 @@ def test_predict_service_call_crosses_processes(tmp_path):
 def test_fastdds_profile_carries_large_best_effort_clouds(tmp_path):
     """With config/fastdds_profile.xml (32 MiB SHM segment) best-effort 4.8 MB clouds
     (300k points) arrive: 10 of 10 here, against 2 of 10 with Fast DDS's default 512 KiB
-    segment (measured Dec 2026; DESIGN.md)."""
+    segment (measured Dec 2026; docs/architecture.md)."""
     assert PROFILE.is_file(), f"{PROFILE} is missing"
     env = _env(FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE))
     topic, out, sent = _unique("clouds"), tmp_path / "clouds.json", 10
