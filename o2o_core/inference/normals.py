@@ -2,7 +2,7 @@
 
 Frame: cambase (z up).  The camera sits at the origin of cambase, so by default every
 normal is turned to face the sensor at ``(0, 0, 0)``, like the simulated scans'
-normals (contract C).  With ``sensor_origin=None`` normals are turned upward instead
+normals (sim_datagen.camera).  With ``sensor_origin=None`` normals are turned upward instead
 (n_z >= 0), for clouds in a z-up frame whose sensor position is unknown.
 """
 
