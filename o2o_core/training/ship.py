@@ -15,8 +15,8 @@ import argparse
 import json
 from pathlib import Path
 
-#: o2o_core/weights may hold at most this many bytes (the repository keeps no file over 20 MiB
-#: and ships all four tasks' weights).
+#: o2o_core/weights (all four tasks together) may hold at most this many bytes, so the
+#: repository stays small enough to clone quickly.
 WEIGHTS_BUDGET_BYTES = 30 * 2**20
 
 
