@@ -1,6 +1,6 @@
 """From dataset trials to network inputs (shared by training, validation and evaluation).
 
-A dataset here is anything with the contract-D reader's interface
+A dataset here is anything with the dataset reader's interface
 (:class:`o2o_core.data.TrialDataset`): ``len(ds)``, ``ds.labels`` [T],
 ``ds.scene_categories`` [T], and ``ds[i]`` -> dict(scene_xyz [n, 3] f32,
 scene_normals [n, 3] f32, applicable [n] bool, possible [n] bool, object_xyz [m, 3] f32,
@@ -91,7 +91,7 @@ class TrainingSamples(torch.utils.data.Dataset):
     is used unchanged.
 
     Args:
-        dataset: contract-D reader (or anything with its interface).
+        dataset: a :class:`o2o_core.data.TrialDataset` (or anything with its interface).
         negatives: [k] trial indices with label 0 (the fallback pool).
         scene_points, object_points, augment: see :func:`network_inputs`.
     """
