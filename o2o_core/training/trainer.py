@@ -69,7 +69,7 @@ def train(config: TrainConfig, train_data, run_dir: str | Path, val_data=None,
 
     Args:
         config: hyper-parameters (:class:`TrainConfig`).
-        train_data: contract-D reader of the training split (``labels``,
+        train_data: :class:`o2o_core.data.TrialDataset` of the training split (``labels``,
             ``scene_categories``, ``ds[i]``).
         run_dir: output directory (created).
         val_data: optional reader for validation (loss, accuracy, AP, F-score in the log).
