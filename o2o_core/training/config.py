@@ -60,7 +60,7 @@ class TrainConfig:
     """Everything that decides one training run; stored in the run's checkpoint JSON.
 
     Attributes:
-        task, method, preset: what is trained (contract E names).
+        task, method, preset: what is trained (names of ``o2o_core.models``).
         steps: total optimisation steps (a resumed run continues up to this number).
         batch_size: global batch (split evenly over DDP processes); even, half positives.
         lr, lr_decay, lr_decay_every, weight_decay: Adam + StepLR, per step.
