@@ -1,4 +1,4 @@
-"""Node benchmark (issue 7 goals; a script, not a test):  ``python -m o2o_afford_ros.benchmark``.
+"""Node benchmark (the goals in docs/node.md; a script, not a test):  ``python -m o2o_afford_ros.benchmark``.
 
 Runs the node as its own process on a 10k-point shipped demo scan and measures, from this
 (second) process:
