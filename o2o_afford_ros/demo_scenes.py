@@ -3,7 +3,7 @@
 Two sources, both real data from our simulator:
 
 * ``generate(task, seed)`` builds a scene with sim_datagen (the task environment of
-  contract B and the ray-casting camera of contract C) and draws an acting object from the
+  ``sim_datagen.envs`` and the ray-casting camera of ``sim_datagen.camera``) and draws an acting object from the
   environment's trial sampler: a cluttered table for placement, a cabinet with an open
   drawer for fitting.  It runs in the publishing process (the node never imports
   sim_datagen).
