@@ -1,4 +1,4 @@
-"""Load and cache the node's predictors (contract F: ``o2o_core.inference.Predictor``).
+"""Load and cache the node's predictors (the Predictor API: ``o2o_core.inference.Predictor``).
 
 A predictor is keyed by (task, weights path, device, dtype).  Loading happens once per
 key; the node loads its configured one at start and on a validated parameter change, and a
