@@ -48,7 +48,7 @@ class NodeStartError(RuntimeError):
 
 
 class AffordanceNode(Node):
-    """O2O-Afford perception node; see the module docstring and DESIGN.md "Interfaces"."""
+    """O2O-Afford perception node; see the module docstring and docs/node.md."""
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
