@@ -1,6 +1,6 @@
 """One prediction for the node: decoded inputs -> heatmap + pose suggestions in the input frame.
 
-Pure (no rclpy): calls only the inference API of contract F
+Pure (no rclpy): calls only the Predictor API of ``o2o_core.inference``
 (``Predictor.predict`` / ``Predictor.suggest_poses``), so it is testable without ROS.
 Above ``max_scene_points`` valid points the scene is farthest-point down-sampled for the
 network and every valid point then takes the value of its nearest sampled point, so the
