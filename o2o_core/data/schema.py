@@ -1,4 +1,4 @@
-"""The on-disk layout of the trial dataset (contract D in the team's briefs; DESIGN.md).
+"""The on-disk layout of the trial dataset (the dataset format; docs/architecture.md).
 
 One dataset directory holds ``<out>/<task>/<split>/shard-<worker>-<k>.h5`` plus
 ``<out>/<task>/<split>/manifest.json``.  Each shard is written by one worker, in full,
