@@ -1,4 +1,4 @@
-"""Inference (contract F): Predictor, fast exact path, yaw search, pose suggestions.
+"""Inference (the Predictor API): Predictor, fast exact path, yaw search, pose suggestions.
 
     from o2o_core.inference import Predictor, Prediction, PoseSuggestion
     pred = Predictor.from_checkpoint(path, device="auto", dtype="fp32")   # or Predictor.default(task)
