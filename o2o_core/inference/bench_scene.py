@@ -5,7 +5,7 @@ Built with numpy + trimesh only (``o2o_core`` never imports SAPIEN or sim_datage
 Scene (world: z up, ground at z = 0): a 1.6 x 1.6 m ground plane, a table (box top 0.9 x 0.6 x 0.03 m
 at 0.72 m on four legs) and a few items (boxes and cylinders) standing on the table top.
 The "scan" is what a camera sees: dense surface samples are z-buffered in a 448 x 448
-pinhole image with vertical field of view 35 deg (contract C's camera), and ``n`` visible
+pinhole image with vertical field of view 35 deg (the data generator's camera, ``sim_datagen.camera``), and ``n`` visible
 samples are drawn.  The camera looks at the table top's centre from 1.2 m away and 0.9 m above it,
 and the cloud is returned in its **cambase** frame (origin at the camera, z up, x = the
 viewing direction projected on the ground), with normals facing the camera.
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Camera intrinsics of the scan (contract C defaults).
+#: Camera intrinsics of the scan (``sim_datagen.camera`` defaults).
 IMAGE_SIZE = 448
 FOVY_DEG = 35.0
 TABLE_TOP_Z = 0.75
