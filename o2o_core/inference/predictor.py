@@ -1,4 +1,4 @@
-"""The Predictor (contract F): whole-scene affordance heatmaps, yaw search, pose suggestions.
+"""The Predictor: whole-scene affordance heatmaps, yaw search, pose suggestions.
 
     pred = Predictor.from_checkpoint("run/checkpoint.safetensors", device="auto", dtype="fp32")
     res = pred.predict(scene_xyz [n, 3], object_xyz [m, 3], yaw_samples=8)
