@@ -1,4 +1,4 @@
-"""The O2O-Afford network, its ablation and baselines (contract E).
+"""The O2O-Afford network, its ablation and baselines (the model interface; docs/architecture.md).
 
     from o2o_core.models import build_model, METHODS, PRESETS, Preset
     model = build_model("ours", preset="small", task="placement")
