@@ -1,6 +1,6 @@
 """Task specifications shared by data generation, training, inference and the node.
 
-Frame: **cambase** (DESIGN.md): z is world up, x is the camera's forward direction
+Frame: **cambase** (docs/architecture.md, "Frames and units"): z is world up, x is the camera's forward direction
 projected on the horizontal plane, y = z × x.  Units: metres.
 
 For every task T the paper defines a start offset r_T(O) between the interaction point p
