@@ -1,4 +1,4 @@
-"""Where ``--data DIR`` keeps each split (contract D layout ``DIR/<task>/<split>/shard-*.h5``)."""
+"""Where ``--data DIR`` keeps each split (dataset layout ``DIR/<task>/<split>/shard-*.h5``)."""
 
 from __future__ import annotations
 
