@@ -2,7 +2,7 @@
 
 Layout of ``RUN/``:
 
-* ``checkpoint.safetensors`` + ``checkpoint.json``: the latest weights (contract E's
+* ``checkpoint.safetensors`` + ``checkpoint.json``: the latest weights (the checkpoint format's
   :func:`o2o_core.checkpoint.save_checkpoint`; what ``o2o eval`` and ``Predictor`` load).
 * ``checkpoints/step-NNNNNNN.safetensors`` + ``.json``: every periodic checkpoint (learning curves).
 * ``train_state.pt``: optimizer and LR-scheduler state and the step, written after the
