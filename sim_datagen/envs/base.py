@@ -227,7 +227,11 @@ class TaskEnv:
         return trials
 
     def run_trial(self, scene: SceneInstance, trial: TrialSpec) -> TrialOutcome:
-        """Simulate ``trial`` from the scene's snapshot; restores the snapshot afterwards."""
+        """Simulate ``trial`` from the scene's snapshot; restores the snapshot afterwards.
+
+        With ``rebuild_per_trial`` the trial runs in a fresh rebuild of the scene from its
+        seed instead, straight after the build (no pack/unpack round trip at all).
+        """
         timings = {}
         if self.rebuild_per_trial:
             t0 = time.perf_counter()
@@ -239,7 +243,8 @@ class TaskEnv:
         else:
             target = scene
         t0 = time.perf_counter()
-        target.restore()
+        if target is scene:
+            target.restore()      # a fresh rebuild already stands at its snapshot: no unpack
         try:
             label, reason, meta, sim_timings = self._simulate(target, trial)
         finally:
