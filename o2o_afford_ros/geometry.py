@@ -1,7 +1,7 @@
 """Pure geometry for the node: the input -> gravity-frame transform, poses, down-sampling.
 
 Frames: *input* is the frame of the received scene cloud (its header.frame_id).  *gravity*
-is the z-up frame the network expects, an alias of cambase (docs/architecture.md, "Frames").  The node's
+is the z-up frame the network expects, an alias of cambase (docs/architecture.md, "Frames and units").  The node's
 ``input_to_gravity`` parameter (x y z roll pitch yaw, metres/radians) is the pose of the
 input frame in the gravity frame: ``p_gravity = R @ p_input + t``.  The identity (all
 zeros) means the input is already z-up.  Quaternions are (x, y, z, w), as in ROS.
