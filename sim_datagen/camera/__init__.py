@@ -1,4 +1,4 @@
-"""Partial-scan cameras (contract C): open3d ray casting on the CPU, SAPIEN where Vulkan exists.
+"""Partial-scan cameras (the scan interface; docs/architecture.md): open3d ray casting on the CPU, SAPIEN where Vulkan exists.
 
     from sim_datagen.camera import Camera, Scan, CameraPose
 """
