@@ -1,4 +1,4 @@
-"""The partial-scan camera of data generation (issue 5 "Cameras and inputs").
+"""The partial-scan camera of data generation.
 
     cam = Camera()                                   # 448x448, fovy 35°, near 0.1, far 100, 4 m
     pose = cam.sample_pose(rng, look_at=scene.center)
