@@ -2,7 +2,7 @@
 
 Conventions (as the paper's reference code and SAPIEN):
   * camera frame: x forward (optical axis), y left, z up;  ``cam2world`` is 4x4.
-  * **cambase** frame (DESIGN.md): origin at the camera, z = world up, x = the camera's
+  * **cambase** frame (docs/architecture.md): origin at the camera, z = world up, x = the camera's
     forward direction projected on the horizontal plane, y = z × x.
 """
 
@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: Altitude range of random viewpoints (degrees above the horizontal), issue 5.
+#: Altitude range of random viewpoints (degrees above the horizontal).
 ALTITUDE_RANGE_DEG = (30.0, 60.0)
 
 
