@@ -1,6 +1,6 @@
 """GPU/Vulkan depth camera: SAPIEN 3's ``RenderCameraComponent``, same intrinsics as open3d.
 
-Needs a Vulkan device (a GPU, or Mesa's lavapipe; DESIGN.md).  One render scene per
+Needs a Vulkan device (a GPU, or Mesa's lavapipe software renderer; docs/architecture.md).  One render scene per
 process is kept alive and its meshes are swapped per call, because creating the render
 system costs seconds.  :func:`vulkan_unavailable_reason` tells (in a subprocess, so a
 crashing driver cannot take the caller down) whether this backend can run here.
