@@ -1,4 +1,4 @@
-"""The four SAPIEN task environments (contract B): placement, fitting, pushing, stacking.
+"""The four SAPIEN task environments (the task-environment interface of base.py): placement, fitting, pushing, stacking.
 
     from sim_datagen.envs import make_env, TASK_ENVS
     env = make_env("placement", AssetLibrary(), config=None)
