@@ -1,6 +1,6 @@
-"""Task-environment interface (contract B): scenes, trials, outcomes, and the shared base.
+"""Task-environment interface: scenes, trials, outcomes, and the shared base.
 
-Frames: SAPIEN world (z up, metres) inside the simulator; **cambase** (DESIGN.md) for
+Frames: SAPIEN world (z up, metres) inside the simulator; **cambase** (docs/architecture.md) for
 everything handed to the dataset: the scan's points and the acting object's cloud.  The
 scan carries ``cambase2world`` [4, 4]; cambase and world share the z axis.
 
