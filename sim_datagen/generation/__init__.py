@@ -1,4 +1,4 @@
-"""Resumable, parallel generation of trial shards (issue 5, "Generation").
+"""Resumable, parallel generation of trial shards.
 
     from sim_datagen.generation import GenerationConfig, generate
     manifest = generate(GenerationConfig(task="placement", split="train_cat_train_shape",
