@@ -1,4 +1,4 @@
-"""Test-wide settings: ROS and Ray traffic stays on loopback (DESIGN.md)."""
+"""Test-wide settings: ROS and Ray traffic stays on loopback (docs/architecture.md)."""
 
 import os
 
