@@ -4,7 +4,7 @@ Scene: a ground square plus one box whose height is drawn per scene.  A trial at
 point is labelled by a rule that is easy to check from the stored data alone:
 success iff the point lies on the box top (world z > 0.05).  Every 17th point index is
 "discarded" (label None), and 10% of scenes "never settle", so discard counting is exercised.
-It follows the TaskEnv interface (contract B) only as far as the driver uses it.
+It follows the TaskEnv interface (sim_datagen/envs/base.py) only as far as the driver uses it.
 """
 
 from __future__ import annotations
