@@ -1,4 +1,4 @@
-"""The procedural asset library: contract A fields, frames, determinism, variety, splits."""
+"""The procedural asset library: the Asset fields, frames, determinism, variety, splits."""
 
 import os
 import subprocess
