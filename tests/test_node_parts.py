@@ -1,7 +1,7 @@
 """Unit tests of the node's pure parts: parameters, geometry, input checks, latest-wins slot,
 and the prediction pipeline's frame / index bookkeeping (no ROS graph needed).
 
-The pipeline tests use ``HeightPredictor``, a stand-in with the Predictor API (contract F)
+The pipeline tests use ``HeightPredictor``, a stand-in with the Predictor API (o2o_core.inference.Predictor)
 whose "affordance" is the normalised height of each point: it exists to check that the
 pipeline maps heatmaps, down-sampling and poses between frames correctly, not the model
 (tests/test_node_ros.py runs the real network).
