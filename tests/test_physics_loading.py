@@ -1,4 +1,4 @@
-"""sim_datagen.physics: scene settings, loaders, world meshes (contract A)."""
+"""sim_datagen.physics: scene settings, loaders, world meshes (the asset interface in SAPIEN)."""
 
 import numpy as np
 import pytest
