@@ -5,7 +5,7 @@
   <version>0.1.0</version>
   <description>Object-object affordance perception node (O2O-Afford, CoRL 2021, reimplemented): per-point affordance clouds and best-pose suggestions for placement, fitting, pushing and stacking.</description>
   <maintainer email="o2o-afford-ros@example.com">o2o-afford-ros developers</maintainer>
-  <license>MIT</license>
+  <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
