@@ -5,7 +5,7 @@
   <version>0.1.0</version>
   <description>Messages and service of the o2o_afford_ros object-object affordance node: AffordanceResult, PoseSuggestion and PredictAffordance.</description>
   <maintainer email="o2o-afford-ros@example.com">o2o-afford-ros developers</maintainer>
-  <license>MIT</license>
+  <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
