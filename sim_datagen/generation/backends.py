@@ -28,8 +28,10 @@ def _drain(q, on_progress) -> None:
         on_progress(labelled, positive)
 
 
-def run_local(tasks, workers: int, on_done, on_progress) -> None:
-    """Run ``tasks`` on ``workers`` spawned processes (1 = still a separate process)."""
+def run_local(tasks, workers: int, on_done, on_progress, fn=run_shard) -> None:
+    """Run ``fn(task, progress_queue)`` for each of ``tasks`` on ``workers`` spawned processes
+    (1 = still a separate process); ``fn`` is :func:`run_shard` unless another module-level
+    function (picklable, same signature) is given, e.g. the label audit's per-scene job."""
     import multiprocessing as mp
 
     if not tasks:
@@ -39,7 +41,7 @@ def run_local(tasks, workers: int, on_done, on_progress) -> None:
         progress = manager.Queue()
         pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx)
         try:
-            pending = {pool.submit(run_shard, t, progress): t for t in tasks}
+            pending = {pool.submit(fn, t, progress): t for t in tasks}
             while pending:
                 done, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
                 _drain(progress, on_progress)
@@ -48,7 +50,7 @@ def run_local(tasks, workers: int, on_done, on_progress) -> None:
                     try:
                         summary = fut.result()
                     except BrokenProcessPool:
-                        raise WorkerDied(f"a worker process died while writing {task.name}; finished shards "
+                        raise WorkerDied(f"a worker process died while running {task.name}; finished shards "
                                          f"are kept, rerun the same command to resume") from None
                     on_done(task, summary)
             _drain(progress, on_progress)

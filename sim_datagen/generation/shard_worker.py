@@ -15,9 +15,8 @@ from collections import Counter
 import numpy as np
 
 from o2o_core.data import ShardWriter
-from sim_datagen.camera import EmptyScanError
-
 from .plan import GENERATOR_VERSION, ShardTask
+from .scenes import next_scene
 
 _CACHE: dict[str, tuple] = {}
 
@@ -92,30 +91,12 @@ def run_shard(shard: ShardTask, progress=None) -> dict:
             raise RuntimeError(f"shard {shard.name}: {identity['max_scene_attempts']} scene attempts gave "
                                f"{writer.num_trials} of {shard.quota} trials (scene discards "
                                f"{dict(scene_discards)}, trial discards {dict(discards)})")
-        t0 = time.perf_counter()
-        scene = env.build_scene(rng, identity["split"])
-        seconds["build_call"] += time.perf_counter() - t0   # build + settle as seen from here
-        if not scene:
-            scene_discards[scene.reason] += 1
-            continue
-        seconds["build"] += scene.timings.get("build", 0.0)
-        seconds["settle"] += scene.timings.get("settle", 0.0)
-        t0 = time.perf_counter()
-        pose = camera.sample_pose(rng, scene.center)
-        try:
-            scan = camera.scan(scene.meshes(), pose, identity["n_points"], rng)
-        except EmptyScanError:
-            scene_discards["empty_scan"] += 1
-            continue
-        applicable, possible = env.masks(scene, scan)
-        seconds["scan"] += time.perf_counter() - t0
         count = min(identity["trials_per_scene"], shard.quota - writer.num_trials)
-        t0 = time.perf_counter()
-        trials = env.sample_trials(scene, scan, applicable, possible, rng, count, identity["split"])
-        seconds["sample"] += time.perf_counter() - t0      # acting objects + their clouds
-        if not trials:
-            scene_discards["no_trials_sampled"] += 1
+        built = next_scene(env, camera, identity, rng, count, seconds, scene_discards)
+        if built is None:
             continue
+        scene, scan, applicable, possible, trials = (built.scene, built.scan, built.applicable,
+                                                     built.possible, built.trials)
         scene_no, scenes, scan_row = scenes, scenes + 1, None
         category = str(scene.meta.get("scene_category", "unknown"))
         for trial_no, trial in enumerate(trials):
