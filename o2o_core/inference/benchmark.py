@@ -19,7 +19,6 @@ import os
 import platform
 import statistics
 import sys
-from dataclasses import replace
 
 import numpy as np
 
