@@ -62,7 +62,7 @@ def knn_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
     times = {False: [], True: []}
     for _ in range(repeats):
         for vec in (False, True):
-            times[vec].append(_median_ms(lambda: search.query(base, starts, seeds, vector=vec), 1))
+            times[vec].append(_median_ms(lambda vec=vec: search.query(base, starts, seeds, vector=vec), 1))
     out["knn_scalar_ms"], out["knn_vector_ms"] = statistics.median(times[False]), statistics.median(times[True])
     return out
 
@@ -79,7 +79,7 @@ def encoder_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dic
     objects = rotate_about_z(obj, torch.from_numpy(yaw_grid(8)))
     out = {}
     for dtype in ("fp32", "bf16"):
-        def run(form: bool):
+        def run(form: bool, dtype: str = dtype):
             use_inference_form(model, form)
             with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=dtype == "bf16"):
                 feats, glob = model.encode_object(objects)
@@ -89,7 +89,7 @@ def encoder_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dic
         times = {False: [], True: []}
         for _ in range(repeats):
             for form in (False, True):
-                times[form].append(_median_ms(lambda: run(form), 1))
+                times[form].append(_median_ms(lambda form=form: run(form), 1))
         out[f"encode_{dtype}_plain_ms"] = statistics.median(times[False])
         out[f"encode_{dtype}_inference_form_ms"] = statistics.median(times[True])
         out[f"encode_max_abs_diff_{dtype}"] = diff
