@@ -13,8 +13,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from ..asset import Asset, PartInfo
 from .coacd_cache import file_digest
 from .frames import normalizing_transform, orientation
