@@ -78,7 +78,7 @@ def _prepare(args) -> int:
     for category, index in tqdm(todo, desc="prepare", disable=args.quiet):
         asset = lib.get(category, index)
         if asset.kind == "articulated":
-            asset.urdf_collision_only_path
+            _ = asset.urdf_collision_only_path  # reading it writes and caches the URDF
     for reason in lib.catalog.skipped:
         print(f"skipped: {reason}")
     print(f"prepared {len(todo)} assets")
