@@ -78,7 +78,7 @@ class StackingEnv(TaskEnv):
         reasons = []
         for attempt in range(int(cfg["drop_attempts"])):
             if attempt:
-                scene.remove_entity(obj)
+                scene.remove_entity(obj)  # noqa: F821 - the previous attempt's drop
                 scene.physx_system.unpack(resting)
                 i_yaw = float(rng.uniform(0, 2 * np.pi))
             xy = (lo[:2] + hi[:2]) / 2 + rng.uniform(-0.5, 0.5, size=2) * cfg["drop_region"] * (hi[:2] - lo[:2])
