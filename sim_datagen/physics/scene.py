@@ -44,5 +44,4 @@ def make_scene(ground: bool = True, ground_z: float = 0.0, timestep: float = TIM
 
 def add_ground(scene, z: float = 0.0):
     """Static collision-only plane at height ``z`` (entity named ``ground``)."""
-    import sapien
     return scene.add_ground(z, render=False)
