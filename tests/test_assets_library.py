@@ -140,7 +140,7 @@ def test_bad_input_is_a_value_error():
     with pytest.raises(ValueError, match="unknown split"):
         LIB.sample(np.random.default_rng(0), "train", False)
     with pytest.raises(ValueError, match="articulated"):
-        LIB.get("mug", 0).parts
+        _ = LIB.get("mug", 0).parts
 
 
 def test_urdf_variants(tmp_path):
