@@ -1,7 +1,6 @@
 """o2o show-trial: the picture of one stored trial, and the acting object's start/final clouds."""
 
 import numpy as np
-import pytest
 
 from o2o_core.cli import main
 from o2o_core.data import ShardWriter, TrialDataset, shard_name
