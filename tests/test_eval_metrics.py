@@ -58,7 +58,7 @@ def test_ap_known_value_and_extremes():
 
 def test_ap_and_f1_match_reference_on_random_arrays():
     rng = np.random.default_rng(3)
-    for trial in range(30):
+    for _ in range(30):
         t = int(rng.integers(5, 80))
         labels = (rng.random(t) < rng.uniform(0.1, 0.9)).astype(int)
         labels[0] = 1
