@@ -10,10 +10,14 @@ export RAY_USAGE_STATS_ENABLED := 0
 export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_profile.xml
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test demo bench clean
+.PHONY: setup lint test demo bench clean
 
 setup:
 	@bash tools/setup.sh
+
+# Static checks (ruff; rules in pyproject.toml).
+lint: setup
+	@$(VENV)/bin/ruff check .
 
 # The whole pytest suite, inside a private network namespace where `unshare -n` works
 # (tools/hermetic.sh), else with the loopback-only environment above.
