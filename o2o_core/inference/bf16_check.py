@@ -41,8 +41,10 @@ def load_predictors(task: str, weights: str | None) -> dict:
     """{'fp32': Predictor, 'bf16': Predictor} of ``weights`` (default: the task's shipped ones)."""
     from o2o_core.inference.predictor import Predictor
 
-    return {dtype: (Predictor.from_checkpoint(weights, device="cpu", dtype=dtype) if weights
-                    else Predictor.default(task, device="cpu", dtype=dtype)) for dtype in ("fp32", "bf16")}
+    # bf16 even where the CPU emulates it: this measures the bf16 path's accuracy, not its speed
+    return {dtype: (Predictor.from_checkpoint(weights, device="cpu", dtype=dtype, emulated_bf16=True) if weights
+                    else Predictor.default(task, device="cpu", dtype=dtype, emulated_bf16=True))
+            for dtype in ("fp32", "bf16")}
 
 
 def check_split(task: str, data: Path, split: str, weights: str | None, max_trials: int, seed: int = 0,
