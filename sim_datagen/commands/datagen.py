@@ -12,8 +12,9 @@ def register(subparsers) -> None:
                     "Rerunning the same command keeps finished shards and redoes the rest.")
     p.add_argument("--task", required=True, help="placement | fitting | pushing | stacking")
     p.add_argument("--split", required=True, help="train_cat_train_shape | train_cat_test_shape | test_cat")
-    p.add_argument("--trials", type=int, required=True, help="labelled trials to generate (discards excluded)")
-    p.add_argument("--out", required=True, help="dataset root directory")
+    p.add_argument("--trials", type=int, default=None,
+                   help="labelled trials to generate (discards excluded); required unless --dry-run")
+    p.add_argument("--out", default=None, help="dataset root directory; required unless --dry-run")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes / Ray CPUs (default 1)")
     p.add_argument("--backend", default="local", help="local (processes) | ray")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster instead of starting a local one")
@@ -35,6 +36,13 @@ def register(subparsers) -> None:
     p.add_argument("--max-trials", type=int, default=None, help="cap for --target-positives (default 20x --trials)")
     p.add_argument("--measure-amortisation", type=int, default=0, metavar="K",
                    help="after generating, time K trials amortised vs rebuilt per trial; stored in the manifest")
+    p.add_argument("--dry-run", action="store_true",
+                   help="with --target-positives: run a short pilot, print the trials/s, positive rate and the "
+                        "estimated wall-clock time to that many positives; writes nothing")
+    p.add_argument("--pilot-scenes", type=int, default=3,
+                   help="--dry-run: scenes in the pilot, --trials-per-scene trials each (default 3)")
+    p.add_argument("--ray-workers", type=int, default=32,
+                   help="--dry-run: also estimate for this many Ray workers (default 32)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -49,13 +57,23 @@ def run(args) -> int:
         raise ValueError(f"--env-config is not valid JSON: {exc}") from None
     if not isinstance(env_config, dict):
         raise ValueError("--env-config must be a JSON object")
+    if args.dry_run:
+        if args.target_positives is None:
+            raise ValueError("--dry-run estimates the time to --target-positives P; give P")
+    else:
+        for flag, value in (("--trials", args.trials), ("--out", args.out)):
+            if value is None:
+                raise ValueError(f"{flag} is required (unless --dry-run)")
     cfg = GenerationConfig(
-        task=args.task, split=args.split, trials=args.trials, out=args.out, seed=args.seed, workers=args.workers,
+        task=args.task, split=args.split, trials=args.trials if args.trials is not None else 1,
+        out=args.out if args.out is not None else ".", seed=args.seed, workers=args.workers,
         trials_per_shard=args.trials_per_shard, trials_per_scene=args.trials_per_scene, n_points=args.points,
         object_points=args.object_points, camera={"backend": args.camera, "distance": args.camera_distance,
                                                 "width": args.image_size, "height": args.image_size},
         env_config=env_config, env_factory=args.env_factory or DEFAULT_ENV_FACTORY,
         target_positives=args.target_positives, max_trials=args.max_trials)
+    if args.dry_run:
+        return _dry_run(cfg, args)
     try:
         manifest = generate(cfg, backend=args.backend, ray_address=args.ray_address,
                             measure_amortisation=args.measure_amortisation, show_progress=not args.no_progress)
@@ -71,4 +89,20 @@ def run(args) -> int:
         a = manifest["amortisation"]
         print(f"amortisation: {a['speedup']:.1f}x faster than rebuilding per trial "
               f"({a['amortised_s_per_trial'] * 1e3:.0f} vs {a['rebuilt_s_per_trial'] * 1e3:.0f} ms/trial)")
+    return 0
+
+
+def _dry_run(cfg, args) -> int:
+    """The pilot and the estimate (sim_datagen.generation.pilot); writes nothing under --out."""
+    from o2o_core.cpu_features import cpu_features
+    from sim_datagen.generation.pilot import estimate, human_estimate, run_pilot
+
+    cfg.validate()
+    if args.workers < 1 or args.ray_workers < 1:
+        raise ValueError("--workers and --ray-workers must be >= 1")
+    pilot = run_pilot(cfg, args.pilot_scenes)
+    est = estimate(pilot, cfg.target_positives, cfg.workers, args.ray_workers)
+    print(human_estimate(cfg, pilot, est))
+    print(json.dumps({"task": cfg.task, "split": cfg.split, "dry_run": True, "pilot": pilot, "estimate": est,
+                      "cpu": cpu_features().model}, sort_keys=True))
     return 0

@@ -1,0 +1,129 @@
+"""``o2o datagen --dry-run``: a short pilot run and the wall-clock estimate to P positives.
+
+The pilot is the generator itself: :func:`~.shard_worker.run_shard` on the plan's first
+shard seed (so its trials are the first trials the real run would make), with a quota of
+``pilot_scenes * trials_per_scene``, written into a temporary directory that is deleted
+afterwards (nothing goes to ``--out``).  An untimed one-trial warm-up shard runs first, so
+the once-per-process costs (imports, env and camera creation, open3d's first ray cast) do
+not count as per-trial cost; they are reported apart as ``setup_s``.
+
+Estimate: trials needed = P / q (q = the pilot's positive rate over labelled trials),
+time = trials needed / (r * W) + setup_s, with r the pilot's steady trials/s of one
+worker.  Scaling assumption: throughput grows linearly with workers as long as each
+worker has a CPU core of its own (shards share nothing; this is what the generator's
+local and Ray backends do), so local workers count only up to this machine's core count,
+and a Ray cluster's N workers count as N cores as fast as this one.  The 95 % interval of
+the time comes from the Wilson interval of q alone (r varies far less between scenes).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+from .plan import GenerationConfig, ShardTask, shard_seed
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion k / n (n >= 1)."""
+    if n < 1:
+        raise ValueError("the Wilson interval needs n >= 1")
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _seconds_to(trials_needed: float, rate: float, workers: int, setup_s: float) -> float:
+    return trials_needed / (rate * workers) + setup_s
+
+
+def run_pilot(cfg: GenerationConfig, pilot_scenes: int = 3) -> dict:
+    """Run the pilot (see module doc) -> the pilot's shard summary plus its steady rate."""
+    from .shard_worker import run_shard
+
+    if pilot_scenes < 1:
+        raise ValueError(f"--pilot-scenes must be >= 1, got {pilot_scenes}")
+    identity = json.loads(json.dumps(cfg.identity()))        # as stored in plan.json
+    quota = int(pilot_scenes) * int(cfg.trials_per_scene)
+    with tempfile.TemporaryDirectory(prefix="o2o-pilot-") as tmp:
+        warm = ShardTask(-1, "warmup.h5", str(Path(tmp) / "warmup.h5"),
+                         shard_seed(cfg.seed, cfg.task, cfg.split, 2**31 - 1), 1, identity)
+        warm_summary = run_shard(warm)
+        pilot = ShardTask(0, "pilot.h5", str(Path(tmp) / "pilot.h5"),
+                          shard_seed(cfg.seed, cfg.task, cfg.split, 0), quota, identity)
+        summary = run_shard(pilot)
+    seconds = summary["seconds"]
+    steady = seconds["total"] - seconds.get("setup", 0.0)
+    return {"scenes": summary["scenes"], "trials": summary["trials"], "positives": summary["positives"],
+            "positive_rate": summary["positives"] / summary["trials"], "discards": summary["discards"],
+            "scene_discards": summary["scene_discards"], "steps": summary["steps"],
+            "trials_per_s_per_worker": summary["trials"] / steady if steady > 0 else None,
+            "cost_per_trial_s": {k: v / summary["trials"] for k, v in seconds.items() if k != "setup"},
+            "setup_s": warm_summary["seconds"]["total"], "seconds": seconds}
+
+
+def estimate(pilot: dict, target_positives: int, workers: int, ray_workers: int,
+             cores: int | None = None) -> dict:
+    """Wall-clock estimates to ``target_positives`` from a pilot (see module doc for the model)."""
+    if target_positives < 1:
+        raise ValueError(f"--target-positives must be >= 1, got {target_positives}")
+    if workers < 1 or ray_workers < 1:
+        raise ValueError("worker counts must be >= 1")
+    cores = int(cores or os.cpu_count() or 1)
+    rate, n, k = pilot["trials_per_s_per_worker"], pilot["trials"], pilot["positives"]
+    lo_q, hi_q = wilson_interval(k, n)
+    local = min(workers, cores)
+    out = {"target_positives": int(target_positives), "workers": int(workers), "effective_local_workers": local,
+           "cores": cores, "ray_workers": int(ray_workers),
+           "scaling": "linear in workers, one core per worker (local workers capped at this machine's cores; "
+                      "Ray workers as fast as this machine's)",
+           "positive_rate_95": [lo_q, hi_q]}
+    if not rate or k == 0:
+        out.update(trials_needed=None, local_s=None, ray_s=None,
+                   note="no positive trial in the pilot: run a larger pilot (--pilot-scenes)")
+        return out
+    q = k / n
+    needed = target_positives / q
+    band = [target_positives / hi_q, target_positives / lo_q]      # k >= 1, so lo_q > 0
+    setup = pilot["setup_s"]
+    out.update(trials_needed=math.ceil(needed),
+               local_s=_seconds_to(needed, rate, local, setup),
+               local_s_95=[_seconds_to(t, rate, local, setup) for t in band],
+               ray_s=_seconds_to(needed, rate, ray_workers, setup),
+               ray_s_95=[_seconds_to(t, rate, ray_workers, setup) for t in band])
+    return out
+
+
+def _duration(s) -> str:
+    if s is None:
+        return "-"
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 2 * 3600:
+        return f"{s / 60:.0f} min"
+    return f"{s / 3600:.1f} h"
+
+
+def human_estimate(cfg: GenerationConfig, pilot: dict, est: dict) -> str:
+    """A few lines for people (the JSON line that follows holds the same numbers)."""
+    lines = [f"dry run {cfg.task}/{cfg.split}: pilot of {pilot['scenes']} scenes, {pilot['trials']} labelled "
+             f"trials, {pilot['positives']} positive ({100 * pilot['positive_rate']:.1f} %, 95 % interval "
+             f"{100 * est['positive_rate_95'][0]:.1f}-{100 * est['positive_rate_95'][1]:.1f} %); "
+             f"{pilot['trials_per_s_per_worker']:.2f} trials/s per worker (steady), setup {pilot['setup_s']:.1f} s",
+             "nothing was written to --out"]
+    if est["trials_needed"] is None:
+        lines.append(est["note"])
+        return "\n".join(lines)
+    lines.append(f"to {est['target_positives']} positives: ~{est['trials_needed']} trials; "
+                 f"{est['effective_local_workers']} local worker(s): {_duration(est['local_s'])} "
+                 f"({_duration(est['local_s_95'][0])}-{_duration(est['local_s_95'][1])}); "
+                 f"{est['ray_workers']} Ray workers: {_duration(est['ray_s'])} "
+                 f"({_duration(est['ray_s_95'][0])}-{_duration(est['ray_s_95'][1])})")
+    lines.append(f"assumption: {est['scaling']}")
+    if est["workers"] > est["effective_local_workers"]:
+        lines.append(f"note: --workers {est['workers']} > {est['cores']} cores here; counted as {est['cores']}")
+    return "\n".join(lines)
