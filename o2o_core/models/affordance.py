@@ -20,6 +20,10 @@ Data flow for ``ours`` (B clouds, n scene points, m object points, q queries, f 
     F_SO|p = Conv_object(F_S|O,p, F_O)  [B, q, 128]
     logit = Dec_critic([F_S(p), F_g, F_SO|p])   [B, q]
 
+Grouped batches (training): B scenes with q queries each and U distinct acting objects
+[U, m, 3], ``object_index`` [B, q] naming each query's object: each encoder runs once per
+scene / object, the per-query parts batched (``forward(..., object_index=...)``).
+
 Methods: ``ablated`` drops F_SO|p; ``b-posnor`` replaces F_S by (position, normal);
 ``b-bbox`` replaces Enc_object by the 6-d box (baselines.py); ``b-3branch`` uses
 [max_n F_S, F_g, MLP(p)], no correlation.
@@ -34,7 +38,7 @@ from ..ops import farthest_point_sample, gather_points, interpolate_features, id
 from ..tasks import get_task
 from .baselines import BoxObjectEncoder, PosNorSceneEncoder, SeedPositionBranch
 from .heads import Critic, ObjectKernelConv
-from .inputs import box_center_size, check_cloud, check_query
+from .inputs import box_center_size, check_cloud, check_object_index, check_query
 from .pointnet2 import ObjectEncoder, SceneEncoder
 from .presets import Preset, get_preset
 
@@ -94,10 +98,13 @@ class AffordanceModel(nn.Module):
         """Task offset r_T(O) [B, 3] from the object's box size."""
         return get_task(self.task).start_offset(box_center_size(object_xyz)[1])
 
+    def kernel_base(self, object_xyz: torch.Tensor) -> torch.Tensor:
+        """Object kernel for a seed at the origin, ``o_j - c_box + r_T(O)``: [B, m, 3] -> [B, m', 3]."""
+        return self.kernel_points(object_xyz) + self.object_offset(object_xyz).unsqueeze(1)
+
     def kernel_at(self, object_xyz: torch.Tensor, seeds: torch.Tensor) -> torch.Tensor:
         """Object kernel moved to each seed: object [B, m, 3], seeds [B, q, 3] -> [B, q, m', 3]."""
-        base = self.kernel_points(object_xyz) + self.object_offset(object_xyz).unsqueeze(1)
-        return base.unsqueeze(1) + seeds.unsqueeze(2)
+        return self.kernel_base(object_xyz).unsqueeze(1) + seeds.unsqueeze(2)
 
     # ------------------------------------------------------------------ encoders
     def encode_scene(self, scene_xyz: torch.Tensor, scene_normals: torch.Tensor | None = None) -> torch.Tensor:
@@ -121,46 +128,71 @@ class AffordanceModel(nn.Module):
 
     # ------------------------------------------------------------------ correlation + critic
     def score(self, scene_xyz: torch.Tensor, scene_feats: torch.Tensor, object_xyz: torch.Tensor,
-              object_feats: torch.Tensor, object_global: torch.Tensor, query_idx: torch.Tensor) -> torch.Tensor:
+              object_feats: torch.Tensor, object_global: torch.Tensor, query_idx: torch.Tensor,
+              object_index: torch.Tensor | None = None) -> torch.Tensor:
         """Logits [B, q] at scene points ``query_idx`` [B, q] from precomputed encodings.
 
         scene_xyz [B, n, 3] (raw cambase, re-centred here), scene_feats [B, n, f_s],
-        object_xyz [B, m, 3], object_feats [B, m', f_o], object_global [B, f_g].
+        object_xyz [U, m, 3], object_feats [U, m', f_o], object_global [U, f_g].
+        ``object_index`` [B, q] long picks, for every query, the acting object (a row of
+        the U objects) it is scored with (grouped batches: one scene, several trials);
+        None means U = B and row b's queries all use object b.
         """
         b, n = scene_xyz.shape[:2]
         query_idx = check_query(query_idx, b, n)
+        q = query_idx.shape[1]
+        if object_index is not None:
+            object_index = check_object_index(object_index, b, q, object_xyz.shape[0])
+        elif object_xyz.shape[0] != b:
+            raise ValueError(f"object_xyz has {object_xyz.shape[0]} clouds for {b} scenes; pass object_index")
+
+        def per_query(x: torch.Tensor) -> torch.Tensor:
+            """Object rows [U, ...] -> per query [B, q, ...] (broadcast view without object_index)."""
+            if object_index is None:
+                return x.unsqueeze(1).expand(b, q, *x.shape[1:])
+            return x[object_index]
+
         centred = scene_xyz - self.scene_center(scene_xyz)
         seeds = gather_points(centred, query_idx)                               # [B, q, 3]
-        q = seeds.shape[1]
         parts = []
         if self.seed_branch is not None:
             parts.append(scene_feats.max(dim=1).values.unsqueeze(1).expand(b, q, -1))
         else:
             parts.append(gather_points(scene_feats, query_idx))                 # F_S(p)
-        parts.append(object_global.unsqueeze(1).expand(b, q, -1))               # F_g
+        parts.append(per_query(object_global))                                  # F_g
         if self.kernel_conv is not None:
-            kernel = self.kernel_at(object_xyz, seeds)                          # [B, q, m', 3]
+            kernel = per_query(self.kernel_base(object_xyz)) + seeds.unsqueeze(2)   # [B, q, m', 3]
             m = kernel.shape[2]
             idx, w = idw_weights(kernel.reshape(b, q * m, 3), centred, self.preset.idw_t)
             at_kernel = interpolate_features(scene_feats, idx, w).reshape(b, q, m, -1)
-            parts.append(self.kernel_conv(at_kernel, object_feats))            # F_SO|p
+            obj_feats = object_feats if object_index is None else object_feats[object_index]
+            parts.append(self.kernel_conv(at_kernel, obj_feats))               # F_SO|p
         if self.seed_branch is not None:
             parts.append(self.seed_branch(seeds))
         return self.critic(torch.cat(parts, dim=-1))
 
     def forward(self, scene_xyz: torch.Tensor, scene_normals: torch.Tensor | None, object_xyz: torch.Tensor,
-                query_idx: torch.Tensor) -> torch.Tensor:
+                query_idx: torch.Tensor, object_index: torch.Tensor | None = None) -> torch.Tensor:
         """Logits [B, q] (pre-sigmoid) of the object succeeding at scene points ``query_idx``.
 
         scene_xyz [B, n, 3], scene_normals [B, n, 3] (or None unless b-posnor),
         object_xyz [B, m, 3], query_idx [B, q] long; all cambase.
+
+        Grouped form (training on several trials of one scene): ``object_xyz`` [U, m, 3]
+        holds the U distinct acting objects of the batch and ``object_index`` [B, q] names
+        the object of every query.  Each scene is encoded once, each object once, and the
+        per-query parts (Conv_object at the query point, critic) run batched over all
+        queries; in eval mode the logits equal those of one sample at a time.
         """
         scene_xyz = check_cloud("scene_xyz", scene_xyz)
-        object_xyz = check_cloud("object_xyz", object_xyz, batch=scene_xyz.shape[0])
+        object_xyz = check_cloud("object_xyz", object_xyz,
+                                 batch=scene_xyz.shape[0] if object_index is None else None)
         query_idx = check_query(query_idx, *scene_xyz.shape[:2])
+        if object_index is not None:
+            object_index = check_object_index(object_index, *query_idx.shape, object_xyz.shape[0])
         feats = self.encode_scene(scene_xyz, scene_normals)
         obj_feats, obj_global = self.encode_object(object_xyz)
-        return self.score(scene_xyz, feats, object_xyz, obj_feats, obj_global, query_idx)
+        return self.score(scene_xyz, feats, object_xyz, obj_feats, obj_global, query_idx, object_index)
 
     @torch.no_grad()
     def heatmap(self, scene_xyz: torch.Tensor, scene_normals: torch.Tensor | None, object_xyz: torch.Tensor,

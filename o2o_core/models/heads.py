@@ -18,8 +18,9 @@ from .layers import apply_pointwise, shared_mlp
 class ObjectKernelConv(nn.Module):
     """PointNet over the object kernel at each seed: MLP [f_s + f_o, 128, 128, 128] + max over m.
 
-    forward(scene_at_kernel [B, q, m, f_s], object_feats [B, m, f_o]) -> [B, q, 128].
-    The object features are shared by every seed (broadcast, not copied).
+    forward(scene_at_kernel [B, q, m, f_s], object_feats [B, m, f_o] or [B, q, m, f_o]) -> [B, q, 128].
+    Object features [B, m, f_o] are shared by every seed of a row (broadcast, not copied);
+    [B, q, m, f_o] gives each seed its own acting object (grouped training batches).
     """
 
     def __init__(self, scene_dim: int, object_dim: int, widths=(128, 128, 128)):
@@ -30,7 +31,8 @@ class ObjectKernelConv(nn.Module):
 
     def forward(self, scene_at_kernel: torch.Tensor, object_feats: torch.Tensor) -> torch.Tensor:
         b, q, m, _ = scene_at_kernel.shape
-        obj = object_feats.unsqueeze(1).expand(b, q, m, object_feats.shape[-1])
+        obj = object_feats if object_feats.dim() == 4 else object_feats.unsqueeze(1)
+        obj = obj.expand(b, q, m, object_feats.shape[-1])
         x = torch.cat([scene_at_kernel, obj], dim=-1)
         return apply_pointwise(self.mlp, x).max(dim=2).values
 

@@ -1,7 +1,8 @@
 """Validation of network inputs: one clear ValueError per problem.
 
 Clouds are float tensors [B, N, 3] (cambase, metres) with N >= 1 and finite values;
-query indices are integer tensors [B, q] with values in [0, n).
+query indices are integer tensors [B, q] with values in [0, n); object indices (grouped
+batches) are integer tensors [B, q] with values in [0, U), U the number of acting objects.
 """
 
 from __future__ import annotations
@@ -41,6 +42,20 @@ def check_query(query_idx, batch: int, n: int) -> torch.Tensor:
     if bool(((query_idx < 0) | (query_idx >= n)).any()):
         raise ValueError(f"query_idx values must lie in [0, {n})")
     return query_idx.long()
+
+
+def check_object_index(object_index, batch: int, q: int, objects: int) -> torch.Tensor:
+    """Return ``object_index`` as a long tensor [B, q] with values in [0, U), or raise ValueError."""
+    if not isinstance(object_index, torch.Tensor):
+        raise ValueError(f"object_index must be a torch.Tensor [B, q], got {type(object_index).__name__}")
+    if tuple(object_index.shape) != (batch, q):
+        raise ValueError(f"object_index must have the shape of query_idx [{batch}, {q}], "
+                         f"got {tuple(object_index.shape)}")
+    if object_index.is_floating_point() or object_index.dtype == torch.bool:
+        raise ValueError(f"object_index must be an integer tensor, got {object_index.dtype}")
+    if bool(((object_index < 0) | (object_index >= objects)).any()):
+        raise ValueError(f"object_index values must lie in [0, {objects}) (the acting objects given)")
+    return object_index.long()
 
 
 def box_center_size(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

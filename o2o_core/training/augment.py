@@ -38,8 +38,21 @@ def augment_trial(scene_xyz: np.ndarray, scene_normals: np.ndarray, object_xyz: 
     Returns:
         (scene_xyz [n, 3], scene_normals [n, 3], object_xyz [m, 3]), float32.
     """
+    scene, normals, objects = augment_group(scene_xyz, scene_normals, [object_xyz], rng, config)
+    return scene, normals, objects[0]
+
+
+def augment_group(scene_xyz: np.ndarray, scene_normals: np.ndarray, objects: list,
+                  rng: np.random.Generator, config: AugmentConfig
+                  ) -> tuple[np.ndarray, np.ndarray, list]:
+    """One random augmentation applied to a scan and every acting object scored on it
+    (a grouped batch's group: one transform, so the scene is encoded once).
+
+    scene_xyz [n, 3], scene_normals [n, 3], objects: list of [m, 3] clouds, all float32
+    cambase; returns the transformed (scene_xyz, scene_normals, objects).
+    """
     linear, scale = random_transform(rng, config)
     rot_t = linear.T
     return ((scene_xyz @ rot_t) * scale).astype(np.float32), \
         (scene_normals @ rot_t).astype(np.float32), \
-        ((object_xyz @ rot_t) * scale).astype(np.float32)
+        [((obj @ rot_t) * scale).astype(np.float32) for obj in objects]

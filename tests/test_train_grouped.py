@@ -1,0 +1,204 @@
+"""Grouped training batches: G scenes x Q queries, each scene and acting object encoded once.
+
+Covers the grouped sampler's guarantees (class and category balance, augmented negatives,
+determinism and resume, DDP shares), the group's shared subsample, and that the grouped
+forward pass gives the per-sample logits in eval mode for every method.
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from o2o_core.models import METHODS, Preset, build_model
+from o2o_core.training.config import AugmentConfig
+from o2o_core.training.grouped_samples import (GroupedSamples, collate_groups, flatten_groups, grouped_logits,
+                                               subsample_scene_queries)
+from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
+
+TINY = Preset("tiny", n_scene=160, n_object=40, n_seeds=24, scene_npoints=(48, 24, 12, 6), scene_nsample=8,
+              object_npoints=(24, 8), object_nsample=8)
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _trials():
+    """240 trials on 24 scans of 10 trials.  Scans 0-17 'table' (mixed labels), 18-21
+    'cabinet' (mixed), 22 'cabinet' positives only, 23 'cabinet' negatives only."""
+    scans = np.repeat(np.arange(24), 10)
+    labels = np.tile([1, 0, 0, 1, 0, 1, 0, 0, 0, 1], 24)
+    labels[scans == 22], labels[scans == 23] = 1, 0
+    cats = np.where(scans < 18, "table", "cabinet")
+    return labels, cats, scans
+
+
+def _label(labels, draw):
+    return 0 if draw.augmented else labels[draw.trial]
+
+
+def test_grouped_batches_are_balanced_one_scan_per_group_and_deterministic():
+    labels, cats, scans = _trials()
+    sampler = GroupedBatchSampler(labels, cats, scans, groups=4, queries=6, steps=30, seed=3)
+    mixed = pure = 0
+    for step, batch in enumerate(sampler):
+        assert len(batch) == 4 and all(len(g.draws) == 6 for g in batch)
+        assert sum(_label(labels, d) for g in batch for d in g.draws) == 12          # half positives
+        for g in batch:
+            assert {scans[d.trial] for d in g.draws} == {g.scan}                     # one scan per group
+        for pair in (batch[0:2], batch[2:4]):
+            counts = [sum(_label(labels, d) for d in g.draws) for g in pair]
+            mixed += counts == [3, 3]
+            pure += counts == [6, 0]
+            assert counts in ([3, 3], [6, 0])
+        assert batch == sampler.batch(step)
+    assert mixed and pure                 # scans 22/23 force pure pairs now and then
+    again = GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3)
+    assert again.batch(11) == sampler.batch(11) and sampler.batch(11) != sampler.batch(12)
+    assert GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=4).batch(11) != sampler.batch(11)
+    resumed = list(GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3, start_step=20))
+    assert resumed == list(sampler)[20:]
+    shares = [list(GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3, rank=r, world_size=2))
+              for r in range(2)]
+    for step in range(30):
+        assert shares[0][step] + shares[1][step] == sampler.batch(step)
+        assert all(sum(_label(labels, d) for g in share[step] for d in g.draws) == 6 for share in shares)
+
+
+def test_categories_are_uniform_and_one_query_groups_match_the_one_query_sampler():
+    labels, cats, scans = _trials()
+    sampler = GroupedBatchSampler(labels, cats, scans, groups=8, queries=4, steps=150, seed=0)
+    positives = [cats[d.trial] for b in sampler for g in b for d in g.draws if _label(labels, d)]
+    assert 0.45 < np.mean(np.array(positives) == "cabinet") < 0.55     # 5 of 24 scans, drawn half the time
+    plain = GroupedBatchSampler(labels, cats, scans, 8, 4, 150, seed=0, category_balanced=False)
+    share = np.mean([cats[d.trial] == "cabinet" for b in plain for g in b for d in g.draws if _label(labels, d)])
+    assert 0.14 < share < 0.28                                          # 5/24 of the positives
+    single = GroupedBatchSampler(labels, cats, scans, groups=32, queries=1, steps=20, seed=0)
+    for batch in single:
+        assert [labels[g.draws[0].trial] for g in batch] == [1, 0] * 16
+
+
+def test_augmented_negatives_borrow_a_positive_object_in_mixed_groups():
+    labels, cats, scans = _trials()
+    sampler = GroupedBatchSampler(labels, cats, scans, 4, 6, 60, seed=1, augmented_negatives=True)
+    negatives = [(g, i, d) for b in sampler for g in b for i, d in enumerate(g.draws) if not _label(labels, d)
+                 or d.augmented]
+    assert 0.5 < np.mean([d.augmented for _, _, d in negatives]) < 0.8
+    for g, i, d in negatives:
+        if d.augmented and sum(labels[x.trial] for x in g.draws if not x.augmented) == 3:    # a mixed group
+            assert d.trial == g.draws[i - 1].trial and labels[d.trial] == 1
+    with pytest.raises(ValueError, match="even"):
+        GroupedBatchSampler(labels, cats, scans, 3, 4, 1)
+    with pytest.raises(ValueError, match="pairs"):
+        GroupedBatchSampler(labels, cats, scans, 2, 4, 1, world_size=2)
+    with pytest.raises(ValueError, match="length"):
+        GroupedBatchSampler(labels, cats, scans[:-1], 2, 4, 1)
+    with pytest.raises(ValueError, match="shard_index"):
+        scan_ids_of(object())
+
+
+def test_group_subsample_keeps_every_query_point():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        queries = rng.integers(0, 300, size=7)
+        queries[3] = queries[1]                                   # a repeated query point
+        rows, positions = subsample_scene_queries(300, queries, 40, rng)
+        assert len(rows) == 40 and np.array_equal(rows[positions], queries)
+        assert len(set(rows.tolist())) == 40                      # no repeats while the scan has points
+    rows, positions = subsample_scene_queries(5, [4, 1], 9, rng)  # more than the scan: repeats
+    assert len(rows) == 9 and np.array_equal(rows[positions], [4, 1])
+    with pytest.raises(ValueError, match="distinct query points"):
+        subsample_scene_queries(100, np.arange(10), 8, rng)
+    with pytest.raises(ValueError, match="outside"):
+        subsample_scene_queries(100, [100], 8, rng)
+
+
+@pytest.fixture(scope="module")
+def grouped_data(tmp_path_factory):
+    from o2o_core.data import TrialDataset
+    from o2o_core.training.synthetic import write_synthetic_split
+
+    root = tmp_path_factory.mktemp("grouped")
+    write_synthetic_split(root, "placement", "train", scans=4, trials_per_scan=10, n=400, m=60, seed=2,
+                          shards=2)
+    return TrialDataset(root / "placement" / "train")
+
+
+def _batch(data, groups=2, queries=4, step=0, augment=None):
+    scan_ids = scan_ids_of(data)
+    sampler = GroupedBatchSampler(data.labels, data.scene_categories, scan_ids, groups, queries, 10, seed=0,
+                                  augmented_negatives=True)
+    samples = GroupedSamples(data, scan_ids, TINY.n_scene, TINY.n_object, augment)
+    return collate_groups([samples[g] for g in sampler.batch(step)]), sampler.batch(step)
+
+
+def test_grouped_samples_share_the_scan_subsample_and_the_objects(grouped_data):
+    batch, groups = _batch(grouped_data, augment=AugmentConfig(yaw_range_deg=180))
+    assert batch["scene_xyz"].shape == (2, TINY.n_scene, 3) and batch["query_index"].shape == (2, 4)
+    assert batch["object_xyz"].shape[1:] == (TINY.n_object, 3)
+    assert int(batch["object_index"].max()) == len(batch["object_xyz"]) - 1
+    for g, group in enumerate(groups):
+        trials = [d.trial for d in group.draws]
+        same = [trials.index(t) for t in trials]                  # a repeated trial shares its object row
+        assert batch["object_index"][g].tolist() == [batch["object_index"][g, j].item() for j in same]
+        for j, d in enumerate(group.draws):                       # the query point is the trial's (unaugmented)
+            if not d.augmented:
+                sample = grouped_data[d.trial]
+                assert batch["label"][g, j].item() == sample["label"]
+    plain, _ = _batch(grouped_data, augment=None)
+    for g, group in enumerate(groups):
+        for j, d in enumerate(group.draws):
+            point = plain["scene_xyz"][g, plain["query_index"][g, j]].numpy()
+            sample = grouped_data[d.trial]
+            if not d.augmented:
+                assert np.array_equal(point, sample["scene_xyz"][sample["point_index"]])
+            else:
+                row = int(np.flatnonzero((sample["scene_xyz"] == point).all(1))[0])
+                assert sample["applicable"][row] and not sample["possible"][row]
+    flat = flatten_groups(plain)
+    assert flat["scene_xyz"].shape == (8, TINY.n_scene, 3) and flat["query_index"].shape == (8, 1)
+    assert torch.equal(flat["scene_xyz"][5], plain["scene_xyz"][1])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_grouped_forward_equals_per_sample_in_eval_mode(grouped_data, method):
+    torch.manual_seed(0)
+    batch, _ = _batch(grouped_data, groups=2, queries=6, step=3)
+    model = build_model(method, TINY)
+    for mod in model.modules():                    # non-trivial BatchNorm statistics
+        if isinstance(mod, torch.nn.BatchNorm1d):
+            mod.running_mean.uniform_(-0.2, 0.2)
+            mod.running_var.uniform_(0.5, 2.0)
+    model.eval()
+    flat = flatten_groups(batch)
+    with torch.no_grad():
+        spread = model(flat["scene_xyz"], flat["scene_normals"], flat["object_xyz"], flat["query_index"]).std()
+        model.critic.mlp.lin1.weight /= spread     # logits spread ~1 (a fresh critic is nearly constant)
+        grouped = grouped_logits(model, batch, torch.device("cpu"))
+        single = model(flat["scene_xyz"], flat["scene_normals"], flat["object_xyz"], flat["query_index"]).reshape(-1)
+    assert grouped.shape == (12,)
+    assert grouped.std() > 0.3                     # the logits differ between queries: a real comparison
+    assert torch.allclose(grouped, single, atol=1e-4, rtol=0), (grouped - single).abs().max()
+    # a wrong object assignment is caught: the test can fail
+    wrong = dict(batch, object_index=batch["object_index"].roll(1, dims=1))
+    with torch.no_grad():
+        moved = grouped_logits(model, wrong, torch.device("cpu"))
+    assert not torch.allclose(moved, single, atol=1e-4, rtol=0)
+
+
+def test_grouped_forward_trains_and_rejects_bad_object_index(grouped_data):
+    batch, _ = _batch(grouped_data)
+    model = build_model("ours", TINY)
+    logits = grouped_logits(model, batch, torch.device("cpu"))
+    torch.nn.functional.binary_cross_entropy_with_logits(logits, batch["label"].reshape(-1)).backward()
+    assert all(p.grad is not None for p in model.parameters() if p.requires_grad)
+    with pytest.raises(ValueError, match="object_index values"):
+        model(batch["scene_xyz"], batch["scene_normals"], batch["object_xyz"], batch["query_index"],
+              batch["object_index"] + 100)
+    with pytest.raises(ValueError, match="shape of query_idx"):
+        model(batch["scene_xyz"], batch["scene_normals"], batch["object_xyz"], batch["query_index"],
+              batch["object_index"][:, :2])
