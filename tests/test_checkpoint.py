@@ -7,28 +7,22 @@ import torch
 from safetensors.torch import save_file
 
 from o2o_core.checkpoint import CheckpointError, load_checkpoint, read_checkpoint_meta, save_checkpoint
-from o2o_core.models import Preset, build_model
+from o2o_core.models import build_model
 
-TINY = Preset("tiny", n_scene=128, n_object=32, n_seeds=16, scene_npoints=(32, 16, 8, 4), scene_nsample=8,
-              object_npoints=(16, 8), object_nsample=8)
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: on the shared 2-core machine two threads thrash."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+#: Checkpoints of the few-point ``tiny_preset`` model (tests/conftest.py), one torch thread.
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-def _trained_model(method="ours", task="pushing"):
+def _trained_model(preset, method="ours", task="pushing"):
+    """(eval-mode model whose weights and BN statistics are off their defaults,
+    (scene, normals, object, query) inputs of the preset's sizes)."""
     torch.manual_seed(0)
-    model = build_model(method, TINY, task)
+    model = build_model(method, preset, task)
     g = torch.Generator().manual_seed(1)
-    scene, obj = torch.rand(4, 128, 3, generator=g), torch.rand(4, 32, 3, generator=g) * 0.2
-    normals = torch.nn.functional.normalize(torch.randn(4, 128, 3, generator=g), dim=-1)
-    query = torch.randint(0, 128, (4, 2), generator=g)
+    n, m = preset.n_scene, preset.n_object
+    scene, obj = torch.rand(4, n, 3, generator=g), torch.rand(4, m, 3, generator=g) * 0.2
+    normals = torch.nn.functional.normalize(torch.randn(4, n, 3, generator=g), dim=-1)
+    query = torch.randint(0, n, (4, 2), generator=g)
     model(scene, normals, obj, query).sum().backward()      # BN running stats move off their defaults
     with torch.no_grad():
         for p in model.parameters():
@@ -37,8 +31,8 @@ def _trained_model(method="ours", task="pushing"):
 
 
 @pytest.mark.parametrize("method", ["ours", "b-bbox"])
-def test_round_trip_is_bit_exact(tmp_path, method):
-    model, inputs = _trained_model(method)
+def test_round_trip_is_bit_exact(tmp_path, method, tiny_preset):
+    model, inputs = _trained_model(tiny_preset, method)
     weights, meta_path = save_checkpoint(tmp_path / "run" / "ckpt", model, {"data_digest": "sha256:abc", "step": 7})
     assert weights.name == "ckpt.safetensors" and meta_path.name == "ckpt.json"
     for path in (weights, meta_path, tmp_path / "run" / "ckpt"):
@@ -54,8 +48,8 @@ def test_round_trip_is_bit_exact(tmp_path, method):
     assert meta["config"] == model.config and len(meta["weights_sha256"]) == 64
 
 
-def test_tampered_weights_fail_clearly(tmp_path):
-    model, _ = _trained_model()
+def test_tampered_weights_fail_clearly(tmp_path, tiny_preset):
+    model, _ = _trained_model(tiny_preset)
     weights, _ = save_checkpoint(tmp_path / "c", model)
     data = bytearray(weights.read_bytes())
     data[-3] ^= 0x40
@@ -64,9 +58,9 @@ def test_tampered_weights_fail_clearly(tmp_path):
         load_checkpoint(weights)
 
 
-def test_weights_swapped_under_a_matching_sha_are_rejected(tmp_path):
+def test_weights_swapped_under_a_matching_sha_are_rejected(tmp_path, tiny_preset):
     """A file whose JSON was rewritten to match foreign weights: shapes/config mismatch is caught."""
-    model, _ = _trained_model()
+    model, _ = _trained_model(tiny_preset)
     weights, meta_path = save_checkpoint(tmp_path / "c", model)
     state = {k: v.clone() for k, v in model.state_dict().items()}
     first = next(iter(state))
@@ -85,8 +79,8 @@ def test_weights_swapped_under_a_matching_sha_are_rejected(tmp_path):
         load_checkpoint(weights)
 
 
-def test_pickle_or_garbage_is_not_loaded(tmp_path):
-    model, _ = _trained_model()
+def test_pickle_or_garbage_is_not_loaded(tmp_path, tiny_preset):
+    model, _ = _trained_model(tiny_preset)
     weights, meta_path = save_checkpoint(tmp_path / "c", model)
     torch.save(model.state_dict(), weights)             # a pickle under the right name
     import hashlib
@@ -97,10 +91,10 @@ def test_pickle_or_garbage_is_not_loaded(tmp_path):
         load_checkpoint(weights)
 
 
-def test_missing_and_malformed_metadata(tmp_path):
+def test_missing_and_malformed_metadata(tmp_path, tiny_preset):
     with pytest.raises(CheckpointError, match="not found"):
         load_checkpoint(tmp_path / "nothing.safetensors")
-    model, _ = _trained_model()
+    model, _ = _trained_model(tiny_preset)
     weights, meta_path = save_checkpoint(tmp_path / "c", model)
     meta_path.write_text("{not json")
     with pytest.raises(CheckpointError, match="JSON"):
@@ -114,7 +108,7 @@ def test_missing_and_malformed_metadata(tmp_path):
     assert issubclass(CheckpointError, ValueError)
 
 
-def test_extra_must_be_json(tmp_path):
-    model, _ = _trained_model()
+def test_extra_must_be_json(tmp_path, tiny_preset):
+    model, _ = _trained_model(tiny_preset)
     with pytest.raises(ValueError):
         save_checkpoint(tmp_path / "c", model, {"bad": object()})

@@ -8,21 +8,15 @@ from o2o_core.models.baselines import BoxObjectEncoder, PosNorSceneEncoder, Seed
 from o2o_core.models.heads import Critic, ObjectKernelConv
 from o2o_core.models.pointnet2 import FeaturePropagation, ObjectEncoder, SceneEncoder, SetAbstraction
 
-#: A few-point configuration so the tests run in seconds (same widths as the paper).
-TINY = Preset("tiny", n_scene=192, n_object=48, n_seeds=24, scene_npoints=(48, 24, 12, 6), scene_nsample=8,
-              object_npoints=(24, 8), object_nsample=8)
+#: Model tests use the few-point ``tiny_preset`` (tests/conftest.py) and one torch thread.
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: on the shared 2-core machine two threads thrash (10x slower, measured)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-def _inputs(b=2, n=TINY.n_scene, m=TINY.n_object, q=3, seed=0):
+def _inputs(preset, b=2, n=None, m=None, q=3, seed=0):
+    """Random scene [b, n, 3], normals [b, n, 3], object [b, m, 3] (around x = 3) and query
+    rows [b, q]; n and m default to the preset's sizes."""
+    n = preset.n_scene if n is None else n
+    m = preset.n_object if m is None else m
     g = torch.Generator().manual_seed(seed)
     scene = torch.rand(b, n, 3, generator=g) * torch.tensor([1.0, 0.8, 0.3])
     normals = torch.nn.functional.normalize(torch.randn(b, n, 3, generator=g), dim=-1)
@@ -54,23 +48,23 @@ def test_layer_sizes_follow_the_appendix():
     assert PRESETS["paper"].n_scene == 10000 and PRESETS["paper"].n_object == 1000 and PRESETS["paper"].n_seeds == 1000
 
 
-def test_module_shapes():
-    scene, normals, obj, _ = _inputs()
+def test_module_shapes(tiny_preset):
+    scene, normals, obj, _ = _inputs(tiny_preset)
     sa = SetAbstraction(16, 0.2, 8, [3, 8, 16])
     new_xyz, new_f = sa(scene, scene)
     assert new_xyz.shape == (2, 16, 3) and new_f.shape == (2, 16, 16)
     glob_xyz, glob_f = SetAbstraction(None, None, None, [16, 32])(new_xyz, new_f)
     assert glob_xyz.shape == (2, 1, 3) and glob_f.shape == (2, 1, 32)
     fp = FeaturePropagation([16 + 3, 8])
-    assert fp(scene, new_xyz, scene, new_f).shape == (2, TINY.n_scene, 8)
+    assert fp(scene, new_xyz, scene, new_f).shape == (2, tiny_preset.n_scene, 8)
     assert FeaturePropagation([32 + 16, 4])(new_xyz, glob_xyz, new_f, glob_f).shape == (2, 16, 4)
-    enc = SceneEncoder(TINY.scene_npoints, TINY.scene_radii, 8, feat_dim=128)
-    assert enc(scene).shape == (2, TINY.n_scene, 128)
-    f_o, f_g = ObjectEncoder(TINY.object_npoints, TINY.object_radii, 8, feat_dim=64)(obj - 3.0)
-    assert f_o.shape == (2, TINY.n_object, 64) and f_g.shape == (2, 64)
+    enc = SceneEncoder(tiny_preset.scene_npoints, tiny_preset.scene_radii, 8, feat_dim=128)
+    assert enc(scene).shape == (2, tiny_preset.n_scene, 128)
+    f_o, f_g = ObjectEncoder(tiny_preset.object_npoints, tiny_preset.object_radii, 8, feat_dim=64)(obj - 3.0)
+    assert f_o.shape == (2, tiny_preset.n_object, 64) and f_g.shape == (2, 64)
     box_o, box_g = BoxObjectEncoder(32)(obj - 3.0)
     assert box_o.shape == (2, 26, 32) and box_g.shape == (2, 32)
-    assert PosNorSceneEncoder()(scene, normals).shape == (2, TINY.n_scene, 6)
+    assert PosNorSceneEncoder()(scene, normals).shape == (2, tiny_preset.n_scene, 6)
     assert SeedPositionBranch(16)(scene[:, :5]).shape == (2, 5, 16)
     conv = ObjectKernelConv(10, 20)
     assert conv(torch.randn(2, 5, 7, 10), torch.randn(2, 7, 20)).shape == (2, 5, 128)
@@ -78,10 +72,10 @@ def test_module_shapes():
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_every_method_runs_forward_and_backward(method):
+def test_every_method_runs_forward_and_backward(method, tiny_preset):
     torch.manual_seed(0)
-    model = build_model(method, TINY, "placement")
-    scene, normals, obj, query = _inputs()
+    model = build_model(method, tiny_preset, "placement")
+    scene, normals, obj, query = _inputs(tiny_preset)
     logits = model(scene, normals, obj, query)
     assert logits.shape == (2, 3) and torch.isfinite(logits).all()
     torch.nn.functional.binary_cross_entropy_with_logits(logits, torch.ones_like(logits)).backward()
@@ -89,10 +83,10 @@ def test_every_method_runs_forward_and_backward(method):
     assert grads and all(g is not None for g in grads), "every parameter gets a gradient"
     f_s = model.encode_scene(scene, normals)
     f_o, f_g = model.encode_object(obj)
-    assert f_s.shape[:2] == (2, TINY.n_scene) and f_o.shape[0] == 2 and f_g.shape == (2, 128)
+    assert f_s.shape[:2] == (2, tiny_preset.n_scene) and f_o.shape[0] == 2 and f_g.shape == (2, 128)
     model.eval()
     probs, seed_idx, seed_logits = model.heatmap(scene, normals, obj, num_seeds=10, seed_chunk=4)
-    assert probs.shape == (2, TINY.n_scene) and seed_idx.shape == seed_logits.shape == (2, 10)
+    assert probs.shape == (2, tiny_preset.n_scene) and seed_idx.shape == seed_logits.shape == (2, 10)
     assert bool(((probs >= 0) & (probs <= 1)).all())
     at_seeds = probs.gather(1, seed_idx)
     assert torch.allclose(at_seeds, torch.sigmoid(seed_logits), atol=1e-5)
@@ -103,14 +97,14 @@ def test_every_method_runs_forward_and_backward(method):
 def test_small_preset_runs():
     model = build_model("ours", "small", "fitting").eval()
     p = PRESETS["small"]
-    scene, normals, obj, query = _inputs(b=1, n=p.n_scene, m=p.n_object)
+    scene, normals, obj, query = _inputs(p, b=1)
     assert model(scene, normals, obj, query).shape == (1, 3)
 
 
 @pytest.mark.parametrize("task", ["placement", "fitting", "pushing", "stacking"])
-def test_kernel_sits_at_the_query_point_by_the_task_offset(task):
-    model = build_model("ours", TINY, task)
-    _, _, obj, _ = _inputs()
+def test_kernel_sits_at_the_query_point_by_the_task_offset(task, tiny_preset):
+    model = build_model("ours", tiny_preset, task)
+    _, _, obj, _ = _inputs(tiny_preset)
     seeds = torch.tensor([[[0.3, -0.2, 0.5]], [[1.0, 1.0, 0.0]]])
     kern = model.kernel_at(obj, seeds)                              # [B, 1, m, 3]
     size = obj.max(dim=1).values - obj.min(dim=1).values
@@ -125,21 +119,21 @@ def test_kernel_sits_at_the_query_point_by_the_task_offset(task):
 
 
 @pytest.mark.parametrize("method", ["ours", "b-posnor", "b-3branch"])
-def test_predictions_are_translation_invariant(method):
+def test_predictions_are_translation_invariant(method, tiny_preset):
     torch.manual_seed(1)
-    model = build_model(method, TINY, "pushing").eval()
-    scene, normals, obj, query = _inputs(seed=3)
+    model = build_model(method, tiny_preset, "pushing").eval()
+    scene, normals, obj, query = _inputs(tiny_preset, seed=3)
     with torch.no_grad():
         base = model(scene, normals, obj, query)
         moved = model(scene + torch.tensor([0.7, -1.3, 0.4]), normals, obj + torch.tensor([-2.0, 5.0, 1.0]), query)
     assert torch.allclose(base, moved, atol=1e-4), (base - moved).abs().max()
 
 
-def test_fifty_step_overfit_drives_the_loss_down():
+def test_fifty_step_overfit_drives_the_loss_down(tiny_preset):
     torch.manual_seed(0)
-    scene, normals, obj, query = _inputs(b=8, q=1, seed=5)
+    scene, normals, obj, query = _inputs(tiny_preset, b=8, q=1, seed=5)
     labels = (scene.gather(1, query.unsqueeze(-1).expand(-1, -1, 3))[..., 0] > 0.5).float()   # left/right of the table
-    model = build_model("ours", TINY, "placement")
+    model = build_model("ours", tiny_preset, "placement")
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     losses = []
     for _ in range(50):
@@ -154,9 +148,9 @@ def test_fifty_step_overfit_drives_the_loss_down():
 
 @pytest.mark.parametrize("bad", ["empty_scene", "nan_scene", "wrong_shape", "inf_object", "empty_object",
                                  "query_range", "query_float", "batch_mismatch", "int_scene"])
-def test_bad_inputs_raise_value_error(bad):
-    model = build_model("ours", TINY).eval()
-    scene, normals, obj, query = _inputs()
+def test_bad_inputs_raise_value_error(bad, tiny_preset):
+    model = build_model("ours", tiny_preset).eval()
+    scene, normals, obj, query = _inputs(tiny_preset)
     if bad == "empty_scene":
         scene = scene[:, :0]
     elif bad == "nan_scene":
@@ -168,7 +162,7 @@ def test_bad_inputs_raise_value_error(bad):
     elif bad == "empty_object":
         obj = obj[:, :0]
     elif bad == "query_range":
-        query[0, 0] = TINY.n_scene
+        query[0, 0] = tiny_preset.n_scene
     elif bad == "query_float":
         query = query.float()
     elif bad == "batch_mismatch":
@@ -179,25 +173,25 @@ def test_bad_inputs_raise_value_error(bad):
         model(scene, normals, obj, query)
 
 
-def test_bad_construction_and_missing_normals():
+def test_bad_construction_and_missing_normals(tiny_preset):
     with pytest.raises(ValueError):
         build_model("nope")
     with pytest.raises(ValueError):
         build_model("ours", "huge")
     with pytest.raises(ValueError):
-        build_model("ours", TINY, "juggling")
-    scene, normals, obj, query = _inputs()
+        build_model("ours", tiny_preset, "juggling")
+    scene, normals, obj, query = _inputs(tiny_preset)
     with pytest.raises(ValueError, match="normals"):
-        build_model("b-posnor", TINY)(scene, None, obj, query)
-    assert Preset.from_dict(TINY.to_dict()) == TINY
+        build_model("b-posnor", tiny_preset)(scene, None, obj, query)
+    assert Preset.from_dict(tiny_preset.to_dict()) == tiny_preset
 
 
-def test_cuda_forward_matches_cpu():
+def test_cuda_forward_matches_cpu(tiny_preset):
     if not torch.cuda.is_available():
         pytest.skip("no CUDA device on this machine: the model's CUDA path runs only where one exists")
     torch.manual_seed(2)
-    model = build_model("ours", TINY, "placement").eval()
-    inputs = _inputs(seed=4)
+    model = build_model("ours", tiny_preset, "placement").eval()
+    inputs = _inputs(tiny_preset, seed=4)
     with torch.no_grad():
         cpu = model(*inputs)
         gpu = model.cuda()(*[t.cuda() for t in inputs])
@@ -205,7 +199,7 @@ def test_cuda_forward_matches_cpu():
 
 
 @pytest.mark.parametrize("folded", [False, True])
-def test_set_abstraction_inference_form_is_the_same_function(folded):
+def test_set_abstraction_inference_form_is_the_same_function(folded, tiny_preset):
     """The split-first-layer / pool-before-ReLU form equals the plain one (float rounding
     aside), with BN folded (pool moves before bias+ReLU) or not (only the split); with
     gradients recorded the plain form runs, bit for bit."""
@@ -213,7 +207,7 @@ def test_set_abstraction_inference_form_is_the_same_function(folded):
     from o2o_core.models.pointnet2 import use_inference_form
 
     torch.manual_seed(0)
-    model = build_model("ours", TINY, "placement").eval()
+    model = build_model("ours", tiny_preset, "placement").eval()
     for mod in model.modules():                                   # BN statistics away from identity
         if isinstance(mod, torch.nn.BatchNorm1d):
             mod.running_mean.uniform_(-0.2, 0.2)
@@ -221,7 +215,7 @@ def test_set_abstraction_inference_form_is_the_same_function(folded):
             mod.weight.data.uniform_(-1.5, 1.5)                   # negative scales: no pool reordering
     if folded:
         model = fold_model_batchnorm(model)
-    scene, _, obj, _ = _inputs()
+    scene, _, obj, _ = _inputs(tiny_preset)
     with torch.no_grad():
         plain = (model.encode_scene(scene, None), *model.encode_object(obj))
         use_inference_form(model)

@@ -8,13 +8,8 @@ from o2o_core.ops import (ball_query, farthest_point_sample, gather_points, grou
                           interpolate_idw, idw_weights, knn)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: on the shared 2-core machine two threads thrash (10x slower, measured)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+#: Point-op tests run on one torch thread (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _cloud(b, n, seed=0, dup=0):
