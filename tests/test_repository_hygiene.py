@@ -1,8 +1,9 @@
 """The repository stands on its own: no tracked file points at documents a reader lacks.
 
 Flagged (case-insensitive): the private design notes ("DESIGN" + ".md"), the paper's LaTeX
-source file, the private "../shared" folder, the old interface labels ("contract" + " A".."F",
-now named in docs/architecture.md) and tracker numbers ("issue" + " 7").  Each such
+source file, the private shared folder beside the checkout, the old interface labels
+("contract" + " A".."F", now named in docs/architecture.md) and tracker numbers
+("issue" + " 7").  Each such
 reference must point at docs/ or at the module that defines the thing instead.
 """
 
