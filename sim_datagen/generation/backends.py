@@ -64,8 +64,9 @@ def run_local(tasks, workers: int, on_done, on_progress, fn=run_shard) -> None:
 
 
 def ray_isolation_problem(address: str | None) -> str | None:
-    """Why starting a local Ray cluster here is not allowed, or None (DESIGN.md: Ray binds to the
-    machine's network address, so it may only start inside a private network namespace)."""
+    """Why starting a local Ray cluster here is not allowed, or None (Ray binds to the
+    machine's network address, so it may only start inside a private network namespace;
+    docs/architecture.md)."""
     if address:
         return None
     if os.environ.get("O2O_IN_NETNS") == "1" or os.environ.get("O2O_ALLOW_RAY_NETWORK") == "1":
