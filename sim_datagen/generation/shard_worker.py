@@ -22,7 +22,7 @@ _CACHE: dict[str, tuple] = {}
 
 
 def make_default_env(task: str, env_config: dict, object_points: int):
-    """The real task environment over the procedural asset library (contract A + B)."""
+    """The real task environment over the procedural asset library (``sim_datagen.assets`` + ``sim_datagen.envs``)."""
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.envs import make_env
 
