@@ -74,7 +74,7 @@ class GroupedSamples(torch.utils.data.Dataset):
     seed) takes its place; with none on the scan, the trial is used unchanged.
 
     Args:
-        dataset: contract-D reader (``ds[i]`` sample dicts, ``labels``).
+        dataset: a :class:`o2o_core.data.TrialDataset` (``ds[i]`` sample dicts, ``labels``).
         scan_ids: [T] scan id of every trial (:func:`~o2o_core.training.grouped_sampler.scan_ids_of`).
         scene_points, object_points: sizes fed to the network (None: all).
         augment: None for no augmentation.
