@@ -95,3 +95,27 @@ class FakeEnv:
 def make_fake_env(task: str, env_config: dict, object_points: int) -> FakeEnv:
     """Env factory with the signature the generation driver expects."""
     return FakeEnv(object_points=object_points, **env_config)
+
+
+class AuditFakeEnv(FakeEnv):
+    """The fake env as ``o2o audit`` drives it: takes the audit's path options, and with
+    ``flip_fast_every=k`` a deliberately broken fast-path shortcut flips the label of every
+    labelled trial whose point index is a multiple of k (the slow path stays correct)."""
+
+    def __init__(self, rebuild_per_trial=False, reference_mode=False, use_sleep=True, flip_fast_every=0,
+                 **kwargs):
+        super().__init__(**kwargs)
+        self.rebuild_per_trial, self.reference_mode = bool(rebuild_per_trial), bool(reference_mode)
+        self.use_sleep, self.flip_fast_every = bool(use_sleep), int(flip_fast_every)
+
+    def run_trial(self, scene, trial):
+        out = super().run_trial(scene, trial)
+        fast = not (self.rebuild_per_trial or self.reference_mode)
+        if fast and self.flip_fast_every and out.label is not None and trial.point_index % self.flip_fast_every == 0:
+            out.label, out.reason = (not out.label), "broken_shortcut"
+        return out
+
+
+def make_audit_fake_env(task: str, env_config: dict, object_points: int) -> AuditFakeEnv:
+    """Env factory for the audit tests (same signature as the generator's)."""
+    return AuditFakeEnv(object_points=object_points, **env_config)
