@@ -1,6 +1,7 @@
 """One Python distribution (ament_python style) installing o2o_core, sim_datagen and
 o2o_afford_ros, the `o2o` console command, and the ament index entries that
-`ros2 run o2o_afford_ros affordance_node` resolves (README.md, "Using it from ROS 2")."""
+`ros2 run o2o_afford_ros affordance_node` (and `affordance_lifecycle_node`) resolve
+(README.md, "Using it from ROS 2")."""
 
 from glob import glob
 
@@ -21,7 +22,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
-        (f"lib/{PACKAGE}", ["scripts/affordance_node"]),
+        (f"lib/{PACKAGE}", ["scripts/affordance_node", "scripts/affordance_lifecycle_node"]),
     ],
     entry_points={"console_scripts": ["o2o = o2o_core.cli:main"]},
 )

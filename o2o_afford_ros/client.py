@@ -178,6 +178,42 @@ class AffordanceClient:
         self.spin_until(future.done, timeout)
         return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
 
+    # ------------------------------------------------------------------ lifecycle
+    def _lifecycle_client(self, kind: str):
+        from lifecycle_msgs.srv import ChangeState, GetState
+
+        if kind not in self._param_clients:
+            cls = {"change_state": ChangeState, "get_state": GetState}[kind]
+            self._param_clients[kind] = self.node.create_client(cls, f"{self._target}/{kind}")
+        return self._param_clients[kind]
+
+    def change_state(self, transition: str, timeout: float = 60.0) -> bool | None:
+        """Trigger a lifecycle transition of a managed node by label (``configure``,
+        ``activate``, ``deactivate``, ``cleanup``, ``shutdown``; ``~/change_state``)
+        -> whether it succeeded (None when the service did not answer in time)."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        client = self._lifecycle_client("change_state")
+        if not self.spin_until(client.service_is_ready, timeout):
+            return None
+        future = client.call_async(ChangeState.Request(transition=Transition(label=transition)))
+        if not self.spin_until(future.done, timeout):
+            return None
+        return bool(future.result().success)
+
+    def lifecycle_state(self, timeout: float = 10.0) -> str | None:
+        """Label of the managed node's current state (``~/get_state``), None on timeout."""
+        from lifecycle_msgs.srv import GetState
+
+        client = self._lifecycle_client("get_state")
+        if not self.spin_until(client.service_is_ready, timeout):
+            return None
+        future = client.call_async(GetState.Request())
+        if not self.spin_until(future.done, timeout):
+            return None
+        return str(future.result().current_state.label)
+
     def diagnostics_values(self) -> dict:
         """Key/values of the latest /diagnostics status from the node (empty when none yet)."""
         for _, array in reversed(self.received["diagnostics"]):

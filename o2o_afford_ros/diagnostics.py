@@ -76,14 +76,20 @@ class NodeStats:
 def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
     """diagnostic_msgs/DiagnosticArray with one status for the node.
 
-    Level: ERROR when no model is loaded, WARN within :data:`ERROR_HOLD_S` of an input
+    Level: ERROR when the model failed to load, OK with the state as message for a managed
+    node that is not active, WARN within :data:`ERROR_HOLD_S` of an input
     error or while no object cloud has arrived, else OK.  ``info``: task, device,
-    model_id, trigger, has_object (bool), model_error (str).
+    model_id, trigger, has_object (bool), model_error (str), dtype (the precision in use),
+    dtype_fallback (why a requested bf16 runs as fp32; empty when it does not), state
+    (lifecycle state of a managed node; absent for the plain node).
     """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+    state = info.get("state")
     if info.get("model_error"):
         level, message = DiagnosticStatus.ERROR, f"no model: {info['model_error']}"
+    elif state is not None and state != "active":  # a managed node that is not running
+        level, message = DiagnosticStatus.OK, f"{state}: not processing inputs"
     elif stats["last_error"] and stats["error_age_s"] < ERROR_HOLD_S:
         level, message = DiagnosticStatus.WARN, stats["last_error"]
     elif not info.get("has_object"):
@@ -93,6 +99,7 @@ def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
     values = {
         "task": info.get("task", ""), "device": info.get("device", ""),
         "model_id": info.get("model_id", ""), "trigger": info.get("trigger", ""),
+        "dtype": info.get("dtype", ""), "dtype_fallback": info.get("dtype_fallback", ""),
         "latency_ms_median": f"{stats['latency_ms_median']:.1f}",
         "latency_ms_last": f"{stats['latency_ms_last']:.1f}",
         "inference_ms_median": f"{stats['inference_ms_median']:.1f}",
@@ -106,6 +113,9 @@ def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
     status = DiagnosticStatus(level=level, name=f"{node_name.lstrip('/')}: affordance",
                               message=message, hardware_id=str(info.get("device", "")),
                               values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    if "state" in info:
+        status.values.append(KeyValue(key="state", value=str(info["state"])))
     array = DiagnosticArray(status=[status])
-    array.header.stamp = stamp
+    if stamp is not None:
+        array.header.stamp = stamp
     return array

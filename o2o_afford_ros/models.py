@@ -9,6 +9,7 @@ service request for another task loads that task's shipped weights on first use.
 from __future__ import annotations
 
 import threading
+import warnings
 from collections import OrderedDict
 from pathlib import Path
 
@@ -43,6 +44,11 @@ class PredictorStore:
         self._lock = threading.Lock()
         self._cache: OrderedDict[tuple, object] = OrderedDict()
 
+    def clear(self) -> None:
+        """Forget every cached predictor (their memory is freed once nothing else holds them)."""
+        with self._lock:
+            self._cache.clear()
+
     def get(self, task: str, weights: str = "", device: str = "auto", dtype: str = "fp32"):
         """The predictor for these settings, loading it if needed.
 
@@ -58,7 +64,9 @@ class PredictorStore:
                 return self._cache[key]
         from o2o_core.inference import Predictor
 
-        predictor = Predictor.from_checkpoint(str(path), device=device, dtype=dtype)
+        with warnings.catch_warnings():  # a bf16 fallback is the node's to report (log + diagnostics)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            predictor = Predictor.from_checkpoint(str(path), device=device, dtype=dtype)
         if getattr(predictor, "task", task) != task:
             raise ValueError(f"weights {path} are for task {predictor.task!r}, not {task!r}")
         with self._lock:

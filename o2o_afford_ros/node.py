@@ -24,8 +24,10 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
+from rclpy.service import Service
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
@@ -47,36 +49,77 @@ class NodeStartError(RuntimeError):
     """The node cannot start (bad parameters, weights missing); the message says why."""
 
 
-class AffordanceNode(Node):
-    """O2O-Afford perception node; see the module docstring and docs/node.md."""
+class AffordanceBase:
+    """Everything the plain and the managed node share; mixed in before an rclpy node class.
 
-    def __init__(self, node_name: str = NODE_NAME, **kwargs):
-        super().__init__(node_name, **kwargs)
+    The parts, in the order a node goes through them (the plain node runs all three in
+    its constructor; the lifecycle node maps them to transitions):
+
+    - :meth:`_init_shared` (construction): parameters, statistics, parameter callbacks;
+    - :meth:`load_model` (configure): check every parameter, load the predictor;
+      :meth:`unload_model` (cleanup) frees it;
+    - :meth:`start_io` (activate): publishers, subscriptions, the ``predict`` service and
+      the worker thread; :meth:`stop_io` (deactivate) destroys them, keeping the model.
+
+    ``/diagnostics`` runs from :meth:`start_diagnostics` on (the lifecycle node starts it
+    at construction, so an unconfigured node still reports why it has no model).
+    """
+
+    def _init_shared(self) -> None:
         self._values = declare_all(self)
         for name in ARRAY_PARAMS:
             self._values[name] = list(self._values[name])
-        problems = check_all(self._values)
-        if problems:
-            raise NodeStartError("; ".join(problems))
         self._stats = NodeStats()
         self._store = PredictorStore()
         self._model_lock = threading.Lock()
         self._last_warn: dict[str, float] = {}
         self._object = None  # (decoded [m, 3] gravity-oriented, source msg, to_gravity used)
         self._pending_predictor = None
+        self._predictor = None
+        self._model_error = ""
+        self._to_gravity = None
+        self._io: list = []  # publishers, subscriptions, service while running
+        self._scene_sub = None
+        self._slot = None
+        self._worker = None
+        self._diag_timer = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+    # ----------------------------------------------------------------- model
+    def load_model(self) -> None:
+        """Check every parameter and load the predictor; NodeStartError says what is wrong."""
+        problems = check_all(self._values)
+        if problems:
+            self._model_error = "; ".join(problems)
+            raise NodeStartError(self._model_error)
         try:
-            self._predictor = self._load_predictor(self._values)
+            predictor = self._load_predictor(self._values)
         except (ValueError, FileNotFoundError, OSError) as exc:
-            raise NodeStartError(f"cannot load the model: {exc}") from None
+            self._model_error = f"cannot load the model: {exc}"
+            raise NodeStartError(self._model_error) from None
+        self._predictor, self._model_error = predictor, ""
         self._to_gravity = geometry.transform_from_xyz_rpy(self._values["input_to_gravity"])
 
+    def unload_model(self) -> None:
+        """Drop the predictor, the cached ones and the acting object (frees their memory)."""
+        with self._model_lock:
+            self._predictor = self._pending_predictor = None
+            self._store.clear()
+            self._object = None
+
+    @property
+    def model_loaded(self) -> bool:
+        return self._predictor is not None
+
+    # ----------------------------------------------------------------- topics, service, worker
+    def start_io(self) -> None:
+        """Create the publishers, subscriptions and service, and start the worker thread."""
         reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
         self._pub_cloud = self.create_publisher(PointCloud2, "affordance_cloud", reliable)
         self._pub_poses = self.create_publisher(PoseArray, "best_poses", reliable)
         self._pub_result = self.create_publisher(AffordanceResult, "result", reliable)
         self._pub_markers = self.create_publisher(MarkerArray, "markers", reliable)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-
         self._scene_sub = self._subscribe_scene()
         # The object cloud: a transient-local reliable reader gets a cloud latched before
         # the node started; a volatile best-effort reader matches any other publisher.
@@ -88,20 +131,40 @@ class AffordanceNode(Node):
                                                       self._on_object, qos) for qos in (latched, any_pub)]
         self._srv = self.create_service(PredictAffordance, "predict", self._on_service,
                                         callback_group=MutuallyExclusiveCallbackGroup())
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
-        self.create_timer(self._values["diagnostics_period_s"], self._publish_diagnostics)
-
+        self._io = [self._pub_cloud, self._pub_poses, self._pub_result, self._pub_markers,
+                    *self._object_subs, self._srv]
         self._slot = LatestSlot()
-        self._worker = threading.Thread(target=self._work, name="affordance_worker", daemon=True)
+        self._worker = threading.Thread(target=self._work, args=(self._slot,),
+                                        name="affordance_worker", daemon=True)
         self._worker.start()
-        self.get_logger().info(
-            f"ready: task={self._values['task']} model={self._predictor.model_id} "
-            f"device={self._predictor.device} trigger={self._values['trigger']}")
+
+    def stop_io(self) -> None:
+        """Stop the worker (after its current prediction) and destroy the topics and service."""
+        if self._slot is not None:
+            self._slot.close()
+        if self._worker is not None and self._worker.is_alive():
+            self._worker.join(timeout=10.0)
+        self._slot = self._worker = None
+        for entity in [*self._io, *([self._scene_sub] if self._scene_sub is not None else [])]:
+            if isinstance(entity, Publisher):
+                self.destroy_publisher(entity)
+            elif isinstance(entity, Service):
+                self.destroy_service(entity)
+            else:
+                self.destroy_subscription(entity)
+        self._io, self._scene_sub = [], None
+
+    def start_diagnostics(self) -> None:
+        """Publish /diagnostics every ``diagnostics_period_s`` from now on."""
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diag_timer = self.create_timer(self._values["diagnostics_period_s"], self._publish_diagnostics)
 
     # ----------------------------------------------------------------- set-up helpers
     def _load_predictor(self, values: dict):
-        return self._store.get(values["task"], values["weights"], values["device"], values["dtype"])
+        predictor = self._store.get(values["task"], values["weights"], values["device"], values["dtype"])
+        if predictor.dtype_warning and predictor is not self._predictor:
+            self.get_logger().warning(f"[dtype_fallback] {predictor.dtype_warning}")
+        return predictor
 
     def _subscribe_scene(self):
         qos = QoSProfile(depth=2, history=HistoryPolicy.KEEP_LAST,
@@ -135,7 +198,7 @@ class AffordanceNode(Node):
                 return SetParametersResult(successful=False, reason=reason)
             proposed[p.name] = value
         self._pending_predictor = None
-        if any(proposed[k] != self._values[k] for k in MODEL_PARAMS):
+        if self.model_loaded and any(proposed[k] != self._values[k] for k in MODEL_PARAMS):
             try:
                 self._pending_predictor = self._load_predictor(proposed)
             except (ValueError, FileNotFoundError, OSError) as exc:
@@ -153,7 +216,7 @@ class AffordanceNode(Node):
                                    f"model={self._predictor.model_id}")
         if values["input_to_gravity"] != old["input_to_gravity"]:
             self._to_gravity = geometry.transform_from_xyz_rpy(values["input_to_gravity"])
-        if values["scene_reliability"] != old["scene_reliability"]:
+        if values["scene_reliability"] != old["scene_reliability"] and self._scene_sub is not None:
             self.destroy_subscription(self._scene_sub)
             self._scene_sub = self._subscribe_scene()
 
@@ -176,12 +239,13 @@ class AffordanceNode(Node):
         self._stats.scene_arrived()
         if self._values["trigger"] == "service":
             return  # topic-driven prediction is off; the count still shows the input rate
-        if self._slot.put((msg, time.perf_counter())):
+        slot = self._slot
+        if slot is not None and slot.put((msg, time.perf_counter())):
             self._stats.count("dropped")
 
-    def _work(self) -> None:
-        while not self._slot.closed:
-            item = self._slot.take(timeout=0.25)
+    def _work(self, slot: LatestSlot) -> None:
+        while not slot.closed:
+            item = slot.take(timeout=0.25)
             if item is None:
                 continue
             msg, received = item
@@ -192,7 +256,7 @@ class AffordanceNode(Node):
             except InputError as exc:
                 self._warn(exc.kind, str(exc))
             except Exception as exc:  # the node must never die on one input
-                if self._slot.closed:
+                if slot.closed:
                     return
                 self._warn("internal", f"prediction failed: {type(exc).__name__}: {exc}")
 
@@ -265,10 +329,16 @@ class AffordanceNode(Node):
             self._stats.count("notes")
             self._warn(kind, message, rejected=False)
 
+    def _diagnostic_info(self) -> dict:
+        """The ``info`` of :func:`diagnostic_array` for the node's current state."""
+        pred = self._predictor
+        return dict(task=self._values["task"], device=str(pred.device) if pred else "",
+                    model_id=str(pred.model_id) if pred else "", trigger=self._values["trigger"],
+                    has_object=self._object is not None, model_error=self._model_error,
+                    dtype=pred.dtype if pred else "", dtype_fallback=(pred.dtype_warning or "") if pred else "")
+
     def _publish_diagnostics(self) -> None:
-        info = dict(task=self._values["task"], device=str(self._predictor.device),
-                    model_id=str(self._predictor.model_id), trigger=self._values["trigger"],
-                    has_object=self._object is not None)
+        info = self._diagnostic_info()
         self._pub_diag.publish(diagnostic_array(self.get_clock().now().to_msg(),
                                                 self.get_fully_qualified_name(),
                                                 self._stats.snapshot(), info))
@@ -278,10 +348,28 @@ class AffordanceNode(Node):
         return self._stats.snapshot()
 
     def shutdown(self) -> None:
-        """Stop the worker thread (called before destroy_node)."""
-        self._slot.close()
-        if self._worker.is_alive():
-            self._worker.join(timeout=10.0)
+        """Stop the worker thread and the topics (called before destroy_node)."""
+        self.stop_io()
+
+
+
+class AffordanceNode(AffordanceBase, Node):
+    """O2O-Afford perception node (``affordance_node``): loads and starts at construction.
+
+    Raises :class:`NodeStartError` when a parameter is invalid or the weights cannot be
+    loaded.  See the module docstring and docs/node.md.
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._init_shared()
+        self.load_model()
+        self.start_io()
+        self.start_diagnostics()
+        self.get_logger().info(
+            f"ready: task={self._values['task']} model={self._predictor.model_id} "
+            f"device={self._predictor.device} dtype={self._predictor.dtype} "
+            f"trigger={self._values['trigger']}")
 
 
 

@@ -1,15 +1,18 @@
-"""Entry point of the ``affordance_node`` executable (``ros2 run o2o_afford_ros affordance_node``).
+"""Entry points of ``affordance_node`` and ``affordance_lifecycle_node`` (``ros2 run o2o_afford_ros ...``).
 
-Usage::
+Usage (both executables)::
 
     affordance_node [-h] [--print-parameters] [--ros-args -p task:=fitting --params-file F.yaml ...]
+    affordance_lifecycle_node [-h] [--print-parameters] [--ros-args ...]
 
 ``-h/--help`` prints this usage, the ROS arguments it honours and every parameter with its
 description, constraint and *resolved* value (declared default, overridden by
 ``--params-file`` YAML under ``affordance_node: ros__parameters:`` and ``-p name:=value``),
 then exits 0.  ``--print-parameters`` prints only the resolved values as a parameter YAML
 (what ``--params-file`` reads) and exits 0.  Otherwise it spins the node until Ctrl-C or an
-external shutdown, the way ros2/demos nodes do.
+external shutdown, the way ros2/demos nodes do.  ``affordance_lifecycle_node`` spins the
+managed node (o2o_afford_ros/lifecycle_node.py), which waits unconfigured for its
+``~/change_state`` transitions; a failed configure leaves it running, unconfigured.
 """
 
 from __future__ import annotations
@@ -28,13 +31,19 @@ _ROS_ARGS_HELP = """ROS arguments (after --ros-args; end with --):
 """
 
 
-def build_arg_parser() -> argparse.ArgumentParser:
+PLAIN, LIFECYCLE = "affordance_node", "affordance_lifecycle_node"
+
+
+def build_arg_parser(prog: str = PLAIN) -> argparse.ArgumentParser:
     """Parser of the non-ROS command-line arguments (ROS ones are stripped first)."""
+    managed = (" As a ROS 2 managed node: it starts unconfigured; configure loads the weights, "
+               "activate starts the topics and service, deactivate stops them, cleanup frees "
+               "the model (~/change_state, ~/get_state).") if prog == LIFECYCLE else ""
     parser = argparse.ArgumentParser(
-        prog="affordance_node", add_help=False,
+        prog=prog, add_help=False,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="O2O-Afford perception node: PointCloud2 scene + acting object in, "
-                    "per-point affordance, pose suggestions, markers and diagnostics out.",
+                    "per-point affordance, pose suggestions, markers and diagnostics out." + managed,
         epilog=_ROS_ARGS_HELP)
     parser.add_argument("-h", "--help", action="store_true",
                         help="show this help with the resolved parameters and exit")
@@ -90,13 +99,15 @@ def _split_args(argv: list[str]) -> list[str]:
     return remove_ros_args(args=argv)[1:]
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None, lifecycle: bool = False) -> int:
     """Run the node (or print help / parameters); returns the process exit code.
 
-    ``args`` is the full argv including the program name (``sys.argv`` by default).
+    ``args`` is the full argv including the program name (``sys.argv`` by default);
+    ``lifecycle`` runs the managed node (``affordance_lifecycle_node``).
     """
     argv = list(sys.argv if args is None else args)
-    parser = build_arg_parser()
+    prog = LIFECYCLE if lifecycle else PLAIN
+    parser = build_arg_parser(prog)
     try:
         options = parser.parse_args(_split_args(argv))
     except SystemExit as exc:  # argparse already printed the problem
@@ -105,7 +116,7 @@ def main(args: list[str] | None = None) -> int:
         try:
             node_name, values = resolve_parameters(argv)
         except Exception as exc:  # bad --ros-args / wrong parameter type: one clear line
-            print(f"affordance_node: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            print(f"{prog}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
             return 2
         problems = check_all(values)
         if options.help:
@@ -113,12 +124,12 @@ def main(args: list[str] | None = None) -> int:
         elif not problems:  # never hand a script an invalid parameter file
             print(parameters_yaml(node_name, values), end="")
         for problem in problems:
-            print(f"affordance_node: invalid parameter: {problem}", file=sys.stderr)
+            print(f"{prog}: invalid parameter: {problem}", file=sys.stderr)
         return 2 if problems else 0
-    return spin_node(argv)
+    return spin_node(argv, lifecycle)
 
 
-def spin_node(argv: list[str]) -> int:
+def spin_node(argv: list[str], lifecycle: bool = False) -> int:
     """Create the node and spin it until Ctrl-C / external shutdown (ros2/demos style)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -129,14 +140,19 @@ def spin_node(argv: list[str]) -> int:
     node = None
     code = 0
     try:
-        node = AffordanceNode()
+        if lifecycle:
+            from o2o_afford_ros.lifecycle_node import AffordanceLifecycleNode
+
+            node = AffordanceLifecycleNode()
+        else:
+            node = AffordanceNode()
         executor = MultiThreadedExecutor(num_threads=2)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except NodeStartError as exc:
-        print(f"affordance_node: error: {exc}", file=sys.stderr)
+        print(f"{LIFECYCLE if lifecycle else PLAIN}: error: {exc}", file=sys.stderr)
         code = 2
     finally:
         if node is not None:

@@ -2,23 +2,54 @@
 
 import json
 
+import pytest
+
 from o2o_core.cli import main
+from o2o_core.cpu_features import CpuFeatures, cpu_features
+
+NATIVE_BF16 = CpuFeatures(model="Simulated Xeon (AMX)", machine="x86_64",
+                          flags=frozenset({"avx2", "avx512f", "amx_bf16", "amx_tile"}))
+NO_BF16 = CpuFeatures(model="Simulated EPYC Zen 1", machine="x86_64", flags=frozenset({"avx2", "fma"}))
 
 
 def test_bench_tiny_prints_json_last_line(capsys):
     code = main(["bench", "--preset", "tiny", "--repeats", "1", "--yaw-samples", "2", "--bf16"])
-    out = capsys.readouterr().out.strip().splitlines()
+    captured = capsys.readouterr()
+    out = captured.out.strip().splitlines()
     assert code == 0
     result = json.loads(out[-1])
     for key in ("latency_ms", "reference_ms", "floor_ms", "speedup", "max_abs_diff", "device", "n_scene",
-                "n_object", "n_seeds", "feat_dim", "latency_bf16_ms", "bf16_max_abs_diff",
-                "bf16_ap_change_points", "latency_yaw_ms", "yaw_cost_ratio", "reference_scaled", "yaw_extra_ms",
-                "yaw_extra_for_4x_ms", "yaw_extra_ms_bf16", "native_vector_lanes"):
+                "n_object", "n_seeds", "feat_dim", "latency_yaw_ms", "yaw_cost_ratio", "reference_scaled",
+                "yaw_extra_ms", "yaw_extra_for_4x_ms", "native_vector_lanes", "cpu_features"):
         assert key in result, key
+    assert result["cpu_features"] == cpu_features().as_dict()
+    assert cpu_features().model in result["device"]
+    if cpu_features().native_bf16:  # this machine computes bf16: the bf16 path is timed
+        assert result["bf16_dtype_used"] == "bf16" and "latency_bf16_ms" in result
+    else:  # it would be emulated: fp32 is used, with one warning
+        assert result["bf16_dtype_used"] == "fp32" and "latency_bf16_ms" not in result
+        assert "no native bf16" in result["bf16_fallback"]
+        assert captured.err.count("no native bf16") == 1
     assert (result["n_scene"], result["n_object"], result["n_seeds"]) == (512, 64, 32)
     assert result["max_abs_diff"] <= 1e-4
     assert result["latency_ms"] > 0 and result["floor_ms"] > 0 and result["yaw_samples"] == 2
     assert "randomly initialised" in result["model"]
+
+
+@pytest.mark.parametrize("features", [NATIVE_BF16, NO_BF16], ids=["native-bf16", "no-bf16"])
+def test_bench_bf16_follows_the_cpu_features(features):
+    from o2o_core.inference.benchmark import run_benchmark
+
+    result = run_benchmark(preset="tiny", repeats=1, yaw_samples=2, bf16=True, features=features)
+    assert result["cpu_features"] == features.as_dict()
+    assert result["cpu_features"]["native_bf16"] is features.native_bf16
+    if features.native_bf16:
+        for key in ("latency_bf16_ms", "bf16_max_abs_diff", "bf16_ap_change_points", "yaw_extra_ms_bf16"):
+            assert key in result, key
+        assert result["bf16_dtype_used"] == "bf16" and "bf16_fallback" not in result
+    else:
+        assert result["bf16_dtype_used"] == "fp32" and "Simulated EPYC" in result["bf16_fallback"]
+        assert not any(key.startswith("latency_bf16") or key.endswith("_bf16") for key in result)
 
 
 def test_bench_bad_arguments_exit_2(capsys):

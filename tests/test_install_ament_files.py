@@ -27,15 +27,16 @@ def test_reads_the_ament_entries_from_setup_py():
     assert entries["share/ament_index/resource_index/packages"] == ["resource/o2o_afford_ros"]
     assert entries["share/o2o_afford_ros"] == ["package.xml"]
     assert "config/affordance_node.yaml" in entries["share/o2o_afford_ros/config"]
-    assert entries["lib/o2o_afford_ros"] == ["scripts/affordance_node"]
+    assert entries["lib/o2o_afford_ros"] == ["scripts/affordance_node", "scripts/affordance_lifecycle_node"]
 
 
 def test_installs_symlinks_and_an_executable_with_the_given_interpreter(tmp_path):
     installed = tool.install_data_files(ROOT, tmp_path, "/opt/venv/bin/python")
-    exe = tmp_path / "lib" / "o2o_afford_ros" / "affordance_node"
-    assert exe in installed and not exe.is_symlink() and os.access(exe, os.X_OK)
-    source_lines = (ROOT / "scripts" / "affordance_node").read_text().splitlines()
-    assert exe.read_text().splitlines() == ["#!/opt/venv/bin/python", *source_lines[1:]]
+    for name in ("affordance_node", "affordance_lifecycle_node"):
+        exe = tmp_path / "lib" / "o2o_afford_ros" / name
+        assert exe in installed and not exe.is_symlink() and os.access(exe, os.X_OK)
+        source_lines = (ROOT / "scripts" / name).read_text().splitlines()
+        assert exe.read_text().splitlines() == ["#!/opt/venv/bin/python", *source_lines[1:]]
     xml = tmp_path / "share" / "o2o_afford_ros" / "package.xml"
     assert xml.is_symlink() and xml.resolve() == (ROOT / "package.xml").resolve()
     marker = tmp_path / "share" / "ament_index" / "resource_index" / "packages" / "o2o_afford_ros"

@@ -6,7 +6,8 @@ which is what ``ros2 run o2o_afford_ros affordance_node`` needs:
     <prefix>/share/ament_index/resource_index/packages/o2o_afford_ros   (index marker)
     <prefix>/share/o2o_afford_ros/package.xml
     <prefix>/share/o2o_afford_ros/config/*.yaml|*.xml
-    <prefix>/lib/o2o_afford_ros/affordance_node                           (the executable)
+    <prefix>/lib/o2o_afford_ros/affordance_node                           (the executables)
+    <prefix>/lib/o2o_afford_ros/affordance_lifecycle_node
 
 This script reads the list from setup.py itself (``run_setup(stop_after='init')``, so
 setup.py stays the single source) and installs it under ``sys.prefix`` the way

@@ -187,8 +187,9 @@ from ament_index_python.packages import get_package_prefix
 from o2o_afford_msgs.msg import AffordanceResult, PoseSuggestion  # noqa: F401
 from o2o_afford_msgs.srv import PredictAffordance  # noqa: F401
 
-exe = os.path.join(get_package_prefix("o2o_afford_ros"), "lib", "o2o_afford_ros", "affordance_node")
-if not os.access(exe, os.X_OK):
-    raise SystemExit(f"{exe} is missing or not executable")
+for name in ("affordance_node", "affordance_lifecycle_node"):
+    exe = os.path.join(get_package_prefix("o2o_afford_ros"), "lib", "o2o_afford_ros", name)
+    if not os.access(exe, os.X_OK):
+        raise SystemExit(f"{exe} is missing or not executable")
 EOF
 say "ready in $(elapsed): . $(realpath --relative-to="$ROOT" "$VENV")/bin/activate; make test; make demo"

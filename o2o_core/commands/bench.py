@@ -1,7 +1,8 @@
 """``o2o bench``: inference speed of the fast path vs the reference and the FLOP floor.
 
 Prints progress to stderr and, as its last stdout line, one JSON object (see
-o2o_core/inference/benchmark.py for every key).  Uses a randomly initialised network.
+o2o_core/inference/benchmark.py for every key; ``cpu_features`` names the CPU's detected
+instruction sets).  Uses a randomly initialised network.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ def register(subparsers) -> None:
     p.add_argument("--yaw-samples", type=int, default=1, metavar="Y",
                    help="also time a Y-yaw search and report its cost ratio vs one yaw")
     p.add_argument("--repeats", type=int, default=5, metavar="R", help="timed repeats per path (median)")
-    p.add_argument("--bf16", action="store_true", help="also time the bf16 path and its heatmap change")
+    p.add_argument("--bf16", action="store_true",
+                   help="also time the bf16 path and its heatmap change (skipped, with bf16_fallback in "
+                        "the JSON, on a CPU without native bf16: there bf16 runs as fp32)")
     p.add_argument("--reference-budget", type=float, default=60.0, metavar="S",
                    help="time the reference on a subset of seeds (scaled linearly) when it would take "
                         "longer than S seconds (default 60)")

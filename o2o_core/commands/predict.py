@@ -24,11 +24,15 @@ def register(subparsers) -> None:
     p.add_argument("--yaw-samples", type=int, default=1, metavar="Y", help="yaws of the object to search")
     p.add_argument("--num-seeds", type=int, default=None, help="FPS seeds (default: the preset's)")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
-    p.add_argument("--bf16", action="store_true", help="bf16 kernel MLP (faster on AMX CPUs / GPUs)")
+    p.add_argument("--bf16", action="store_true",
+                   help="bf16 kernel MLP (faster on AMX CPUs / GPUs); on a CPU without native bf16 "
+                        "it runs fp32 with a warning")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    import sys
+    import warnings
     from pathlib import Path
 
     import numpy as np
@@ -41,10 +45,14 @@ def _run(args) -> int:
     scene = read_ply(args.scene)
     obj = read_ply(args.object)
     dtype = "bf16" if args.bf16 else "fp32"
-    if args.weights:
-        pred = Predictor.from_checkpoint(args.weights, device=args.device, dtype=dtype)
-    else:
-        pred = Predictor.default(task, device=args.device, dtype=dtype)
+    with warnings.catch_warnings():  # a bf16 fallback is reported below, as one line
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if args.weights:
+            pred = Predictor.from_checkpoint(args.weights, device=args.device, dtype=dtype)
+        else:
+            pred = Predictor.default(task, device=args.device, dtype=dtype)
+    if pred.dtype_warning:
+        print(f"o2o predict: warning: {pred.dtype_warning}", file=sys.stderr)
     if pred.task != task:
         raise ValueError(f"the weights were trained for task {pred.task!r}, not {task!r}")
     res = pred.predict(scene.xyz, obj.xyz, num_seeds=args.num_seeds, scene_normals=scene.normals,
@@ -58,7 +66,7 @@ def _run(args) -> int:
     marks = np.array([p.contact_point for p in poses]).reshape(-1, 3)
     render_heatmap_png(png, scene.xyz, res.heatmap, marks=marks,
                        title=f"{task}: {Path(args.scene).name} / {Path(args.object).name} (model {pred.model_id})")
-    print(f"task {task}, model {pred.model_id}, device {pred.device}, {len(scene.xyz)} scene points, "
+    print(f"task {task}, model {pred.model_id}, device {pred.device}, {pred.dtype}, {len(scene.xyz)} scene points, "
           f"{len(obj.xyz)} object points, {res.inference_ms:.0f} ms")
     print(f"wrote {ply} and {png}")
     print("rank  score   contact_point (x y z)          start_position (x y z)         yaw_deg")

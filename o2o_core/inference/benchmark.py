@@ -16,7 +16,6 @@ k' seeds, ``max_abs_diff_seeds`` their per-seed probabilities.
 from __future__ import annotations
 
 import os
-import platform
 import statistics
 import sys
 
@@ -28,18 +27,6 @@ from o2o_core.models.presets import PRESETS, Preset
 TINY = Preset("tiny", n_scene=512, n_object=64, n_seeds=32, scene_npoints=(128, 64, 16, 8),
               scene_nsample=8, object_npoints=(32, 16), object_nsample=8)
 BENCH_PRESETS = {**PRESETS, "tiny": TINY}
-
-
-def cpu_model() -> str:
-    """The CPU's model name (from /proc/cpuinfo where available)."""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _log(msg: str) -> None:
@@ -97,9 +84,18 @@ def _native_lanes(pred) -> int | None:
 
 
 def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int = 1, repeats: int = 5,
-                  bf16: bool = False, reference_budget_s: float = 60.0, seed: int = 0) -> dict:
-    """Run the benchmark and return the result dict (what ``o2o bench`` prints as JSON)."""
+                  bf16: bool = False, reference_budget_s: float = 60.0, seed: int = 0,
+                  features=None) -> dict:
+    """Run the benchmark and return the result dict (what ``o2o bench`` prints as JSON).
+
+    ``cpu_features`` in the result is the detected CPU (``o2o_core.cpu_features``;
+    ``features`` overrides it, for tests).  With ``bf16`` on a CPU without native bf16 the
+    bf16 timings are skipped and ``bf16_fallback`` says why: there the Predictor runs fp32
+    for ``dtype='bf16'``, so a "bf16" timing would be the fp32 path again.
+    """
     import torch
+
+    from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
 
     from o2o_core.inference.bench_scene import mug_cloud, table_scan
     from o2o_core.inference.flop_floor import gemm_throughput, kernel_mlp_flops
@@ -110,6 +106,7 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(BENCH_PRESETS)}")
     if repeats < 1 or yaw_samples < 1:
         raise ValueError("repeats and yaw_samples must be >= 1")
+    features = features if features is not None else cpu_features()
     sizes = BENCH_PRESETS[preset]
     n, m, k = sizes.n_scene, sizes.n_object, sizes.n_seeds
     _log(f"inputs: table scan n={n}, mug m={m}; k={k} seeds; random-init network, preset {preset}")
@@ -154,7 +151,8 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
         "speedup": round(reference_ms / fast_ms, 2),
         "max_abs_diff": max_abs_diff,
         "max_abs_diff_seeds": max_abs_diff_seeds,
-        "device": str(pred.device) if pred.device.type == "cuda" else f"cpu ({cpu_model()})",
+        "device": str(pred.device) if pred.device.type == "cuda" else f"cpu ({features.model})",
+        "cpu_features": features.as_dict(),
         "preset": preset, "n_scene": n, "n_object": m, "n_seeds": k, "feat_dim": sizes.feat_dim,
         "repeats": repeats, "threads": torch.get_num_threads(), "cores": os.cpu_count(),
         "reference_scaled": ref_k < k, "reference_seeds_timed": ref_k,
@@ -176,9 +174,16 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
         result.update(latency_kdtree_ms=round(kd_ms, 2), native_speedup_vs_kdtree=round(kd_ms / fast_ms, 2),
                       kdtree_timings_ms={key: round(val, 1) for key, val in kd.timings.items()},
                       max_abs_diff_native_vs_kdtree=float(np.abs(kd.heatmap - fast.heatmap).max()))
+    bf16_dtype, bf16_warning = (resolve_cpu_dtype("bf16", features) if pred.device.type == "cpu"
+                                else ("bf16", None))
+    if bf16 and bf16_warning:
+        _log(f"warning: {bf16_warning}; bf16 timings skipped")
+        result.update(bf16_fallback=bf16_warning, bf16_dtype_used=bf16_dtype)
+    bf16 = bf16 and not bf16_warning
     if bf16:
         _log("bf16 fast path")
-        pred_bf = Predictor(model, device=device, dtype="bf16")
+        result["bf16_dtype_used"] = "bf16"
+        pred_bf = Predictor(model, device=device, dtype="bf16", features=features)
         pred_bf.predict(scene, obj, scene_normals=normals)
         bf_ms, bf = _median_predict(pred_bf, scene, normals, obj, repeats, "fast bf16")
         positives = fast.applicable & (fast.heatmap >= 0.5)

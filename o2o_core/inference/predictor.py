@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -98,8 +99,15 @@ class Predictor:
         device: 'auto' | 'cpu' | 'cuda'.
         dtype: 'fp32' or 'bf16' (bf16: the encoders under bf16 autocast and the kernel MLP's
             hidden layers in bfloat16; the critic and the interpolation stay float32).
+            On a CPU without native bf16 (``o2o_core.cpu_features``) a 'bf16' request runs
+            fp32 instead: ``dtype`` is then 'fp32', ``requested_dtype`` 'bf16', and
+            ``dtype_warning`` says why (also issued once as a RuntimeWarning).
         model_id: digest of the weights (default: computed from the state dict).
         seed_chunk: seeds per GEMM block of the fast path.
+        features: the CPU's features for that decision (default: this CPU's, detected
+            once); tests pass a hand-built :class:`~o2o_core.cpu_features.CpuFeatures`.
+        emulated_bf16: run bf16 even where the CPU emulates it (slow; for accuracy checks
+            of the bf16 path such as ``o2o_core.inference.bf16_check``).
         knn: 3-NN of the fast path: 'auto' (the native C kernels on CPU when they build, else
             the k-d tree; brute force on CUDA), 'native', 'kdtree', 'brute' (seed_scoring.py).
             'native' also fuses the kernel MLP's memory-bound steps (fast_kernel.py);
@@ -110,7 +118,8 @@ class Predictor:
     """
 
     def __init__(self, model, device: str = "auto", dtype: str = "fp32", model_id: str | None = None,
-                 seed_chunk: int | None = None, knn: str = "auto"):
+                 seed_chunk: int | None = None, knn: str = "auto", features=None,
+                 emulated_bf16: bool = False):
         from o2o_core.inference.fast_kernel import DEFAULT_SEED_CHUNK, FastKernelScorer
         from o2o_core.inference.folding import fold_model_batchnorm
         from o2o_core.models.pointnet2 import use_inference_form
@@ -118,7 +127,14 @@ class Predictor:
         if dtype not in DTYPES:
             raise ValueError(f"unknown dtype {dtype!r}; expected one of {', '.join(DTYPES)}")
         self.device = resolve_device(device)
-        self.dtype = dtype
+        self.requested_dtype = dtype
+        self.dtype, self.dtype_warning = dtype, None
+        if self.device.type == "cpu" and not emulated_bf16:
+            from o2o_core.cpu_features import resolve_cpu_dtype
+
+            self.dtype, self.dtype_warning = resolve_cpu_dtype(dtype, features)
+            if self.dtype_warning:
+                warnings.warn(self.dtype_warning, RuntimeWarning, stacklevel=2)
         self.model = model.to(self.device).eval()
         # BN folded everywhere, set abstractions in their inference form (fast path only)
         self.fast_model = use_inference_form(fold_model_batchnorm(self.model))
@@ -132,21 +148,22 @@ class Predictor:
         chunk = seed_chunk or (DEFAULT_SEED_CHUNK if self.device.type == "cpu" else 256)
         self.scorer = None
         if model.kernel_conv is not None:
-            self.scorer = FastKernelScorer(model.kernel_conv, DTYPES[dtype], chunk,
+            self.scorer = FastKernelScorer(model.kernel_conv, DTYPES[self.dtype], chunk,
                                            native_lib=native_kernels(knn, self.device)).to(self.device)
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str = "auto", dtype: str = "fp32") -> "Predictor":
-        """Load a checkpoint (``o2o_core.checkpoint``; never unpickles)."""
+    def from_checkpoint(cls, path: str | Path, device: str = "auto", dtype: str = "fp32",
+                        **options) -> "Predictor":
+        """Load a checkpoint (``o2o_core.checkpoint``; never unpickles); ``options`` go to __init__."""
         from o2o_core.checkpoint import load_checkpoint
 
         model, meta = load_checkpoint(path, device="cpu")
         digest = (meta.get("weights_sha256") or "")[:16] or None
-        return cls(model, device=device, dtype=dtype, model_id=digest)
+        return cls(model, device=device, dtype=dtype, model_id=digest, **options)
 
     @classmethod
-    def default(cls, task: str, device: str = "auto", dtype: str = "fp32") -> "Predictor":
+    def default(cls, task: str, device: str = "auto", dtype: str = "fp32", **options) -> "Predictor":
         """The shipped weights ``o2o_core/weights/<task>.safetensors`` (FileNotFoundError if absent)."""
         from o2o_core.tasks import get_task
 
@@ -155,7 +172,7 @@ class Predictor:
         if not path.is_file():
             raise FileNotFoundError(f"no shipped weights for task {name!r}: {path} does not exist; "
                                     f"train one with `o2o train` and pass its checkpoint instead")
-        return cls.from_checkpoint(path, device=device, dtype=dtype)
+        return cls.from_checkpoint(path, device=device, dtype=dtype, **options)
 
     # ------------------------------------------------------------------ prediction
     def predict(self, scene_xyz, object_xyz, num_seeds: int | None = None, scene_normals=None,
