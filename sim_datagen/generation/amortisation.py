@@ -14,27 +14,21 @@ The camera is warmed up (one untimed scan) first: open3d's first ray cast costs 
 from __future__ import annotations
 
 import time
+from collections import Counter
 
 import numpy as np
 
+from .scenes import next_scene
 from .shard_worker import env_and_camera
 
 
 def _scene_with_trials(env, camera, identity, rng, count, max_attempts):
+    """The generator's scene step until it gives a scene -> (scene, trials, build_s, scan_s)."""
     for _ in range(max_attempts):
-        t0 = time.perf_counter()
-        scene = env.build_scene(rng, identity["split"])
-        if not scene:
-            continue
-        build_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        pose = camera.sample_pose(rng, scene.center)
-        scan = camera.scan(scene.meshes(), pose, identity["n_points"], rng)
-        applicable, possible = env.masks(scene, scan)
-        scan_s = time.perf_counter() - t0
-        specs = env.sample_trials(scene, scan, applicable, possible, rng, count, identity["split"])
-        if specs:
-            return scene, specs, build_s, scan_s
+        seconds = Counter()
+        built = next_scene(env, camera, identity, rng, count, seconds, Counter())
+        if built is not None:
+            return built.scene, built.trials, seconds["build_call"], seconds["scan"]
     raise RuntimeError(f"no usable scene in {max_attempts} attempts for the amortisation measurement")
 
 
