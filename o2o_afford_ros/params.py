@@ -74,7 +74,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("weights", "", "Checkpoint path (.safetensors); empty = the shipped weights "
               "o2o_core/weights/<task>.safetensors.", constraints="empty or an existing checkpoint"),
     ParamSpec("device", "auto", "Inference device: auto picks cuda when available.", choices=DEVICES),
-    ParamSpec("dtype", "fp32", "Inference precision.", choices=DTYPES),
+    ParamSpec("dtype", "fp32", "Inference precision; bf16 runs as fp32 (one warning, diagnostics "
+              "key dtype_fallback) on a CPU without native bf16.", choices=DTYPES),
     ParamSpec("trigger", "both", "topic: predict on every scene_cloud; service: only the "
               "`predict` service; both.", choices=TRIGGERS),
     ParamSpec("num_seeds", 0, "Seed points scored per prediction (0 = the model's default).",
