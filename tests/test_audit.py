@@ -59,6 +59,17 @@ def test_trials_do_not_depend_on_workers():
     assert [j.quota for j in plan_jobs(_fake(trials=24, per=10))] == [10, 10, 4]
 
 
+def test_rerunning_one_job_reproduces_its_trials():
+    _, full = run_audit(_fake(trials=24, env_config={"flip_fast_every": 3}), show_progress=False)
+    result, again = run_audit(_fake(trials=24, env_config={"flip_fast_every": 3}, only_jobs=[1]),
+                              show_progress=False)
+    strip = [{k: v for k, v in r.items() if not k.endswith("_s")} for r in full if r["job"] == 1]
+    assert [{k: v for k, v in r.items() if not k.endswith("_s")} for r in again] == strip
+    assert result["trials"] == 8 and result["only_jobs"] == [1]
+    with pytest.raises(ValueError, match="--job"):
+        _fake(trials=24, only_jobs=[3]).validate()
+
+
 def test_bad_settings_are_clear_errors():
     with pytest.raises(ValueError, match="trials"):
         _fake(trials=0).validate()

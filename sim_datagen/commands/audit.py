@@ -29,6 +29,8 @@ def register(subparsers) -> None:
                         "rebuild_per_trial / reference_mode / use_sleep)")
     p.add_argument("--env-factory", default=None, help="module:function building a custom environment (tests)")
     p.add_argument("--max-disagreements", type=int, default=10, help="disagreements listed in the JSON (default 10)")
+    p.add_argument("--job", type=int, action="append", default=None, metavar="J",
+                   help="re-run only job J (a disagreement's \"job\"; same trials as in the full run); repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -53,7 +55,7 @@ def run(args) -> int:
                       object_points=args.object_points,
                       camera={"backend": "open3d", "width": args.image_size, "height": args.image_size},
                       env_config=env_config, env_factory=args.env_factory or DEFAULT_ENV_FACTORY,
-                      max_disagreements=args.max_disagreements).validate()
+                      max_disagreements=args.max_disagreements, only_jobs=args.job).validate()
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")

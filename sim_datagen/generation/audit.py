@@ -18,7 +18,9 @@ scale, start pose, stacking's orientation and root), so only the simulation diff
 
 Labels are compared as they are, a discard (label None) being a label of its own.
 Work is cut into *jobs* of one scene each; job j's random stream depends only on
-(seed, task, split, j), so the audit's trials do not depend on ``workers``.
+(seed, task, split, j), so the audit's trials do not depend on ``workers``, and
+``only_jobs`` re-runs one disagreement's scene (its record names the job) with the same
+trials, to debug it.
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ class AuditConfig:
     env_factory: str = DEFAULT_ENV_FACTORY
     max_scene_attempts: int = 200                      # per job
     max_disagreements: int = 10                        # listed in the result
+    only_jobs: list | None = None                      # re-run just these jobs (same trials as in the full plan)
 
     def validate(self) -> "AuditConfig":
         if self.task not in TASK_NAMES:
@@ -77,6 +80,12 @@ class AuditConfig:
                              f"defaults; slow path: {SLOW_CONFIG}); leave them out of the env config")
         if ":" not in self.env_factory:
             raise ValueError(f"env factory must be 'module:function', got {self.env_factory!r}")
+        if self.only_jobs is not None:
+            count = math.ceil(self.trials / self.trials_per_scene)
+            bad = [j for j in self.only_jobs if not 0 <= int(j) < count]
+            if bad or not self.only_jobs:
+                raise ValueError(f"--job must name jobs 0..{count - 1} of this plan ({self.trials} trials, "
+                                 f"{self.trials_per_scene} per scene), got {list(self.only_jobs)}")
         return self
 
     def identity(self, slow: bool) -> dict:
@@ -112,8 +121,9 @@ def plan_jobs(cfg: AuditConfig) -> list[AuditJob]:
     per = int(cfg.trials_per_scene)
     count = math.ceil(cfg.trials / per)
     config = asdict(cfg)
+    keep = set(range(count)) if cfg.only_jobs is None else {int(j) for j in cfg.only_jobs}
     return [AuditJob(j, f"audit-job-{j}", job_seed(cfg.seed, cfg.task, cfg.split, j),
-                     min(per, cfg.trials - j * per), config) for j in range(count)]
+                     min(per, cfg.trials - j * per), config) for j in range(count) if j in keep]
 
 
 def _label(value):
@@ -222,7 +232,7 @@ def summarise(cfg: AuditConfig, jobs_out: list, wall_s: float) -> dict:
     return {
         "task": cfg.task, "split": cfg.split, "trials": len(records), "seed": cfg.seed,
         "scenes": len({(r["job"], r["scene_seed"]) for r in records}),
-        "trials_per_scene": cfg.trials_per_scene, "workers": cfg.workers,
+        "trials_per_scene": cfg.trials_per_scene, "workers": cfg.workers, "only_jobs": cfg.only_jobs,
         "agreement": float(np.mean(same)) if records else None,
         "disagreeing": int(len(records) - sum(same)), "disagreement_kinds": dict(pairs),
         "positive_rate": _rate(fast), "positive_rate_slow": _rate(slow),
@@ -250,7 +260,7 @@ def run_audit(cfg: AuditConfig, show_progress: bool = True) -> tuple[dict, list]
 
     cfg.validate()
     jobs = plan_jobs(cfg)
-    bar = tqdm(total=2 * cfg.trials, unit="sim", desc=f"audit {cfg.task}/{cfg.split}",
+    bar = tqdm(total=2 * sum(j.quota for j in jobs), unit="sim", desc=f"audit {cfg.task}/{cfg.split}",
                disable=not show_progress, dynamic_ncols=True)
     outputs: dict = {}
     t0 = time.perf_counter()
