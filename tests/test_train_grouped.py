@@ -202,3 +202,51 @@ def test_grouped_forward_trains_and_rejects_bad_object_index(grouped_data):
     with pytest.raises(ValueError, match="shape of query_idx"):
         model(batch["scene_xyz"], batch["scene_normals"], batch["object_xyz"], batch["query_index"],
               batch["object_index"][:, :2])
+
+
+def test_bf16_autocast_only_where_the_cpu_has_native_bf16():
+    from o2o_core.cpu_features import CpuFeatures
+    from o2o_core.training.trainer import effective_amp
+
+    zen3 = CpuFeatures("AMD EPYC 7B13", "x86_64", frozenset({"avx2", "fma"}), "AVX2")
+    sapphire = CpuFeatures("Intel Xeon", "x86_64", frozenset({"avx2", "avx512f", "amx_bf16", "amx_tile"}), "AVX512")
+    amp, warning = effective_amp("bf16", torch.device("cpu"), zen3)
+    assert amp == "none" and "no native bf16" in warning and "AMD EPYC 7B13" in warning
+    assert effective_amp("bf16", torch.device("cpu"), sapphire) == ("bf16", None)
+    assert effective_amp("none", torch.device("cpu"), zen3) == ("none", None)
+    assert effective_amp("bf16", torch.device("cuda"), zen3) == ("bf16", None)
+
+
+def test_grouped_config_checks():
+    from o2o_core.training.config import TrainConfig
+
+    assert TrainConfig(batch_size=32, queries=8).queries == 8
+    with pytest.raises(ValueError, match="even number of groups"):
+        TrainConfig(batch_size=24, queries=8)          # 3 groups
+    with pytest.raises(ValueError, match="even number of groups"):
+        TrainConfig(batch_size=32, queries=5)
+    with pytest.raises(ValueError, match="queries must be"):
+        TrainConfig(queries=0)
+
+
+def test_grouped_training_resumes_bit_identically(tmp_path):
+    from safetensors.torch import load_file
+
+    from o2o_core import cli
+    from o2o_core.training.synthetic import write_synthetic_split
+
+    write_synthetic_split(tmp_path / "data", "placement", "train_cat_train_shape", scans=4, trials_per_scan=8,
+                          n=256, m=48, seed=0, shards=2)
+    flags = ["--task", "placement", "--data", str(tmp_path / "data"), "--batch-size", "8", "--queries", "4",
+             "--scene-points", "128", "--object-points", "32", "--threads", "1", "--val-size", "0",
+             "--no-progress", "--no-tensorboard", "--checkpoint-every", "2", "--log-every", "1"]
+    assert cli.main(["train", "--out", str(tmp_path / "straight"), "--steps", "4", *flags]) == 0
+    assert cli.main(["train", "--out", str(tmp_path / "resumed"), "--steps", "2", *flags]) == 0
+    resume_other_q = [f if f != "4" else "2" for f in flags]
+    assert cli.main(["train", "--out", str(tmp_path / "resumed"), "--steps", "4", "--resume", *resume_other_q]) == 2
+    assert cli.main(["train", "--out", str(tmp_path / "resumed"), "--steps", "4", "--resume", *flags]) == 0
+    a = load_file(str(tmp_path / "straight" / "checkpoint.safetensors"))
+    b = load_file(str(tmp_path / "resumed" / "checkpoint.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    two = load_file(str(tmp_path / "resumed" / "checkpoints" / "step-0000002.safetensors"))
+    assert not all(torch.equal(a[k], two[k]) for k in a)        # the last two steps did change the weights

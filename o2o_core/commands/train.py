@@ -1,7 +1,7 @@
 """``o2o train``: train one method on one task's ``train_cat_train_shape`` split.
 
     o2o train --task placement --data data --out runs/placement-ours [--method ours]
-              [--preset small|paper] [--steps N] [--resume]
+              [--preset small|paper] [--steps N] [--queries Q] [--resume]
     torchrun --nproc_per_node 2 -m o2o_core.cli train ...      # DDP, same flags
 
 Writes RUN/checkpoint.safetensors + .json (latest weights), RUN/checkpoints/step-*.*,
@@ -38,7 +38,11 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", help="auto | cpu | cuda[:N] (default auto)")
     p.add_argument("--amp", default="none", choices=("none", "bf16"),
-                   help="bf16 autocast for the network (default none: float32)")
+                   help="bf16 autocast for the network (default none: float32); on a CPU without native "
+                        "bf16 (AMX / AVX512-BF16) the run stays float32 and warns")
+    p.add_argument("--queries", type=int, default=1, metavar="Q",
+                   help="trials per scanned scene in a batch: batch-size/Q scans (even) x Q trials, each "
+                        "scan and acting object encoded once (default 1: one query per sample)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
     p.add_argument("--checkpoint-every", type=int, default=500, help="steps (0: only at the end)")
@@ -77,7 +81,7 @@ def build_config(args):
         seed=args.seed, checkpoint_every=args.checkpoint_every, val_every=args.val_every,
         log_every=args.log_every, val_size=args.val_size, num_workers=args.workers,
         threads=args.threads, device=args.device, amp=args.amp,
-        scene_points=args.scene_points, object_points=args.object_points)
+        scene_points=args.scene_points, object_points=args.object_points, queries=args.queries)
 
 
 def _check_resume(config, run_dir) -> None:
@@ -90,7 +94,7 @@ def _check_resume(config, run_dir) -> None:
         raise FileNotFoundError(f"--resume: {meta_path} does not exist")
     meta = json.loads(meta_path.read_text())
     saved = meta.get("train_config") or (meta.get("extra") or {}).get("train_config") or {}
-    for key in ("task", "method", "preset", "batch_size", "seed", "lr", "lr_decay_every"):
+    for key in ("task", "method", "preset", "batch_size", "seed", "lr", "lr_decay_every", "queries"):
         if key in saved and saved[key] != getattr(config, key):
             raise ValueError(f"--resume: the run was trained with {key}={saved[key]!r}, "
                              f"this command says {getattr(config, key)!r}")

@@ -77,6 +77,10 @@ class TrainConfig:
             loss, BatchNorm and the optimiser stay float32).
         scene_points, object_points: points fed to the network per scene / object; None
             takes the preset's numbers (or the data's when the preset has none).
+        queries: trials per scanned scene in a batch.  1 (default) is the one-query path:
+            every sample its own scene subsample and encoding.  Q > 1 draws grouped
+            batches of ``batch_size / Q`` scans (even) x Q trials, each scan and each
+            distinct acting object encoded once (training/grouped_sampler.py).
     """
 
     task: str = "placement"
@@ -102,6 +106,7 @@ class TrainConfig:
     amp: str = "none"
     scene_points: int | None = None
     object_points: int | None = None
+    queries: int = 1
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -131,6 +136,11 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None and value < 1:
                 raise ValueError(f"{name} must be >= 1, got {value}")
+        if self.queries < 1:
+            raise ValueError(f"queries must be >= 1, got {self.queries}")
+        if self.queries > 1 and (self.batch_size % self.queries or (self.batch_size // self.queries) % 2):
+            raise ValueError(f"batch_size {self.batch_size} must be an even number of groups of "
+                             f"queries={self.queries} (batch_size / queries even)")
         if self.amp not in ("none", "bf16"):
             raise ValueError(f"amp must be 'none' or 'bf16', got {self.amp!r}")
         self.augment.validate()

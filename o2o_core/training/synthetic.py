@@ -70,10 +70,14 @@ def synthetic_label(point: np.ndarray, normal: np.ndarray, object_size: np.ndarr
 def write_synthetic_split(out_dir: str | Path, task: str, split: str, scans: int = 4,
                           trials_per_scan: int = 8, n: int = 512, m: int = 64, seed: int = 0,
                           shards: int = 1, scene_categories=("table", "cabinet"),
-                          object_categories=("box", "mug")) -> Path:
+                          object_categories=("box", "mug"), objects_per_scan: int | None = None) -> Path:
     """Write ``scans * trials_per_scan`` synthetic trials as ``shards`` shards under
     ``out_dir/<task>/<split>``; returns that directory.  Half the queries are drawn from
-    the free table surface so positives are common."""
+    the free table surface so positives are common.
+
+    ``objects_per_scan`` None gives every trial its own acting object (as ``o2o datagen``
+    does); K makes the trials of a scan cycle through K objects (identical clouds), to
+    measure what shared acting objects would save."""
     from o2o_core.data import ShardWriter, shard_name, summarize_split, write_manifest
 
     rng = np.random.default_rng(seed)
@@ -89,10 +93,15 @@ def write_synthetic_split(out_dir: str | Path, task: str, split: str, scans: int
                 applicable, possible = task_masks(task, xyz, normals, ground=ground)
                 category = scene_categories[(k + s) % len(scene_categories)]
                 row = writer.add_scan(xyz, normals, applicable, possible, category=category, meta={"synthetic": True})
+                shared = []
                 for t in range(trials_per_scan):
-                    size = rng.uniform([0.05, 0.05, 0.05], [0.2, 0.2, 0.2])
-                    obj = (rng.uniform(-0.5, 0.5, size=(m, 3)) * size).astype(np.float32)
-                    obj -= (obj.max(0) + obj.min(0)) / 2
+                    if objects_per_scan and t >= objects_per_scan:
+                        obj = shared[t % objects_per_scan]
+                    else:
+                        size = rng.uniform([0.05, 0.05, 0.05], [0.2, 0.2, 0.2])
+                        obj = (rng.uniform(-0.5, 0.5, size=(m, 3)) * size).astype(np.float32)
+                        obj -= (obj.max(0) + obj.min(0)) / 2
+                        shared.append(obj)
                     table = np.flatnonzero(ground) if t % 2 == 0 and ground.any() else np.arange(n)
                     point = int(table[rng.integers(len(table))])
                     label = synthetic_label(xyz[point], normals[point], obj.max(0) - obj.min(0), box_list)

@@ -3,8 +3,11 @@
 Loss: binary cross-entropy on the critic's logit of each (scene, object, query point)
 triple.  Optimiser: Adam (lr, weight decay), StepLR decayed per step.  Batches come from
 :class:`~o2o_core.training.sampler.BalancedBatchSampler` (half positives, categories
-balanced, augmented negatives for placement/fitting) and are augmented by
-:mod:`o2o_core.training.augment`.  Everything random is seeded by ``config.seed`` and the
+balanced, augmented negatives for placement/fitting), or with ``queries > 1`` from
+:class:`~o2o_core.training.grouped_sampler.GroupedBatchSampler` (the same guarantees, Q
+trials per scan, each scan and acting object encoded once), and are augmented by
+:mod:`o2o_core.training.augment`.  ``amp='bf16'`` autocasts only where it pays: on a CPU
+without native bf16 the run stays float32 and says so once.  Everything random is seeded by ``config.seed`` and the
 step, so a resumed run trains on exactly the batches the uninterrupted one would have.
 """
 
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 import math
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -22,6 +26,8 @@ from o2o_core.evaluation.metrics import binary_metrics
 from o2o_core.evaluation.predict import forward_batch, model_input_sizes, score_trials
 from o2o_core.training import distributed as dist_utils
 from o2o_core.training.config import TrainConfig
+from o2o_core.training.grouped_samples import GroupedSamples, collate_groups, grouped_logits
+from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
 from o2o_core.training.logger import TrainLogger
 from o2o_core.training.sampler import BalancedBatchSampler
 from o2o_core.training.samples import TrainingSamples
@@ -49,6 +55,21 @@ def hardware_summary(device: torch.device) -> dict:
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else platform.processor() or platform.machine()
     return {"device": str(device), "device_name": name, "torch": torch.__version__,
             "threads": torch.get_num_threads()}
+
+
+def effective_amp(amp: str, device: torch.device, features=None) -> tuple[str, str | None]:
+    """The autocast mode a run really uses: (``none`` | ``bf16``, warning or None).
+
+    On a CPU, bf16 only where the CPU has native bf16 (AMX / AVX512-BF16; elsewhere it is
+    emulated and several times slower): ``('none', message)`` otherwise.  ``features``
+    (a :class:`~o2o_core.cpu_features.CpuFeatures`) simulates another CPU in tests.
+    """
+    if amp != "bf16" or device.type != "cpu":
+        return amp, None
+    from o2o_core.cpu_features import resolve_cpu_dtype
+
+    dtype, warning = resolve_cpu_dtype("bf16", features)
+    return ("bf16" if dtype == "bf16" else "none"), warning
 
 
 def _validate(model, val_data, indices, config, device, scene_points, object_points) -> dict:
@@ -110,15 +131,29 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
     scene_points = config.scene_points or default_n
     object_points = config.object_points or default_m
 
+    amp, amp_warning = effective_amp(config.amp, device)
+    if amp_warning and info.is_main:
+        print(f"warning: {amp_warning}", file=sys.stderr, flush=True)
     labels = np.asarray(train_data.labels)
-    sampler = BalancedBatchSampler(labels, train_data.scene_categories, config.batch_size, config.steps,
-                                   seed=config.seed, augmented_negatives=config.augmented_negatives,
-                                   category_balanced=config.category_balanced, start_step=start_step,
-                                   rank=info.rank, world_size=info.world_size)
-    samples = TrainingSamples(train_data, np.flatnonzero(labels == 0), scene_points, object_points,
-                              config.augment)
+    if config.queries > 1:
+        scan_ids = scan_ids_of(train_data)
+        sampler = GroupedBatchSampler(labels, train_data.scene_categories, scan_ids,
+                                      config.batch_size // config.queries, config.queries, config.steps,
+                                      seed=config.seed, augmented_negatives=config.augmented_negatives,
+                                      category_balanced=config.category_balanced, start_step=start_step,
+                                      rank=info.rank, world_size=info.world_size)
+        samples = GroupedSamples(train_data, scan_ids, scene_points, object_points, config.augment)
+        collate, forward = collate_groups, grouped_logits
+    else:
+        sampler = BalancedBatchSampler(labels, train_data.scene_categories, config.batch_size, config.steps,
+                                       seed=config.seed, augmented_negatives=config.augmented_negatives,
+                                       category_balanced=config.category_balanced, start_step=start_step,
+                                       rank=info.rank, world_size=info.world_size)
+        samples = TrainingSamples(train_data, np.flatnonzero(labels == 0), scene_points, object_points,
+                                  config.augment)
+        collate, forward = None, forward_batch
     loader = torch.utils.data.DataLoader(samples, batch_sampler=sampler, num_workers=config.num_workers,
-                                         pin_memory=device.type == "cuda")
+                                         pin_memory=device.type == "cuda", collate_fn=collate)
     net = dist_utils.wrap_model(model, info)
     val_indices = None
     if val_data is not None and len(val_data) and config.val_size:
@@ -127,7 +162,7 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
 
     summary = data_summary(train_data)
     extra_base = {"train_config": config.to_dict(), "data": summary, "data_digest": summary["digest"],
-                  "hardware": hardware_summary(device), "world_size": info.world_size}
+                  "hardware": hardware_summary(device), "world_size": info.world_size, "amp_used": amp}
     logger = TrainLogger(run_dir, start_step, enabled=info.is_main, tensorboard=tensorboard)
     bar = None
     if progress and info.is_main:
@@ -145,9 +180,9 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
         net.train()
         for step, batch in enumerate(loader, start=start_step):
             torch.manual_seed(hash((config.seed, step, info.rank)) & 0x7FFFFFFF)
-            label = batch["label"].to(device)
-            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.amp == "bf16"):
-                logits = forward_batch(net, batch, device)
+            label = batch["label"].to(device).reshape(-1)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp == "bf16"):
+                logits = forward(net, batch, device)
             loss = criterion(logits.float(), label)
             if not torch.isfinite(loss):
                 raise RuntimeError(f"loss became {loss.item()} at step {step}; lower --lr or check the data")

@@ -1,0 +1,155 @@
+"""Training-step benchmark: grouped batches (G scans x Q queries) vs one query per sample.
+
+    o2o bench-train --preset small --method ours [--groups 4 --queries 8] [--threads 2] [--bf16]
+
+Both paths train on the *same* samples, in one process, interleaved step by step so that
+machine load hits them alike:
+
+* inputs: a synthetic split (:mod:`o2o_core.training.synthetic`: table-top scans with
+  boxes, ``--trials-per-scan`` trials per scan, every trial with its own acting object
+  as ``o2o datagen`` writes them, or ``--objects-per-scan K`` shared ones) at the preset's
+  cloud sizes, drawn by the real :class:`GroupedBatchSampler` and :class:`GroupedSamples`
+  of placement (augmented negatives on), so the number of distinct acting objects per
+  batch is what training sees;
+* **grouped step**: ``model(scenes [G], ..., objects [U], query_index [G, Q],
+  object_index [G, Q])`` + BCE + backward + Adam;
+* **reference step**: the same G·Q samples as today's batches, one query per sample
+  (each sample its own copy of its group's scene and object), on a second model with the
+  same initial weights;
+* ``max_abs_logit_diff``: eval mode, grouped vs per-sample logits of the first batch, on a
+  copy of the grouped model whose critic output is rescaled to unit spread over that batch
+  (a fresh critic is nearly constant, which would make any difference look small).
+
+Timed: forward + backward + optimiser only (batches are prepared beforehand), median over
+``--repeats`` after one warm-up step each.  The last stdout line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+#: Keys every result holds (the command's contract; more keys follow them).
+RESULT_KEYS = ("samples_per_s", "reference_samples_per_s", "speedup", "max_abs_logit_diff", "method",
+               "preset", "groups", "queries", "threads", "device", "cpu")
+
+
+def _synthetic_batches(preset, groups: int, queries: int, count: int, trials_per_scan: int,
+                       objects_per_scan: int | None, seed: int, root: Path) -> list[dict]:
+    """``count`` collated grouped batches of placement drawn from a synthetic split."""
+    from o2o_core.data import TrialDataset
+    from o2o_core.training.grouped_samples import GroupedSamples, collate_groups
+    from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
+    from o2o_core.training.synthetic import write_synthetic_split
+
+    split = write_synthetic_split(root, "placement", "bench", scans=max(8, 2 * groups), trials_per_scan=trials_per_scan,
+                                  n=2 * preset.n_scene, m=2 * preset.n_object, seed=seed,
+                                  objects_per_scan=objects_per_scan)
+    data = TrialDataset(split)
+    scan_ids = scan_ids_of(data)
+    sampler = GroupedBatchSampler(data.labels, data.scene_categories, scan_ids, groups, queries, count,
+                                  seed=seed, augmented_negatives=True)
+    samples = GroupedSamples(data, scan_ids, preset.n_scene, preset.n_object, None)
+    batches = [collate_groups([samples[g] for g in sampler.batch(step)]) for step in range(count)]
+    data.close()
+    return batches
+
+
+def _unit_spread_copy(model, flat: dict) -> torch.nn.Module:
+    """Eval copy of ``model`` whose critic logits have unit standard deviation on ``flat``."""
+    probe = copy.deepcopy(model).eval()
+    with torch.no_grad():
+        spread = probe(flat["scene_xyz"], flat["scene_normals"], flat["object_xyz"], flat["query_index"]).std()
+        probe.critic.mlp.lin1.weight /= torch.clamp(spread, min=1e-12)
+    return probe
+
+
+def max_abs_logit_diff(model, batch: dict) -> float:
+    """Largest |grouped - per-sample| logit in eval mode on ``batch`` (critic rescaled to unit spread)."""
+    from o2o_core.training.grouped_samples import flatten_groups, grouped_logits
+
+    flat = flatten_groups(batch)
+    probe = _unit_spread_copy(model, flat)
+    with torch.no_grad():
+        grouped = grouped_logits(probe, batch, torch.device("cpu"))
+        single = probe(flat["scene_xyz"], flat["scene_normals"], flat["object_xyz"], flat["query_index"]).reshape(-1)
+    return float((grouped - single).abs().max())
+
+
+def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4, queries: int = 8,
+                    threads: int | None = None, bf16: bool = False, repeats: int = 5, trials_per_scan: int = 32,
+                    objects_per_scan: int | None = None, seed: int = 0, progress: bool = True) -> dict:
+    """Time grouped vs one-query training steps; returns the result dict (see the module docstring)."""
+    from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
+    from o2o_core.models import build_model, get_preset
+    from o2o_core.training.grouped_samples import flatten_groups, grouped_logits
+    from o2o_core.evaluation.predict import forward_batch
+
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    if threads is not None:
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        torch.set_num_threads(threads)
+    dtype, warning = resolve_cpu_dtype("bf16" if bf16 else "fp32")
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr, flush=True)
+    p = get_preset(preset)
+    with tempfile.TemporaryDirectory(prefix="o2o-bench-train-") as tmp:
+        batches = _synthetic_batches(p, groups, queries, repeats + 1, trials_per_scan, objects_per_scan, seed,
+                                     Path(tmp))
+    cpu = torch.device("cpu")
+    models, optims = [], []
+    for _ in range(2):
+        torch.manual_seed(seed)
+        models.append(build_model(method, p).train())
+        optims.append(torch.optim.Adam(models[-1].parameters(), lr=1e-3))
+
+    def step(k: int, batch: dict) -> float:
+        model, opt = models[k], optims[k]
+        data = batch if k == 0 else flatten_groups(batch)
+        t0 = time.perf_counter()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=dtype == "bf16"):
+            logits = grouped_logits(model, data, cpu) if k == 0 else forward_batch(model, data, cpu)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits.float(), data["label"].reshape(-1))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        return time.perf_counter() - t0
+
+    times: tuple[list, list] = ([], [])
+    steps = range(len(batches))
+    if progress:
+        from tqdm import tqdm
+        steps = tqdm(steps, desc=f"bench-train {p.name}/{method}", unit="step", file=sys.stderr)
+    for i in steps:                                    # step 0 is the warm-up of both paths
+        for k in (0, 1):
+            seconds = step(k, batches[i])
+            if i:
+                times[k].append(seconds)
+    grouped_s, reference_s = statistics.median(times[0]), statistics.median(times[1])
+    batch_size = groups * queries
+    distinct = [len(b["object_xyz"]) for b in batches]
+    result = {
+        "samples_per_s": batch_size / grouped_s,
+        "reference_samples_per_s": batch_size / reference_s,
+        "speedup": reference_s / grouped_s,
+        "max_abs_logit_diff": max_abs_logit_diff(models[0], batches[0]),
+        "method": method, "preset": p.name, "groups": groups, "queries": queries,
+        "threads": torch.get_num_threads(), "device": "cpu", "cpu": cpu_features().model,
+        "cpu_features": cpu_features().as_dict(), "dtype": dtype, "bf16_requested": bool(bf16),
+        "step_ms": 1e3 * grouped_s, "reference_step_ms": 1e3 * reference_s, "repeats": repeats,
+        "batch_size": batch_size, "distinct_objects_per_batch": float(np.mean(distinct)),
+        "trials_per_scan": trials_per_scan, "objects_per_scan": objects_per_scan,
+        "n_scene": p.n_scene, "n_object": p.n_object, "torch": torch.__version__,
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+    }
+    return result
