@@ -10,16 +10,31 @@ Scene (built in reverse, as the reference code does):
    scene that never rests, an acting object that tips, or no contact between the two
    after the last attempt discards the scene;
 3. the scene is rebuilt with the ground and the scene object **held** (kinematic) at its
-   settled pose, the acting object removed; that is what the camera scans.
+   settled ("stacked") pose, the acting object removed; that is what the camera scans.
 
-Applicable and possible: ground points.  Trials: the **positive** candidate is the
-ground point nearest (in x/y) to the acting object's settled box centre, with the acting
-object at exactly its settled pose; **negatives** put the acting object (same
-orientation and height) with its box centre over other ground points.  Every trial is
-simulated the same way: the scene object is released and both bodies are watched for
-``max_steps``; any motion above 1 deg or 1e-4 m labels the trial negative.  A start
-overlap (> 1 mm) of the acting object with the scene object at the start is a failure;
-their resting contact at the positive is not.
+Applicable and possible: ground points.  Trials (the paper's protocol): the query point
+p is a scanned ground point drawn from a mixture of uniform-on-ground (weight
+``1 - near_fraction``) and a Gaussian of standard deviation ``near_sigma`` around the
+stacked acting object's box centre (weight ``near_fraction``), so that points under the
+scene object, where positives lie, are drawn often enough.  The acting object keeps its
+stacked orientation and height and is put **exactly at p**: its cambase box centre is over
+p (``r_z = s_z/2``; p is the scan point itself, so the point stored with the trial is where
+the object was).  The scene object starts at its stacked pose and is released.
+
+Success, judged on the acting object as the paper states ("no big pose change"): no start
+overlap (> 1 mm) with the scene object, and for all ``max_steps`` steps the acting object
+stays within ``max_rot_deg`` (1 deg) and ``max_move`` (1e-4 m) of its start pose (the
+reference code's thresholds).  The scene object only has to stay stacked: it fails the
+trial once it leaves ``scene_max_move`` (5 mm) or ``scene_max_rot_deg`` (5 deg) of its
+stacked pose, the placement task's stability tolerances.  Without that condition a trial
+whose scene object simply falls past an acting object far away would count as a stack;
+the reference code instead held the scene object to 1e-4 m too, which fails stacks whose
+scene object settles by a fraction of a millimetre onto a support a few mm off.
+
+Early exits: a failure is final the step it happens (both criteria are "ever left the
+tolerance"); with ``use_sleep`` a trial whose bodies all sleep has succeeded (a sleeping
+scene cannot move).  ``reference_mode`` disables PhysX sleeping on both bodies and runs
+every one of the ``max_steps`` steps unless a failure ends it.
 """
 
 from __future__ import annotations
@@ -46,7 +61,10 @@ class StackingEnv(TaskEnv):
         "max_rot_deg": 1.0,
         "max_move": 1e-4,
         "max_steps": 20000,
-        "positive_max_distance": 0.03,   # nearest ground point to the settled acting centre
+        "scene_max_move": 5e-3,          # the scene object must stay stacked: any axis (m) ...
+        "scene_max_rot_deg": 5.0,        # ... and rotation (deg) from its stacked pose
+        "near_fraction": 0.5,            # query points: weight of the Gaussian around the stacked position
+        "near_sigma": 0.02,              # its standard deviation (m, horizontal)
         "ground_half_size": 0.75,        # half side (m) of the ground square the camera sees
         "drop_region": 0.5,              # scene object dropped over this central fraction of the acting top
         "drop_attempts": 3,              # drops of the scene object (from the resting acting object)
@@ -106,11 +124,14 @@ class StackingEnv(TaskEnv):
         lo = np.min([m.bounds[0] for m in meshes], axis=0)
         hi = np.max([m.bounds[1] for m in meshes], axis=0)
         comp = next(c for c in obj.components if hasattr(c, "set_kinematic"))
-        hold_pose = obj.pose
+        extras = {"scene_entity": obj, "scene_body": comp, "acting": acting, "acting_scale": a_scale,
+                  "acting_pose": act_pose, "hold_pose": obj.pose}
 
         def hold():
             comp.set_kinematic(True)
-            obj.set_pose(hold_pose)
+            obj.set_pose(extras["hold_pose"])
+
+        extras["restore_hooks"] = [hold]
 
         meta = {"scene_category": item.category, "scene_index": item.index, "scene_seed": item.seed,
                 "scene_scale": i_scale, "scene_pose": pose_dict(obj),
@@ -121,9 +142,7 @@ class StackingEnv(TaskEnv):
         return SceneInstance(scene, [((ground_mesh,), LABEL_GROUND, "ground"), (obj, LABEL_ITEM, item.name)],
                              (lo + hi) / 2, scene.physx_system.pack(), seed=0, split=split, meta=meta,
                              timings={"settle": settle_s, "rebuild": time.perf_counter() - t1},
-                             extras={"scene_entity": obj, "scene_body": comp, "acting": acting,
-                                     "acting_scale": a_scale, "acting_pose": act_pose,
-                                     "restore_hooks": [hold]})
+                             extras=extras)
 
     def _drop_scene_object(self, scene, act, obj):
         """Drop ``obj`` on ``act`` -> (None, steps) when they rest in contact, else (reason, steps)."""
@@ -147,84 +166,112 @@ class StackingEnv(TaskEnv):
 
     # ------------------------------------------------------------------ trials
     def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
-        """The positive candidate (if a ground point lies under the acting object) plus
-        random other ground points, ``count`` in all; the acting object is the scene's."""
+        """``count`` trials at distinct possible (ground) points drawn from the mixture
+        :meth:`query_weights`; the acting object is the scene's, at its stacked
+        orientation and height, its box centre over the drawn point."""
         candidates = np.nonzero(np.asarray(possible, dtype=bool))[0]
         if len(candidates) == 0 or count <= 0:
             return []
         c2w = np.asarray(scan.cambase2world, dtype=np.float64)
         world = scan_points_world(scan)
-        acting, a_scale = scene.extras["acting"], scene.extras["acting_scale"]
+        weights = self.query_weights(scene, world[candidates], c2w)
+        size = int(count)
+        picked = rng.choice(candidates, size=size, replace=len(candidates) < size, p=weights)
+        return [self.trial_at_point(scene, world[idx], c2w, point_index=int(idx), rng=rng) for idx in picked]
+
+    def query_weights(self, scene, points_world, c2w) -> np.ndarray:
+        """[k] sampling probabilities of ground points ``points_world`` [k, 3]:
+        ``(1 - near_fraction) / k`` plus ``near_fraction`` times a horizontal Gaussian
+        (std ``near_sigma``) around the stacked acting object's box centre, normalised over
+        the k points (a plain uniform draw where that Gaussian is zero on every point)."""
+        cfg = self.config
+        frac, sigma = float(cfg["near_fraction"]), float(cfg["near_sigma"])
+        if not 0.0 <= frac <= 1.0:
+            raise ValueError(f"near_fraction must lie in [0, 1], got {frac}")
+        if not sigma > 0:
+            raise ValueError(f"near_sigma must be > 0 (m), got {sigma}")
+        k = len(points_world)
+        d2 = np.sum((np.asarray(points_world)[:, :2] - self.stacked_centre(scene, c2w)[:2]) ** 2, axis=1)
+        near = np.exp(-0.5 * d2 / sigma**2)
+        total = float(near.sum())
+        if total <= 0.0:
+            return np.full(k, 1.0 / k)
+        w = (1.0 - frac) / k + frac * near / total
+        return w / w.sum()
+
+    def stacked_centre(self, scene, c2w=None) -> np.ndarray:
+        """[3] world position of the acting object's cambase box centre at its stacked pose."""
+        c2w = np.eye(4) if c2w is None else np.asarray(c2w, dtype=np.float64)
+        settled = scene.extras["acting_pose"]
+        centre_cb, _ = cambase_box(scene.extras["acting"], np.asarray(settled.q, dtype=np.float64),
+                                   scene.extras["acting_scale"], c2w)
+        return np.asarray(settled.p, dtype=np.float64) + c2w[:3, :3] @ centre_cb
+
+    def trial_at_point(self, scene, point_world, c2w=None, point_index: int = -1, rng=None):
+        """A trial with the acting object (stacked orientation and height) whose cambase box
+        centre lies over ground point ``point_world`` [3] (x, y exact; z is the stacked height)."""
+        c2w = np.eye(4) if c2w is None else np.asarray(c2w, dtype=np.float64)
         settled = scene.extras["acting_pose"]
         q = np.asarray(settled.q, dtype=np.float64)
-        centre = self._box_centre_world(acting, q, a_scale, settled.p, c2w)
-        dist = np.linalg.norm(world[candidates, :2] - centre[:2], axis=1)
-        best = int(candidates[int(np.argmin(dist))])
-        trials = []
-        yaw = yaw_of(q)
-        if dist.min() <= self.config["positive_max_distance"]:
-            trials.append(self.make_trial(scene, world[best], acting, yaw, a_scale, c2w, point_index=best,
-                                          rng=rng, orientation=q, role="positive",
-                                          acting_root=[float(v) for v in settled.p]))
-        others = candidates[candidates != best]
-        n_neg = int(count) - len(trials)
-        if n_neg > 0 and len(others):
-            for idx in rng.choice(others, size=n_neg, replace=len(others) < n_neg):
-                root = np.asarray(settled.p, dtype=np.float64) + (world[idx] - centre) * np.array([1.0, 1.0, 0.0])
-                trials.append(self.make_trial(scene, world[idx], acting, yaw, a_scale, c2w, point_index=int(idx),
-                                              rng=rng, orientation=q, role="negative_candidate",
-                                              acting_root=[float(v) for v in root]))
-        return trials
-
-    @staticmethod
-    def _box_centre_world(acting, q, scale, root_p, c2w) -> np.ndarray:
-        """World position of the acting object's cambase box centre at root position ``root_p``."""
-        centre_cb, _ = cambase_box(acting, q, scale, c2w)
-        return np.asarray(root_p, dtype=np.float64) + c2w[:3, :3] @ centre_cb
-
-    def trial_at_root(self, scene, root_xy, c2w=None, rng=None):
-        """A hand-built trial with the acting object's root at ``root_xy`` [2] (settled height)."""
-        settled = scene.extras["acting_pose"]
-        root = np.array([root_xy[0], root_xy[1], settled.p[2]], dtype=np.float64)
-        q = np.asarray(settled.q, dtype=np.float64)
-        return self.make_trial(scene, np.array([root[0], root[1], 0.0]), scene.extras["acting"], yaw_of(q),
-                               scene.extras["acting_scale"], c2w, rng=rng, orientation=q, role="hand_built",
-                               acting_root=root.tolist())
+        point = np.asarray(point_world, dtype=np.float64)
+        centre = self.stacked_centre(scene, c2w)
+        root = np.asarray(settled.p, dtype=np.float64) + (point - centre) * np.array([1.0, 1.0, 0.0])
+        offset = float(np.linalg.norm(point[:2] - centre[:2]))
+        return self.make_trial(scene, point, scene.extras["acting"], yaw_of(q), scene.extras["acting_scale"], c2w,
+                               point_index=point_index, rng=rng, orientation=q, acting_root=root.tolist(),
+                               stack_offset=offset)
 
     def _simulate(self, scene, trial):
         cfg = self.config
+        reference = bool(cfg["reference_mode"])
         t0 = time.perf_counter()
         sim = scene.scene
         obj = scene.extras["scene_entity"]
         act = spawn_item(sim, trial.acting, trial.meta["acting_root"], trial.meta["orientation_wxyz"],
                          trial.scale, "acting")
         scene.extras["acting_entity"] = act
-        meta = {"start_pose": pose_dict(act), "scene_start_pose": pose_dict(obj), "role": trial.meta.get("role")}
+        meta = {"start_pose": pose_dict(act), "scene_start_pose": pose_dict(obj),
+                "stack_offset": trial.meta.get("stack_offset")}
         t1 = time.perf_counter()
         sim.step()
         steps = 1
-        # the scene object rests on the acting object at the positive: only overlap counts
+        # the scene object rests on the acting object at the stacked position: only overlap counts
         if contact_partners(sim, act, min_impulse_sq=None) - {"ground"}:
             meta["steps"] = steps
             return False, "start_collision", meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1,
                                                      "steps": steps}
         body = scene.extras["scene_body"]
         body.set_kinematic(False)
+        if reference:
+            from sim_datagen.physics.sleeping import never_sleep
+
+            never_sleep(body)
+            never_sleep(act)
         body.wake_up()
-        obj_watch, act_watch = PoseWatch(obj), PoseWatch(act)
-        label, reason = True, "stable"
+        label, reason, steps = self._watch(sim, act, obj, steps, early_sleep=cfg["use_sleep"] and not reference)
+        meta.update({"steps": steps, "final_pose": pose_dict(act), "scene_final_pose": pose_dict(obj)})
+        return label, reason, meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
+
+    def _watch(self, sim, act, obj, steps: int, early_sleep: bool):
+        """Step and check every step -> (label, reason, steps): the acting object within
+        (``max_rot_deg``, ``max_move``) and the scene object within (``scene_max_rot_deg``,
+        ``scene_max_move``) of their start poses for ``max_steps`` steps."""
+        cfg = self.config
+        act_watch, obj_watch = PoseWatch(act), PoseWatch(obj)
+        rot, move = cfg["max_rot_deg"], cfg["max_move"]
+        scene_rot, scene_move = cfg["scene_max_rot_deg"], cfg["scene_max_move"]
         for i in range(int(cfg["max_steps"])):
             sim.step()
             steps += 1
-            why = obj_watch.exceeded(cfg["max_rot_deg"], max_xyz=cfg["max_move"]) or \
-                act_watch.exceeded(cfg["max_rot_deg"], max_xyz=cfg["max_move"])
+            why = act_watch.exceeded(rot, max_xyz=move)
             if why:
-                label, reason = False, f"{why}"
+                return False, f"acting_{why}", steps
+            why = obj_watch.exceeded(scene_rot, max_xyz=scene_move)
+            if why:
+                return False, f"scene_{why}", steps
+            if early_sleep and i % 100 == 99 and all_asleep(sim):
                 break
-            if cfg["use_sleep"] and i % 100 == 99 and all_asleep(sim):
-                break
-        meta.update({"steps": steps, "final_pose": pose_dict(act), "scene_final_pose": pose_dict(obj)})
-        return label, reason, meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
+        return True, "stable", steps
 
 
 def _yaw_q(yaw: float) -> np.ndarray:
