@@ -90,10 +90,10 @@ class GroupedSamples(torch.utils.data.Dataset):
     def __len__(self) -> int:
         return len(self.dataset)
 
-    def _resolve(self, draw) -> tuple[dict, int, float]:
-        """(sample, query row, label) of one draw, augmented negatives resolved."""
+    def _resolve(self, draw, read) -> tuple[dict, int, float]:
+        """(sample, query row, label) of one draw, augmented negatives resolved; ``read(trial)`` loads a trial."""
         trial, augmented, seed = draw
-        sample = self.dataset[int(trial)]
+        sample = read(int(trial))
         query, label = int(sample["point_index"]), float(sample["label"])
         if augmented:
             rng = np.random.default_rng(seed)
@@ -102,7 +102,7 @@ class GroupedSamples(torch.utils.data.Dataset):
                 return sample, point, 0.0
             same_scan = np.flatnonzero((self.scan_ids == self.scan_ids[int(trial)]) & (self.labels == 0))
             if len(same_scan):
-                sample = self.dataset[int(same_scan[rng.integers(len(same_scan))])]
+                sample = read(int(same_scan[rng.integers(len(same_scan))]))
                 query, label = int(sample["point_index"]), float(sample["label"])
         return sample, query, label
 
@@ -111,7 +111,14 @@ class GroupedSamples(torch.utils.data.Dataset):
         if not draws:
             raise ValueError("a group needs at least one draw")
         rng = np.random.default_rng(seed)
-        resolved = [self._resolve(d) for d in draws]
+        loaded: dict[int, dict] = {}
+
+        def read(trial: int) -> dict:            # a trial drawn twice (or lending its object) is read once
+            if trial not in loaded:
+                loaded[trial] = self.dataset[trial]
+            return loaded[trial]
+
+        resolved = [self._resolve(d, read) for d in draws]
         keys = {tuple(s["scan_key"]) for s, _, _ in resolved if "scan_key" in s}
         if len(keys) > 1:
             raise ValueError(f"a group's trials lie on different scans {sorted(keys)}")
