@@ -8,6 +8,9 @@
 set -euo pipefail
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export RAY_USAGE_STATS_ENABLED=0
+# SAPIEN's camera on the project's software Vulkan driver, where `make setup-vulkan` put one.
+_vulkan_env="$(dirname "${BASH_SOURCE[0]}")/../.vulkan/env.sh"
+if [ -f "$_vulkan_env" ]; then . "$_vulkan_env"; fi
 if [ "${O2O_NO_NETNS:-0}" != 1 ] && unshare -n true 2>/dev/null; then
   export O2O_IN_NETNS=1
   exec unshare -n bash -c 'ip link set lo up && exec "$@"' hermetic "$@"
