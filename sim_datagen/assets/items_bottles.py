@@ -7,7 +7,7 @@ category    D               H           variety
 ==========  ==============  ==========  ================================================
 bottle      0.05-0.09       0.18-0.32   shoulder height 55-75 %, neck 11-16 mm radius, cap
 can         0.052-0.084     0.07-0.17   chamfered rims
-jar         0.07-0.13       0.08-0.18   shoulder, lid 80-95 % of body width
+jar         0.07-0.13       0.08-0.18   bulging body (vase / wide), wide mouth, overhanging lid, knob (50 %)
 dispenser   0.06-0.09       0.13-0.22   round (60 %) / square body, pump neck + head + nozzle
 kettle      0.14-0.20       0.16-0.28   domed lid with knob, spout, side (60 %) or top handle
 ==========  ==============  ==========  ================================================
@@ -51,14 +51,37 @@ def make_can(rng: np.random.Generator) -> ItemGeometry:
 
 
 def make_jar(rng: np.random.Generator) -> ItemGeometry:
-    r = U(rng, (0.035, 0.065))
-    h = U(rng, (0.08, 0.18))
-    lid_h = U(rng, (0.012, 0.025))
-    rl = r * U(rng, (0.8, 0.95))
-    zs = (h - lid_h) * U(rng, (0.75, 0.92))
-    outer = [(r * 0.95, 0.0), (r, 0.006), (r, zs), (rl * 0.97, h - lid_h), (rl, h - lid_h), (rl, h)]
+    """A lidded jar, unlike any training item's profile: the body bulges (its widest ring
+    lies above a narrower foot), the mouth is wide, and the lid overhangs the neck.
+
+    Two profiles: ``vase`` (foot 60-80 % of the belly, belly at 40-60 % of the body
+    height) and ``wide`` (foot 82-90 %, low belly at 20-35 %).  Mouth 72-92 % of the
+    belly radius, lid 8-18 % wider than the mouth, knob on the lid (50 %).
+    """
+    r = U(rng, (0.035, 0.065))                      # belly (widest) radius
+    body_h = U(rng, (0.06, 0.13))
+    style = "vase" if rng.random() < 0.5 else "wide"
+    if style == "vase":
+        foot, belly_z = r * U(rng, (0.60, 0.80)), body_h * U(rng, (0.40, 0.60))
+    else:
+        foot, belly_z = r * U(rng, (0.82, 0.90)), body_h * U(rng, (0.20, 0.35))
+    mouth = r * U(rng, (0.72, 0.92))
+    neck_h = U(rng, (0.006, 0.015))
+    lid_r, lid_h = mouth * U(rng, (1.08, 1.18)), U(rng, (0.012, 0.022))
+    z_neck = body_h
+    z_lid = z_neck + neck_h
+    top = z_lid + lid_h
+    outer = [(foot * 0.96, 0.0), (foot, 0.004), ((foot + r) / 2 + 0.1 * (r - foot), belly_z * 0.5),
+             (r, belly_z), ((r + mouth) / 2 + 0.15 * (r - mouth), (belly_z + z_neck) / 2),
+             (mouth, z_neck), (mouth, z_lid), (lid_r, z_lid), (lid_r, top - 0.003), (lid_r * 0.9, top)]
+    knob = rng.random() < 0.5
+    if knob:
+        kr, kh = U(rng, (0.008, 0.016)), U(rng, (0.008, 0.016))
+        outer += [(kr, top), (kr, top + kh)]
     solid, parts = closed_round_body(outer)
-    return ItemGeometry(P.to_trimesh(solid), parts, GLASS / 2, {"radius": r, "height": h, "lid_radius": rl})
+    return ItemGeometry(P.to_trimesh(solid), parts, GLASS / 2,
+                        {"style": style, "radius": r, "foot_radius": foot, "mouth_radius": mouth,
+                         "lid_radius": lid_r, "height": outer[-1][1], "knob": knob})
 
 
 def make_dispenser(rng: np.random.Generator) -> ItemGeometry:

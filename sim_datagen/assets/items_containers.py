@@ -9,7 +9,7 @@ category    footprint                H           variety
 mug         D 0.07-0.10              0.08-0.12   taper, wall 4-7 mm, C handle (85 %) of varied reach
 bowl        D 0.12-0.22              0.045-0.09  foot 35-55 % of rim, curvature, wall 3-6 mm
 pot         D 0.16-0.28              0.08-0.18   two side lugs (loops 70 %, else bars)
-bucket      D 0.20-0.32              0.18-0.32   bottom 75-90 % of rim, bail handle (80 %)
+bucket      D 0.20-0.34              0.18-0.32   bottom 62-78 % of rim, rolled rim bead, bail handle (height with it up to 0.4)
 trash_can   D 0.20-0.34 round (60 %) 0.22-0.40   square 0.18-0.32 (40 %), taper
 basket      L 0.20-0.40, W 0.14-0.30 0.08-0.20   rectangular (70 %) / round, arch handle (50 %)
 box         L 0.08-0.35, W 0.06-0.30 0.04-0.25   closed; lid rim overhang (30 %)
@@ -85,21 +85,22 @@ def make_pot(rng: np.random.Generator) -> ItemGeometry:
 
 
 def make_bucket(rng: np.random.Generator) -> ItemGeometry:
+    """A pail, unlike the round trash can: strongly tapered walls (bottom 62-78 % of the
+    rim; trash cans 80-100 %), a rolled bead around the rim, and always a bail handle
+    arching over the top from two pivots on the bead."""
     rt = U(rng, (0.10, 0.16))
-    rb = rt * U(rng, (0.75, 0.9))
+    rb = rt * U(rng, (0.62, 0.78))
     h = U(rng, (0.18, 0.32))
     wall, floor = U(rng, (0.004, 0.007)), U(rng, (0.005, 0.01))
-    outer = [(rb, 0.0), (rt, h)]
+    bead = U(rng, (0.006, 0.012))
+    z_bead = h - bead
+    outer = [(rb, 0.0), (rb + (rt - rb) * (z_bead / h), z_bead), (rt + bead, z_bead + bead / 2), (rt, h)]
     solid, parts = open_round_container(outer, wall, floor)
-    meta = {"radius_top": rt, "radius_bottom": rb, "height": h, "bail": False}
-    if rng.random() < 0.8:
-        z_base = h * 0.9
-        path = bail_path(radius_at(outer, z_base) - wall / 2, z_base, rt * U(rng, (0.6, 0.9)))
-        visual, parts = with_tubes(solid, parts, [path], U(rng, (0.003, 0.005)))
-        meta["bail"] = True
-    else:
-        visual = P.to_trimesh(solid)
-    return ItemGeometry(visual, parts, PLASTIC, meta)
+    z_base = h - bead / 2
+    path = bail_path(rt + bead - wall / 2, z_base, rt * U(rng, (0.6, 0.9)))
+    visual, parts = with_tubes(solid, parts, [path], U(rng, (0.003, 0.005)))
+    return ItemGeometry(visual, parts, PLASTIC, {"radius_top": rt, "radius_bottom": rb, "height": h,
+                                                 "bead": bead, "bail": True})
 
 
 def make_trash_can(rng: np.random.Generator) -> ItemGeometry:
@@ -107,9 +108,9 @@ def make_trash_can(rng: np.random.Generator) -> ItemGeometry:
     wall, floor = U(rng, (0.004, 0.008)), U(rng, (0.006, 0.012))
     if rng.random() < 0.6:
         rt = U(rng, (0.10, 0.17))
-        outer = [(rt * U(rng, (0.8, 1.0)), 0.0), (rt, h)]
-        solid, parts = open_round_container(outer, wall, floor)
-        meta = {"shape": "round", "radius_top": rt, "height": h}
+        rb = rt * U(rng, (0.8, 1.0))
+        solid, parts = open_round_container([(rb, 0.0), (rt, h)], wall, floor)
+        meta = {"shape": "round", "radius_top": rt, "radius_bottom": rb, "height": h}
     else:
         side = U(rng, (0.18, 0.32))
         solid, parts = open_box_container(side, side * U(rng, (0.7, 1.0)), h, wall, floor)

@@ -15,7 +15,7 @@ LARGEST_DIMENSION: dict[str, tuple[float, float]] = {
     "refrigerator": (0.80, 1.90), "safe": (0.30, 0.70), "washing_machine": (0.80, 0.90),
     "basket": (0.20, 0.40), "bottle": (0.18, 0.32), "bowl": (0.12, 0.22), "box": (0.08, 0.35),
     "can": (0.07, 0.17), "pot": (0.16, 0.30), "mug": (0.08, 0.14), "trash_can": (0.22, 0.40),
-    "bucket": (0.20, 0.35), "dispenser": (0.13, 0.22), "jar": (0.08, 0.18), "kettle": (0.16, 0.28),
+    "bucket": (0.20, 0.40), "dispenser": (0.13, 0.22), "jar": (0.08, 0.18), "kettle": (0.16, 0.28),
 }
 
 
