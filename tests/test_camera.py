@@ -97,10 +97,41 @@ def test_bad_input():
         cam.scan([], pose, n_points=10)
 
 
-def test_sapien_and_open3d_backends_agree():
+def _project_lavapipe() -> bool:
+    """`make setup-vulkan` installed the software Vulkan driver into this checkout."""
+    from sim_datagen.camera.lavapipe import vulkan_dir
+
+    return (vulkan_dir() / "env.json").is_file()
+
+
+def _require_vulkan():
+    """Skip without any Vulkan device; fail when the project's lavapipe is installed but broken."""
     reason = vulkan_unavailable_reason()
     if reason is not None:
+        if _project_lavapipe():
+            pytest.fail(f"make setup-vulkan installed lavapipe, but SAPIEN cannot use it: {reason}")
         pytest.skip(reason)
+
+
+def test_project_lavapipe_works_without_the_shell_environment():
+    """`o2o datagen --camera sapien` from a plain shell: sim_datagen finds .vulkan/ itself."""
+    import os
+    import subprocess
+    import sys
+
+    if not _project_lavapipe():
+        pytest.skip("no project lavapipe (`make setup-vulkan` installs it where no GPU driver exists)")
+    env = {k: v for k, v in os.environ.items() if k not in ("VK_ICD_FILENAMES", "LD_LIBRARY_PATH")}
+    code = ("from sim_datagen.camera.render_sapien import vulkan_unavailable_reason as r; "
+            "import os; print(r(), os.environ['VK_ICD_FILENAMES'])")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    reason, icd = out.stdout.split()
+    assert reason == "None" and icd.endswith("lvp_icd.json")
+
+
+def test_sapien_and_open3d_backends_agree():
+    _require_vulkan()
     rng = np.random.default_rng(5)
     meshes = _scene() + [(trimesh.creation.icosphere(subdivisions=3, radius=0.15).apply_translation((0.4, 0.3, 0.15)), 3)]
     for _ in range(3):

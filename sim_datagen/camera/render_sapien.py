@@ -1,8 +1,9 @@
 """GPU/Vulkan depth camera: SAPIEN 3's ``RenderCameraComponent``, same intrinsics as open3d.
 
-Needs a Vulkan device (a GPU, or Mesa's lavapipe software renderer; docs/architecture.md).  One render scene per
-process is kept alive and its meshes are swapped per call, because creating the render
-system costs seconds.  :func:`vulkan_unavailable_reason` tells (in a subprocess, so a
+Needs a Vulkan device: a GPU, or Mesa's lavapipe software renderer, which ``make
+setup-vulkan`` installs into the project (lavapipe.py; docs/PERFORMANCE.md has its speed).
+One render scene per process is kept alive and its meshes are swapped per call, because
+creating the render system costs seconds.  :func:`vulkan_unavailable_reason` tells (in a subprocess, so a
 crashing driver cannot take the caller down) whether this backend can run here.
 """
 
@@ -15,6 +16,7 @@ import sys
 import numpy as np
 
 from .intrinsics import DepthImage, Intrinsics
+from .lavapipe import activate_project_vulkan
 
 _PROBE = "import sapien; sapien.render.RenderSystem(); print('ok')"
 
@@ -22,6 +24,7 @@ _PROBE = "import sapien; sapien.render.RenderSystem(); print('ok')"
 @functools.lru_cache(maxsize=1)
 def vulkan_unavailable_reason() -> str | None:
     """None if SAPIEN can create a render system here, else the reason (one line)."""
+    activate_project_vulkan()
     try:
         out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=120)
     except subprocess.TimeoutExpired:
@@ -29,7 +32,8 @@ def vulkan_unavailable_reason() -> str | None:
     if out.returncode == 0 and "ok" in out.stdout:
         return None
     last = (out.stderr.strip().splitlines() or ["exit code %d" % out.returncode])[-1]
-    return f"no Vulkan device: sapien.render.RenderSystem() failed ({last})"
+    return (f"no Vulkan device: sapien.render.RenderSystem() failed ({last}); "
+            "`make setup-vulkan` installs a software one (Mesa lavapipe)")
 
 
 class _SapienRenderScene:
