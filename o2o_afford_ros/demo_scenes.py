@@ -28,7 +28,7 @@ DEMO_SPLIT = "train_cat_test_shape"
 #: The heavy object of each demo scene and the environment's fixed build choices.
 DEMO_SETUPS = {
     "placement": dict(category="table", build=dict(clutter=4)),        # a cluttered table
-    "fitting": dict(category="cabinet", build=dict(open_joints=[0])),  # a cabinet, drawer 0 open
+    "fitting": dict(category="cabinet", build=dict(open_joints=[0], open_fraction=1.0)),  # drawer 0 fully open
 }
 
 

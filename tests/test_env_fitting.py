@@ -20,7 +20,8 @@ def env(lib):
 def drawer_scene(env, lib):
     """Cabinet 0 with only its drawer pulled fully open (its door stays closed)."""
     cabinet = lib.get("cabinet", 0)
-    scene = env.build_scene(np.random.default_rng(0), SPLIT, heavy=cabinet, open_joints=["drawer_0_joint"])
+    scene = env.build_scene(np.random.default_rng(0), SPLIT, heavy=cabinet, open_joints=["drawer_0_joint"],
+                            open_fraction=1.0)
     assert isinstance(scene, SceneInstance), scene
     return scene
 
@@ -54,6 +55,33 @@ def test_too_tall_item_blocks_the_drawer_and_a_short_one_fits(env, lib, drawer_s
     assert drawer_scene.extras["articulation"].qpos[0] == pytest.approx(drawer_scene.meta["joint_qpos"][0], abs=1e-4)
 
 
+def test_drawer_that_closes_with_the_object_outside_fails(env, lib, drawer_scene):
+    """A can resting on the cabinet's top: stable, and the drawer closes freely, but the can
+    is not inside the closed cabinet."""
+    top = lib.get("cabinet", 0).size[2]
+    out = env.run_trial(drawer_scene, env.make_trial(drawer_scene, [-0.1, 0.0, top], lib.get("can", 0), 0.0, 1.0))
+    assert out.label is False and out.reason == "outside", out
+    assert out.meta["support_link"] == out.meta["surface"] != "drawer_0"
+
+
+def test_reference_mode_holds_the_closed_parts_for_5000_steps(lib, drawer_scene):
+    ref = make_env("fitting", lib, {"reference_mode": True})
+    point, _ = _on_drawer(drawer_scene, lib, -0.15)
+    fits = ref.run_trial(drawer_scene, ref.make_trial(drawer_scene, point, lib.get("can", 0), 0.0, 1.0))
+    assert fits.label is True and fits.reason == "closed", fits
+    assert fits.meta["close_steps"] >= 5000 and fits.meta["steps"] == 12002
+
+
+def test_opened_parts_open_to_a_random_degree(env, lib):
+    cabinet = lib.get("cabinet", 0)
+    scene = env.build_scene(np.random.default_rng(4), SPLIT, heavy=cabinet, open_joints=["drawer_0_joint"])
+    assert isinstance(scene, SceneInstance), scene
+    fraction = scene.meta["open_fraction"][0]
+    assert 0.0 < fraction < 1.0 and scene.meta["open_fraction"][1] == 0.0
+    full = next(p for p in cabinet.parts if p.link == "drawer_0").limits[1]
+    assert scene.meta["joint_qpos"][0] == pytest.approx(fraction * full, abs=1e-6)
+
+
 def test_masks_exclude_the_top(env, drawer_scene):
     from sim_datagen.camera import Camera
     cam = Camera(fps_pool=2)
@@ -68,6 +96,6 @@ def test_masks_exclude_the_top(env, drawer_scene):
 
 
 def test_small_run_yields_positives_and_negatives(env):
-    outcomes, _, _ = small_run(env, SPLIT, seed=3, scenes=3, trials_per_scene=8)
+    outcomes, _, _ = small_run(env, SPLIT, seed=5, scenes=4, trials_per_scene=10)
     labels = [o.label for _, o in outcomes]
     assert True in labels and False in labels, [(o.label, o.reason) for _, o in outcomes]

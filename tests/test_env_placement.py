@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from sim_datagen.envs import LABEL_CLUTTER, LABEL_HEAVY, SceneInstance, make_env
+from sim_datagen.envs.heavy import hold_joints
 from sim_datagen.physics import entity_world_meshes
 
 from env_small_run import small_run
@@ -18,10 +19,11 @@ def env(lib):
 
 @pytest.fixture(scope="module")
 def table_scene(env, lib):
-    """Table 0 (no parts), three hand-placed clutter items: a bottle, a bowl and a can."""
+    """Table 0 (no parts), four hand-placed clutter items: a bottle, a bowl, a can and a flat box."""
     clutter = [{"asset": lib.get("bottle", 0), "xy": [0.0, 0.35]},
                {"asset": lib.get("bowl", 0), "xy": [0.0, -0.35]},
-               {"asset": lib.get("can", 0), "xy": [0.1, 0.0]}]
+               {"asset": lib.get("can", 0), "xy": [0.1, 0.0]},
+               {"asset": lib.get("box", 2), "xy": [-0.12, -0.6], "yaw": np.pi / 2}]
     scene = env.build_scene(np.random.default_rng(0), SPLIT, heavy=lib.get("table", 0), clutter=clutter)
     assert isinstance(scene, SceneInstance), scene
     assert scene.meta["clutter_removed"] == {"start_collision": 0, "fell": 0, "no_surface": 0}
@@ -111,17 +113,83 @@ def test_small_run_yields_positives_and_negatives(env):
         assert trial.point_index >= 0
 
 
-def test_sleep_shortcut_gives_the_labels_of_the_full_step_count(lib, table_scene):
-    """use_sleep=False runs all 2000 + 10000 steps, as the reference code; same labels."""
-    full = make_env("placement", lib, {"use_sleep": False})
+def test_clutter_count_is_zero_to_fifteen(env):
+    assert env.config["max_clutter"] == 15
+
+
+def test_object_resting_on_a_clutter_item_is_off_the_surface(env, lib, table_scene):
+    """Criterion "finally stays on the countertop": a mug that ends resting stably on a flat
+    box fails when it was dropped for the table (it slid onto clutter), and succeeds when
+    the box itself was the surface under p."""
+    box = _clutter(table_scene, "box")
+    bp = np.asarray(box.pose.p)
+    point = [bp[0], bp[1], _top_of(box)]
+    mug = lib.get("mug", 0)
+    on_box = env.run_trial(table_scene, env.make_trial(table_scene, point, mug, 0.0, 1.0))
+    assert on_box.label is True, on_box
+    assert on_box.meta["surface"] == box.name and box.name in on_box.meta["resting_on"]
+    table = lib.get("table", 0).name
+    slid = env.run_trial(table_scene, env.make_trial(table_scene, point, mug, 0.0, 1.0, surface=table))
+    assert slid.label is False and slid.reason == "off_surface", slid
+    assert table not in slid.meta["resting_on"]
+
+
+@pytest.fixture(scope="module")
+def drawer_scene(env, lib):
+    """Cabinet 0 in placement: its drawer fully open, the door closed, no clutter."""
+    scene = env.build_scene(np.random.default_rng(0), SPLIT, heavy=lib.get("cabinet", 0), clutter=0,
+                            joint_fractions=[1.0, 0.0])
+    assert isinstance(scene, SceneInstance), scene
+    return scene
+
+
+def _creeping_drawer(scene, speed):
+    """A restore hook that drives drawer 0 at ``speed`` m/s (a stiff velocity drive; the
+    drawer's friction keeps it somewhat slower)."""
+    art = scene.extras["heavy"]
+    joint = next(j for j in art.active_joints if j.name == "drawer_0_joint")
+
+    def creep():
+        joint.set_drive_properties(0.0, 1e5)
+        joint.set_drive_velocity_target(float(speed))
+    return creep
+
+
+def test_object_on_a_slowly_creeping_drawer_fails(lib, drawer_scene):
+    """A drawer creeping shut at ~0.15 mm/s moves the mug < 1 mm in phase 1 (allowed) and
+    > 1e-4 m early in phase 2: a failure, in the fast path and in reference mode; the same
+    mug on the same drawer held still is stable."""
+    import sapien
+    art = drawer_scene.extras["heavy"]
+    link = next(l for l in art.links if l.name == "drawer_0")
+    point = np.asarray((link.entity_pose * sapien.Pose([-0.2, 0.0, 0.016])).p)
+    hooks = drawer_scene.extras.setdefault("restore_hooks", [])
+    hooks.append(_creeping_drawer(drawer_scene, -2e-4))
+    try:
+        labels = {}
+        for name, cfg in (("fast", {}), ("reference", {"reference_mode": True})):
+            env = make_env("placement", lib, cfg)
+            labels[name] = env.run_trial(drawer_scene, env.make_trial(drawer_scene, point, lib.get("mug", 0), 0.0, 1.0))
+    finally:
+        hooks.pop()
+        hold_joints(art, drawer_scene.meta["joint_qpos"], set_qpos=False)
+    drawer_scene.restore()
+    for name in ("fast", "reference"):
+        assert labels[name].label is False and labels[name].reason == "phase2_moved", (name, labels[name])
+    env = make_env("placement", lib)
+    still = env.run_trial(drawer_scene, env.make_trial(drawer_scene, point, lib.get("mug", 0), 0.0, 1.0))
+    assert still.label is True and still.meta["surface"] == "drawer_0", still
+
+
+def test_reference_mode_runs_every_step(lib, table_scene):
+    """reference_mode: a stable trial runs 1 + 2000 + 10000 steps (+1 for the resting-contact
+    check); the fast path stops phase 2 once the scene sleeps, never in phase 1."""
     top = table_scene.extras["top_z"]
-    hx = lib.get("table", 0).size[0] / 2
-    for point, asset, yaw in (([-0.15, 0.0, top], lib.get("mug", 0), 0.4),
-                              ([hx - 0.01, -0.6, top], lib.get("kettle", 0), np.pi)):
-        trial = full.make_trial(table_scene, point, asset, yaw, 1.0)
-        fast = make_env("placement", lib).run_trial(table_scene, trial)
-        slow = full.run_trial(table_scene, trial)
-        assert slow.label == fast.label, (slow, fast)
-        if slow.label:
-            assert slow.meta["steps"] == 12001 and fast.meta["steps"] < 1000
-            assert slow.meta["final_pose"]["p"] == pytest.approx(fast.meta["final_pose"]["p"], abs=1e-6)
+    ref = make_env("placement", lib, {"reference_mode": True})
+    trial = ref.make_trial(table_scene, [-0.15, 0.0, top], lib.get("mug", 0), 0.4, 1.0)
+    slow = ref.run_trial(table_scene, trial)
+    fast = make_env("placement", lib).run_trial(table_scene, trial)
+    assert slow.label is True and fast.label is True, (slow, fast)
+    assert slow.meta["steps"] == 12002 and "asleep_at" not in slow.meta
+    assert 2001 < fast.meta["asleep_at"] < 3000
+    assert slow.meta["final_pose"]["p"] == pytest.approx(fast.meta["final_pose"]["p"], abs=1e-4)

@@ -176,6 +176,38 @@ def touching(scene, entity, other_name: str, max_separation: float = 1e-3) -> bo
     return False
 
 
+def resting_partners(scene, entity, max_separation: float = 1e-3) -> set[str]:
+    """Names of the entities ``entity`` rests on or leans against, after one more step.
+
+    The body is woken first (PhysX reports no contacts for a sleeping pair) and stepped
+    once; a partner counts with a contact point closer than ``max_separation`` that
+    carries an impulse (resting contact: about m g dt).
+    """
+    rigid_component(entity).wake_up()
+    scene.step()
+    partners: set[str] = set()
+    for other, contact in _contacts_of(scene, entity):
+        for point in contact.points:
+            if point.separation <= max_separation and float(np.linalg.norm(point.impulse)) > 0.0:
+                partners.add(other.entity.name)
+                break
+    return partners
+
+
+def body_under(scene, point, above: float = 5e-3, depth: float = 0.03) -> str | None:
+    """Entity name of the first collision body straight below world ``point`` [3].
+
+    A ray starts ``above`` metres over the point (scan points lie on visual meshes, a
+    hair off the collision shapes) and looks ``above + depth`` metres down; None if it
+    hits nothing.  Call it before the acting object is added.
+    """
+    origin = np.asarray(point, dtype=np.float32) + np.array([0.0, 0.0, above], dtype=np.float32)
+    hit = scene.physx_system.raycast(origin, np.array([0.0, 0.0, -1.0], dtype=np.float32), above + depth)
+    if hit is None or hit.component is None or hit.component.entity is None:
+        return None
+    return hit.component.entity.name
+
+
 def contact_impulses(scene, entity) -> dict[str, float]:
     """Total contact impulse magnitude per partner entity name after the last step."""
     body = rigid_component(entity)

@@ -1,24 +1,35 @@
 """The drop test shared by placement and fitting (paper sec. 4.1, reference thresholds).
 
-The acting object starts 1 cm above the interaction point (r_T(O)) and is released:
+The acting object starts 1 cm above the interaction point p (r_T(O)) and is released.
+It succeeds when all of these hold (the paper's three criteria, the reference's numbers):
 
-1. start collision: after one step, any contact of the acting object (impulse or
-   penetration, :func:`~.checks.contact_partners`) fails the trial;
-2. phase 1 (2000 steps): rotation > 5 deg, horizontal drift > 5 mm, or falling below
-   the scene fails it;
-3. phase 2 (10000 steps): from the pose at the end of phase 1, rotation > 2 deg or any
-   motion > 1e-4 m fails it.
+1. start collision: after one step, no contact of the acting object (impulse or
+   penetration, :func:`~.checks.contact_partners`);
+2. phase 1 (2000 steps): rotation <= 5 deg, horizontal drift <= 5 mm, not below the
+   scene (``min_z``); every step is checked and phase 1 always runs to its end;
+3. phase 2 (10000 steps): from the pose at the end of phase 1, rotation <= 2 deg and
+   motion <= 1e-4 m on every axis;
+4. "finally stays on the countertop": at the end the object rests in contact with the
+   scene body it was dropped on (``target``: the body or link under p), not only with a
+   clutter item it slid onto or with the catch plane (:func:`~.checks.resting_partners`).
 
-Each phase stops as soon as the trial has failed.  Both phases also stop early, as a
-success, once every body in the scene sleeps (checked every 10 steps): a sleeping
-scene cannot move again without an outside push, so the remaining steps would change
-nothing.  ``use_sleep=False`` runs every step, as the reference code (which disabled
-sleeping) did.
+Sleeping.  In the fast path (``use_sleep`` on, ``reference_mode`` off) the acting
+object may sleep only below ``acting_sleep_threshold`` (1e-6 m^2/s^2: it must move
+slower than ~1.4 mm/s for 200 steps; PhysX's default 0.005 lets a body moving at
+0.1 m/s fall asleep; below ~1e-7 the solver's resting jitter keeps most objects awake
+for good), and phase 2 stops early, as a success, once every body of the scene sleeps
+(checked every 10 steps): a sleeping scene cannot move again without an outside push.
+In ``reference_mode`` nothing may sleep (threshold 0 on every dynamic body and link,
+as the reference code's scene), and every step of both phases runs.
 """
 
 from __future__ import annotations
 
-from .checks import PoseWatch, all_asleep, contact_partners
+from contextlib import contextmanager
+
+from sim_datagen.physics.sleeping import sleeping_disabled
+
+from .checks import PoseWatch, all_asleep, contact_partners, resting_partners, rigid_component
 
 DROP_DEFAULTS = {
     "phase1_steps": 2000,
@@ -27,34 +38,61 @@ DROP_DEFAULTS = {
     "phase2_steps": 10000,
     "phase2_max_rot_deg": 2.0,
     "phase2_max_move": 1e-4,
+    # fast path only: the acting object's PhysX sleep threshold (mass-normalised kinetic
+    # energy, m^2/s^2); most resting objects still fall asleep 200 steps after landing
+    "acting_sleep_threshold": 1e-6,
 }
 
 
-def drop_test(scene, entity, config: dict, min_z: float, use_sleep: bool = True) -> tuple[bool, str, dict]:
-    """Run the three checks on ``entity`` (already placed at its start pose).
+def shortcuts_on(config: dict) -> bool:
+    """True when the fast path's exact-by-sleeping shortcuts may be used."""
+    return bool(config["use_sleep"]) and not bool(config.get("reference_mode", False))
+
+
+@contextmanager
+def trial_sleeping(scene, entity, config: dict):
+    """Context around a whole trial (after the acting object was added): reference mode
+    disables sleeping everywhere (thresholds restored on exit); the fast path lowers only
+    the acting object's sleep threshold (see the module docstring)."""
+    if config.get("reference_mode", False):
+        with sleeping_disabled(scene):
+            yield
+    else:
+        rigid_component(entity).set_sleep_threshold(float(config["acting_sleep_threshold"]))
+        yield
+
+
+def drop_test(scene, entity, config: dict, min_z: float, target: str | None) -> tuple[bool, str, dict]:
+    """Run the checks on ``entity`` (already placed at its start pose, inside
+    :func:`trial_sleeping`).
 
     Args:
         scene: the sapien.Scene.
         entity: the acting object's entity.
-        config: thresholds with the keys of :data:`DROP_DEFAULTS`.
+        config: the env config (keys of :data:`DROP_DEFAULTS`, ``use_sleep``,
+            ``reference_mode``).
         min_z: world height below which the object counts as fallen.
-        use_sleep: allow the all-asleep shortcut in phase 2.
+        target: entity name of the scene body (or link) under p; None when nothing was
+            found under p, then any resting contact except the catch plane counts.
 
     Returns:
         (ok, reason, info) with reason ``start_collision`` / ``phase1_<why>`` /
-        ``phase2_<why>`` / ``stable`` and info {'steps': int, 'contacts': [...]}.
+        ``phase2_<why>`` / ``off_surface`` / ``stable`` and info
+        {'steps': int, 'contacts': [...], 'resting_on': [...], 'asleep_at': int}.
     """
+    fast = shortcuts_on(config)
     scene.step()
     steps = 1
     partners = contact_partners(scene, entity)
     if partners:
         return False, "start_collision", {"steps": steps, "contacts": sorted(partners)}
 
+    info: dict = {}
     phases = (("phase1", config["phase1_steps"], config["phase1_max_rot_deg"],
-               {"max_xy": config["phase1_max_xy"]}),
+               {"max_xy": config["phase1_max_xy"]}, False),
               ("phase2", config["phase2_steps"], config["phase2_max_rot_deg"],
-               {"max_xyz": config["phase2_max_move"]}))
-    for name, count, max_rot, limits in phases:
+               {"max_xyz": config["phase2_max_move"]}, fast))
+    for name, count, max_rot, limits, may_stop in phases:
         watch = PoseWatch(entity)
         for i in range(int(count)):
             scene.step()
@@ -62,7 +100,24 @@ def drop_test(scene, entity, config: dict, min_z: float, use_sleep: bool = True)
             why = watch.exceeded(max_rot, min_z=min_z, **limits)
             if why:
                 return False, f"{name}_{why}", {"steps": steps}
-            if use_sleep and i % 10 == 9 and all_asleep(scene):
+            if may_stop and i % 10 == 9 and all_asleep(scene):
                 # nothing moves any more: the remaining steps would see no motion
-                return True, "stable", {"steps": steps, "asleep_at": steps}
-    return True, "stable", {"steps": steps}
+                info["asleep_at"] = steps
+                break
+    resting = resting_partners(scene, entity)
+    steps += 1
+    info.update(steps=steps, resting_on=sorted(resting))
+    if not on_target(resting, target):
+        return False, "off_surface", info
+    return True, "stable", info
+
+
+#: Entity name of placement's catch plane (never a surface an object may rest on).
+CATCH_PLANE = "catch_plane"
+
+
+def on_target(resting: set[str], target: str | None) -> bool:
+    """Criterion 4: resting on ``target`` (or, with no target, on anything but the catch plane)."""
+    if target is None:
+        return bool(resting - {CATCH_PLANE})
+    return target in resting

@@ -1,17 +1,25 @@
 """Fitting: put the acting object inside a drawer/shelf so every part still closes.
 
 Scene: one fixed articulated heavy object with at least one movable part; each part is
-opened fully with probability 1/2 (at least one is opened), as in the reference code.
+opened with probability 1/2 (at least one is opened) to a random degree (a uniform
+fraction of its range: the paper's "randomly opened").
 Before use the scene is checked: the parts hold their start positions, and, without any
 object, every part can be driven closed (else the scene is discarded: the asset blocks
 itself).  Applicable: points below the heavy object's top minus 5 cm; possible: those
 that face up (o2o_core.tasks).
 
-Trial: the drop test of placement (:func:`~.drop.drop_test`), then the acting object is
-attached rigidly to the link it rests on and every joint is driven to its closed
-position.  Success only if all joints reach the closed position within 1e-4 (metres or
-radians) and stay there for ``close_still_steps`` steps within ``close_max_steps``; a
-blocked door or drawer is a failure.
+Trial: the drop test of placement (:func:`~.drop.drop_test`, which also asks that the
+object ends resting on the link under p), then the acting object is attached rigidly to
+that link and every joint is driven to its closed position.  Success only if all joints
+reach the closed position within 1e-4 (metres or radians) and stay there for
+``close_still_steps`` (the reference's 5000) steps within ``close_max_steps``, and the
+acting object then lies inside the closed object's volume (its whole box within the
+heavy object's closed box, ``inside_tolerance``); a blocked door or drawer is a failure.
+
+Fast path vs ``reference_mode``: the fast path stops closing early when the parts stall
+while open for ``close_stall_steps`` (blocked), and as a success once everything sleeps
+with the parts closed; parts may only sleep once closed.  ``reference_mode`` keeps every
+body awake and runs the reference's loop (until 5000 closed steps or 20000 steps).
 """
 
 from __future__ import annotations
@@ -24,8 +32,9 @@ from o2o_core.tasks import task_masks
 
 from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_GROUND, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
-from .checks import all_asleep, contact_impulses, settle
-from .drop import DROP_DEFAULTS, drop_test
+from .acting import collision_vertices
+from .checks import all_asleep, body_under, contact_impulses, quat_to_matrix, settle
+from .drop import DROP_DEFAULTS, drop_test, shortcuts_on, trial_sleeping
 from .heavy import (closed_positions, closing_targets, hold_joints, load_heavy, open_positions,
                     world_bounds)
 
@@ -40,17 +49,19 @@ class FittingEnv(TaskEnv):
         "settle_max_steps": 20000,
         "start_tolerance": 1e-3,       # parts must hold their start position (scene check)
         "close_tolerance": 1e-4,       # closed means within this of the closed position
-        "close_still_steps": 2000,     # reference: 5000; the limit-stopped part does not bounce back
+        "close_still_steps": 5000,     # the reference's 5000 closed steps
         "close_max_steps": 20000,
         "close_overshoot": 0.02,       # closing drives aim this far past the closed limit
         "close_stall_steps": 2000,     # not closed and moved < stall_move over this many steps: blocked
         "stall_move": 1e-4,
+        "inside_tolerance": 5e-3,      # the acting object's box may poke out this far (m)
         "max_heavy_draws": 20,         # draws until a heavy asset with a movable part
     }
 
     # ------------------------------------------------------------------ scene
-    def _build(self, rng, split, heavy=None, open_joints=None):
-        """``heavy``/``open_joints`` (qpos indices or joint names) fix the choices (hand-built cases)."""
+    def _build(self, rng, split, heavy=None, open_joints=None, open_fraction=None):
+        """``heavy``/``open_joints`` (qpos indices or joint names)/``open_fraction`` (of each
+        opened part's range, else uniform random) fix the choices (hand-built cases)."""
         from sim_datagen.physics import entity_world_meshes, make_scene
 
         cfg = self.config
@@ -79,7 +90,8 @@ class FittingEnv(TaskEnv):
             open_mask = np.zeros(dof, dtype=bool)
             for joint in open_joints:     # qpos indices or joint names
                 open_mask[names.index(joint) if isinstance(joint, str) else int(joint)] = True
-        start = np.where(open_mask, opened, closed)
+        fractions = rng.uniform(size=dof) if open_fraction is None else np.full(dof, float(open_fraction))
+        start = np.where(open_mask, closed + fractions * (opened - closed), closed)
 
         t0 = time.perf_counter()
         links = [link.entity for link in art.links[1:]]
@@ -94,6 +106,7 @@ class FittingEnv(TaskEnv):
         ok, _ = self._drive_closed(scene, art, closed, close_to, may_sleep)
         if not ok:
             return Discard("parts_cannot_close")
+        closed_bounds = world_bounds([m for m, _ in entity_world_meshes(art)])
         scene.physx_system.unpack(state)
         hold_joints(art, start, set_qpos=False)
         art.set_sleep_threshold(may_sleep)
@@ -102,12 +115,13 @@ class FittingEnv(TaskEnv):
         bounds = world_bounds([m for m, _ in entity_world_meshes(art)])
         meta = {"scene_category": heavy.category, "scene_index": heavy.index, "scene_seed": heavy.seed,
                 "scene_scale": scale, "joint_qpos": [float(v) for v in start],
-                "closed_qpos": [float(v) for v in closed], "open_mask": [bool(v) for v in open_mask]}
+                "closed_qpos": [float(v) for v in closed], "open_mask": [bool(v) for v in open_mask],
+                "open_fraction": [float(f) if m else 0.0 for f, m in zip(fractions, open_mask)]}
         return SceneInstance(
             scene, [(art, LABEL_HEAVY, heavy.name)], (bounds[0] + bounds[1]) / 2, state,
             seed=0, split=split, meta=meta, timings={"settle": settle_s},
             extras={"articulation": art, "link_labels": link_labels, "closed": closed, "start": start,
-                    "close_to": close_to, "may_sleep": may_sleep,
+                    "close_to": close_to, "may_sleep": may_sleep, "closed_bounds": closed_bounds,
                     "min_z": -0.05, "top_z": float(bounds[1][2]),
                     "restore_hooks": [lambda: hold_joints(art, start, set_qpos=False),
                                       lambda: art.set_sleep_threshold(may_sleep)]})
@@ -126,41 +140,54 @@ class FittingEnv(TaskEnv):
         sim = scene.scene
         art = scene.extras["articulation"]
         c2w = np.asarray(trial.meta["cambase2world"])
+        target = trial.meta.get("surface") or body_under(sim, trial.point_world)
         pos, quat = start_root_pose(self.spec, trial.acting, trial.yaw, trial.scale, trial.point_world, c2w)
         entity = spawn_item(sim, trial.acting, pos, quat, trial.scale, "acting")
         scene.extras["acting_entity"] = entity
         meta = {"start_pose": pose_dict(entity), "acting_category": trial.acting.category,
-                "acting_index": trial.acting.index}
+                "acting_index": trial.acting.index, "surface": target}
         t1 = time.perf_counter()
-        ok, reason, info = drop_test(sim, entity, cfg, scene.extras["min_z"], use_sleep=cfg["use_sleep"])
-        meta.update(info)
-        if ok:
-            ok, reason, close_info = self._close_with_object(sim, art, entity, scene.extras["closed"],
-                                                             scene.extras["close_to"], scene.extras["may_sleep"])
-            meta.update(close_info)
+        with trial_sleeping(sim, entity, cfg):
+            ok, reason, info = drop_test(sim, entity, cfg, scene.extras["min_z"], target)
+            meta.update(info)
+            if ok:
+                ok, reason, close_info = self._close_with_object(sim, art, entity, target, scene.extras)
+                meta.update(close_info)
+        if ok and not self._inside(entity, trial, scene.extras["closed_bounds"]):
+            ok, reason = False, "outside"
         meta["final_pose"] = pose_dict(entity)
         t2 = time.perf_counter()
         steps = meta["steps"] + meta.get("close_steps", 0)
         return ok, reason, meta, {"spawn": t1 - t0, "simulate": t2 - t1, "steps": steps}
 
-    def _close_with_object(self, sim, art, entity, closed, close_to, may_sleep: float):
-        """Attach ``entity`` to the link it rests on, drive all joints closed -> (ok, reason, info)."""
+    def _inside(self, entity, trial, closed_bounds) -> bool:
+        """The acting object's world box lies within the heavy object's closed box."""
+        pose = entity.pose
+        verts = collision_vertices(trial.acting, trial.scale) @ quat_to_matrix(pose.q).T + np.asarray(pose.p)
+        tol = float(self.config["inside_tolerance"])
+        return bool((verts.min(0) >= closed_bounds[0] - tol).all() and (verts.max(0) <= closed_bounds[1] + tol).all())
+
+    def _close_with_object(self, sim, art, entity, target, extras):
+        """Attach ``entity`` to the link it rests on (``target``, the link under p; else the
+        link pushing hardest), drive all joints closed -> (ok, reason, info)."""
         import sapien
 
-        sim.step()
-        impulses = contact_impulses(sim, entity)
         links = {link.entity.name: link for link in art.links}
-        touching = {name: imp for name, imp in impulses.items() if name in links}
-        if not touching:
-            return False, "no_support", {"support_link": None}
-        support = links[max(touching, key=touching.get)]
+        if target in links:
+            support = links[target]
+        else:
+            sim.step()
+            touching = {name: imp for name, imp in contact_impulses(sim, entity).items() if name in links}
+            if not touching:
+                return False, "no_support", {"support_link": None}
+            support = links[max(touching, key=touching.get)]
         rel = support.entity_pose.inv() * entity.pose
         drive = sim.create_drive(support.entity, rel, entity, sapien.Pose())
         for axis in "xyz":
             getattr(drive, f"set_limit_{axis}")(0.0, 0.0)
         drive.set_limit_twist(0.0, 0.0)
         drive.set_limit_cone(0.0, 0.0)
-        ok, steps = self._drive_closed(sim, art, closed, close_to, may_sleep)
+        ok, steps = self._drive_closed(sim, art, extras["closed"], extras["close_to"], extras["may_sleep"])
         info = {"support_link": support.name, "close_steps": steps}
         if ok:
             return True, "closed", info
@@ -168,9 +195,10 @@ class FittingEnv(TaskEnv):
 
     def _drive_closed(self, sim, art, closed, close_to, may_sleep: float) -> tuple[bool, int]:
         """Drive every joint towards ``close_to`` -> (all within tolerance of ``closed`` for
-        ``close_still_steps``, steps).  Stops early when the parts stall while open, or,
-        as a success, once everything sleeps with the parts closed (nothing can move)."""
+        ``close_still_steps``, steps).  Fast path only: stops early when the parts stall
+        while open, or, as a success, once everything sleeps with the parts closed."""
         cfg = self.config
+        fast = shortcuts_on(cfg)
         # a driven part creeping to its target falls asleep short of it (PhysX sleeps on
         # low kinetic energy; drives do not wake it), so parts may only sleep once closed
         art.set_sleep_threshold(0.0)
@@ -182,16 +210,16 @@ class FittingEnv(TaskEnv):
             sim.step()
             qpos = np.array(art.qpos)
             if np.abs(qpos - closed).max() < cfg["close_tolerance"]:
-                if still == 0 and cfg["use_sleep"]:
+                if still == 0 and fast:
                     art.set_sleep_threshold(may_sleep)
                 still += 1
-                if still >= cfg["close_still_steps"] or (cfg["use_sleep"] and still % 50 == 0 and all_asleep(sim)):
+                if still >= cfg["close_still_steps"] or (fast and still % 50 == 0 and all_asleep(sim)):
                     return True, step
             else:
-                if still and cfg["use_sleep"]:
+                if still and fast:
                     art.set_sleep_threshold(0.0)
                 still = 0
-            if step % window == 0:
+            if fast and step % window == 0:
                 # open and (almost) not moving over a whole window: the part is blocked
                 if still == 0 and np.abs(qpos - mark).max() < cfg["stall_move"]:
                     return False, step

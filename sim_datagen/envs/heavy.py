@@ -108,13 +108,15 @@ def closing_targets(closed: np.ndarray, opened: np.ndarray, overshoot: float) ->
 
 
 def hold_joints(art, targets: np.ndarray, set_qpos: bool = True) -> None:
-    """Set joint drives (and optionally the joint positions) to ``targets`` [dof]."""
+    """Set joint drives to hold ``targets`` [dof] (velocity target 0), and optionally the
+    joint positions."""
     joints = movable_joints(art)
     if len(joints) != len(targets):
         raise ValueError(f"{len(joints)} joints but {len(targets)} targets")
     for joint, target in zip(joints, targets):
         joint.set_drive_property(JOINT_STIFFNESS, JOINT_DAMPING)
         joint.set_drive_target(float(target))
+        joint.set_drive_velocity_target(0.0)
     if set_qpos and len(joints):
         art.set_qpos(np.asarray(targets, dtype=np.float32))
         art.set_qvel(np.zeros(len(joints), dtype=np.float32))

@@ -2,13 +2,15 @@
 
 Scene: a fixed heavy object of the split's heavy categories at the origin (one static
 body when it has no movable parts), each part closed or opened to a random degree with
-equal probability, then 0..``max_clutter`` clutter items (the split's item categories)
+equal probability, then 0..``max_clutter`` (the paper's 15) clutter items (the split's item categories)
 dropped one by one on random exposed up-facing surfaces and left to settle; an item
 that collides at its start is removed, as is one that falls off.  The whole scene must
 come to rest (5000 still steps within 20000), else the scene is discarded.
 
 Trial: the acting object (random yaw and scale) starts with its cambase box centre at
-p + r_T(O) (1 cm above p) and is released; :func:`~.drop.drop_test` decides.
+p + r_T(O) (1 cm above p) and is released; :func:`~.drop.drop_test` decides, with the
+scene body under p (:func:`~.checks.body_under`; a hand-built trial may name it in
+``trial.meta['surface']``) as the surface the object must end resting on.
 Applicable: every point; possible: up-facing points (o2o_core.tasks).
 """
 
@@ -20,8 +22,8 @@ import numpy as np
 
 from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_CLUTTER, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
-from .checks import all_asleep, contact_partners, settle
-from .drop import DROP_DEFAULTS, drop_test
+from .checks import all_asleep, body_under, contact_partners, settle
+from .drop import DROP_DEFAULTS, drop_test, trial_sleeping
 from .heavy import (closed_positions, exposed_up_samples, has_movable_part, hold_joints, load_heavy,
                     load_static_heavy, open_positions, surface_below, world_bounds)
 
@@ -35,7 +37,7 @@ class PlacementEnv(TaskEnv):
     task = "placement"
     DEFAULTS = {
         **DROP_DEFAULTS,
-        "max_clutter": 14,               # clutter count is uniform in [0, max_clutter]
+        "max_clutter": 15,               # clutter count is uniform in [0, max_clutter] (paper: 0-15)
         "open_probability": 0.5,         # per part: opened to a random degree, else closed
         "clutter_drop_steps": 2000,      # steps after each clutter item (reference: 2000)
         "clutter_scale_range": (0.8, 1.2),
@@ -135,15 +137,16 @@ class PlacementEnv(TaskEnv):
     def _simulate(self, scene, trial):
         t0 = time.perf_counter()
         c2w = np.asarray(trial.meta["cambase2world"])
+        target = trial.meta.get("surface") or body_under(scene.scene, trial.point_world)
         pos, quat = start_root_pose(self.spec, trial.acting, trial.yaw, trial.scale, trial.point_world, c2w)
         entity = spawn_item(scene.scene, trial.acting, pos, quat, trial.scale, "acting")
         scene.extras["acting_entity"] = entity
         start = pose_dict(entity)
         t1 = time.perf_counter()
-        ok, reason, info = drop_test(scene.scene, entity, self.config, scene.extras["min_z"],
-                                     use_sleep=self.config["use_sleep"])
+        with trial_sleeping(scene.scene, entity, self.config):
+            ok, reason, info = drop_test(scene.scene, entity, self.config, scene.extras["min_z"], target)
         t2 = time.perf_counter()
-        meta = {"start_pose": start, "final_pose": pose_dict(entity), **info,
+        meta = {"start_pose": start, "final_pose": pose_dict(entity), "surface": target, **info,
                 "acting_category": trial.acting.category, "acting_index": trial.acting.index}
         return ok, reason, meta, {"spawn": t1 - t0, "simulate": t2 - t1, "steps": info["steps"]}
 

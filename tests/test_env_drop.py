@@ -1,0 +1,61 @@
+"""The drop test on hand-built scenes: slow creep, the resting surface, sleeping."""
+
+import numpy as np
+import pytest
+import sapien
+
+from sim_datagen.envs.checks import rigid_component
+from sim_datagen.envs.drop import DROP_DEFAULTS, drop_test, trial_sleeping
+from sim_datagen.physics import apply_paper_settings, load_item, make_scene
+
+CONFIG = {**DROP_DEFAULTS, "use_sleep": True, "reference_mode": False}
+
+
+def _slippery_slab_with_mug(lib, speed):
+    """A frictionless static slab and a frictionless mug resting on it, sliding at ``speed`` m/s."""
+    scene = make_scene(ground=False)
+    sapien.physx.set_default_material(0.0, 0.0, 0.0)
+    try:
+        builder = scene.create_actor_builder()
+        builder.add_box_collision(sapien.Pose([0, 0, -0.05]), [1.0, 1.0, 0.05])
+        builder.build_static(name="slab")
+        mug = load_item(scene, lib.get("mug", 0), sapien.Pose([0.0, 0.0, 1e-4]))
+    finally:
+        apply_paper_settings()
+    mug.set_name("acting")
+    for _ in range(50):                    # let it come to rest on the slab
+        scene.step()
+    rigid_component(mug).set_linear_velocity([speed, 0.0, 0.0])
+    return scene, mug
+
+
+@pytest.mark.parametrize("config, label", [
+    ({}, False),                                        # fast path: the creep keeps the mug awake
+    ({"reference_mode": True}, False),                  # reference: nothing sleeps
+    ({"acting_sleep_threshold": 0.005}, True),          # PhysX's default threshold freezes the creep
+])
+def test_an_object_creeping_at_two_millimetres_per_second_fails(lib, config, label):
+    """A frictionless mug sliding at 2 mm/s passes 5 mm of drift 2.5 s into phase 1: a failure.
+    With PhysX's default sleep threshold (0.005, ~0.1 m/s) it falls asleep 200 steps after
+    it starts sliding, 0.8 mm on, and the creep stops: the shortcut the fast path must not
+    take (its threshold, 1e-6, keeps bodies faster than ~1.4 mm/s awake)."""
+    scene, mug = _slippery_slab_with_mug(lib, 2e-3)
+    cfg = {**CONFIG, **config}
+    with trial_sleeping(scene, mug, cfg):
+        ok, reason, info = drop_test(scene, mug, cfg, min_z=-0.5, target="slab")
+    assert ok is label, (reason, info)
+    if not label:
+        assert reason == "phase1_drift"
+    # reference mode put every sleep threshold back on exit
+    assert rigid_component(mug).get_sleep_threshold() == pytest.approx(cfg["acting_sleep_threshold"]
+                                                                      if not cfg["reference_mode"] else 0.005)
+
+
+def test_a_resting_object_must_touch_the_target_surface(lib):
+    scene, mug = _slippery_slab_with_mug(lib, 0.0)
+    with trial_sleeping(scene, mug, CONFIG):
+        assert drop_test(scene, mug, CONFIG, min_z=-0.5, target="slab")[:2] == (True, "stable")
+    scene, mug = _slippery_slab_with_mug(lib, 0.0)
+    with trial_sleeping(scene, mug, CONFIG):
+        ok, reason, info = drop_test(scene, mug, CONFIG, min_z=-0.5, target="table")
+    assert (ok, reason) == (False, "off_surface") and info["resting_on"] == ["slab"]
