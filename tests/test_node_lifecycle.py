@@ -124,11 +124,19 @@ def test_2_configure_fails_on_bad_weights_and_says_why(client, node):
 
 
 def test_3_configure_loads_the_weights_but_starts_nothing(client, weights, node):
-    assert client.set_parameters({"weights": weights}) == (True, "")
+    from o2o_core.cpu_features import cpu_features
+
+    # while unconfigured a parameter change is only validated; bf16 also checks the fallback
+    assert client.set_parameters({"weights": weights, "dtype": "bf16"}) == (True, "")
     assert client.change_state("configure") is True
     assert client.lifecycle_state() == "inactive"
     values = _diagnostics_after(client, lambda v: v.get("state") == "inactive" and v["model_id"])
-    assert values["model_id"] and values["_level"] == 0 and values["dtype"] in ("fp32", "bf16")
+    assert values["model_id"] and values["_level"] == 0
+    if cpu_features().native_bf16:
+        assert values["dtype"] == "bf16" and values["dtype_fallback"] == ""
+    else:  # emulated bf16 would be slow: fp32, one warning in the log and the reason on /diagnostics
+        assert values["dtype"] == "fp32" and "no native bf16" in values["dtype_fallback"]
+        assert node[1].read_text().count("[dtype_fallback]") == 1
     assert client.spin_until(lambda: _stopped(client), 3.0)
 
 
