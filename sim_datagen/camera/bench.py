@@ -38,9 +38,9 @@ def bench_scene():
     return [(ground, 0), (table, 1)] + [(mesh, 2 + i) for i, mesh in enumerate(items)]
 
 
-def _timed(fn) -> float:
+def _timed(fn, *args) -> float:
     start = time.perf_counter()
-    fn()
+    fn(*args)
     return time.perf_counter() - start
 
 
@@ -63,11 +63,11 @@ def run(repeats: int = 7, size: int = 448, points: int = 10000, seed: int = 0) -
     result = {"cpu": cpu_features().model, "size": size, "points": points, "repeats": repeats}
     times = {b: {"scan": [], "render": []} for b in backends}
     for b in backends:
-        result[f"{b}_warmup_s"] = round(_timed(lambda: cams[b].render(meshes, poses[0])), 2)
+        result[f"{b}_warmup_s"] = round(_timed(cams[b].render, meshes, poses[0]), 2)
     for i, pose in enumerate(poses[1:]):
         for b in backends:
-            times[b]["render"].append(_timed(lambda: cams[b].render(meshes, pose)))
-            times[b]["scan"].append(_timed(lambda: cams[b].scan(meshes, pose, points, np.random.default_rng(i))))
+            times[b]["render"].append(_timed(cams[b].render, meshes, pose))
+            times[b]["scan"].append(_timed(cams[b].scan, meshes, pose, points, np.random.default_rng(i)))
         print(f"[camera bench] viewpoint {i + 1}/{repeats}", file=sys.stderr, flush=True)
     for b in backends:
         result[f"{b}_scan_ms"] = round(1e3 * statistics.median(times[b]["scan"]), 1)
