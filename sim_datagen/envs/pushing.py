@@ -36,6 +36,28 @@ from .base import LABEL_ITEM, Discard, SceneInstance, TaskEnv
 from .checks import contact_partners, settle, tilt_cos
 
 
+def _entity_collision_vertices(entity) -> np.ndarray:
+    """[v, 3] vertices of an entity's convex collision shapes in its own frame (scaled)."""
+    from .checks import rigid_component
+
+    out = []
+    for shape in rigid_component(entity).collision_shapes:
+        local = shape.local_pose.to_transformation_matrix()
+        v = np.asarray(shape.vertices, dtype=np.float64) * np.asarray(shape.scale, dtype=np.float64)
+        out.append(v @ local[:3, :3].T + local[:3, 3])
+    return np.concatenate(out)
+
+
+def _boxes_meet(reach, done, end, margin: float) -> bool:
+    """Does the pusher's box, swept from offset ``done`` to ``end`` [3] of its start box,
+    come within ``margin`` of the scene object's box?  ``reach``: ((lo, hi) pusher at
+    start, (lo, hi) object), world frame."""
+    (plo, phi), (olo, ohi) = reach
+    lo = plo + np.minimum(done, end) - margin
+    hi = phi + np.maximum(done, end) + margin
+    return bool(np.all(lo <= ohi) and np.all(olo <= hi))
+
+
 def _sleeping():
     from sim_datagen.physics import sleeping
     return sleeping
@@ -74,6 +96,8 @@ class PushingEnv(TaskEnv):
         "rest_still_steps": 500,      # after the push: still steps that count as resting
         "max_steps": 20000,
         "ground_friction": None,      # None: the paper's 4.0 (the global default material)
+        "reach_margin": 0.02,         # m: gap that counts as "the pusher may still touch" (early exit)
+        "reach_check_every": 10,      # steps between the early exit's box tests (the untouched watch runs every step)
     }
 
     def _build(self, rng, split, item=None, yaw: float | None = None, scale: float | None = None):
@@ -144,8 +168,16 @@ class PushingEnv(TaskEnv):
             meta["steps"] = steps
             return False, "start_collision", meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1,
                                                      "steps": steps}
-        steps += self._push(sim, pusher, pos, quat, forward)
         reference = bool(cfg["reference_mode"])
+        pushed, missed = self._push(sim, pusher, pos, quat, forward, target, trial, early=not reference)
+        steps += pushed
+        if missed:
+            # untouched, at rest, and out of the pusher's remaining reach: it stays where it is
+            meta.update({"steps": steps, "final_pose": pose_dict(pusher), "scene_final_pose": pose_dict(target),
+                         "early_exit": "pusher_cannot_reach"})
+            label, reason, judged = self._judge(p0, q0, target.pose, forward)
+            meta.update(judged)
+            return label, reason, meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
         # reference mode: the reference's 5000 still steps, no all-asleep shortcut
         still = cfg["settle_still_steps"] if reference else cfg["rest_still_steps"]
         rested, rest_steps = settle(sim, [target], still, max(1, cfg["max_steps"] - steps),
@@ -159,19 +191,54 @@ class PushingEnv(TaskEnv):
         meta.update(judged)
         return label, reason, meta, timings
 
-    def _push(self, sim, pusher, pos, quat, forward) -> int:
-        """Move the kinematic pusher ``push_distance`` along ``forward``; returns steps taken."""
+    def _push(self, sim, pusher, pos, quat, forward, target, trial, early: bool) -> tuple[int, bool]:
+        """Move the kinematic pusher ``push_distance`` along ``forward`` -> (steps, missed).
+
+        With ``early``, ``missed`` ends the push as soon as the outcome is decided: the scene
+        object has not moved since the start (checked every step: more than 1e-5 m or
+        0.01 deg ever ends the watch; that is monotone) and the pusher's box swept over the
+        rest of its path, grown by ``reach_margin``, does not meet the object's box (tested
+        every ``reach_check_every`` steps).  Nothing else can touch the object, so it stays
+        at rest and the label is "too_short", as after the full push.
+        """
         import sapien
+
+        from .checks import PoseWatch
 
         cfg = self.config
         dt = sim.timestep
         n = max(1, int(round(cfg["push_distance"] / (cfg["push_speed"] * dt))))
         comp = next(c for c in pusher.components if hasattr(c, "set_kinematic_target"))
-        for k in range(1, n + 1):
-            p = np.asarray(pos) + forward * (cfg["push_distance"] * k / n)
-            comp.set_kinematic_target(sapien.Pose(p.astype(np.float32), np.asarray(quat, dtype=np.float32)))
+        q32 = np.asarray(quat, dtype=np.float32)
+        offsets = np.outer(np.arange(1, n + 1) / n * cfg["push_distance"], forward)
+        targets = (np.asarray(pos, dtype=np.float64) + offsets).astype(np.float32)
+        watch = PoseWatch(target) if early else None
+        reach = self._reach_boxes(pusher, target, trial, pos, quat) if early else None
+        every = max(1, int(cfg["reach_check_every"]))
+        for k in range(n):
+            if watch is not None:
+                if watch.exceeded(0.01, max_xyz=1e-5):
+                    watch = None                      # touched: the full push and rest decide
+                elif k % every == 0 and not _boxes_meet(reach, offsets[k - 1] if k else np.zeros(3),
+                                                       offsets[-1], cfg["reach_margin"]):
+                    return k, True
+            comp.set_kinematic_target(sapien.Pose(targets[k], q32))
             sim.step()
-        return n
+        return n, False
+
+    @staticmethod
+    def _reach_boxes(pusher, target, trial, pos, quat):
+        """World boxes (lo, hi) of the pusher at its start pose and of the scene object now."""
+        from .acting import collision_vertices
+        from .checks import quat_to_matrix
+
+        def box(vertices, q, p):
+            pts = vertices @ quat_to_matrix(q).T + np.asarray(p, dtype=np.float64)
+            return pts.min(0), pts.max(0)
+
+        pose = target.pose
+        return (box(collision_vertices(trial.acting, trial.scale), quat, pos),
+                box(_entity_collision_vertices(target), pose.q, pose.p))
 
     def _judge(self, p0, q0, final, forward):
         """(label, reason, info) from the scene object's start and final poses."""
