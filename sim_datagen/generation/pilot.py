@@ -110,7 +110,8 @@ def _duration(s) -> str:
 
 def human_estimate(cfg: GenerationConfig, pilot: dict, est: dict) -> str:
     """A few lines for people (the JSON line that follows holds the same numbers)."""
-    lines = [f"dry run {cfg.task}/{cfg.split}: pilot of {pilot['scenes']} scenes, {pilot['trials']} labelled "
+    lines = [f"dry run {cfg.task}/{cfg.split}: pilot of {pilot['scenes']} scene{'s' * (pilot['scenes'] != 1)}, "
+             f"{pilot['trials']} labelled "
              f"trials, {pilot['positives']} positive ({100 * pilot['positive_rate']:.1f} %, 95 % interval "
              f"{100 * est['positive_rate_95'][0]:.1f}-{100 * est['positive_rate_95'][1]:.1f} %); "
              f"{pilot['trials_per_s_per_worker']:.2f} trials/s per worker (steady), setup {pilot['setup_s']:.1f} s",
