@@ -13,7 +13,10 @@ worker.  Scaling assumption: throughput grows linearly with workers as long as e
 worker has a CPU core of its own (shards share nothing; this is what the generator's
 local and Ray backends do), so local workers count only up to this machine's core count,
 and a Ray cluster's N workers count as N cores as fast as this one.  The 95 % interval of
-the time comes from the Wilson interval of q alone (r varies far less between scenes).
+the time comes from the Wilson interval of q alone.  That interval treats the pilot's
+trials as independent; trials of one scene are not (positive rates differ a lot between
+scenes), so a pilot of few scenes is optimistic about its own precision: give it more
+scenes (``--pilot-scenes``) where the estimate matters.
 """
 
 from __future__ import annotations
