@@ -16,6 +16,8 @@ machine load hits them alike:
 * **reference step**: the same G·Q samples as today's batches, one query per sample
   (each sample its own copy of its group's scene and object), on a second model with the
   same initial weights;
+* ``batch_prep_ms``: median time to prepare one grouped batch from the HDF5 shards
+  (trial reads, subsample, augmentation, collation; the one-query path reads as many trials);
 * ``max_abs_logit_diff``: eval mode, grouped vs per-sample logits of the first batch, on a
   copy of the grouped model whose critic output is rescaled to unit spread over that batch
   (a fresh critic is nearly constant, which would make any difference look small).
@@ -43,11 +45,13 @@ RESULT_KEYS = ("samples_per_s", "reference_samples_per_s", "speedup", "max_abs_l
 
 
 def _synthetic_batches(preset, groups: int, queries: int, count: int, trials_per_scan: int,
-                       objects_per_scan: int | None, seed: int, root: Path) -> list[dict]:
-    """``count`` collated grouped batches of placement drawn from a synthetic split."""
+                       objects_per_scan: int | None, seed: int, root: Path) -> tuple[list[dict], list[float]]:
+    """``count`` collated grouped batches of placement drawn from a synthetic split, and the
+    seconds each took to prepare (trial reads, subsample, augmentation, collation)."""
     from o2o_core.data import TrialDataset
     from o2o_core.training.grouped_samples import GroupedSamples, collate_groups
     from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
+    from o2o_core.training.config import AugmentConfig
     from o2o_core.training.synthetic import write_synthetic_split
 
     split = write_synthetic_split(root, "placement", "bench", scans=max(8, 2 * groups), trials_per_scan=trials_per_scan,
@@ -57,10 +61,14 @@ def _synthetic_batches(preset, groups: int, queries: int, count: int, trials_per
     scan_ids = scan_ids_of(data)
     sampler = GroupedBatchSampler(data.labels, data.scene_categories, scan_ids, groups, queries, count,
                                   seed=seed, augmented_negatives=True)
-    samples = GroupedSamples(data, scan_ids, preset.n_scene, preset.n_object, None)
-    batches = [collate_groups([samples[g] for g in sampler.batch(step)]) for step in range(count)]
+    samples = GroupedSamples(data, scan_ids, preset.n_scene, preset.n_object, AugmentConfig.for_task("placement"))
+    batches, seconds = [], []
+    for step in range(count):
+        t0 = time.perf_counter()
+        batches.append(collate_groups([samples[g] for g in sampler.batch(step)]))
+        seconds.append(time.perf_counter() - t0)
     data.close()
-    return batches
+    return batches, seconds
 
 
 def _unit_spread_copy(model, flat: dict) -> torch.nn.Module:
@@ -104,7 +112,7 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
         print(f"warning: {warning}", file=sys.stderr, flush=True)
     p = get_preset(preset)
     with tempfile.TemporaryDirectory(prefix="o2o-bench-train-") as tmp:
-        batches = _synthetic_batches(p, groups, queries, repeats + 1, trials_per_scan, objects_per_scan, seed,
+        batches, prep_s = _synthetic_batches(p, groups, queries, repeats + 1, trials_per_scan, objects_per_scan, seed,
                                      Path(tmp))
     cpu = torch.device("cpu")
     models, optims = [], []
@@ -148,6 +156,7 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
         "cpu_features": cpu_features().as_dict(), "dtype": dtype, "bf16_requested": bool(bf16),
         "step_ms": 1e3 * grouped_s, "reference_step_ms": 1e3 * reference_s, "repeats": repeats,
         "batch_size": batch_size, "distinct_objects_per_batch": float(np.mean(distinct)),
+        "batch_prep_ms": 1e3 * statistics.median(prep_s),
         "trials_per_scan": trials_per_scan, "objects_per_scan": objects_per_scan,
         "n_scene": p.n_scene, "n_object": p.n_object, "torch": torch.__version__,
         "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
