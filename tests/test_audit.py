@@ -31,6 +31,7 @@ def test_correct_fast_path_agrees_and_rates_match_the_records():
     result, records = run_audit(_fake(), show_progress=False)
     assert result["trials"] == len(records) == 40 and result["scenes"] == 5
     assert result["agreement"] == 1.0 and result["disagreements"] == []
+    assert result["agreement_95"][0] < 1.0 and result["agreement_95"][1] == pytest.approx(1.0)
     assert result["discarded_fast"] > 0                      # the fake discards every 17th point: counted
     labelled = [r["fast"]["label"] for r in records if r["fast"]["label"] is not None]
     assert result["positive_rate"] == pytest.approx(sum(labelled) / len(labelled))

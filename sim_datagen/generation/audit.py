@@ -36,6 +36,7 @@ import numpy as np
 from o2o_core.categories import SPLITS
 from o2o_core.tasks import TASK_NAMES
 
+from .pilot import wilson_interval
 from .plan import DEFAULT_ENV_FACTORY
 from .scenes import next_scene
 
@@ -234,6 +235,8 @@ def summarise(cfg: AuditConfig, jobs_out: list, wall_s: float) -> dict:
         "scenes": len({(r["job"], r["scene_seed"]) for r in records}),
         "trials_per_scene": cfg.trials_per_scene, "workers": cfg.workers, "only_jobs": cfg.only_jobs,
         "agreement": float(np.mean(same)) if records else None,
+        # 95 % Wilson interval (trials taken as independent; those of one scene are not quite)
+        "agreement_95": list(wilson_interval(int(sum(same)), len(records))) if records else None,
         "disagreeing": int(len(records) - sum(same)), "disagreement_kinds": dict(pairs),
         "positive_rate": _rate(fast), "positive_rate_slow": _rate(slow),
         "discarded_fast": int(sum(v is None for v in fast)), "discarded_slow": int(sum(v is None for v in slow)),
@@ -293,7 +296,8 @@ def human_summary(result: dict) -> str:
     lines = [f"audit {result['task']}/{result['split']} seed {result['seed']}: {result['trials']} trials from "
              f"{result['scenes']} scenes",
              f"  agreement {result['agreement']:.3f} ({result['trials'] - result['disagreeing']}/{result['trials']} "
-             f"labels identical; discard = its own label)" if result["trials"] else "  no trials",
+             f"labels identical, 95 % interval {result['agreement_95'][0]:.3f}-{result['agreement_95'][1]:.3f}; "
+             f"discard = its own label)" if result["trials"] else "  no trials",
              f"  positive rate fast {_pct(result['positive_rate'])}, slow {_pct(result['positive_rate_slow'])}; "
              f"discarded fast {result['discarded_fast']}, slow {result['discarded_slow']}"]
     for title, key in (("scene category", "scene_categories"), ("acting category", "acting_categories")):
