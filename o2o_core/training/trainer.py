@@ -7,8 +7,9 @@ balanced, augmented negatives for placement/fitting), or with ``queries > 1`` fr
 :class:`~o2o_core.training.grouped_sampler.GroupedBatchSampler` (the same guarantees, Q
 trials per scan, each scan and acting object encoded once), and are augmented by
 :mod:`o2o_core.training.augment`.  ``amp='bf16'`` autocasts only where it pays: on a CPU
-without native bf16 the run stays float32 and says so once.  Everything random is seeded by ``config.seed`` and the
-step, so a resumed run trains on exactly the batches the uninterrupted one would have.
+without native bf16 the run stays float32 and says so once.  Everything random is seeded
+by ``config.seed`` and the step, so a resumed run trains on exactly the batches the
+uninterrupted one would have.
 """
 
 from __future__ import annotations
@@ -70,6 +71,29 @@ def effective_amp(amp: str, device: torch.device, features=None) -> tuple[str, s
 
     dtype, warning = resolve_cpu_dtype("bf16", features)
     return ("bf16" if dtype == "bf16" else "none"), warning
+
+
+def batch_pipeline(config: TrainConfig, train_data, scene_points, object_points, start_step: int = 0,
+                   rank: int = 0, world_size: int = 1):
+    """(batch sampler, dataset indexed by its items, collate_fn or None, forward(net, batch, device) -> logits [B]).
+
+    ``config.queries == 1``: one query per sample (BalancedBatchSampler, TrainingSamples,
+    the default collation).  ``queries > 1``: grouped batches of ``batch_size / queries``
+    scans (GroupedBatchSampler, GroupedSamples, collate_groups, grouped_logits).
+    """
+    labels = np.asarray(train_data.labels)
+    common = dict(seed=config.seed, augmented_negatives=config.augmented_negatives,
+                  category_balanced=config.category_balanced, start_step=start_step, rank=rank,
+                  world_size=world_size)
+    if config.queries > 1:
+        scan_ids = scan_ids_of(train_data)
+        sampler = GroupedBatchSampler(labels, train_data.scene_categories, scan_ids,
+                                      config.batch_size // config.queries, config.queries, config.steps, **common)
+        return (sampler, GroupedSamples(train_data, scan_ids, scene_points, object_points, config.augment),
+                collate_groups, grouped_logits)
+    sampler = BalancedBatchSampler(labels, train_data.scene_categories, config.batch_size, config.steps, **common)
+    samples = TrainingSamples(train_data, np.flatnonzero(labels == 0), scene_points, object_points, config.augment)
+    return sampler, samples, None, forward_batch
 
 
 def _validate(model, val_data, indices, config, device, scene_points, object_points) -> dict:
@@ -134,24 +158,8 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
     amp, amp_warning = effective_amp(config.amp, device)
     if amp_warning and info.is_main:
         print(f"warning: {amp_warning}", file=sys.stderr, flush=True)
-    labels = np.asarray(train_data.labels)
-    if config.queries > 1:
-        scan_ids = scan_ids_of(train_data)
-        sampler = GroupedBatchSampler(labels, train_data.scene_categories, scan_ids,
-                                      config.batch_size // config.queries, config.queries, config.steps,
-                                      seed=config.seed, augmented_negatives=config.augmented_negatives,
-                                      category_balanced=config.category_balanced, start_step=start_step,
-                                      rank=info.rank, world_size=info.world_size)
-        samples = GroupedSamples(train_data, scan_ids, scene_points, object_points, config.augment)
-        collate, forward = collate_groups, grouped_logits
-    else:
-        sampler = BalancedBatchSampler(labels, train_data.scene_categories, config.batch_size, config.steps,
-                                       seed=config.seed, augmented_negatives=config.augmented_negatives,
-                                       category_balanced=config.category_balanced, start_step=start_step,
-                                       rank=info.rank, world_size=info.world_size)
-        samples = TrainingSamples(train_data, np.flatnonzero(labels == 0), scene_points, object_points,
-                                  config.augment)
-        collate, forward = None, forward_batch
+    sampler, samples, collate, forward = batch_pipeline(config, train_data, scene_points, object_points,
+                                                        start_step, info.rank, info.world_size)
     loader = torch.utils.data.DataLoader(samples, batch_sampler=sampler, num_workers=config.num_workers,
                                          pin_memory=device.type == "cuda", collate_fn=collate)
     net = dist_utils.wrap_model(model, info)
