@@ -1,6 +1,5 @@
 """The drop test on hand-built scenes: slow creep, the resting surface, sleeping."""
 
-import numpy as np
 import pytest
 import sapien
 
