@@ -189,3 +189,26 @@ def test_o2o_node_hands_its_arguments_to_the_node(capsys):
 def test_node_doc_lists_every_parameter():
     doc = (ROOT / "docs" / "node.md").read_text()
     assert all(f"| `{spec.name}` |" in doc for spec in params.PARAMS)
+
+
+def test_predictor_store_caches_and_clear_frees_the_model(tmp_path):
+    """What the managed node's cleanup relies on: after clear() nothing keeps the model alive."""
+    import gc
+    import weakref
+
+    from o2o_afford_ros.models import PredictorStore
+    from o2o_core.checkpoint import save_checkpoint
+    from o2o_core.inference.benchmark import TINY
+    from o2o_core.inference.random_model import randomised_model
+
+    path, _ = save_checkpoint(tmp_path / "tiny", randomised_model("ours", TINY, "placement", seed=0), {})
+    store = PredictorStore()
+    pred = store.get("placement", str(path), "cpu", "fp32")
+    assert store.get("placement", str(path), "cpu", "fp32") is pred  # cached
+    alive = weakref.ref(pred)
+    del pred
+    gc.collect()
+    assert alive() is not None  # the cache holds it
+    store.clear()
+    gc.collect()
+    assert alive() is None
