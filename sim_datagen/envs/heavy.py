@@ -123,9 +123,10 @@ def hold_joints(art, targets: np.ndarray, set_qpos: bool = True) -> None:
 
 
 def exposed_up_samples(meshes, count: int, rng: np.random.Generator, min_clearance: float = 0.05,
-                       candidates: int = 32) -> np.ndarray:
-    """[k <= count, 3] random up-facing surface points with at least ``min_clearance`` of free
-    space straight above them (no face of ``meshes`` closer along +z).
+                       candidates: int = 32, blockers=None) -> np.ndarray:
+    """[k <= count, 3] random up-facing surface points of ``meshes`` with at least
+    ``min_clearance`` of free space straight above them (no face of ``meshes`` or of
+    ``blockers``, extra world meshes, closer along +z).
 
     Up-facing faces hidden inside geometry (a table leg's top under the table top, a tray
     bottom inside a closed drawer) have no such space; dropping an item there only produces
@@ -134,7 +135,7 @@ def exposed_up_samples(meshes, count: int, rng: np.random.Generator, min_clearan
     pts = up_facing_samples(meshes, max(candidates, count), rng)
     if len(pts) == 0:
         return pts
-    merged = trimesh.util.concatenate(list(meshes))
+    merged = trimesh.util.concatenate(list(meshes) + list(blockers or ()))
     origins = pts + np.array([0.0, 0.0, 1e-3])
     ups = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
     hits, ray_idx, _ = merged.ray.intersects_location(origins, ups, multiple_hits=False)

@@ -41,6 +41,10 @@ class PlacementEnv(TaskEnv):
         "open_probability": 0.5,         # per part: opened to a random degree, else closed
         "clutter_drop_steps": 2000,      # steps after each clutter item (reference: 2000)
         "clutter_scale_range": (0.8, 1.2),
+        # free space above a clutter drop point (m); inf: open to the sky, as the surfaces a
+        # camera above the scene sees (an item dropped under a shelf mostly starts in collision)
+        "clutter_clearance": float("inf"),
+        "clutter_tries": 5,              # drop points tried per item before it is given up (start collision)
         "heavy_scale_range": (1.0, 1.0),
         "settle_still_steps": 5000,
         "settle_max_steps": 20000,
@@ -80,25 +84,38 @@ class PlacementEnv(TaskEnv):
         items, removed = [], {"start_collision": 0, "fell": 0, "no_surface": 0}
         for i, fixed in enumerate(plan):
             surfaces = [m for m, _ in entity_world_meshes(art)]
-            surfaces += [m for item in items if item[0].pose.p[2] > min_z      # not the fallen ones
-                         for m, _ in entity_world_meshes(item[0])]
+            others = [m for item in items if item[0].pose.p[2] > min_z      # not the fallen ones
+                      for m, _ in entity_world_meshes(item[0])]
             if fixed is None:
-                pts = exposed_up_samples(surfaces, 1, rng)
                 asset = self.assets.sample(rng, split, heavy=False)
                 yaw = float(rng.uniform(0, 2 * np.pi))
                 s = float(rng.uniform(*cfg["clutter_scale_range"]))
+                tries = int(cfg["clutter_tries"])
             else:
-                pts = surface_below(surfaces, fixed["xy"])
                 asset, yaw, s = fixed["asset"], float(fixed.get("yaw", 0.0)), float(fixed.get("scale", 1.0))
-            if len(pts) == 0:
-                removed["no_surface"] += 1
-                continue
-            pos, quat = start_root_pose(self.spec, asset, yaw, s, pts[0], np.eye(4))
-            entity = spawn_item(scene, asset, pos, quat, s, f"clutter-{i}")
-            scene.step()
-            if contact_partners(scene, entity):
+                tries = 1
+            entity = None
+            for _ in range(tries):
+                if fixed is None:
+                    pts = exposed_up_samples(surfaces, 1, rng, min_clearance=cfg["clutter_clearance"],
+                                             blockers=others)
+                else:
+                    pts = surface_below(surfaces + others, fixed["xy"])
+                if len(pts) == 0:
+                    removed["no_surface"] += 1
+                    break
+                pos, quat = start_root_pose(self.spec, asset, yaw, s, pts[0], np.eye(4))
+                before = scene.physx_system.pack()
+                entity = spawn_item(scene, asset, pos, quat, s, f"clutter-{i}")
+                scene.step()
+                if not contact_partners(scene, entity):
+                    break
+                # undo the step: resolving the overlap flings the items it hit (metres away)
                 scene.remove_entity(entity)
+                scene.physx_system.unpack(before)
+                entity = None
                 removed["start_collision"] += 1
+            if entity is None:
                 continue
             items.append((entity, asset, s))
             for step in range(1, int(cfg["clutter_drop_steps"]) + 1):
