@@ -215,6 +215,8 @@ class PushingEnv(TaskEnv):
         watch = PoseWatch(target) if early else None
         reach = self._reach_boxes(pusher, target, trial, pos, quat) if early else None
         every = max(1, int(cfg["reach_check_every"]))
+        step = sim.physx_system.step                  # what sim.step() calls, without its lookup
+        set_target = comp.set_kinematic_target
         for k in range(n):
             if watch is not None:
                 if watch.exceeded(0.01, max_xyz=1e-5):
@@ -222,8 +224,8 @@ class PushingEnv(TaskEnv):
                 elif k % every == 0 and not _boxes_meet(reach, offsets[k - 1] if k else np.zeros(3),
                                                        offsets[-1], cfg["reach_margin"]):
                     return k, True
-            comp.set_kinematic_target(sapien.Pose(targets[k], q32))
-            sim.step()
+            set_target(sapien.Pose(targets[k], q32))
+            step()
         return n, False
 
     @staticmethod

@@ -19,7 +19,9 @@ stacked acting object's box centre (weight ``near_fraction``), so that points un
 scene object, where positives lie, are drawn often enough.  The acting object keeps its
 stacked orientation and height and is put **exactly at p**: its cambase box centre is over
 p (``r_z = s_z/2``; p is the scan point itself, so the point stored with the trial is where
-the object was).  The scene object starts at its stacked pose and is released.
+the object was).  The scene object starts at its stacked pose and is released.  Each trial
+runs in a fresh physics scene (:meth:`StackingEnv.trial_scene`), so trials do not depend on
+the ones before them.
 
 Success, judged on the acting object as the paper states ("no big pose change"): no start
 overlap (> 1 mm) with the scene object, and for all ``max_steps`` steps the acting object
@@ -125,7 +127,7 @@ class StackingEnv(TaskEnv):
         hi = np.max([m.bounds[1] for m in meshes], axis=0)
         comp = next(c for c in obj.components if hasattr(c, "set_kinematic"))
         extras = {"scene_entity": obj, "scene_body": comp, "acting": acting, "acting_scale": a_scale,
-                  "acting_pose": act_pose, "hold_pose": obj.pose}
+                  "acting_pose": act_pose, "hold_pose": obj.pose, "item": item, "item_scale": i_scale}
 
         def hold():
             comp.set_kinematic(True)
@@ -221,12 +223,35 @@ class StackingEnv(TaskEnv):
                                point_index=point_index, rng=rng, orientation=q, acting_root=root.tolist(),
                                stack_offset=offset)
 
+    def trial_scene(self, scene):
+        """(fresh sapien scene, scene-object entity, its body): the visible ground and the
+        scene object held (kinematic) at ``extras['hold_pose']``, nothing else.
+
+        Trials run there, not in the scanned scene restored from its snapshot: PhysX keeps
+        contact caches and solver order that ``unpack()`` does not reset, and a trial run
+        after others in a restored scene could end differently from the same trial in a
+        rebuilt one (seen: a stack judged stable after a rebuild, "acting_moved" after 17
+        earlier trials).  A fresh scene makes every trial independent of the others.
+        """
+        from sim_datagen.physics import add_ground, make_scene
+
+        fresh = make_scene(ground=False)
+        add_ground(fresh, 0.0).set_name("ground")
+        hold = scene.extras["hold_pose"]
+        obj = spawn_item(fresh, scene.extras["item"], hold.p, hold.q, scene.extras["item_scale"], "scene-object",
+                         kinematic=True)
+        return fresh, obj, next(c for c in obj.components if hasattr(c, "set_kinematic"))
+
+    def _cleanup(self, scene) -> None:
+        scene.extras.pop("acting_entity", None)        # it lives in the trial's own scene
+        scene.extras.pop("trial_scene", None)
+
     def _simulate(self, scene, trial):
         cfg = self.config
         reference = bool(cfg["reference_mode"])
         t0 = time.perf_counter()
-        sim = scene.scene
-        obj = scene.extras["scene_entity"]
+        sim, obj, body = self.trial_scene(scene)
+        scene.extras["trial_scene"] = sim
         act = spawn_item(sim, trial.acting, trial.meta["acting_root"], trial.meta["orientation_wxyz"],
                          trial.scale, "acting")
         scene.extras["acting_entity"] = act
@@ -240,7 +265,6 @@ class StackingEnv(TaskEnv):
             meta["steps"] = steps
             return False, "start_collision", meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1,
                                                      "steps": steps}
-        body = scene.extras["scene_body"]
         body.set_kinematic(False)
         if reference:
             from sim_datagen.physics.sleeping import never_sleep
@@ -260,8 +284,9 @@ class StackingEnv(TaskEnv):
         act_watch, obj_watch = PoseWatch(act), PoseWatch(obj)
         rot, move = cfg["max_rot_deg"], cfg["max_move"]
         scene_rot, scene_move = cfg["scene_max_rot_deg"], cfg["scene_max_move"]
+        step = sim.physx_system.step                  # what sim.step() calls, without its lookup
         for i in range(int(cfg["max_steps"])):
-            sim.step()
+            step()
             steps += 1
             why = act_watch.exceeded(rot, max_xyz=move)
             if why:
