@@ -13,6 +13,8 @@ from collections import OrderedDict
 
 import numpy as np
 
+from o2o_core.surface import SurfaceSampler
+
 from .checks import quat_to_matrix, yaw_quat
 
 
@@ -43,11 +45,11 @@ def cambase_box(asset, orientation, scale: float, cambase2world: np.ndarray):
 
 #: Per-asset surface samplers kept in memory (most recently used).
 _SAMPLER_CACHE_SIZE = 512
-_samplers: "OrderedDict[tuple, tuple[np.ndarray, np.ndarray]]" = OrderedDict()
+_samplers: "OrderedDict[tuple, SurfaceSampler]" = OrderedDict()
 
 
-def _surface_sampler(asset) -> tuple[np.ndarray, np.ndarray]:
-    """(triangles [F, 3, 3] object frame, cumulative face-area fractions [F]) of the collision parts."""
+def _surface_sampler(asset) -> SurfaceSampler:
+    """The area-weighted sampler of an item's collision parts (object frame), cached per asset."""
     key = (asset.source, asset.category, asset.index, asset.seed)
     hit = _samplers.get(key)
     if hit is not None:
@@ -56,9 +58,7 @@ def _surface_sampler(asset) -> tuple[np.ndarray, np.ndarray]:
     if not asset.collision_parts:
         raise ValueError(f"asset {asset.name} has no collision parts")
     tris = np.concatenate([np.asarray(p.triangles, dtype=np.float64) for p in asset.collision_parts])
-    areas = 0.5 * np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1)
-    cdf = np.cumsum(areas)
-    _samplers[key] = (tris, cdf / cdf[-1])
+    _samplers[key] = SurfaceSampler(tris)
     while len(_samplers) > _SAMPLER_CACHE_SIZE:
         _samplers.popitem(last=False)
     return _samplers[key]
@@ -68,19 +68,13 @@ def acting_cloud(asset, orientation, scale: float, cambase2world: np.ndarray, co
                  rng: np.random.Generator) -> np.ndarray:
     """[count, 3] float32 surface samples of the collision geometry, cambase, box-centred.
 
-    Area-weighted uniform samples over the collision parts' triangles (drawn with ``rng``);
-    orientation (yaw or quaternion) and scale are applied, so the cloud looks as the
-    object is held relative to the camera.
+    Area-weighted uniform samples over the collision parts' triangles (drawn with ``rng``,
+    o2o_core.surface); orientation (yaw or quaternion) and scale are applied, so the cloud
+    looks as the object is held relative to the camera.
     """
     if count <= 0:
         raise ValueError(f"object point count must be positive, got {count}")
-    tris, cdf = _surface_sampler(asset)
-    faces = np.minimum(np.searchsorted(cdf, rng.random(int(count)), side="right"), len(cdf) - 1)
-    u, v = rng.random(int(count)), rng.random(int(count))
-    flip = u + v > 1.0
-    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
-    t = tris[faces]
-    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    pts = _surface_sampler(asset).sample(int(count), rng)
     rot_cb = np.asarray(cambase2world, dtype=np.float64)[:3, :3].T @ _rotation(orientation)
     pts = (pts * scale) @ rot_cb.T
     lo, hi = pts.min(0), pts.max(0)
