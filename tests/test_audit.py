@@ -96,6 +96,11 @@ def test_cli_prints_one_json_line_last_and_writes_records(tmp_path):
     assert lines[0].startswith("audit placement/test_cat seed 3")
     saved = json.loads(Path(result["records_file"]).read_text())
     assert len(saved["records"]) == 10 and saved["result"]["agreement"] == result["agreement"]
+    report = subprocess.run([sys.executable, "-m", "sim_datagen.generation.audit_report", str(tmp_path)],
+                            capture_output=True, text=True)
+    assert report.returncode == 0, report.stderr
+    row = next(line for line in report.stdout.splitlines() if line.startswith("| placement | test_cat | 10 |"))
+    assert f"{result['agreement']:.3f}" in row and "broken_shortcut" not in row
 
 
 def test_cli_bad_input_exits_2_with_one_line():

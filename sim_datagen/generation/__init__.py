@@ -8,7 +8,8 @@ Pieces: plan.py (shards and their seeds), scenes.py (one scene: build, scan once
 its trials), shard_worker.py (the one shard function every backend runs), backends.py
 (local processes, Ray tasks), driver.py (resume, manifest, progress), amortisation.py
 (snapshot vs rebuild measurement), audit.py (``o2o audit``: fast labels vs a slow,
-reference-faithful re-simulation), pilot.py (``o2o datagen --dry-run`` estimates).
+reference-faithful re-simulation) and audit_report.py (its Markdown tables), pilot.py
+(``o2o datagen --dry-run`` estimates).
 """
 
 from .backends import WorkerDied, ray_isolation_problem
