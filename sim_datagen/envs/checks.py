@@ -242,17 +242,14 @@ def all_asleep(scene) -> bool:
 
 
 def settle(scene, entities, still_steps: int, max_steps: int, max_step_move: float = 1e-5,
-           max_step_rot_deg: float = 1e-2, extra_still=None, use_sleep: bool = True,
-           stop=None) -> tuple[bool, int]:
+           max_step_rot_deg: float = 1e-2, extra_still=None, use_sleep: bool = True) -> tuple[bool, int]:
     """Step ``scene`` until ``entities`` stay still, as the reference code does.
 
     "Still" for one step: every entity moved less than ``max_step_move`` (any axis) and
     rotated less than ``max_step_rot_deg`` since the previous step, and ``extra_still()``
     (optional, e.g. joint positions at target) is true.  Succeeds after ``still_steps``
     consecutive still steps, or early once every body sleeps (nothing can move any more)
-    and ``extra_still()`` holds.  ``stop(step)`` (optional) is asked after every step; True
-    ends the watch there as (True, step): the caller has decided its outcome (and knows it
-    did).  Returns (settled, steps taken).
+    and ``extra_still()`` holds.  Returns (settled, steps taken).
     """
     watches = [PoseWatch(e) for e in entities]
     still = 0
@@ -268,7 +265,5 @@ def settle(scene, entities, still_steps: int, max_steps: int, max_step_move: flo
         if still >= still_steps:
             return True, step
         if use_sleep and ok and step % 50 == 0 and all_asleep(scene):
-            return True, step
-        if stop is not None and stop(step):
             return True, step
     return False, max_steps
