@@ -33,6 +33,12 @@ affordance_node:
     normals_facing: "sensor"
     # x y z (m) of the sensor in the input frame (the origin when clouds arrive in the camera's frame). [3 finite numbers]
     sensor_position: [0.0, 0.0, 0.0]
+    # Mesh file of the acting object (.obj .stl .ply .glb .gltf .off); its surface is sampled once (area-weighted, seed 0, the model's object size in points) and used until an object_cloud arrives. Empty = none. [empty or a readable mesh file]
+    object_mesh: ""
+    # Scale of the mesh's vertices before posing (0.001 for a mesh in millimetres). [number in [1e-06, 1e+06]]
+    object_mesh_scale: 1.0
+    # x y z roll pitch yaw (m, rad) of the mesh in the object frame (held as it will be used, oriented like the scene's input frame): a vertex v becomes R (scale v) + t. [6 finite numbers]
+    object_mesh_frame: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     # Publish visualization_msgs/MarkerArray on `markers`.
     publish_markers: true
     # QoS reliability of the scene_cloud subscription (sensor-data QoS by default). [one of: best_effort, reliable]

@@ -79,7 +79,8 @@ def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
     Level: ERROR when the model failed to load, OK with the state as message for a managed
     node that is not active, WARN within :data:`ERROR_HOLD_S` of an input
     error or while no object cloud has arrived, else OK.  ``info``: task, device,
-    model_id, trigger, has_object (bool), model_error (str), dtype (the precision in use),
+    model_id, trigger, has_object (bool), object_source (``object_cloud``, ``object_mesh``
+    or empty: what the acting object comes from), model_error (str), dtype (the precision in use),
     dtype_fallback (why a requested bf16 runs as fp32; empty when it does not), state
     (lifecycle state of a managed node; absent for the plain node).
     """
@@ -93,13 +94,14 @@ def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
     elif stats["last_error"] and stats["error_age_s"] < ERROR_HOLD_S:
         level, message = DiagnosticStatus.WARN, stats["last_error"]
     elif not info.get("has_object"):
-        level, message = DiagnosticStatus.WARN, "waiting for an object_cloud"
+        level, message = DiagnosticStatus.WARN, "waiting for an object_cloud (or set object_mesh)"
     else:
         level, message = DiagnosticStatus.OK, "ok"
     values = {
         "task": info.get("task", ""), "device": info.get("device", ""),
         "model_id": info.get("model_id", ""), "trigger": info.get("trigger", ""),
         "dtype": info.get("dtype", ""), "dtype_fallback": info.get("dtype_fallback", ""),
+        "object_source": info.get("object_source", ""),
         "latency_ms_median": f"{stats['latency_ms_median']:.1f}",
         "latency_ms_last": f"{stats['latency_ms_last']:.1f}",
         "inference_ms_median": f"{stats['inference_ms_median']:.1f}",

@@ -13,25 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-
-def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Fixed-axis roll (x), pitch (y), yaw (z) -> [3, 3] rotation R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
-                              np.cos(yaw), np.sin(yaw))
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
-def transform_from_xyz_rpy(values: Sequence[float]) -> np.ndarray:
-    """(x, y, z, roll, pitch, yaw) -> [4, 4] homogeneous transform (float64)."""
-    values = [float(v) for v in values]
-    if len(values) != 6 or not np.all(np.isfinite(values)):
-        raise ValueError(f"expected 6 finite numbers x y z roll pitch yaw, got {values}")
-    transform = np.eye(4)
-    transform[:3, :3] = rpy_to_matrix(*values[3:])
-    transform[:3, 3] = values[:3]
-    return transform
+from o2o_core.frames import rpy_to_matrix, transform_from_xyz_rpy  # noqa: F401  (re-exported)
 
 
 def is_identity(transform: np.ndarray) -> bool:

@@ -107,13 +107,21 @@ def decode_object(cloud, to_gravity: np.ndarray, max_points: int) -> tuple[np.nd
 
     The object cloud is taken to share the scene cloud's orientation convention, so only
     the rotation of ``to_gravity`` is applied; its position is irrelevant (the network
-    centres it) and it is returned centred at its box centre.
+    centres it) and it is returned centred at its box centre (:func:`orient_object`).
     """
     xyz, valid, _total, notes = _decode_xyz(cloud, "object", max_points)
-    xyz = geometry.rotate(to_gravity, xyz[valid])
+    return orient_object(xyz[valid], to_gravity), notes
+
+
+def orient_object(xyz: np.ndarray, to_gravity: np.ndarray, what: str = "object cloud") -> np.ndarray:
+    """Acting-object points [m, 3] (object frame) -> [m, 3] f32 gravity-oriented, box-centred.
+
+    What both acting-object sources go through: a decoded ``object_cloud`` and the surface
+    samples of ``object_mesh``; so the same points give the same network input.
+    """
+    xyz = geometry.rotate(to_gravity, np.asarray(xyz, dtype=np.float32))
     if len(xyz) < MIN_OBJECT_POINTS:
-        raise InputError("too_few_points", f"object cloud has {len(xyz)} valid points; "
+        raise InputError("too_few_points", f"{what} has {len(xyz)} valid points; "
                                            f"at least {MIN_OBJECT_POINTS} are needed")
     center = (xyz.max(axis=0) + xyz.min(axis=0)) / 2
-    return (xyz - center).astype(np.float32), notes
-
+    return (xyz - center).astype(np.float32)

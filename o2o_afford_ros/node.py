@@ -33,7 +33,7 @@ from visualization_msgs.msg import MarkerArray
 
 from o2o_afford_ros import geometry, markers, messages
 from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array
-from o2o_afford_ros.inputs import InputError, decode_object, decode_scene
+from o2o_afford_ros.inputs import InputError, decode_object, decode_scene, orient_object
 from o2o_afford_ros.latest import LatestSlot
 from o2o_afford_ros.models import PredictorStore
 from o2o_afford_ros.params import NODE_NAME, check_all, declare_all, validate
@@ -41,8 +41,10 @@ from o2o_afford_ros.pipeline import PredictSettings, predict_scene
 
 #: Parameters whose change needs another predictor.
 MODEL_PARAMS = ("task", "weights", "device", "dtype")
+#: Parameters that define the acting object's mesh (``object_mesh``).
+MESH_PARAMS = ("object_mesh", "object_mesh_scale", "object_mesh_frame")
 #: Double-array parameters (rclpy hands them over as array.array).
-ARRAY_PARAMS = ("input_to_gravity", "sensor_position")
+ARRAY_PARAMS = ("input_to_gravity", "sensor_position", "object_mesh_frame")
 
 
 class NodeStartError(RuntimeError):
@@ -74,6 +76,10 @@ class AffordanceBase:
         self._model_lock = threading.Lock()
         self._last_warn: dict[str, float] = {}
         self._object = None  # (decoded [m, 3] gravity-oriented, source msg, to_gravity used)
+        self._mesh = None  # MeshSurface of object_mesh, or None
+        self._mesh_cloud = None  # [m, 3] f32 its surface samples (object frame), m = model's n_object
+        self._mesh_sampled = None  # the MeshSurface that _mesh_cloud was sampled from
+        self._pending_mesh = None  # (MeshSurface | None,) checked by the set-parameters callback
         self._pending_predictor = None
         self._predictor = None
         self._model_error = ""
@@ -94,19 +100,26 @@ class AffordanceBase:
             self._model_error = "; ".join(problems)
             raise NodeStartError(self._model_error)
         try:
+            mesh = self._open_mesh(self._values)
+        except ValueError as exc:
+            self._model_error = str(exc)
+            raise NodeStartError(self._model_error) from None
+        try:
             predictor = self._load_predictor(self._values)
         except (ValueError, FileNotFoundError, OSError) as exc:
             self._model_error = f"cannot load the model: {exc}"
             raise NodeStartError(self._model_error) from None
         self._predictor, self._model_error = predictor, ""
         self._to_gravity = geometry.transform_from_xyz_rpy(self._values["input_to_gravity"])
+        self._mesh = mesh
+        self._sample_mesh()
 
     def unload_model(self) -> None:
         """Drop the predictor, the cached ones and the acting object (frees their memory)."""
         with self._model_lock:
             self._predictor = self._pending_predictor = None
             self._store.clear()
-            self._object = None
+            self._object = self._mesh = self._mesh_cloud = None
 
     @property
     def model_loaded(self) -> bool:
@@ -166,6 +179,37 @@ class AffordanceBase:
             self.get_logger().warning(f"[dtype_fallback] {predictor.dtype_warning}")
         return predictor
 
+    def _open_mesh(self, values: dict):
+        """The MeshSurface that ``values`` describe (None for an empty ``object_mesh``).
+
+        Reuses the current one when nothing changed; ValueError says why a mesh cannot be used.
+        """
+        if not values["object_mesh"]:
+            return None
+        from o2o_core.io.mesh import MeshSurface
+
+        current = self._mesh
+        try:
+            mesh = MeshSurface(values["object_mesh"], values["object_mesh_scale"],
+                               values["object_mesh_frame"])
+        except (ValueError, OSError) as exc:
+            raise ValueError(f"cannot load object_mesh: {exc}") from None
+        return current if current is not None and current.key == mesh.key else mesh
+
+    def _sample_mesh(self) -> None:
+        """(Re)sample the mesh's surface for the loaded model: m = its preset's object size."""
+        mesh, predictor = self._mesh, self._predictor
+        if mesh is None or predictor is None:
+            self._mesh_cloud = None
+            return
+        count = int(predictor.model.preset.n_object)
+        cloud = self._mesh_cloud
+        if cloud is None or len(cloud) != count or self._mesh_sampled is not mesh:
+            self._mesh_cloud, self._mesh_sampled = mesh.cloud(count), mesh
+            size = " x ".join(f"{v:.3f}" for v in mesh.size)
+            self.get_logger().info(f"acting object: object_mesh {mesh.path} ({count} surface "
+                                   f"points, box {size} m)")
+
     def _subscribe_scene(self):
         qos = QoSProfile(depth=2, history=HistoryPolicy.KEEP_LAST,
                          reliability=(ReliabilityPolicy.RELIABLE if self._values["scene_reliability"]
@@ -197,7 +241,12 @@ class AffordanceBase:
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
             proposed[p.name] = value
-        self._pending_predictor = None
+        self._pending_predictor = self._pending_mesh = None
+        if any(p.name in MESH_PARAMS for p in params):  # (re)read the file, also when the value is the same
+            try:
+                self._pending_mesh = (self._open_mesh(proposed),)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
         if self.model_loaded and any(proposed[k] != self._values[k] for k in MODEL_PARAMS):
             try:
                 self._pending_predictor = self._load_predictor(proposed)
@@ -210,10 +259,19 @@ class AffordanceBase:
         for p in params:
             values[p.name] = list(p.value) if p.name in ARRAY_PARAMS else p.value
         old, self._values = self._values, values
+        resample = False
         if self._pending_predictor is not None:
             self._predictor, self._pending_predictor = self._pending_predictor, None
             self.get_logger().info(f"model switched: task={values['task']} "
                                    f"model={self._predictor.model_id}")
+            resample = True
+        if self._pending_mesh is not None:
+            (self._mesh,), self._pending_mesh = self._pending_mesh, None
+            if self._mesh is not None:
+                self._object = None  # a mesh just set is the acting object until the next object_cloud
+            resample = True
+        if resample:
+            self._sample_mesh()
         if values["input_to_gravity"] != old["input_to_gravity"]:
             self._to_gravity = geometry.transform_from_xyz_rpy(values["input_to_gravity"])
         if values["scene_reliability"] != old["scene_reliability"] and self._scene_sub is not None:
@@ -287,13 +345,17 @@ class AffordanceBase:
             obj, notes = decode_object(object_msg, to_gravity, values["max_input_points"])
             self._notes(notes)
         else:
-            cached = self._object
-            if cached is None:
+            cached, mesh_cloud = self._object, self._mesh_cloud
+            if cached is not None:  # an object_cloud message wins over object_mesh
+                obj = cached[0]
+                if cached[2] is not to_gravity:  # input_to_gravity changed since it arrived
+                    obj, _ = decode_object(cached[1], to_gravity, values["max_input_points"])
+            elif mesh_cloud is not None:
+                obj = orient_object(mesh_cloud, to_gravity, "object_mesh")
+            else:
                 raise InputError("no_object", "no acting object yet: publish its cloud on "
-                                 f"{self._object_subs[0].topic_name} before the scene")
-            obj = cached[0]
-            if cached[2] is not to_gravity:  # input_to_gravity changed since it arrived
-                obj, _ = decode_object(cached[1], to_gravity, values["max_input_points"])
+                                 f"{self._object_subs[0].topic_name} before the scene, or set "
+                                 "the object_mesh parameter")
         predictor, task_name = self._predictor, values["task"]
         if task and task != task_name:
             try:
@@ -334,7 +396,10 @@ class AffordanceBase:
         pred = self._predictor
         return dict(task=self._values["task"], device=str(pred.device) if pred else "",
                     model_id=str(pred.model_id) if pred else "", trigger=self._values["trigger"],
-                    has_object=self._object is not None, model_error=self._model_error,
+                    has_object=self._object is not None or self._mesh_cloud is not None,
+                    object_source=("object_cloud" if self._object is not None else
+                                   "object_mesh" if self._mesh_cloud is not None else ""),
+                    model_error=self._model_error,
                     dtype=pred.dtype if pred else "", dtype_fallback=(pred.dtype_warning or "") if pred else "")
 
     def _publish_diagnostics(self) -> None:

@@ -99,6 +99,15 @@ PARAMS: tuple[ParamSpec, ...] = (
               choices=NORMALS_FACING),
     ParamSpec("sensor_position", [0.0, 0.0, 0.0], "x y z (m) of the sensor in the input frame "
               "(the origin when clouds arrive in the camera's frame).", length=3),
+    ParamSpec("object_mesh", "", "Mesh file of the acting object (.obj .stl .ply .glb .gltf "
+              ".off); its surface is sampled once (area-weighted, seed 0, the model's object "
+              "size in points) and used until an object_cloud arrives. Empty = none.",
+              constraints="empty or a readable mesh file"),
+    ParamSpec("object_mesh_scale", 1.0, "Scale of the mesh's vertices before posing "
+              "(0.001 for a mesh in millimetres).", float_range=(1e-6, 1e6)),
+    ParamSpec("object_mesh_frame", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "x y z roll pitch yaw "
+              "(m, rad) of the mesh in the object frame (held as it will be used, oriented like "
+              "the scene's input frame): a vertex v becomes R (scale v) + t.", length=6),
     ParamSpec("publish_markers", True, "Publish visualization_msgs/MarkerArray on `markers`."),
     ParamSpec("scene_reliability", "best_effort", "QoS reliability of the scene_cloud "
               "subscription (sensor-data QoS by default).", choices=RELIABILITIES),

@@ -122,6 +122,21 @@ def test_2_configure_fails_on_bad_weights_and_says_why(client, node):
     assert node[0].poll() is None  # still running, waiting for a fix
 
 
+def test_2b_configure_fails_on_an_unreadable_object_mesh(client, node, tmp_path):
+    import trimesh
+
+    mesh = tmp_path / "held.stl"
+    trimesh.creation.box(extents=(0.1, 0.1, 0.1)).export(mesh)
+    assert client.set_parameters({"object_mesh": str(mesh)}) == (True, "")   # readable: accepted
+    mesh.unlink()                                     # gone before configure reads it again
+    assert client.change_state("configure") is False
+    assert client.lifecycle_state() == "unconfigured"
+    assert client.spin_until(lambda: "cannot load object_mesh" in node[1].read_text(), 10.0)
+    assert f"no such mesh file: {mesh}" in node[1].read_text()
+    assert client.set_parameters({"object_mesh": str(mesh)})[1].startswith("cannot load object_mesh")
+    assert client.set_parameters({"object_mesh": ""}) == (True, "")
+
+
 def test_3_configure_loads_the_weights_but_starts_nothing(client, weights, node):
     from o2o_core.cpu_features import cpu_features
 

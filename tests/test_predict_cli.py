@@ -51,3 +51,41 @@ def test_predict_errors_exit_2(inputs, capsys):
     assert main(["predict", "--task", "placement", "--scene", str(bad), "--object", str(inputs / "object.ply"),
                  "--weights", str(inputs / "ckpt.safetensors")]) == 2
     assert "NaN" in capsys.readouterr().err
+
+
+def _predict_heat(inputs, obj, out_name, *extra):
+    out = inputs / out_name / "heat.png"
+    code = main(["predict", "--task", "placement", "--scene", str(inputs / "scene.ply"), "--object", str(obj),
+                 "--weights", str(inputs / "ckpt.safetensors"), "--out", str(out), "--device", "cpu", *extra])
+    assert code == 0
+    return read_ply(out.with_suffix(".ply")).fields["affordance"]
+
+
+def test_predict_with_a_mesh_equals_its_sampled_cloud(inputs, capsys):
+    import trimesh
+
+    from o2o_core.io.mesh import mesh_cloud
+
+    mesh = inputs / "mug.obj"
+    trimesh.creation.cylinder(radius=0.08, height=0.2, sections=20).export(mesh)
+    frame = ["0", "0", "0", "0.3", "0", "1.0"]
+    from_mesh = _predict_heat(inputs, mesh, "mesh", "--object-scale", "0.5", "--object-frame", *frame)
+    assert f"{TINY.n_object} object points sampled on the mesh" in capsys.readouterr().out
+    write_ply(inputs / "mug_cloud.ply", mesh_cloud(mesh, TINY.n_object, 0.5, [float(v) for v in frame]))
+    np.testing.assert_allclose(_predict_heat(inputs, inputs / "mug_cloud.ply", "cloud"), from_mesh, atol=1e-6)
+    # a PLY with faces is a mesh too (its surface is sampled, not its vertices)
+    trimesh.creation.cylinder(radius=0.08, height=0.2, sections=20).export(inputs / "mug_mesh.ply")
+    _predict_heat(inputs, inputs / "mug_mesh.ply", "plymesh", "--object-points", "64")
+    assert "64 object points sampled on the mesh" in capsys.readouterr().out
+
+
+def test_predict_rejects_a_bad_mesh(inputs, capsys):
+    base = ["predict", "--task", "placement", "--scene", str(inputs / "scene.ply"),
+            "--weights", str(inputs / "ckpt.safetensors"), "--device", "cpu", "--out", str(inputs / "bad.png")]
+    (inputs / "broken.obj").write_text("not a mesh\n")
+    assert main(base + ["--object", str(inputs / "broken.obj")]) == 2
+    assert "no triangles" in capsys.readouterr().err
+    assert main(base + ["--object", str(inputs / "missing.stl")]) == 2
+    assert "no such mesh file" in capsys.readouterr().err
+    assert main(base + ["--object", str(inputs / "object.ply"), "--object-scale", "2"]) == 2
+    assert "meshes only" in capsys.readouterr().err

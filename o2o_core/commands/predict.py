@@ -1,8 +1,11 @@
 """``o2o predict``: offline affordance prediction from PLY files, no ROS.
 
-Reads the scene scan and the acting object's complete cloud (cambase-like frame: z up,
-metres), writes the heatmap as a coloured PLY (with an ``affordance`` field) and a PNG
-picture, and prints the best pose suggestions.
+Reads the scene scan (PLY, cambase-like frame: z up, metres) and the acting object - its
+complete cloud (a PLY without faces) or a mesh file (.obj .stl .glb .gltf .off, or a PLY
+with faces), whose surface is sampled as the node's ``object_mesh`` parameter does
+(o2o_core.io.mesh: area-weighted, seeded, the model's object size) - writes the heatmap as
+a coloured PLY (with an ``affordance`` field) and a PNG picture, and prints the best pose
+suggestions.
 """
 
 from __future__ import annotations
@@ -15,7 +18,16 @@ def register(subparsers) -> None:
                     "heatmap PLY and a PNG, prints the top suggested start poses.")
     p.add_argument("--task", required=True, help="placement | fitting | pushing | stacking")
     p.add_argument("--scene", required=True, help="scene scan PLY (z up; normals used when present)")
-    p.add_argument("--object", required=True, help="acting object's complete cloud PLY (z up)")
+    p.add_argument("--object", required=True,
+                   help="acting object: its complete cloud (PLY) or a mesh file (.obj .stl .glb .gltf .off, "
+                        "or a PLY with faces; its surface is sampled), held as it will be used (z up)")
+    p.add_argument("--object-scale", type=float, default=1.0, metavar="S",
+                   help="mesh only: scale of its vertices (0.001 for millimetres; default 1)")
+    p.add_argument("--object-frame", type=float, nargs=6, default=[0.0] * 6,
+                   metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
+                   help="mesh only: its pose in the object frame, m and rad (a vertex v becomes R (S v) + t)")
+    p.add_argument("--object-points", type=int, default=None, metavar="M",
+                   help="mesh only: surface points to sample (default: the model's object size)")
     p.add_argument("--weights", default=None,
                    help="checkpoint (.safetensors/.json/stem); default: the shipped o2o_core/weights/<task>")
     p.add_argument("--out", default="heat.png", help="PNG picture; the PLY goes next to it (default heat.png)")
@@ -43,7 +55,6 @@ def _run(args) -> int:
 
     task = get_task(args.task).name
     scene = read_ply(args.scene)
-    obj = read_ply(args.object)
     dtype = "bf16" if args.bf16 else "fp32"
     with warnings.catch_warnings():  # a bf16 fallback is reported below, as one line
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -55,9 +66,10 @@ def _run(args) -> int:
         print(f"o2o predict: warning: {pred.dtype_warning}", file=sys.stderr)
     if pred.task != task:
         raise ValueError(f"the weights were trained for task {pred.task!r}, not {task!r}")
-    res = pred.predict(scene.xyz, obj.xyz, num_seeds=args.num_seeds, scene_normals=scene.normals,
+    obj_xyz, obj_what = _acting_object(args, pred)
+    res = pred.predict(scene.xyz, obj_xyz, num_seeds=args.num_seeds, scene_normals=scene.normals,
                        yaw_samples=args.yaw_samples)
-    poses = pred.suggest_poses(res, scene.xyz, obj.xyz, top_k=args.top_k, min_distance=args.min_distance)
+    poses = pred.suggest_poses(res, scene.xyz, obj_xyz, top_k=args.top_k, min_distance=args.min_distance)
     png = Path(args.out)
     if png.suffix.lower() != ".png":
         png = png.with_suffix(".png")
@@ -67,7 +79,7 @@ def _run(args) -> int:
     render_heatmap_png(png, scene.xyz, res.heatmap, marks=marks,
                        title=f"{task}: {Path(args.scene).name} / {Path(args.object).name} (model {pred.model_id})")
     print(f"task {task}, model {pred.model_id}, device {pred.device}, {pred.dtype}, {len(scene.xyz)} scene points, "
-          f"{len(obj.xyz)} object points, {res.inference_ms:.0f} ms")
+          f"{obj_what}, {res.inference_ms:.0f} ms")
     print(f"wrote {ply} and {png}")
     print("rank  score   contact_point (x y z)          start_position (x y z)         yaw_deg")
     for rank, p in enumerate(poses, 1):
@@ -77,3 +89,26 @@ def _run(args) -> int:
     if not poses:
         print("no suggestion: no applicable seed point passed the filters")
     return 0
+
+
+def _acting_object(args, pred):
+    """The acting object's points [m, 3] f32 and a few words on where they come from."""
+    from pathlib import Path
+
+    from o2o_core.io import MESH_SUFFIXES, MeshSurface, ply_face_count, read_ply
+
+    path = Path(args.object)
+    is_ply = path.suffix.lower() == ".ply"
+    if is_ply and ply_face_count(path) == 0:
+        if args.object_scale != 1.0 or any(args.object_frame) or args.object_points is not None:
+            raise ValueError(f"{path} is a point cloud (no faces); --object-scale/--object-frame/"
+                             "--object-points apply to meshes only")
+        xyz = read_ply(path).xyz
+        return xyz, f"{len(xyz)} object points"
+    if not is_ply and path.suffix.lower() not in MESH_SUFFIXES:
+        raise ValueError(f"--object {path}: expected a PLY cloud or a mesh ({', '.join(MESH_SUFFIXES)})")
+    count = args.object_points if args.object_points is not None else int(pred.model.preset.n_object)
+    if count < 8:
+        raise ValueError(f"--object-points must be at least 8, got {count}")
+    xyz = MeshSurface(path, args.object_scale, args.object_frame).cloud(count)
+    return xyz, f"{count} object points sampled on the mesh"

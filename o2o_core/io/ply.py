@@ -90,6 +90,16 @@ def _skip_binary_element(handle, count, props, endian, path):
                 handle.seek(np.dtype(kind).itemsize, 1)
 
 
+def ply_face_count(path: str | Path) -> int:
+    """Number of faces a PLY file declares (0 for a point cloud); reads the header only."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such PLY file: {path}")
+    with open(path, "rb") as handle:
+        _, elements = _parse_header(handle, path)
+    return sum(count for name, count, _ in elements if name == "face")
+
+
 def read_ply(path: str | Path) -> PlyCloud:
     """Read the vertices of a PLY file -> :class:`PlyCloud` (xyz float32 [n, 3]).
 
