@@ -50,11 +50,13 @@ def test_each_scene_is_built_and_scanned_once_and_trials_restore_it(tmp_path, mo
 
 
 def test_estimate_follows_the_stated_model():
-    pilot = {"trials": 200, "positives": 20, "trials_per_s_per_worker": 4.0, "setup_s": 3.0}
+    pilot = {"trials": 200, "positives": 20, "trials_per_s_per_worker": 4.0, "setup_s": 3.0,
+             "trials_per_cpu_s": 8.0}
     est = estimate(pilot, 1000, workers=2, ray_workers=50, cores=2)
     assert est["trials_needed"] == 10000
     assert est["local_s"] == pytest.approx(10000 / (4.0 * 2) + 3.0)
     assert est["ray_s"] == pytest.approx(10000 / (4.0 * 50) + 3.0)
+    assert est["local_s_idle"] == pytest.approx(10000 / (8.0 * 2) + 3.0)       # the CPU-time rate
     lo, hi = wilson_interval(20, 200)
     assert lo < 0.1 < hi and est["local_s_95"][0] < est["local_s"] < est["local_s_95"][1]
     capped = estimate(pilot, 1000, workers=8, ray_workers=50, cores=2)   # 8 workers on 2 cores count as 2
@@ -81,6 +83,7 @@ def test_dry_run_prints_an_estimate_and_writes_nothing(tmp_path):
     assert result["dry_run"] and pilot["trials"] == 40 and 0 < pilot["positives"] < 40
     assert est["trials_needed"] == math.ceil(500 / (pilot["positives"] / pilot["trials"]))
     assert est["local_s"] > 0 and est["ray_s"] < est["local_s"] and "linear" in est["scaling"]
+    assert pilot["cpu_s"] > 0 and est["local_s_idle"] > 0
     assert "nothing was written" in r.stdout
 
 

@@ -13,7 +13,10 @@ worker.  Scaling assumption: throughput grows linearly with workers as long as e
 worker has a CPU core of its own (shards share nothing; this is what the generator's
 local and Ray backends do), so local workers count only up to this machine's core count,
 and a Ray cluster's N workers count as N cores as fast as this one.  The 95 % interval of
-the time comes from the Wilson interval of q alone.  That interval treats the pilot's
+the time comes from the Wilson interval of q alone.  On a busy machine the wall-clock rate
+is what this worker got, not what a core gives; the estimate is therefore also made with
+the pilot's trials per CPU-second (``*_idle``: what idle cores would give, as long as a
+worker uses one thread; ``cpu_share`` > 1 would say it does not).  That interval treats the pilot's
 trials as independent; trials of one scene are not (positive rates differ a lot between
 scenes), so a pilot of few scenes is optimistic about its own precision: give it more
 scenes (``--pilot-scenes``) where the estimate matters.
@@ -25,6 +28,7 @@ import json
 import math
 import os
 import tempfile
+import time
 from pathlib import Path
 
 from .plan import GenerationConfig, ShardTask, shard_seed
@@ -58,13 +62,19 @@ def run_pilot(cfg: GenerationConfig, pilot_scenes: int = 3) -> dict:
         warm_summary = run_shard(warm)
         pilot = ShardTask(0, "pilot.h5", str(Path(tmp) / "pilot.h5"),
                           shard_seed(cfg.seed, cfg.task, cfg.split, 0), quota, identity)
+        cpu0 = time.process_time()
         summary = run_shard(pilot)
+        cpu_s = time.process_time() - cpu0
     seconds = summary["seconds"]
     steady = seconds["total"] - seconds.get("setup", 0.0)
     return {"scenes": summary["scenes"], "trials": summary["trials"], "positives": summary["positives"],
             "positive_rate": summary["positives"] / summary["trials"], "discards": summary["discards"],
             "scene_discards": summary["scene_discards"], "steps": summary["steps"],
             "trials_per_s_per_worker": summary["trials"] / steady if steady > 0 else None,
+            # CPU time of this process (all its threads): on a busy machine the wall-clock rate
+            # above is what a worker got; trials per CPU-second is what an idle core would give
+            "cpu_s": cpu_s, "cpu_share": cpu_s / seconds["total"] if seconds["total"] > 0 else None,
+            "trials_per_cpu_s": summary["trials"] / cpu_s if cpu_s > 0 else None,
             "cost_per_trial_s": {k: v / summary["trials"] for k, v in seconds.items() if k != "setup"},
             "setup_s": warm_summary["seconds"]["total"], "seconds": seconds}
 
@@ -98,6 +108,10 @@ def estimate(pilot: dict, target_positives: int, workers: int, ray_workers: int,
                local_s_95=[_seconds_to(t, rate, local, setup) for t in band],
                ray_s=_seconds_to(needed, rate, ray_workers, setup),
                ray_s_95=[_seconds_to(t, rate, ray_workers, setup) for t in band])
+    idle = pilot.get("trials_per_cpu_s")
+    if idle:     # the same model with the CPU-time rate: what idle cores would give
+        out.update(local_s_idle=_seconds_to(needed, idle, local, setup),
+                   ray_s_idle=_seconds_to(needed, idle, ray_workers, setup))
     return out
 
 
@@ -117,7 +131,9 @@ def human_estimate(cfg: GenerationConfig, pilot: dict, est: dict) -> str:
              f"{pilot['trials']} labelled "
              f"trials, {pilot['positives']} positive ({100 * pilot['positive_rate']:.1f} %, 95 % interval "
              f"{100 * est['positive_rate_95'][0]:.1f}-{100 * est['positive_rate_95'][1]:.1f} %); "
-             f"{pilot['trials_per_s_per_worker']:.2f} trials/s per worker (steady), setup {pilot['setup_s']:.1f} s",
+             f"{pilot['trials_per_s_per_worker']:.2f} trials/s per worker (steady, wall clock; "
+             f"{pilot['trials_per_cpu_s']:.2f} per CPU-second, the pilot got {pilot['cpu_share']:.2f} of a core), "
+             f"setup {pilot['setup_s']:.1f} s",
              "nothing was written to --out"]
     if est["trials_needed"] is None:
         lines.append(est["note"])
@@ -127,6 +143,10 @@ def human_estimate(cfg: GenerationConfig, pilot: dict, est: dict) -> str:
                  f"({_duration(est['local_s_95'][0])}-{_duration(est['local_s_95'][1])}); "
                  f"{est['ray_workers']} Ray workers: {_duration(est['ray_s'])} "
                  f"({_duration(est['ray_s_95'][0])}-{_duration(est['ray_s_95'][1])})")
+    if "local_s_idle" in est:
+        lines.append(f"on idle cores (CPU-time rate): {est['effective_local_workers']} local worker(s): "
+                     f"{_duration(est['local_s_idle'])}; {est['ray_workers']} Ray workers: "
+                     f"{_duration(est['ray_s_idle'])}")
     lines.append(f"assumption: {est['scaling']}")
     if est["workers"] > est["effective_local_workers"]:
         lines.append(f"note: --workers {est['workers']} > {est['cores']} cores here; counted as {est['cores']}")
