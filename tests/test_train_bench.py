@@ -34,3 +34,18 @@ def test_bench_train_cli_rejects_bad_input(capsys):
     assert cli.main(["bench-train", "--queries", "0"]) == 2
     with pytest.raises(SystemExit):
         cli.main(["bench-train", "--method", "nope"])
+
+
+def test_passive_omp_wait_is_set_only_before_torch_loads_and_never_over_the_user(monkeypatch):
+    import sys
+
+    from o2o_core.training.omp import prefer_passive_wait
+
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    assert prefer_passive_wait() == "unchanged (torch already loaded)"      # this process imported torch
+    monkeypatch.delitem(sys.modules, "torch")
+    assert prefer_passive_wait() == "PASSIVE"
+    import os
+    assert os.environ["OMP_WAIT_POLICY"] == "PASSIVE"
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+    assert prefer_passive_wait() == "ACTIVE"

@@ -35,6 +35,9 @@ def register(subparsers) -> None:
 def _run(args) -> int:
     import json
 
+    from o2o_core.training.omp import prefer_passive_wait
+
+    policy = prefer_passive_wait()          # before torch loads (o2o_core/training/omp.py)
     from o2o_core.training.bench_train import run_bench_train
 
     if args.groups < 2 or args.groups % 2:
@@ -50,5 +53,6 @@ def _run(args) -> int:
                              threads=args.threads, bf16=args.bf16, repeats=args.repeats,
                              trials_per_scan=args.trials_per_scan, objects_per_scan=args.objects_per_scan,
                              seed=args.seed, progress=not args.no_progress)
+    result["omp_wait_policy"] = policy
     print(json.dumps({k: round(v, 6) if isinstance(v, float) else v for k, v in result.items()}), flush=True)
     return 0

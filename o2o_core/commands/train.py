@@ -103,6 +103,9 @@ def _check_resume(config, run_dir) -> None:
 def run(args) -> int:
     from pathlib import Path
 
+    from o2o_core.training.omp import prefer_passive_wait
+
+    prefer_passive_wait()                   # before torch loads (o2o_core/training/omp.py)
     from o2o_core.data import TrialDataset
     from o2o_core.training.data_paths import EVAL_SPLITS, TRAIN_SPLIT, split_path
     from o2o_core.training.trainer import train
