@@ -1,5 +1,6 @@
 """The drop test on hand-built scenes: slow creep, the resting surface, sleeping."""
 
+import numpy as np
 import pytest
 import sapien
 
@@ -58,3 +59,31 @@ def test_a_resting_object_must_touch_the_target_surface(lib):
     with trial_sleeping(scene, mug, CONFIG):
         ok, reason, info = drop_test(scene, mug, CONFIG, min_z=-0.5, target="table")
     assert (ok, reason) == (False, "off_surface") and info["resting_on"] == ["slab"]
+
+
+def test_a_drift_past_the_threshold_between_two_sleep_checks_fails_at_the_same_step(lib):
+    """The fast path checks every awake step; the all-asleep test runs every 10 steps.  A mug
+    crossing 5 mm of drift fails at the same step as with every shortcut off."""
+    steps = {}
+    for name, cfg in (("fast", CONFIG), ("every-step", {**CONFIG, "use_sleep": False})):
+        scene, mug = _slippery_slab_with_mug(lib, 2.3e-3)
+        with trial_sleeping(scene, mug, cfg):
+            ok, reason, info = drop_test(scene, mug, cfg, min_z=-0.5, target="slab")
+        assert (ok, reason) == (False, "phase1_drift")
+        steps[name] = info["steps"]
+    assert steps["fast"] == steps["every-step"] and steps["fast"] % 10 != 0, steps
+
+
+def test_a_scene_asleep_in_phase_1_steps_on_unchecked_to_the_same_end(lib):
+    """Everything asleep in phase 1: the rest of phase 1 runs without checks, phase 2 stops at
+    its first sleep check; same label and final pose as every step checked to the end."""
+    out = {}
+    for name, cfg in (("fast", CONFIG), ("every-step", {**CONFIG, "use_sleep": False})):
+        scene, mug = _slippery_slab_with_mug(lib, 0.0)
+        with trial_sleeping(scene, mug, cfg):
+            out[name] = drop_test(scene, mug, cfg, min_z=-0.5, target="slab") + (np.asarray(mug.pose.p),)
+    fast, full = out["fast"], out["every-step"]
+    assert fast[:2] == full[:2] == (True, "stable")
+    assert fast[2]["asleep_in_phase1_at"] < 2001 and fast[2]["asleep_at"] == 2011
+    assert full[2]["steps"] == 12002 and fast[2]["steps"] == 2012
+    assert fast[3] == pytest.approx(full[3], abs=1e-7)

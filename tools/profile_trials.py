@@ -12,7 +12,9 @@ samples the trials once, then
    and whether the labels are identical.
 
 Every-step variants: pushing ``{"reach_margin": 1e9}`` (the pusher is never out of reach,
-so the early exit never fires), stacking ``{"use_sleep": False}`` (no all-asleep exit).
+so the early exit never fires), stacking ``{"use_sleep": False}`` (no all-asleep exit),
+placement and fitting ``{"use_sleep": False}`` (no all-asleep exit or unchecked steps in
+the drop test, no stall or all-asleep exit while closing; the physics is the same).
 The CPU model and the load average are printed with the figures: on a shared machine,
 compare ratios from one run, not absolute times across runs.
 """
@@ -29,7 +31,8 @@ import time
 
 import numpy as np
 
-EVERY_STEP = {"pushing": {"reach_margin": 1e9}, "stacking": {"use_sleep": False}}
+EVERY_STEP = {"pushing": {"reach_margin": 1e9}, "stacking": {"use_sleep": False},
+              "placement": {"use_sleep": False}, "fitting": {"use_sleep": False}}
 
 
 def _parse(argv):

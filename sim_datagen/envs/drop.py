@@ -13,6 +13,12 @@ It succeeds when all of these hold (the paper's three criteria, the reference's 
    scene body it was dropped on (``target``: the body or link under p), not only with a
    clutter item it slid onto or with the catch plane (:func:`~.checks.resting_partners`).
 
+Fast-path shortcuts (all off in ``reference_mode`` and with ``use_sleep`` off), each exact
+under the simulated physics: once every body sleeps (checked every 10 steps), phase 1
+steps on to its end without pose checks (a sleeping scene with nothing acting on it
+cannot move), and phase 2 stops as a success.  Checks are never sampled: drift and
+rotation can exceed a threshold and come back, so every awake step is checked.
+
 Sleeping.  In the fast path (``use_sleep`` on, ``reference_mode`` off) the acting
 object may sleep only below ``acting_sleep_threshold`` (1e-6 m^2/s^2: it must move
 slower than ~1.4 mm/s for 200 steps; PhysX's default 0.005 lets a body moving at
@@ -81,28 +87,37 @@ def drop_test(scene, entity, config: dict, min_z: float, target: str | None) -> 
         {'steps': int, 'contacts': [...], 'resting_on': [...], 'asleep_at': int}.
     """
     fast = shortcuts_on(config)
-    scene.step()
+    step = scene.physx_system.step          # the Scene.step wrapper adds a Python call per step
+    step()
     steps = 1
     partners = contact_partners(scene, entity)
     if partners:
         return False, "start_collision", {"steps": steps, "contacts": sorted(partners)}
 
     info: dict = {}
-    phases = (("phase1", config["phase1_steps"], config["phase1_max_rot_deg"],
-               {"max_xy": config["phase1_max_xy"]}, False),
-              ("phase2", config["phase2_steps"], config["phase2_max_rot_deg"],
-               {"max_xyz": config["phase2_max_move"]}, fast))
-    for name, count, max_rot, limits, may_stop in phases:
+    phases = (("phase1", int(config["phase1_steps"]), config["phase1_max_rot_deg"],
+               {"max_xy": config["phase1_max_xy"]}),
+              ("phase2", int(config["phase2_steps"]), config["phase2_max_rot_deg"],
+               {"max_xyz": config["phase2_max_move"]}))
+    for name, count, max_rot, limits in phases:
         watch = PoseWatch(entity)
-        for i in range(int(count)):
-            scene.step()
+        for i in range(1, count + 1):
+            step()
             steps += 1
             why = watch.exceeded(max_rot, min_z=min_z, **limits)
             if why:
                 return False, f"{name}_{why}", {"steps": steps}
-            if may_stop and i % 10 == 9 and all_asleep(scene):
-                # nothing moves any more: the remaining steps would see no motion
-                info["asleep_at"] = steps
+            if fast and i % 10 == 0 and all_asleep(scene):
+                if name == "phase2":
+                    # nothing moves any more: the remaining steps would see no motion
+                    info["asleep_at"] = steps
+                    break
+                # phase 1 runs to its end, but with every body asleep and nothing acting on
+                # the scene no pose can change: the remaining steps need no checks
+                for _ in range(count - i):
+                    step()
+                info["asleep_in_phase1_at"] = steps
+                steps += count - i
                 break
     resting = resting_partners(scene, entity)
     steps += 1

@@ -205,11 +205,13 @@ class FittingEnv(TaskEnv):
         hold_joints(art, close_to, set_qpos=False)
         still = 0
         window = int(cfg["close_stall_steps"])
+        tolerance = float(cfg["close_tolerance"])
+        physx_step = sim.physx_system.step
         mark = np.array(art.qpos)
         for step in range(1, int(cfg["close_max_steps"]) + 1):
-            sim.step()
-            qpos = np.array(art.qpos)
-            if np.abs(qpos - closed).max() < cfg["close_tolerance"]:
+            physx_step()
+            qpos = art.qpos
+            if np.abs(qpos - closed).max() < tolerance:
                 if still == 0 and fast:
                     art.set_sleep_threshold(may_sleep)
                 still += 1
