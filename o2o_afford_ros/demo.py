@@ -91,7 +91,9 @@ def run_task(client, demo, repeats: int, timeout: float) -> dict:
             latencies.append((received - sent) * 1e3)
             inference.append(result.inference_ms)
     cloud = read_points_numpy(result.affordance_cloud, ["x", "y", "z", "affordance"])
-    return dict(result=result, xyz=cloud[:, :3], heat=cloud[:, 3],
+    normals = demo.scene_normals if demo.scene_normals is not None and \
+        len(demo.scene_normals) == len(cloud) else None          # every demo point is valid
+    return dict(result=result, xyz=cloud[:, :3], heat=cloud[:, 3], normals=normals,
                 latency_ms=float(np.median(latencies)), inference_ms=float(np.median(inference)))
 
 
@@ -115,7 +117,9 @@ def report_task(task: str, summary: dict, out_dir: Path, description: str) -> Pa
           f"in this process) = inference {summary['inference_ms']:.1f} ms + {overhead:.1f} ms transport/decode")
     marks = np.array([[s.contact_point.x, s.contact_point.y, s.contact_point.z] for s in result.suggestions],
                      dtype=np.float32).reshape(-1, 3)
-    path = render_heatmap_png(out_dir / f"{task}.png", summary["xyz"], summary["heat"], marks=marks,
+    heat = np.asarray(summary["heat"])   # exactly 0 where the task is not applicable (the Predictor's mark)
+    path = render_heatmap_png(out_dir / f"{task}.png", summary["xyz"], heat, marks=marks,
+                              applicable=heat > 0, normals=summary.get("normals"),
                               title=f"{task}: {description}")
     print(f"   wrote {path}")
     return path

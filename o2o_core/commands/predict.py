@@ -1,5 +1,8 @@
 """``o2o predict``: offline affordance prediction from PLY files, no ROS.
 
+The PNG (o2o_core.io.heatmap_image) shows the heatmap as a shaded 3D view from the scan's
+camera with a colour bar and the suggestions numbered, plus a top and a side projection.
+
 Reads the scene scan (PLY, cambase-like frame: z up, metres) and the acting object - its
 complete cloud (a PLY without faces) or a mesh file (.obj .stl .glb .gltf .off, or a PLY
 with faces), whose surface is sampled as the node's ``object_mesh`` parameter does
@@ -31,6 +34,9 @@ def register(subparsers) -> None:
     p.add_argument("--weights", default=None,
                    help="checkpoint (.safetensors/.json/stem); default: the shipped o2o_core/weights/<task>")
     p.add_argument("--out", default="heat.png", help="PNG picture; the PLY goes next to it (default heat.png)")
+    p.add_argument("--view-from", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                   help="viewpoint of the PNG's 3D view (default: the scan's camera at the origin; "
+                        "above the scene when the origin lies inside it)")
     p.add_argument("--top-k", type=int, default=5, metavar="K", help="pose suggestions to print (default 5)")
     p.add_argument("--min-distance", type=float, default=0.05, help="NMS distance between suggestions, metres")
     p.add_argument("--yaw-samples", type=int, default=1, metavar="Y", help="yaws of the object to search")
@@ -76,8 +82,10 @@ def _run(args) -> int:
     ply = write_ply(png.with_suffix(".ply"), scene.xyz, normals=scene.normals, colors=heat_colors(res.heatmap),
                     fields={"affordance": res.heatmap})
     marks = np.array([p.contact_point for p in poses]).reshape(-1, 3)
-    render_heatmap_png(png, scene.xyz, res.heatmap, marks=marks,
-                       title=f"{task}: {Path(args.scene).name} / {Path(args.object).name} (model {pred.model_id})")
+    render_heatmap_png(png, scene.xyz, res.heatmap, marks=marks, normals=scene.normals, eye=args.view_from,
+                       applicable=res.applicable,
+                       title=f"{task}: {Path(args.scene).name} / {Path(args.object).name} (model {pred.model_id}, "
+                             f"top {len(poses)} suggestions numbered)")
     print(f"task {task}, model {pred.model_id}, device {pred.device}, {pred.dtype}, {len(scene.xyz)} scene points, "
           f"{obj_what}, {res.inference_ms:.0f} ms")
     print(f"wrote {ply} and {png}")
