@@ -27,6 +27,7 @@ object and the pusher and takes no shortcut.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -56,6 +57,38 @@ def _boxes_meet(reach, done, end, margin: float) -> bool:
     lo = plo + np.minimum(done, end) - margin
     hi = phi + np.maximum(done, end) + margin
     return bool(np.all(lo <= ohi) and np.all(olo <= hi))
+
+
+def reference_rest(sim, entity, still_steps: int, max_steps: int) -> tuple[bool, int]:
+    """The reference code's rest rule after the push -> (rested, steps taken).
+
+    Still for one step: the horizontal position moved less than 1e-5 m (any of x, y; z is
+    not watched) and the quaternion chord distance ``|q - q_prev| / pi * 180`` is below 1e-2
+    (the reference's ``Quaternion.absolute_distance`` in "degrees"); rested after
+    ``still_steps`` consecutive still steps, within ``max_steps``.  Without sleeping a
+    resting body jitters along z by more than the 1e-5 m that :func:`settle` allows on
+    every axis, which the reference does not look at.
+    """
+    from .checks import rigid_component
+
+    body = rigid_component(entity)
+    step = sim.physx_system.step
+    chord_limit = 1e-2 * math.pi / 180.0
+    pose = body.entity_pose
+    (x0, y0, _z), q0 = pose.p.tolist(), pose.q.tolist()
+    still = 0
+    for k in range(1, max_steps + 1):
+        step()
+        pose = body.entity_pose
+        (x, y, _z), q = pose.p.tolist(), pose.q.tolist()
+        diff = math.sqrt(sum((a - b) ** 2 for a, b in zip(q, q0)))
+        flip = math.sqrt(sum((a + b) ** 2 for a, b in zip(q, q0)))
+        ok = abs(x - x0) < 1e-5 and abs(y - y0) < 1e-5 and min(diff, flip) < chord_limit
+        still = still + 1 if ok else 0
+        if still >= still_steps:
+            return True, k
+        x0, y0, q0 = x, y, q
+    return False, max_steps
 
 
 def _sleeping():
@@ -178,10 +211,11 @@ class PushingEnv(TaskEnv):
             label, reason, judged = self._judge(p0, q0, target.pose, forward)
             meta.update(judged)
             return label, reason, meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
-        # reference mode: the reference's 5000 still steps, no all-asleep shortcut
-        still = cfg["settle_still_steps"] if reference else cfg["rest_still_steps"]
-        rested, rest_steps = settle(sim, [target], still, max(1, cfg["max_steps"] - steps),
-                                    use_sleep=cfg["use_sleep"] and not reference)
+        if reference:      # the reference waited up to 20000 steps after the push
+            rested, rest_steps = reference_rest(sim, target, cfg["settle_still_steps"], cfg["max_steps"])
+        else:
+            rested, rest_steps = settle(sim, [target], cfg["rest_still_steps"], max(1, cfg["max_steps"] - steps),
+                                        use_sleep=cfg["use_sleep"])
         steps += rest_steps
         meta.update({"steps": steps, "final_pose": pose_dict(pusher), "scene_final_pose": pose_dict(target)})
         timings = {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
