@@ -168,7 +168,9 @@ def heatmap_picture(path: str | Path, xyz: np.ndarray, heat: np.ndarray,
     ax.set_ylim(camera.height - 0.5, -0.5)
     ax.set_xticks([])
     ax.set_yticks([])
-    ax.set_title("seen from the scan's camera" + ("; grey: task not applicable" if not usable.all() else ""),
+    seen_from = "the scan's camera (the origin)" if not np.any(camera.eye) else \
+        "(" + ", ".join(f"{v:.2f}" for v in camera.eye) + ") m"
+    ax.set_title(f"seen from {seen_from}" + ("; grey: task not applicable" if not usable.all() else ""),
                  fontsize=10)
     cax = _axes(fig, panels["colorbar"], width, height)
     fig.colorbar(ScalarMappable(Normalize(0.0, 1.0), cmap), cax=cax, label="affordance (success probability)")
