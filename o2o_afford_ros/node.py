@@ -5,6 +5,10 @@ Names (all relative, so they remap): sub ``scene_cloud``, ``object_cloud``; pub
 ``predict``.  Decoding, geometry and message building live in pure modules
 (inputs, pipeline, messages, markers, diagnostics); this file only connects them.
 
+The acting object is the latest ``object_cloud`` message or, while none has arrived (or
+after the parameter was set), the surface samples of the ``object_mesh`` parameter's file
+(o2o_core.io.mesh; both go through inputs.orient_object, so equal points give equal results).
+
 Threads: the executor's callbacks never run the network for topics.  A scene cloud goes
 into a :class:`LatestSlot` (a newer cloud replaces a waiting one; replaced ones are counted
 as dropped) and one worker thread predicts and publishes.  The ``predict`` service runs in
