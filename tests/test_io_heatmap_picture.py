@@ -40,8 +40,9 @@ def test_picture_size_panels_and_colours_follow_the_scores(tmp_path):
     off = int(np.argmin(np.linalg.norm(xyz[:, :2] - [1.7, -0.35], axis=1)))
     applicable[np.linalg.norm(xyz[:, :2] - xyz[off, :2], axis=1) < 0.05] = False
     mark = xyz[[int(np.argmin(np.linalg.norm(xyz[:, :2] - [2.3, -0.3], axis=1)))]]
+    box = (np.array([1.9, 0.3, -1.45]), np.array([0.1, 0.1, 0.1]))      # the object's box, off the top point
     pic = heatmap_picture(tmp_path / "h.png", xyz, heat, marks=mark, normals=normals, applicable=applicable,
-                          title="test", size_px=1000)
+                          title="test", size_px=1000, boxes=[box])
     img = Image.open(pic.path)
     assert img.format == "PNG" and img.size == pic.size == (1000, 500)
     png = np.asarray(img.convert("RGB"))
@@ -65,6 +66,11 @@ def test_picture_size_panels_and_colours_follow_the_scores(tmp_path):
     u, v, _ = pic.splats.camera.project(mark)
     ring = png[y0 + int(v[0]) - 14:y0 + int(v[0]) + 15, x0 + int(u[0]) - 14:x0 + int(u[0]) + 15].reshape(-1, 3)
     assert ((ring[:, 0] < 60) & (ring[:, 1] > 180) & (ring[:, 2] > 200)).any()
+    # the box wireframe is drawn around where its centre projects
+    bu, bv, _ = pic.splats.camera.project(box[0][None])
+    near_box = png[y0 + int(bv[0]) - 40:y0 + int(bv[0]) + 40, x0 + int(bu[0]) - 40:x0 + int(bu[0]) + 40]
+    green = (near_box[..., 0] < 80) & (near_box[..., 1] > 200) & (near_box[..., 2] > 60) & (near_box[..., 2] < 160)
+    assert green.sum() > 20
     # the projections panel shows the points too
     tx0, ty0, tx1, ty1 = pic.panels["top"]
     assert len(np.unique(png[ty0:ty1, tx0:tx1].reshape(-1, 3), axis=0)) > 50

@@ -83,9 +83,9 @@ def _run(args) -> int:
                     fields={"affordance": res.heatmap})
     marks = np.array([p.contact_point for p in poses]).reshape(-1, 3)
     render_heatmap_png(png, scene.xyz, res.heatmap, marks=marks, normals=scene.normals, eye=args.view_from,
-                       applicable=res.applicable,
+                       applicable=res.applicable, boxes=[_start_box(poses[0], obj_xyz)] if poses else None,
                        title=f"{task}: {Path(args.scene).name} / {Path(args.object).name} (model {pred.model_id}, "
-                             f"top {len(poses)} suggestions numbered)")
+                             f"top {len(poses)} numbered; green: the object's box at #1)")
     print(f"task {task}, model {pred.model_id}, device {pred.device}, {pred.dtype}, {len(scene.xyz)} scene points, "
           f"{obj_what}, {res.inference_ms:.0f} ms")
     print(f"wrote {ply} and {png}")
@@ -120,3 +120,16 @@ def _acting_object(args, pred):
         raise ValueError(f"--object-points must be at least 8, got {count}")
     xyz = MeshSurface(path, args.object_scale, args.object_frame).cloud(count)
     return xyz, f"{count} object points sampled on the mesh"
+
+
+def _start_box(pose, object_xyz):
+    """(centre [3], size [3]) of the acting object's box at a suggestion's start pose (cambase)."""
+    import numpy as np
+    import torch
+
+    from o2o_core.inference.yaw import rotate_about_z
+    from o2o_core.tasks import box_center_and_size
+
+    turned = rotate_about_z(torch.as_tensor(np.asarray(object_xyz, np.float32)),
+                            torch.tensor([float(pose.yaw)]))[0].numpy()
+    return np.asarray(pose.position, np.float64), box_center_and_size(turned)[1]

@@ -3,7 +3,8 @@
 Left panel: the scene as its scanning camera saw it (``o2o_core.io.splat``: depth-buffered
 point splats, Lambert-shaded, outlined depth jumps), points coloured by affordance in the
 ``inferno`` colour map on a fixed scale (0 = black, 1 = pale yellow: the colour bar's top),
-the pose suggestions marked by numbered rings, best first; points where the task does
+the pose suggestions marked by numbered rings, best first, and optionally the acting
+object's box at a start pose as a green wireframe; points where the task does
 not apply (when the caller says which) are light grey, so the shapes stay readable.  Right panel: a top view (x-y)
 and a side view (x-z) of the same points, z up, with the same marks.  matplotlib with the
 non-interactive Agg backend draws the frame, the text and the colour bar.
@@ -17,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 COLORMAP = "plasma"
+#: Colour of the acting object's box wireframe.
+BOX_COLOR = "#00ff66"
 #: Colour of points where the task is not applicable.
 NOT_APPLICABLE_RGB = (0.78, 0.78, 0.76)
 #: Figure height / width.
@@ -84,6 +87,23 @@ def _mark(ax, xs, ys, scale: float = 1.0) -> None:
                     path_effects=[_stroke()])
 
 
+def _box_corners(center, size) -> np.ndarray:
+    """[8, 3] corners of the axis-aligned box; corner i has bit k set -> +size/2 on axis k."""
+    bits = (np.arange(8)[:, None] >> np.arange(3)) & 1
+    return np.asarray(center, np.float64) + (bits - 0.5) * np.asarray(size, np.float64)
+
+
+#: The 12 edges of a box as corner pairs (corners differing in one bit).
+_BOX_EDGES = [(i, i | (1 << k)) for i in range(8) for k in range(3) if not i & (1 << k)]
+
+
+def _draw_box(ax, corners_uv: np.ndarray) -> None:
+    """Wireframe of a box whose 8 corners are drawn at ``corners_uv`` [8, 2]."""
+    for i, j in _BOX_EDGES:
+        ax.plot(*corners_uv[[i, j]].T, color="black", linewidth=3.0, solid_capstyle="round")
+        ax.plot(*corners_uv[[i, j]].T, color=BOX_COLOR, linewidth=1.6, solid_capstyle="round")
+
+
 def _stroke():
     from matplotlib import patheffects
 
@@ -93,19 +113,19 @@ def _stroke():
 def render_heatmap_png(path: str | Path, xyz: np.ndarray, heat: np.ndarray,
                        marks: np.ndarray | None = None, title: str = "", max_points: int = 20000,
                        size_px: int = 1400, normals: np.ndarray | None = None, eye=None,
-                       applicable: np.ndarray | None = None) -> Path:
+                       applicable: np.ndarray | None = None, boxes=None) -> Path:
     """Save the picture of ``xyz`` [n, 3] (z up) coloured by ``heat`` [n] -> the PNG's path.
 
     The arguments are those of :func:`heatmap_picture`.
     """
     return heatmap_picture(path, xyz, heat, marks, title, max_points, size_px, normals, eye,
-                           applicable).path
+                           applicable, boxes).path
 
 
 def heatmap_picture(path: str | Path, xyz: np.ndarray, heat: np.ndarray,
                     marks: np.ndarray | None = None, title: str = "", max_points: int = 20000,
                     size_px: int = 1400, normals: np.ndarray | None = None, eye=None,
-                    applicable: np.ndarray | None = None) -> HeatmapPicture:
+                    applicable: np.ndarray | None = None, boxes=None) -> HeatmapPicture:
     """Save the picture of ``xyz`` [n, 3] (z up) coloured by ``heat`` [n] to ``path`` (PNG).
 
     Args:
@@ -117,6 +137,8 @@ def heatmap_picture(path: str | Path, xyz: np.ndarray, heat: np.ndarray,
             ``o2o_core.io.splat.scan_camera``).
         applicable: [n] bool, where the task applies (``Prediction.applicable``); the other
             points are drawn grey.  None: every point in heat colours.
+        boxes: (centre [3], size [3]) axis-aligned boxes to draw as wireframes, e.g. the
+            acting object at the best suggestion's start pose.
 
     Returns a :class:`HeatmapPicture` (panel boxes, the rendered 3D view).
     Raises ValueError for mismatched shapes or an empty cloud.
@@ -164,6 +186,10 @@ def heatmap_picture(path: str | Path, xyz: np.ndarray, heat: np.ndarray,
         mu, mv, md = camera.project(marks)
         shown = np.isfinite(mu) & (md > 0)
         _mark(ax, np.where(shown, mu, np.nan), np.where(shown, mv, np.nan))
+    for center, size in boxes or ():
+        bu, bv, bd = camera.project(_box_corners(center, size))
+        if (bd > 0).all():
+            _draw_box(ax, np.c_[bu, bv])
     ax.set_xlim(-0.5, camera.width - 0.5)
     ax.set_ylim(camera.height - 0.5, -0.5)
     ax.set_xticks([])
@@ -184,6 +210,8 @@ def heatmap_picture(path: str | Path, xyz: np.ndarray, heat: np.ndarray,
         pax.scatter(pts[order, a], pts[order, b], c=val[order], cmap=cmap, vmin=0.0, vmax=1.0, s=2, linewidths=0)
         if len(marks):
             _mark(pax, marks[:, a], marks[:, b], scale=0.6)
+        for center, size in boxes or ():
+            _draw_box(pax, _box_corners(center, size)[:, [a, b]])
         pax.set_title(label, fontsize=9)
         pax.set_xlabel("xyz"[a] + " [m]", fontsize=8, labelpad=1)
         pax.set_ylabel("xyz"[b] + " [m]", fontsize=8, labelpad=1)
