@@ -8,9 +8,11 @@ guarantees of :class:`~o2o_core.training.sampler.BalancedBatchSampler`:
 * **half positives, half negatives** in every batch (and in every DDP share);
 * **categories uniform**: a group's scan is picked by an *anchor* drawn from the positive
   or the negative pool exactly as the one-query sampler draws a sample (category first,
-  uniformly, then a member), and its draws are uniform over that scan's members of the
-  class, so each positive (and each negative of a negative-anchored group) has the same
-  marginal probability as in the one-query sampler;
+  uniformly, then a member), so every group's category, shared by all its draws, is
+  uniform.  Draws are uniform over the scan's members of their class, so the positives of
+  a positive-anchored group and the negatives of a negative-anchored group have exactly
+  the one-query sampler's marginal probabilities; the other half of a mixed group follows
+  its scan (scans rich in positives contribute their negatives more often);
 * **augmented negatives** (placement, fitting): the negative pool holds one augmented
   slot per trial, as before;
 * **a pure function of (seed, step)**, so a resumed run sees the same batches.
