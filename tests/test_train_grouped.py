@@ -250,3 +250,37 @@ def test_grouped_training_resumes_bit_identically(tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     two = load_file(str(tmp_path / "resumed" / "checkpoints" / "step-0000002.safetensors"))
     assert not all(torch.equal(a[k], two[k]) for k in a)        # the last two steps did change the weights
+
+
+class _OneScan:
+    """Four trials on one 6-point scan; trial 1 is the only simulated negative."""
+
+    labels = np.array([1, 0, 1, 1], np.uint8)
+
+    def __init__(self, possible):
+        self.possible = np.asarray(possible, bool)
+
+    def __len__(self):
+        return 4
+
+    def __getitem__(self, i):
+        xyz = np.arange(18, dtype=np.float32).reshape(6, 3)
+        return dict(scene_xyz=xyz, scene_normals=np.tile(np.float32([0, 0, 1]), (6, 1)),
+                    applicable=np.ones(6, bool), possible=self.possible,
+                    object_xyz=np.full((4, 3), 0.1 * i, np.float32), point_index=i,
+                    label=float(self.labels[i]), scan_key=(0, 0))
+
+
+def test_augmented_draw_without_a_candidate_point_falls_back_to_a_negative_of_the_same_scan():
+    from o2o_core.training.grouped_sampler import Group
+    from o2o_core.training.sampler import Draw
+
+    group = Group(0, (Draw(0, False, 1), Draw(0, True, 2), Draw(2, False, 3), Draw(3, True, 4)), 5)
+    moved = GroupedSamples(_OneScan([1, 1, 0, 1, 1, 1]), np.zeros(4, int), None, None, None)[group]
+    assert moved["label"].tolist() == [1, 0, 1, 0]
+    assert moved["query_index"][1].item() == 2 and moved["query_index"][3].item() == 2   # the one candidate
+    assert moved["object_index"].tolist() == [0, 0, 1, 2]          # the augmented draws keep their objects
+    fallback = GroupedSamples(_OneScan([1] * 6), np.zeros(4, int), None, None, None)[group]
+    assert fallback["label"].tolist() == [1, 0, 1, 0]
+    assert fallback["query_index"][1].item() == 1                   # trial 1's own point ...
+    assert fallback["object_xyz"][fallback["object_index"][1], 0, 0].item() == pytest.approx(0.1)  # ... and object
