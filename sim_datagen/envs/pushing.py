@@ -131,6 +131,9 @@ class PushingEnv(TaskEnv):
         "ground_friction": None,      # None: the paper's 4.0 (the global default material)
         "reach_margin": 0.02,         # m: gap that counts as "the pusher may still touch" (early exit)
         "reach_check_every": 10,      # steps between the early exit's box tests (the untouched watch runs every step)
+        # PhysX sleep threshold of the scene object in trials (SAPIEN's default 0.005 froze
+        # items that keep rocking, which the reference, without sleeping, never saw at rest)
+        "sleep_threshold": 1e-6,
     }
 
     def _build(self, rng, split, item=None, yaw: float | None = None, scale: float | None = None):
@@ -168,6 +171,9 @@ class PushingEnv(TaskEnv):
         add_ground_plane(fresh, self.config["ground_friction"])
         settled = scene.extras["scene_entity"].pose
         target = spawn_item(fresh, scene.extras["item"], settled.p, settled.q, scene.extras["scale"], "scene-object")
+        from .checks import rigid_component
+
+        rigid_component(target).set_sleep_threshold(float(self.config["sleep_threshold"]))
         return fresh, target
 
     def _cleanup(self, scene) -> None:
