@@ -87,3 +87,20 @@ def test_a_scene_asleep_in_phase_1_steps_on_unchecked_to_the_same_end(lib):
     assert fast[2]["asleep_in_phase1_at"] < 2001 and fast[2]["asleep_at"] == 2011
     assert full[2]["steps"] == 12002 and fast[2]["steps"] == 2012
     assert fast[3] == pytest.approx(full[3], abs=1e-7)
+
+
+@pytest.mark.parametrize("config, label", [
+    ({}, False),                                        # pose-based sleep: 0.02 mm per 200 steps is motion
+    ({"reference_mode": True}, False),
+    ({"acting_sleep_threshold": 0.005}, True),          # PhysX's default velocity threshold freezes it
+])
+def test_a_creep_of_a_tenth_of_a_millimetre_per_second_fails_in_phase_2(lib, config, label):
+    """0.4 mm in phase 1 (allowed), 1e-4 m one second into phase 2: a failure.  The pose-based
+    sleep sees 20 um per 200 steps as motion and keeps the mug awake."""
+    scene, mug = _slippery_slab_with_mug(lib, 1e-4)
+    cfg = {**CONFIG, **config}
+    with trial_sleeping(scene, mug, cfg):
+        ok, reason, info = drop_test(scene, mug, cfg, min_z=-0.5, target="slab")
+    assert ok is label, (reason, info)
+    if not label:
+        assert reason == "phase2_moved"

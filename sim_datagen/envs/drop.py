@@ -19,14 +19,20 @@ steps on to its end without pose checks (a sleeping scene with nothing acting on
 cannot move), and phase 2 stops as a success.  Checks are never sampled: drift and
 rotation can exceed a threshold and come back, so every awake step is checked.
 
-Sleeping.  In the fast path (``use_sleep`` on, ``reference_mode`` off) the acting
-object may sleep only below ``acting_sleep_threshold`` (1e-6 m^2/s^2: it must move
-slower than ~1.4 mm/s for 200 steps; PhysX's default 0.005 lets a body moving at
-0.1 m/s fall asleep; below ~1e-7 the solver's resting jitter keeps most objects awake
-for good), and phase 2 stops early, as a success, once every body of the scene sleeps
-(checked every 10 steps): a sleeping scene cannot move again without an outside push.
-In ``reference_mode`` nothing may sleep (threshold 0 on every dynamic body and link,
-as the reference code's scene), and every step of both phases runs.
+Sleeping.  PhysX puts a body to sleep when its kinetic energy stays below a threshold
+for 200 steps; the default (0.005 m^2/s^2, about 0.1 m/s) freezes slow creep and tipping,
+and any threshold low enough to keep slow creep awake (< ~1e-7) never lets some resting
+objects sleep at all (the solver's jitter of a cylinder on a table stays above it).  So
+in the fast path (``use_sleep`` on, ``reference_mode`` off) the acting object's PhysX
+threshold is 0 and it is put to sleep by its pose instead (also with ``use_sleep`` off,
+which only turns the exits off): once it moved less than
+``rest_sleep_move`` (2e-6 m, every axis) and turned less than ``rest_sleep_rot_deg``
+(0.02 deg) over ``rest_sleep_steps`` (200) steps, checked every 10 steps.  A steady
+motion that phase 2 could detect (1e-4 m or 2 deg in 10000 steps) moves it more than that
+in 200 steps, so it stays awake.  Phase 2 stops early, as a success, once every body of
+the scene sleeps: a sleeping scene cannot move again without an outside push.  In
+``reference_mode`` nothing may sleep (threshold 0 on every dynamic body and link, as the
+reference code's scene), and every step of both phases runs.
 """
 
 from __future__ import annotations
@@ -45,8 +51,13 @@ DROP_DEFAULTS = {
     "phase2_max_rot_deg": 2.0,
     "phase2_max_move": 1e-4,
     # fast path only: the acting object's PhysX sleep threshold (mass-normalised kinetic
-    # energy, m^2/s^2); most resting objects still fall asleep 200 steps after landing
-    "acting_sleep_threshold": 1e-6,
+    # energy, m^2/s^2): 0, PhysX never puts it to sleep by its velocity ...
+    "acting_sleep_threshold": 0.0,
+    # ... it is put to sleep once its pose stayed within these for this many steps (see the
+    # module docstring: any steady motion that phase 2 could detect moves it further)
+    "rest_sleep_steps": 200,
+    "rest_sleep_move": 2e-6,
+    "rest_sleep_rot_deg": 0.02,
 }
 
 
@@ -99,6 +110,8 @@ def drop_test(scene, entity, config: dict, min_z: float, target: str | None) -> 
                {"max_xy": config["phase1_max_xy"]}),
               ("phase2", int(config["phase2_steps"]), config["phase2_max_rot_deg"],
                {"max_xyz": config["phase2_max_move"]}))
+    # pose-based sleeping is part of the fast path's physics (with or without its exits)
+    rest = None if config.get("reference_mode", False) else RestSleep(entity, config)
     for name, count, max_rot, limits in phases:
         watch = PoseWatch(entity)
         for i in range(1, count + 1):
@@ -107,7 +120,7 @@ def drop_test(scene, entity, config: dict, min_z: float, target: str | None) -> 
             why = watch.exceeded(max_rot, min_z=min_z, **limits)
             if why:
                 return False, f"{name}_{why}", {"steps": steps}
-            if fast and i % 10 == 0 and all_asleep(scene):
+            if rest is not None and i % 10 == 0 and rest.update(steps) and fast and all_asleep(scene):
                 if name == "phase2":
                     # nothing moves any more: the remaining steps would see no motion
                     info["asleep_at"] = steps
@@ -125,6 +138,34 @@ def drop_test(scene, entity, config: dict, min_z: float, target: str | None) -> 
     if not on_target(resting, target):
         return False, "off_surface", info
     return True, "stable", info
+
+
+class RestSleep:
+    """Puts the acting object to sleep once its pose has stayed put (see the module docstring).
+
+    ``update(step)`` runs every few steps; it returns True when the body sleeps (already,
+    or put to sleep now).
+    """
+
+    def __init__(self, entity, config: dict):
+        self.entity = entity
+        self.body = rigid_component(entity)
+        self.window = int(config["rest_sleep_steps"])
+        self.move = float(config["rest_sleep_move"])
+        self.rot = float(config["rest_sleep_rot_deg"])
+        self.anchor = PoseWatch(entity)
+        self.since = 0
+
+    def update(self, step: int) -> bool:
+        if self.body.is_sleeping:
+            return True
+        if self.anchor.exceeded(self.rot, max_xyz=self.move):
+            self.anchor, self.since = PoseWatch(self.entity), step
+            return False
+        if step - self.since >= self.window:
+            self.body.put_to_sleep()
+            return True
+        return False
 
 
 #: Entity name of placement's catch plane (never a surface an object may rest on).

@@ -33,7 +33,7 @@ from o2o_core.tasks import task_masks
 from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_GROUND, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
 from .acting import collision_vertices
-from .checks import all_asleep, body_under, contact_impulses, quat_to_matrix, settle
+from .checks import all_asleep, body_under, contact_impulses, quat_to_matrix, rigid_component, settle
 from .drop import DROP_DEFAULTS, drop_test, shortcuts_on, trial_sleeping
 from .heavy import (closed_positions, closing_targets, hold_joints, load_heavy, open_positions,
                     world_bounds)
@@ -187,6 +187,10 @@ class FittingEnv(TaskEnv):
             getattr(drive, f"set_limit_{axis}")(0.0, 0.0)
         drive.set_limit_twist(0.0, 0.0)
         drive.set_limit_cone(0.0, 0.0)
+        if shortcuts_on(self.config):
+            # welded to its link the object's own creep no longer matters, only the joints':
+            # it may sleep as the parts do once closed (the drop test's threshold is 0)
+            rigid_component(entity).set_sleep_threshold(extras["may_sleep"])
         ok, steps = self._drive_closed(sim, art, extras["closed"], extras["close_to"], extras["may_sleep"])
         info = {"support_link": support.name, "close_steps": steps}
         if ok:
