@@ -2,10 +2,13 @@
 
 Scene: a fixed heavy object of the split's heavy categories at the origin (one static
 body when it has no movable parts), each part closed or opened to a random degree with
-equal probability, then 0..``max_clutter`` (the paper's 15) clutter items (the split's item categories)
-dropped one by one on random exposed up-facing surfaces and left to settle; an item
-that collides at its start is removed, as is one that falls off.  The whole scene must
-come to rest (5000 still steps within 20000), else the scene is discarded.
+equal probability, then 0..``max_clutter`` (the paper's 15) clutter items (the split's
+item categories) dropped one by one on random up-facing points of the heavy object that
+are open to the sky, each left to settle.  An item that collides at its start is taken
+out and the physics state before it restored (the step that found the collision has
+already flung the items it hit), then tried at another point, up to ``clutter_tries``;
+an item that falls off is removed.  The whole scene must come to rest (5000 still steps
+within 20000), else the scene is discarded.
 
 Trial: the acting object (random yaw and scale) starts with its cambase box centre at
 p + r_T(O) (1 cm above p) and is released; :func:`~.drop.drop_test` decides, with the
