@@ -9,22 +9,14 @@ import numpy as np
 import pytest
 import torch
 
-from o2o_core.models import METHODS, Preset, build_model
+from o2o_core.models import METHODS, build_model
 from o2o_core.training.config import AugmentConfig
 from o2o_core.training.grouped_samples import (GroupedSamples, collate_groups, flatten_groups, grouped_logits,
                                                subsample_scene_queries)
 from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
 
-TINY = Preset("tiny", n_scene=160, n_object=40, n_seeds=24, scene_npoints=(48, 24, 12, 6), scene_nsample=8,
-              object_npoints=(24, 8), object_nsample=8)
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+#: Few-point ``tiny_preset`` models (tests/conftest.py) on one torch thread.
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _trials():
@@ -128,18 +120,18 @@ def grouped_data(tmp_path_factory):
     return TrialDataset(root / "placement" / "train")
 
 
-def _batch(data, groups=2, queries=4, step=0, augment=None):
+def _batch(preset, data, groups=2, queries=4, step=0, augment=None):
     scan_ids = scan_ids_of(data)
     sampler = GroupedBatchSampler(data.labels, data.scene_categories, scan_ids, groups, queries, 10, seed=0,
                                   augmented_negatives=True)
-    samples = GroupedSamples(data, scan_ids, TINY.n_scene, TINY.n_object, augment)
+    samples = GroupedSamples(data, scan_ids, preset.n_scene, preset.n_object, augment)
     return collate_groups([samples[g] for g in sampler.batch(step)]), sampler.batch(step)
 
 
-def test_grouped_samples_share_the_scan_subsample_and_the_objects(grouped_data):
-    batch, groups = _batch(grouped_data, augment=AugmentConfig(yaw_range_deg=180))
-    assert batch["scene_xyz"].shape == (2, TINY.n_scene, 3) and batch["query_index"].shape == (2, 4)
-    assert batch["object_xyz"].shape[1:] == (TINY.n_object, 3)
+def test_grouped_samples_share_the_scan_subsample_and_the_objects(grouped_data, tiny_preset):
+    batch, groups = _batch(tiny_preset, grouped_data, augment=AugmentConfig(yaw_range_deg=180))
+    assert batch["scene_xyz"].shape == (2, tiny_preset.n_scene, 3) and batch["query_index"].shape == (2, 4)
+    assert batch["object_xyz"].shape[1:] == (tiny_preset.n_object, 3)
     assert int(batch["object_index"].max()) == len(batch["object_xyz"]) - 1
     for g, group in enumerate(groups):
         trials = [d.trial for d in group.draws]
@@ -149,7 +141,7 @@ def test_grouped_samples_share_the_scan_subsample_and_the_objects(grouped_data):
             if not d.augmented:
                 sample = grouped_data[d.trial]
                 assert batch["label"][g, j].item() == sample["label"]
-    plain, _ = _batch(grouped_data, augment=None)
+    plain, _ = _batch(tiny_preset, grouped_data, augment=None)
     for g, group in enumerate(groups):
         for j, d in enumerate(group.draws):
             point = plain["scene_xyz"][g, plain["query_index"][g, j]].numpy()
@@ -160,15 +152,15 @@ def test_grouped_samples_share_the_scan_subsample_and_the_objects(grouped_data):
                 row = int(np.flatnonzero((sample["scene_xyz"] == point).all(1))[0])
                 assert sample["applicable"][row] and not sample["possible"][row]
     flat = flatten_groups(plain)
-    assert flat["scene_xyz"].shape == (8, TINY.n_scene, 3) and flat["query_index"].shape == (8, 1)
+    assert flat["scene_xyz"].shape == (8, tiny_preset.n_scene, 3) and flat["query_index"].shape == (8, 1)
     assert torch.equal(flat["scene_xyz"][5], plain["scene_xyz"][1])
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_grouped_forward_equals_per_sample_in_eval_mode(grouped_data, method):
+def test_grouped_forward_equals_per_sample_in_eval_mode(grouped_data, method, tiny_preset):
     torch.manual_seed(0)
-    batch, _ = _batch(grouped_data, groups=2, queries=6, step=3)
-    model = build_model(method, TINY)
+    batch, _ = _batch(tiny_preset, grouped_data, groups=2, queries=6, step=3)
+    model = build_model(method, tiny_preset)
     for mod in model.modules():                    # non-trivial BatchNorm statistics
         if isinstance(mod, torch.nn.BatchNorm1d):
             mod.running_mean.uniform_(-0.2, 0.2)
@@ -190,9 +182,9 @@ def test_grouped_forward_equals_per_sample_in_eval_mode(grouped_data, method):
     assert not torch.allclose(moved, single, atol=1e-4, rtol=0)
 
 
-def test_grouped_forward_trains_and_rejects_bad_object_index(grouped_data):
-    batch, _ = _batch(grouped_data)
-    model = build_model("ours", TINY)
+def test_grouped_forward_trains_and_rejects_bad_object_index(grouped_data, tiny_preset):
+    batch, _ = _batch(tiny_preset, grouped_data)
+    model = build_model("ours", tiny_preset)
     logits = grouped_logits(model, batch, torch.device("cpu"))
     torch.nn.functional.binary_cross_entropy_with_logits(logits, batch["label"].reshape(-1)).backward()
     assert all(p.grad is not None for p in model.parameters() if p.requires_grad)
