@@ -32,11 +32,11 @@ is then that positive's trial.
 
 from __future__ import annotations
 
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from o2o_core.training.sampler import Draw, _Pool
+from o2o_core.training.sampler import Draw, StepBatches, _Pool
 
 
 class Group(NamedTuple):
@@ -65,7 +65,7 @@ class _ScanIndex:
         return self.order[self.starts[k]:self.starts[k] + self.counts[k]]
 
 
-class GroupedBatchSampler:
+class GroupedBatchSampler(StepBatches):
     """Yields global batches (lists of :class:`Group`) for steps ``start_step .. steps - 1``.
 
     Args:
@@ -155,17 +155,8 @@ class GroupedBatchSampler:
                 out.append(Group(scan, draws, int(seeds[0])))
         return out
 
-    def local_batch(self, step: int) -> list[Group]:
-        """This process's share of :meth:`batch` (all of it without DDP)."""
-        share = self.groups // self.world_size
-        return self.batch(step)[self.rank * share:(self.rank + 1) * share]
-
-    def __iter__(self) -> Iterator[list[Group]]:
-        for step in range(self.start_step, self.steps):
-            yield self.local_batch(step)
-
-    def __len__(self) -> int:
-        return max(0, self.steps - self.start_step)
+    def _batch_units(self) -> int:
+        return self.groups
 
 
 def scan_ids_of(dataset) -> np.ndarray:

@@ -52,7 +52,32 @@ class _Pool:
         return self.trials[picks], self.augmented[picks]
 
 
-class BalancedBatchSampler:
+class StepBatches:
+    """Iteration shared by the batch samplers: one batch per step in [start_step, steps),
+    each rank taking its contiguous share.
+
+    Subclasses define ``batch(step) -> list`` (the global batch, a pure function of the
+    seed and the step), ``_batch_units()`` (its length) and the attributes ``steps``,
+    ``start_step``, ``rank`` and ``world_size``.
+    """
+
+    def _batch_units(self) -> int:
+        raise NotImplementedError
+
+    def local_batch(self, step: int) -> list:
+        """This process's share of :meth:`batch` (all of it without DDP)."""
+        share = self._batch_units() // self.world_size
+        return self.batch(step)[self.rank * share:(self.rank + 1) * share]
+
+    def __iter__(self) -> Iterator[list]:
+        for step in range(self.start_step, self.steps):
+            yield self.local_batch(step)
+
+    def __len__(self) -> int:
+        return max(0, self.steps - self.start_step)
+
+
+class BalancedBatchSampler(StepBatches):
     """Yields global batches of :class:`Draw` for steps ``start_step .. steps - 1``.
 
     Args:
@@ -114,14 +139,5 @@ class BalancedBatchSampler:
             draws.append(Draw(int(neg_t[j]), bool(neg_a[j]), int(seeds[2 * j + 1])))
         return draws
 
-    def local_batch(self, step: int) -> list[Draw]:
-        """This process's share of :meth:`batch` (all of it without DDP)."""
-        share = self.batch_size // self.world_size
-        return self.batch(step)[self.rank * share:(self.rank + 1) * share]
-
-    def __iter__(self) -> Iterator[list[Draw]]:
-        for step in range(self.start_step, self.steps):
-            yield self.local_batch(step)
-
-    def __len__(self) -> int:
-        return max(0, self.steps - self.start_step)
+    def _batch_units(self) -> int:
+        return self.batch_size

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from sim_datagen.commands._args import parse_env_config
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -42,12 +44,7 @@ def run(args) -> int:
     from sim_datagen.generation.audit import AuditConfig, human_summary, run_audit
     from sim_datagen.generation.plan import DEFAULT_ENV_FACTORY
 
-    try:
-        env_config = json.loads(args.env_config)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--env-config is not valid JSON: {exc}") from None
-    if not isinstance(env_config, dict):
-        raise ValueError("--env-config must be a JSON object")
+    env_config = parse_env_config(args.env_config)
     if args.image_size < 8:
         raise ValueError(f"--image-size must be >= 8, got {args.image_size}")
     cfg = AuditConfig(task=args.task, split=args.split, trials=args.trials, seed=args.seed, workers=args.workers,

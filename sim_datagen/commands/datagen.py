@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from sim_datagen.commands._args import parse_env_config
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -51,12 +53,7 @@ def run(args) -> int:
     from sim_datagen.generation import GenerationConfig, WorkerDied, generate
     from sim_datagen.generation.plan import DEFAULT_ENV_FACTORY
 
-    try:
-        env_config = json.loads(args.env_config)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--env-config is not valid JSON: {exc}") from None
-    if not isinstance(env_config, dict):
-        raise ValueError("--env-config must be a JSON object")
+    env_config = parse_env_config(args.env_config)
     if args.dry_run:
         if args.target_positives is None:
             raise ValueError("--dry-run estimates the time to --target-positives P; give P")
