@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from o2o_core.training.sampler import Draw, StepBatches, _Pool
+from o2o_core.training.sampler import Draw, StepBatches, _Pool, class_pools
 
 
 class Group(NamedTuple):
@@ -98,22 +98,9 @@ class GroupedBatchSampler(StepBatches):
             raise ValueError(f"queries must be >= 1, got {queries}")
         if world_size < 1 or not 0 <= rank < world_size or groups % (2 * world_size):
             raise ValueError(f"groups {groups} must split into {world_size} shares of whole pairs")
-        if not np.isin(labels, (0, 1)).all():
-            raise ValueError("labels must be 0 or 1")
-        positives = np.flatnonzero(labels == 1)
-        negatives = np.flatnonzero(labels == 0)
-        if not len(positives):
-            raise ValueError("the training data has no positive trial; generate more trials")
-        neg_trials, neg_aug = [negatives], [np.zeros(len(negatives), bool)]
-        if augmented_negatives:
-            neg_trials.append(np.arange(len(labels)))
-            neg_aug.append(np.ones(len(labels), bool))
-        neg_trials = np.concatenate(neg_trials)
-        if not len(neg_trials):
-            raise ValueError("the training data has no negative trial and the task has no augmented negatives")
         self.scan_ids = scan_ids.astype(np.int64)
-        self.positives = _Pool(positives, np.zeros(len(positives), bool), categories[positives], category_balanced)
-        self.negatives = _Pool(neg_trials, np.concatenate(neg_aug), categories[neg_trials], category_balanced)
+        self.positives, self.negatives = class_pools(labels, categories, augmented_negatives,
+                                                     category_balanced)
         self._by_scan = (_ScanIndex(self.positives, self.scan_ids), _ScanIndex(self.negatives, self.scan_ids))
         self.groups, self.queries, self.batch_size = int(groups), int(queries), int(groups) * int(queries)
         self.steps, self.seed = steps, int(seed)

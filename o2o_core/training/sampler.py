@@ -52,6 +52,28 @@ class _Pool:
         return self.trials[picks], self.augmented[picks]
 
 
+def class_pools(labels: np.ndarray, categories: np.ndarray, augmented_negatives: bool,
+                category_balanced: bool) -> tuple[_Pool, _Pool]:
+    """(positive pool, negative pool) of the trials with ``labels`` [T] (0/1) and
+    ``categories`` [T]; with ``augmented_negatives`` every trial also enters the negative
+    pool as an augmented draw.  ValueError when labels are not 0/1 or a pool is empty."""
+    if not np.isin(labels, (0, 1)).all():
+        raise ValueError("labels must be 0 or 1")
+    positives = np.flatnonzero(labels == 1)
+    negatives = np.flatnonzero(labels == 0)
+    if not len(positives):
+        raise ValueError("the training data has no positive trial; generate more trials")
+    neg_trials, neg_aug = [negatives], [np.zeros(len(negatives), bool)]
+    if augmented_negatives:
+        neg_trials.append(np.arange(len(labels)))
+        neg_aug.append(np.ones(len(labels), bool))
+    neg_trials = np.concatenate(neg_trials)
+    if not len(neg_trials):
+        raise ValueError("the training data has no negative trial and the task has no augmented negatives")
+    return (_Pool(positives, np.zeros(len(positives), bool), categories[positives], category_balanced),
+            _Pool(neg_trials, np.concatenate(neg_aug), categories[neg_trials], category_balanced))
+
+
 class StepBatches:
     """Iteration shared by the batch samplers: one batch per step in [start_step, steps),
     each rank taking its contiguous share.
@@ -104,25 +126,8 @@ class BalancedBatchSampler(StepBatches):
             raise ValueError(f"batch_size must be even and >= 2, got {batch_size}")
         if world_size < 1 or not 0 <= rank < world_size or batch_size % (2 * world_size):
             raise ValueError(f"batch_size {batch_size} must split into {world_size} even shares")
-        if not np.isin(labels, (0, 1)).all():
-            raise ValueError("labels must be 0 or 1")
-        positives = np.flatnonzero(labels == 1)
-        negatives = np.flatnonzero(labels == 0)
-        if not len(positives):
-            raise ValueError("the training data has no positive trial; generate more trials")
-        neg_trials = [negatives]
-        neg_aug = [np.zeros(len(negatives), bool)]
-        if augmented_negatives:
-            every = np.arange(len(labels))
-            neg_trials.append(every)
-            neg_aug.append(np.ones(len(every), bool))
-        neg_trials = np.concatenate(neg_trials)
-        if not len(neg_trials):
-            raise ValueError("the training data has no negative trial and the task has no augmented negatives")
-        self.positives = _Pool(positives, np.zeros(len(positives), bool), categories[positives],
-                               category_balanced)
-        self.negatives = _Pool(neg_trials, np.concatenate(neg_aug), categories[neg_trials],
-                               category_balanced)
+        self.positives, self.negatives = class_pools(labels, categories, augmented_negatives,
+                                                     category_balanced)
         self.batch_size, self.steps, self.seed = batch_size, steps, int(seed)
         self.start_step, self.rank, self.world_size = int(start_step), rank, world_size
 
