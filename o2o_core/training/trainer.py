@@ -25,6 +25,7 @@ import torch
 
 from o2o_core.evaluation.metrics import binary_metrics
 from o2o_core.evaluation.predict import forward_batch, model_input_sizes, score_trials
+from o2o_core.provenance import source_revision
 from o2o_core.training import distributed as dist_utils
 from o2o_core.training.config import TrainConfig
 from o2o_core.training.grouped_samples import GroupedSamples, collate_groups, grouped_logits
@@ -170,7 +171,8 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
 
     summary = data_summary(train_data)
     extra_base = {"train_config": config.to_dict(), "data": summary, "data_digest": summary["digest"],
-                  "hardware": hardware_summary(device), "world_size": info.world_size, "amp_used": amp}
+                  "hardware": hardware_summary(device), "world_size": info.world_size, "amp_used": amp,
+                  "source": source_revision()}
     logger = TrainLogger(run_dir, start_step, enabled=info.is_main, tensorboard=tensorboard)
     bar = None
     if progress and info.is_main:

@@ -8,10 +8,12 @@ Trial: the acting object (random yaw and scale) starts with its cambase box cent
 p + r_T(O): r_x = -s_x/2 - 0.1 (behind p along the camera's horizontal forward axis),
 r_z = s_z/2 + 0.02 (its bottom 2 cm above p).  It is kinematic (rotation locked, not
 pushed back) and moves ``push_distance`` = 0.5 m along cambase +x at ``push_speed``,
-then stays.  After the scene object comes to rest (or ``max_steps``; a scene object that
-never rests discards the trial) the push succeeds if the object moved >= 0.1 m, in a
-direction within 30 deg of cambase +x, and its up axis stayed within the reference's
-tolerance (cos >= 0.999) of where it was.  Any start contact is a failure.
+then stays.  After the scene object comes to rest the push succeeds if the object moved
+>= 0.1 m, in a direction within 30 deg of cambase +x, and its up axis stayed within the
+reference's tolerance (cos >= 0.999) of where it was.  Any start contact is a failure.  A
+scene object that has not come to rest after ``max_steps`` is judged "toppled" when its
+up axis is off by more than that tolerance (the reference discarded it; toppled items
+that roll or jitter on their side are exactly these), and otherwise discards the trial.
 
 Every trial runs in a **fresh physics scene** holding the invisible ground and the scene
 object at its settled pose, at rest (built in about a millisecond), not in the settled
@@ -59,7 +61,8 @@ def _boxes_meet(reach, done, end, margin: float) -> bool:
     return bool(np.all(lo <= ohi) and np.all(olo <= hi))
 
 
-def reference_rest(sim, entity, still_steps: int, max_steps: int) -> tuple[bool, int]:
+def reference_rest(sim, entity, still_steps: int, max_steps: int,
+                   stop_when_asleep: bool = False) -> tuple[bool, int]:
     """The reference code's rest rule after the push -> (rested, steps taken).
 
     Still for one step: the horizontal position moved less than 1e-5 m (any of x, y; z is
@@ -68,6 +71,11 @@ def reference_rest(sim, entity, still_steps: int, max_steps: int) -> tuple[bool,
     ``still_steps`` consecutive still steps, within ``max_steps``.  Without sleeping a
     resting body jitters along z by more than the 1e-5 m that :func:`settle` allows on
     every axis, which the reference does not look at.
+
+    ``stop_when_asleep`` (the generator's path): a body PhysX has put to sleep after a
+    still step has rested, exactly: a sleeping body keeps its pose, and after the push
+    nothing is left that could wake it (the pusher stands still), so every later step
+    would be still as well.  A body that rocks never falls asleep and runs the full rule.
     """
     from .checks import rigid_component
 
@@ -85,7 +93,7 @@ def reference_rest(sim, entity, still_steps: int, max_steps: int) -> tuple[bool,
         flip = math.sqrt(sum((a + b) ** 2 for a, b in zip(q, q0)))
         ok = abs(x - x0) < 1e-5 and abs(y - y0) < 1e-5 and min(diff, flip) < chord_limit
         still = still + 1 if ok else 0
-        if still >= still_steps:
+        if still >= still_steps or (stop_when_asleep and ok and body.is_sleeping):
             return True, k
         x0, y0, q0 = x, y, q
     return False, max_steps
@@ -126,7 +134,6 @@ class PushingEnv(TaskEnv):
         "scene_scale_range": (0.8, 1.2),
         "settle_still_steps": 5000,
         "settle_max_steps": 20000,
-        "rest_still_steps": 500,      # after the push: still steps that count as resting
         "max_steps": 20000,
         "ground_friction": None,      # None: the paper's 4.0 (the global default material)
         "reach_margin": 0.02,         # m: gap that counts as "the pusher may still touch" (early exit)
@@ -217,18 +224,18 @@ class PushingEnv(TaskEnv):
             label, reason, judged = self._judge(p0, q0, target.pose, forward)
             meta.update(judged)
             return label, reason, meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
-        if reference:      # the reference waited up to 20000 steps after the push
-            rested, rest_steps = reference_rest(sim, target, cfg["settle_still_steps"], cfg["max_steps"])
-        else:
-            rested, rest_steps = settle(sim, [target], cfg["rest_still_steps"], max(1, cfg["max_steps"] - steps),
-                                        use_sleep=cfg["use_sleep"])
+        # the reference waited up to 20000 steps after the push for 5000 still steps; the
+        # generator's path stops as soon as the item sleeps (exact: see reference_rest)
+        rested, rest_steps = reference_rest(sim, target, cfg["settle_still_steps"], cfg["max_steps"],
+                                            stop_when_asleep=not reference and cfg["use_sleep"])
         steps += rest_steps
         meta.update({"steps": steps, "final_pose": pose_dict(pusher), "scene_final_pose": pose_dict(target)})
         timings = {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
-        if not rested:
-            return None, "scene_object_never_rested", meta, timings
         label, reason, judged = self._judge(p0, q0, target.pose, forward)
-        meta.update(judged)
+        meta.update(judged, rested=bool(rested))
+        if not rested and reason != "toppled":
+            # still moving after max_steps and not (yet) off its upright: undecided
+            return None, "scene_object_never_rested", meta, timings
         return label, reason, meta, timings
 
     def _push(self, sim, pusher, pos, quat, forward, target, trial, early: bool) -> tuple[int, bool]:

@@ -1,0 +1,35 @@
+"""Which source produced a record: the git commit of the checked-out code, when there is one.
+
+Data manifests and training checkpoints store :func:`source_revision` so that a result
+can be traced to the code that made it (an installed copy without git reports None).
+"""
+
+from __future__ import annotations
+
+import functools
+import subprocess
+from pathlib import Path
+
+_ROOT = Path(__file__).resolve().parent.parent
+
+
+@functools.lru_cache(maxsize=1)
+def source_revision() -> dict:
+    """``{"commit": sha or None, "dirty": bool or None}`` of the tree holding this package.
+
+    ``dirty`` is True when tracked files differ from the commit (untracked files are not
+    counted).  Both are None outside a git checkout or without a git executable.
+    """
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", str(_ROOT), *args], capture_output=True, text=True,
+                                 timeout=10, check=True)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip()
+
+    commit = git("rev-parse", "--verify", "HEAD")
+    if not commit:
+        return {"commit": None, "dirty": None}
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {"commit": commit, "dirty": None if status is None else bool(status)}
