@@ -96,7 +96,7 @@ stage_train_ours() {  # ours, to convergence (python -m o2o_core.training.conver
     train_to "$1" ours "$steps" "${THREADS:-2}"
     next=$(python -m o2o_core.training.convergence "$RUNS/$1-ours/log.csv" --min-steps "$MIN_STEPS" \
            --max-steps "$MAX_STEPS" --next)
-    [ "$next" = converged ] && break
+    case "$next" in converged|max-steps) break ;; esac
     steps=$next
   done
 }
