@@ -1,4 +1,4 @@
-"""o2o_core.inference.bf16_check: fp32 vs bf16 AP of the heatmap on labelled trials."""
+"""o2o_core.evaluation.bf16_check: fp32 vs bf16 AP of the heatmap on labelled trials."""
 
 import json
 
@@ -6,7 +6,7 @@ import numpy as np
 
 from o2o_core.checkpoint import save_checkpoint
 from o2o_core.inference.benchmark import TINY
-from o2o_core.inference.bf16_check import check_split, main
+from o2o_core.evaluation.bf16_check import check_split, main
 from o2o_core.inference.random_model import randomised_model
 from o2o_core.training.synthetic import write_synthetic_split
 

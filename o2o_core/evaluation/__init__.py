@@ -4,7 +4,8 @@
 
 Modules: metrics (F-score, AP at threshold 0.5), predict (score simulated trials),
 report (JSON reports and the paper-style Markdown tables), figures (heatmaps like the
-paper's Fig. 5 and the size/rotation sensitivity figure like Fig. 6).
+paper's Fig. 5 and the size/rotation sensitivity figure like Fig. 6), bf16_check (the
+Predictor's bf16 path against fp32: AP on labelled trials).
 """
 
 from .metrics import average_precision, binary_metrics, confusion, f_score

@@ -107,7 +107,7 @@ class Predictor:
         features: the CPU's features for that decision (default: this CPU's, detected
             once); tests pass a hand-built :class:`~o2o_core.cpu_features.CpuFeatures`.
         emulated_bf16: run bf16 even where the CPU emulates it (slow; for accuracy checks
-            of the bf16 path such as ``o2o_core.inference.bf16_check``).
+            of the bf16 path such as ``o2o_core.evaluation.bf16_check``).
         knn: 3-NN of the fast path: 'auto' (the native C kernels on CPU when they build, else
             the k-d tree; brute force on CUDA), 'native', 'kdtree', 'brute' (seed_scoring.py).
             'native' also fuses the kernel MLP's memory-bound steps (fast_kernel.py);

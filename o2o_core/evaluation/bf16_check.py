@@ -1,6 +1,6 @@
 """AP change of the bf16 inference path against fp32, on labelled simulated trials.
 
-    python -m o2o_core.inference.bf16_check --data data-eval [--tasks placement ...] \\
+    python -m o2o_core.evaluation.bf16_check --data data-eval [--tasks placement ...] \\
         [--weights W.safetensors] [--max-trials 300] [--out bf16.json]
 
 For every trial of each held-out split, the Predictor (shipped weights by default) predicts
