@@ -1,40 +1,100 @@
-"""o2o_core.evaluation.results_tables renders RESULTS.md's tables from manifests and logs."""
+"""o2o_core.evaluation.results_tables renders RESULTS.md's tables from the run's records."""
 
 import json
+import math
 
 import numpy as np
+import pytest
+from results_fixtures import make_run
 
-from o2o_core.evaluation.results_tables import (bootstrap_ap_difference, curves_table, data_table,
-                                                training_table, verdict_table, ablation_margin_table)
+from o2o_core.evaluation.records import Records, copy_records
+from o2o_core.evaluation.results_tables import (ablation_margin_table, curve_steps, curves_table, data_table, main,
+                                                training_table, verdict_table)
+from o2o_core.evaluation.summary import bootstrap_ap_difference, build_summary
 
 
-def test_tables_read_manifests_and_logs(tmp_path):
+@pytest.fixture
+def records(tmp_path):
+    truth = make_run(tmp_path / "run")
+    copy_records(tmp_path / "run" / "data", tmp_path / "run" / "data-eval", tmp_path / "run" / "runs",
+                 tmp_path / "records")
+    return Records.at(tmp_path / "records"), truth
+
+
+def test_data_table_reads_manifests(tmp_path):
     split = tmp_path / "data" / "fitting" / "train_cat_train_shape"
     split.mkdir(parents=True)
     split.joinpath("manifest.json").write_text(json.dumps(
         {"trials": 200, "positives": 30, "scenes": 10, "runs": [{"wall_s": 40.0}, {"wall_s": 2.4}]}))
-    run = tmp_path / "runs" / "fitting-ours"
-    run.mkdir(parents=True)
-    run.joinpath("log.csv").write_text(
-        "step,wall_s,lr,loss,accuracy,samples_per_s,val_loss,val_accuracy,val_ap,val_f_score\n"
-        "20,10.0,0.001,0.6,0.7,30.0,0.5,0.8,0.61,0.5\n"
-        "40,21.0,0.001,0.5,0.8,34.0,0.4,0.8,0.72,0.6\n")
-    data = data_table(tmp_path / "data", None)
-    assert "| fitting | train_cat_train_shape | training | 200 | 30 | 15.0 % | 10 | 42 |" in data
-    assert "| fitting | ours | 21 | 40 | 32.0 |" in training_table(tmp_path / "runs", 40)
-    assert "| fitting | ours | 61.0 | 72.0 |" in curves_table(tmp_path / "runs", 20, 40)
+    table = data_table(Records(tmp_path / "data", None, tmp_path / "runs", tmp_path / "runs" / "eval"))
+    assert "| fitting | train_cat_train_shape | training | 200 | 30 | 15.0 % | 10 | 42 |" in table
 
 
-def test_verdict_table_compares_ours_with_the_best_other_method(tmp_path):
+def test_training_table_takes_each_task_at_ours_last_validated_step(records):
+    records, truth = records
+    table = training_table(records)
+    for task, stop in truth["stops"].items():
+        for method in ("ours", "b-bbox"):
+            rows = truth["logs"][(task, method)]
+            wall = [r["wall_s"] for r in rows if r["step"] == stop][-1]
+            threads = truth["threads"][(task, method)]
+            rate = np.median([r["samples_per_s"] for r in rows])
+            assert (f"| {task} | {method} | {stop} | {wall:.0f} | {wall * threads / 3600:.2f} | {threads} | "
+                    f"{rows[-1]['step']} | {rate:.1f} |") in table
+    assert "| placement | ours | 600 |" in table and "| placement | ours | 650 |" not in table
+
+
+def test_learning_curve_columns_end_at_each_tasks_table_step(records):
+    records, truth = records
+    assert curve_steps(records, "placement", points=4) == [200, 400, 600]
+    assert curve_steps(records, "fitting", points=4) == [300, 600, 900]
+    assert curve_steps(records, "fitting", every=400) == [400, 800, 900]
+    table = curves_table(records, points=4)
+    ap = {r["step"]: r["val_ap"] for r in truth["logs"][("fitting", "b-posnor")] if "val_ap" in r}
+    assert "| b-posnor | " + " | ".join(f"{100 * ap[s]:.1f}" for s in (300, 600, 900)) + " |" in table
+    assert "fitting (table step 900):" in table and "placement (table step 600):" in table
+
+
+def test_verdict_compares_ours_with_the_best_other_method_at_the_table_step(records):
+    records, truth = records
+    summary = build_summary(records, draws=100)
+    table = verdict_table(summary)
+    for split in ("train_cat_test_shape", "test_cat"):
+        m = summary["tasks"]["placement"]["evaluation"][split]["ours_vs_best_other"]
+        lo, hi = m["interval_points"]
+        assert (f"| placement | {split} | 600 | {100 * m['ours_ap']:.1f} | ablated | {100 * m['other_ap']:.1f} | "
+                f"{m['margin_points']:+.1f} | {lo:+.1f} .. {hi:+.1f} | {'yes' if m['margin_points'] > 0 else 'no'} |"
+                ) in table
+    assert "b-3branch" not in table.split("placement")[1].split("fitting")[0]
+    ablation = ablation_margin_table(summary)
+    assert len([line for line in ablation.splitlines() if line.startswith("| fitting | ")]) == 2
+
+
+def test_a_report_without_per_trial_scores_gives_no_interval(tmp_path):
     def run(method, ap_shape, ap_cat):
-        return {"method": method, "metrics": {"train_cat_test_shape": {"ap": ap_shape}, "test_cat": {"ap": ap_cat}}}
-    report = tmp_path / "fitting.json"
-    report.write_text(json.dumps({"task": "fitting", "runs": [run("ours", 0.8, 0.5), run("b-bbox", 0.7, 0.6),
-                                                                 run("ablated", 0.75, 0.55)]}))
-    table = verdict_table([report])
-    assert "| fitting | train_cat_test_shape | 80.0 | ablated | 75.0 | +5.0 |  | yes |" in table
-    assert "| fitting | test_cat | 50.0 | b-bbox | 60.0 | -10.0 |  | no |" in table
-    assert "| fitting | test_cat | 50.0 | 55.0 | -5.0 |  |" in ablation_margin_table([report])
+        return {"method": method, "step": 40, "metrics": {"train_cat_test_shape": {"ap": ap_shape, "f_score": 0.5},
+                                                          "test_cat": {"ap": ap_cat, "f_score": 0.5}}}
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "eval" / "fitting.json").write_text(json.dumps(
+        {"task": "fitting", "runs": [run("ours", 0.8, 0.5), run("b-bbox", 0.7, 0.6), run("ablated", 0.75, 0.55)]}))
+    summary = build_summary(Records.at(tmp_path))
+    table = verdict_table(summary)
+    assert "| fitting | train_cat_test_shape | 40 | 80.0 | ablated | 75.0 | +5.0 |  | yes |" in table
+    assert "| fitting | test_cat | 40 | 50.0 | b-bbox | 60.0 | -10.0 |  | no |" in table
+    assert "| fitting | test_cat | 40 | 50.0 | 55.0 | -5.0 |  |" in ablation_margin_table(summary)
+
+
+def test_records_and_the_runs_own_directories_give_the_same_tables(records, tmp_path, capsys):
+    main(["--records", str(tmp_path / "records"), "--draws", "30"])
+    from_records = capsys.readouterr().out
+    run = tmp_path / "run"
+    main(["--data", str(run / "data"), "--eval-data", str(run / "data-eval"), "--runs", str(run / "runs"),
+          "--draws", "30"])
+    assert capsys.readouterr().out == from_records
+    for heading in ("Does ours have the best AP?", "Ours against the ablation", "Data", "Training",
+                    "Learning curves"):
+        assert f"### {heading}" in from_records
+    assert "- placement: b-3branch (step 300) is not at the table step 600; left out" in from_records
 
 
 def test_bootstrap_interval_brackets_the_observed_difference():
@@ -46,3 +106,4 @@ def test_bootstrap_interval_brackets_the_observed_difference():
     assert 0 < lo < hi                                # good beats bad, clearly
     lo, hi = bootstrap_ap_difference(good, good, labels, draws=50)
     assert lo == hi == 0
+    assert not math.isnan(lo)

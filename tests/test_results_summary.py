@@ -1,0 +1,163 @@
+"""docs/results/summary.json: every number in it comes from a record, and the committed
+summary agrees with the committed records."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from results_fixtures import EVAL_SPLITS, make_run
+
+from o2o_core.evaluation.metrics import average_precision, f_score
+from o2o_core.evaluation.records import Records, copy_records
+from o2o_core.evaluation.summary import bootstrap_ap_difference, build_summary, main, summary_json
+
+REPO = Path(__file__).resolve().parents[1]
+COMMITTED = REPO / "docs" / "results" / "records"
+DRAWS, SEED = 200, 3
+#: Rounding of each kind of number in the summary (half of its last digit, plus float slack).
+TOLERANCE = {"margin_points": 6e-4, "interval_points": 6e-4, "train_cpu_hours": 6e-5}
+
+
+def _versus(per: dict, other: str, split: str) -> dict:
+    """Ours against ``other`` from the fabricated per-trial scores, paired by trial id."""
+    ours, theirs = per["ours"][split], per[other][split]
+    by_trial = dict(zip(theirs["trial"], theirs["score"]))
+    a, labels = np.asarray(ours["score"]), np.asarray(ours["label"])
+    b = np.asarray([by_trial[t] for t in ours["trial"]])
+    ap_a, ap_b = average_precision(a, labels), average_precision(b, labels)
+    return {"method": other, "ours_ap": ap_a, "other_ap": ap_b, "margin_points": 100 * (ap_a - ap_b),
+            "interval_points": list(bootstrap_ap_difference(a, b, labels, DRAWS, SEED))}
+
+
+def expected_summary(truth: dict) -> dict:
+    """The summary as it must be, built from what make_run wrote (not from the records)."""
+    tasks = {}
+    for task, stop in truth["stops"].items():
+        data = {}
+        for (root, t, split), counts in truth["manifests"].items():
+            if t == task:
+                use = "evaluation" if root == "data-eval" else (
+                    "training" if split == "train_cat_train_shape" else "validation")
+                data.setdefault(use, {})[split] = counts
+        report = truth["reports"][task]
+        at_stop = [r for r in report["runs"] if r["step"] == stop]
+        per = {r["method"]: r["per_trial"] for r in at_stop}
+        evaluation = {}
+        for split in EVAL_SPLITS:
+            methods = {}
+            for method, trials in per.items():
+                p = trials[split]
+                threads = truth["threads"][(task, method)]
+                wall = [r["wall_s"] for r in truth["logs"][(task, method)] if r["step"] == stop][-1]
+                methods[method] = {"step": stop, "trials": len(p["label"]), "positives": int(sum(p["label"])),
+                                   "ap": average_precision(p["score"], p["label"]),
+                                   "f_score": f_score(p["score"], p["label"]), "threads": threads,
+                                   "train_cpu_hours": wall * threads / 3600}
+            best = max((m for m in methods if m != "ours"), key=lambda m: methods[m]["ap"])
+            evaluation[split] = {"trials": report["splits"][split]["trials"],
+                                 "positives": report["splits"][split]["positives"], "methods": methods,
+                                 "ours_vs_best_other": _versus(per, best, split),
+                                 "ours_vs_ablated": _versus(per, "ablated", split)}
+        tasks[task] = {"table_step": stop, "data": data, "evaluation": evaluation,
+                       "excluded_runs": [{"method": r["method"], "step": r["step"]}
+                                         for r in report["runs"] if r["step"] != stop]}
+    return {"format": "o2o-afford-results-summary", "format_version": 1,
+            "bootstrap": {"draws": DRAWS, "seed": SEED, "level": 0.95}, "tasks": tasks}
+
+
+def assert_matches(got, want, path="summary", key=None) -> int:
+    """Same structure, same keys, every number equal up to its rounding; returns the count
+    of numbers compared."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and set(got) == set(want), f"{path}: keys {sorted(got)} != {sorted(want)}"
+        return sum(assert_matches(got[k], want[k], f"{path}.{k}", k) for k in want)
+    if isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), f"{path}: {got!r} != {want!r}"
+        return sum(assert_matches(g, w, f"{path}[{i}]", key) for i, (g, w) in enumerate(zip(got, want)))
+    if isinstance(want, bool) or isinstance(want, str) or want is None:
+        assert got == want, f"{path}: {got!r} != {want!r}"
+        return 0
+    if isinstance(want, (int, np.integer)) and not isinstance(want, bool):
+        assert type(got) is int and got == want, f"{path}: {got!r} != {want!r}"
+        return 1
+    assert isinstance(got, float) and abs(got - want) <= TOLERANCE.get(key, 6e-7), f"{path}: {got!r} != {want!r}"
+    return 1
+
+
+@pytest.fixture
+def run(tmp_path):
+    truth = make_run(tmp_path / "run")
+    copy_records(tmp_path / "run" / "data", tmp_path / "run" / "data-eval", tmp_path / "run" / "runs",
+                 tmp_path / "records")
+    return tmp_path, truth
+
+
+def test_every_number_of_the_summary_comes_from_the_records(run):
+    tmp_path, truth = run
+    out = tmp_path / "summary.json"
+    assert main(["--records", str(tmp_path / "records"), "--out", str(out), "--draws", str(DRAWS),
+                 "--seed", str(SEED)]) == 0
+    summary = json.loads(out.read_text())
+    compared = assert_matches(summary, expected_summary(truth))
+    assert compared > 150                                  # every number, not a few
+    placement = summary["tasks"]["placement"]
+    assert placement["table_step"] == 600 and summary["tasks"]["fitting"]["table_step"] == 900
+    # the b-3branch run of another step has the best AP of all, yet is not compared
+    assert placement["excluded_runs"] == [{"method": "b-3branch", "step": 300}]
+    for split in EVAL_SPLITS:
+        assert "b-3branch" not in placement["evaluation"][split]["methods"]
+        assert placement["evaluation"][split]["ours_vs_best_other"]["method"] == "ablated"
+
+
+def test_the_check_catches_a_number_not_taken_from_a_record(run):
+    tmp_path, truth = run
+    summary = json.loads(summary_json(build_summary(Records.at(tmp_path / "records"), DRAWS, SEED)))
+    want = expected_summary(truth)
+    for edit in (lambda s: s["tasks"]["fitting"]["data"]["training"]["train_cat_train_shape"].update(positives=1),
+                 lambda s: s["tasks"]["placement"]["evaluation"]["test_cat"]["ours_vs_ablated"].update(
+                     interval_points=[0.0, 1.0]),
+                 lambda s: s["tasks"]["fitting"]["evaluation"]["test_cat"]["methods"]["ours"].update(extra=0.5)):
+        bad = copy.deepcopy(summary)
+        edit(bad)
+        with pytest.raises(AssertionError):
+            assert_matches(bad, want)
+
+
+def test_summary_is_deterministic(run):
+    tmp_path, _ = run
+    outs = [tmp_path / "a.json", tmp_path / "b.json"]
+    for out in outs:
+        main(["--records", str(tmp_path / "records"), "--out", str(out), "--draws", "50"])
+    assert outs[0].read_bytes() == outs[1].read_bytes()
+    assert json.loads(outs[0].read_text())["bootstrap"] == {"draws": 50, "seed": 0, "level": 0.95}
+
+
+def test_summary_reads_a_gzipped_report_like_a_plain_one(run):
+    tmp_path, _ = run
+    plain = summary_json(build_summary(Records.at(tmp_path / "records"), 20, 0))
+    copy_records(tmp_path / "run" / "data", tmp_path / "run" / "data-eval", tmp_path / "run" / "runs",
+                 tmp_path / "records", gzip_above=1000)
+    assert sorted(p.name for p in (tmp_path / "records" / "eval").iterdir()) == ["fitting.json.gz",
+                                                                               "placement.json.gz"]
+    assert summary_json(build_summary(Records.at(tmp_path / "records"), 20, 0)) == plain
+
+
+def _committed_records() -> list[Path]:
+    return [p for p in COMMITTED.rglob("*") if p.is_file() and p.name != "README.md"] if COMMITTED.is_dir() else []
+
+
+@pytest.mark.skipif(not _committed_records(), reason="no results records committed yet (docs/results/records "
+                    "holds only its README); tools/results_pipeline.sh records writes them")
+def test_committed_summary_agrees_with_committed_records():
+    records = Records.at(COMMITTED)
+    summary_path = REPO / "docs" / "results" / "summary.json"
+    assert summary_path.is_file(), "records are committed but docs/results/summary.json is not"
+    assert summary_path.read_text() == summary_json(build_summary(records)), \
+        "docs/results/summary.json is not what the committed records give (tools/results_pipeline.sh summary)"
+    for task in json.loads(summary_path.read_text())["tasks"]:
+        if records.log(task, "ours"):
+            assert (REPO / "docs" / "results" / f"{task}-learning-curves.png").is_file()
