@@ -67,6 +67,8 @@ class Asset:
     urdf_factory: object = None                      # callable(collision_only: bool) -> Path
     root_transform: np.ndarray | None = None         # [4, 4] URDF root frame in the object frame
     real_fk: object = None                           # callable(qpos dict) -> link transforms
+    # the key shape_split hashes: None = the index (procedural); real assets: their content
+    shape_key: int | None = None
 
     def __post_init__(self):
         check_category(self.category)
@@ -83,8 +85,9 @@ class Asset:
 
     @property
     def split(self) -> str:
-        """Data split of this instance (:func:`o2o_core.categories.shape_split`)."""
-        return shape_split(self.category, self.index)
+        """Data split of this instance: :func:`o2o_core.categories.shape_split` of its
+        ``shape_key`` (real assets: from their files' content, :mod:`.catalog`) or index."""
+        return shape_split(self.category, self.index if self.shape_key is None else self.shape_key)
 
     @property
     def size(self) -> np.ndarray:

@@ -7,7 +7,8 @@
 Procedural instances exist for every index >= 0; :data:`POOL_SIZE` bounds the indices that
 :meth:`AssetLibrary.sample` draws from.  With a ``catalog`` (a YAML file or a folder of
 real data, :mod:`sim_datagen.assets.catalog`), categories found there are served from it
-(index i = the i-th entry of that category) and the others stay procedural.
+(index i = the i-th entry of that category; its split comes from its content) and the
+others stay procedural (or are unavailable with ``procedural=False``).
 """
 
 from __future__ import annotations
@@ -113,8 +114,12 @@ class AssetLibrary:
         """Instance indices of ``category`` that belong to ``split``."""
         key = (category, split)
         if key not in self._indices:
-            n = self.real_count(category) or (self.pool_size if self.procedural else 0)
-            self._indices[key] = [i for i in range(n) if shape_split(category, i) == split]
+            n_real = self.real_count(category)
+            if n_real:     # real entries: split by content (sim_datagen.assets.catalog, Splits)
+                self._indices[key] = [i for i in range(n_real) if self.catalog.split_of(category, i) == split]
+            else:
+                n = self.pool_size if self.procedural else 0
+                self._indices[key] = [i for i in range(n) if shape_split(category, i) == split]
         return self._indices[key]
 
     def categories(self, split: str, heavy: bool | None = None) -> tuple[str, ...]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from sim_datagen.commands._args import parse_env_config
+from sim_datagen.commands._args import add_catalog_arguments, catalog_from_args, parse_env_config
 
 
 def register(subparsers) -> None:
@@ -30,6 +30,7 @@ def register(subparsers) -> None:
                    help="JSON dict of task-environment options for both paths (not the audit's own "
                         "rebuild_per_trial / reference_mode / use_sleep)")
     p.add_argument("--env-factory", default=None, help="module:function building a custom environment (tests)")
+    add_catalog_arguments(p)
     p.add_argument("--max-disagreements", type=int, default=10, help="disagreements listed in the JSON (default 10)")
     p.add_argument("--job", type=int, action="append", default=None, metavar="J",
                    help="re-run only job J (a disagreement's \"job\"; same trials as in the full run); repeatable")
@@ -53,6 +54,7 @@ def run(args) -> int:
                       camera={"backend": "open3d", "width": args.image_size, "height": args.image_size},
                       env_config=env_config, env_factory=args.env_factory or DEFAULT_ENV_FACTORY,
                       max_disagreements=args.max_disagreements, only_jobs=args.job).validate()
+    cfg.catalog = catalog_from_args(args, "audit")
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")

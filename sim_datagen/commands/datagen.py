@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from sim_datagen.commands._args import parse_env_config
+from sim_datagen.commands._args import add_catalog_arguments, catalog_from_args, parse_env_config
 
 
 def register(subparsers) -> None:
@@ -33,6 +33,7 @@ def register(subparsers) -> None:
     p.add_argument("--env-config", default="{}", help="JSON dict of task-environment options")
     p.add_argument("--env-factory", default=None,
                    help="module:function building a custom environment (advanced; tests use a fake one)")
+    add_catalog_arguments(p)
     p.add_argument("--target-positives", type=int, default=None,
                    help="keep adding shards until this many positives exist (capped by --max-trials)")
     p.add_argument("--max-trials", type=int, default=None, help="cap for --target-positives (default 20x --trials)")
@@ -68,7 +69,8 @@ def run(args) -> int:
         object_points=args.object_points, camera={"backend": args.camera, "distance": args.camera_distance,
                                                 "width": args.image_size, "height": args.image_size},
         env_config=env_config, env_factory=args.env_factory or DEFAULT_ENV_FACTORY,
-        target_positives=args.target_positives, max_trials=args.max_trials)
+        target_positives=args.target_positives, max_trials=args.max_trials).validate()
+    cfg.catalog = catalog_from_args(args, "datagen")
     if args.dry_run:
         return _dry_run(cfg, args)
     try:

@@ -62,6 +62,7 @@ class AuditConfig:
     max_scene_attempts: int = 200                      # per job
     max_disagreements: int = 10                        # listed in the result
     only_jobs: list | None = None                      # re-run just these jobs (same trials as in the full plan)
+    catalog: dict | None = None                        # the catalogue spec (catalog_spec.resolve_catalog)
 
     def validate(self) -> "AuditConfig":
         if self.task not in TASK_NAMES:
@@ -93,10 +94,13 @@ class AuditConfig:
         """The plan-identity-shaped dict that :func:`~.shard_worker.env_and_camera` and
         :func:`~.scenes.next_scene` read, for the fast or the slow path's env."""
         env_config = {**self.env_config, **(SLOW_CONFIG if slow else {})}
-        return {"task": self.task, "split": self.split, "n_points": int(self.n_points),
-                "object_points": int(self.object_points), "camera": dict(self.camera),
-                "env_config": env_config, "env_factory": self.env_factory,
-                "trials_per_scene": int(self.trials_per_scene)}
+        identity = {"task": self.task, "split": self.split, "n_points": int(self.n_points),
+                    "object_points": int(self.object_points), "camera": dict(self.camera),
+                    "env_config": env_config, "env_factory": self.env_factory,
+                    "trials_per_scene": int(self.trials_per_scene)}
+        if self.catalog is not None:
+            identity["catalog"] = self.catalog
+        return identity
 
 
 @dataclass(frozen=True)
@@ -249,6 +253,7 @@ def summarise(cfg: AuditConfig, jobs_out: list, wall_s: float) -> dict:
         "fast_s": float(sum(o["fast_s"] for o in jobs_out)), "slow_s": float(sum(o["slow_s"] for o in jobs_out)),
         "wall_s": float(wall_s), "cpu": cpu_features().model,
         "env_config": cfg.env_config, "slow_config": SLOW_CONFIG,
+        **({"catalog": cfg.catalog} if cfg.catalog is not None else {}),
     }
 
 

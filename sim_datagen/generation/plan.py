@@ -7,7 +7,11 @@ a Ray run writes the same shards as a local one.
 
 The plan's *identity* (everything that changes what a shard contains) is stored as
 ``plan.json`` in the split directory on the first run; a rerun must match it (``--trials``
-and ``--workers`` may change: more trials = more shards, names stay fixed).
+and ``--workers`` may change: more trials = more shards, names stay fixed).  A run with
+``--catalog`` adds one key, ``catalog`` (the spec of
+:mod:`sim_datagen.generation.catalog_spec`: digest, procedural fill, usable and skipped
+entries, and the path workers load it from, which a resume may change); a run without one
+has exactly the identity it always had, so older split directories resume as before.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ class GenerationConfig:
     target_positives: int | None = None
     max_trials: int | None = None
     max_scene_attempts: int = 200
+    catalog: dict | None = None          # the catalogue spec (catalog_spec.resolve_catalog) or None
 
     def validate(self) -> "GenerationConfig":
         if self.task not in TASK_NAMES:
@@ -65,12 +70,17 @@ class GenerationConfig:
             raise ValueError(f"--max-trials ({self.max_trials}) must be >= --trials ({self.trials})")
         if ":" not in self.env_factory:
             raise ValueError(f"env factory must be 'module:function', got {self.env_factory!r}")
+        if self.catalog is not None and not {"path", "digest", "procedural"} <= set(self.catalog):
+            raise ValueError("catalog must be a spec from sim_datagen.generation.catalog_spec.resolve_catalog")
         return self
 
     def identity(self) -> dict:
-        """The JSON-able fields that determine what shard i contains."""
+        """The JSON-able fields that determine what shard i contains (``catalog`` only when set)."""
         d = asdict(self)
-        return {k: d[k] for k in IDENTITY_FIELDS} | {"generator_version": GENERATOR_VERSION}
+        identity = {k: d[k] for k in IDENTITY_FIELDS} | {"generator_version": GENERATOR_VERSION}
+        if self.catalog is not None:
+            identity["catalog"] = d["catalog"]
+        return identity
 
     @property
     def split_dir(self) -> Path:
@@ -79,6 +89,41 @@ class GenerationConfig:
 
 IDENTITY_FIELDS = ("task", "split", "seed", "trials_per_shard", "trials_per_scene", "n_points",
                    "object_points", "camera", "env_config", "env_factory", "max_scene_attempts")
+#: (key, sub-key) pairs of the identity a resume may change: where the catalogue is read from.
+RESUME_IGNORED = (("catalog", "path"),)
+
+
+def comparable(identity: dict) -> dict:
+    """``identity`` without :data:`RESUME_IGNORED` (what a resume must repeat)."""
+    out = dict(identity)
+    for key, sub in RESUME_IGNORED:
+        if isinstance(out.get(key), dict):
+            out[key] = {k: v for k, v in out[key].items() if k != sub}
+    return out
+
+
+def identity_differences(old: dict, new: dict) -> str:
+    """'' when a resume of ``old`` with ``new`` is allowed, else a description of the differences."""
+    old, new = comparable(old), comparable(new)
+    diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    parts = []
+    for k in diff:
+        if k == "catalog":
+            parts.append(_catalog_difference(old.get(k), new.get(k)))
+        else:
+            parts.append(f"{k}: {old.get(k)!r} on disk vs {new.get(k)!r} now")
+    return "; ".join(parts)
+
+
+def _catalog_difference(old, new) -> str:
+    if old is None:
+        return "catalog: generated without --catalog, this run has one"
+    if new is None:
+        return f"catalog: generated with --catalog (digest {old['digest'][:12]}), this run has none"
+    keys = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    what = ", ".join(f"digest {old['digest'][:12]} on disk vs {new['digest'][:12]} now" if k == "digest"
+                     else f"{k} {old.get(k)!r} on disk vs {new.get(k)!r} now" for k in keys)
+    return f"catalog: another catalogue ({what})"
 
 
 @dataclass(frozen=True)
@@ -127,13 +172,11 @@ def load_or_create_plan(cfg: GenerationConfig) -> dict:
     if path.exists():
         with open(path) as fh:
             plan = json.load(fh)
-        old = plan["identity"]
-        diff = sorted(k for k in set(old) | set(identity) if old.get(k) != identity.get(k))
-        if diff:
-            details = "; ".join(f"{k}: {old.get(k)!r} on disk vs {identity.get(k)!r} now" for k in diff)
+        details = identity_differences(plan["identity"], identity)
+        if details:
             raise ValueError(f"{cfg.split_dir} was generated with other settings ({details}); "
                              f"rerun with the same settings to resume, or use a new --out")
-        return plan
+        return {**plan, "identity": identity}       # equal but for RESUME_IGNORED (the catalogue's path)
     plan = {"identity": identity, "name_workers": int(cfg.workers)}
     cfg.split_dir.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")

@@ -2,12 +2,15 @@
 
 :func:`run_shard` is what every backend executes (a local process or a Ray task): the same
 function on the same :class:`~sim_datagen.generation.plan.ShardTask` gives the same shard.
-The environment and camera are created once per worker process and cached.
+The environment and camera are created once per worker process and cached; with a
+catalogue (``--catalog``) the worker loads it itself from the path and digest in the job's
+identity.
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import time
 from collections import Counter
@@ -21,12 +24,14 @@ from .scenes import next_scene
 _CACHE: dict[str, tuple] = {}
 
 
-def make_default_env(task: str, env_config: dict, object_points: int):
-    """The real task environment over the procedural asset library (``sim_datagen.assets`` + ``sim_datagen.envs``)."""
+def make_default_env(task: str, env_config: dict, object_points: int, assets=None):
+    """The real task environment (``sim_datagen.envs``) over ``assets``: the run's
+    catalogue library, or the procedural :class:`~sim_datagen.assets.AssetLibrary` (None)."""
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.envs import make_env
 
-    return make_env(task, AssetLibrary(), {**env_config, "object_points": int(object_points)})
+    assets = assets if assets is not None else AssetLibrary()
+    return make_env(task, assets, {**env_config, "object_points": int(object_points)})
 
 
 def _load_factory(spec: str):
@@ -38,13 +43,25 @@ def _load_factory(spec: str):
 
 
 def env_and_camera(identity: dict):
-    """(env, camera) for a plan identity, cached per process."""
+    """(env, camera) for a plan identity, cached per process.
+
+    An env factory is called as ``factory(task, env_config, object_points)``; when the
+    identity has a ``catalog`` (``--catalog``), with ``assets=`` the library this worker
+    builds from it (:func:`~.catalog_spec.library_from_spec`), so the factory must take it.
+    """
     key = json.dumps(identity, sort_keys=True)
     if key not in _CACHE:
         from sim_datagen.camera import Camera
 
         factory = _load_factory(identity["env_factory"])
-        env = factory(identity["task"], dict(identity["env_config"]), identity["object_points"])
+        kwargs = {}
+        if identity.get("catalog") is not None:
+            if "assets" not in inspect.signature(factory).parameters:
+                raise ValueError(f"env factory {identity['env_factory']!r} takes no assets= argument, "
+                                 f"so it cannot generate from a catalogue")
+            from .catalog_spec import library_from_spec
+            kwargs["assets"] = library_from_spec(identity["catalog"])
+        env = factory(identity["task"], dict(identity["env_config"]), identity["object_points"], **kwargs)
         _CACHE[key] = (env, Camera(**identity["camera"]))
     return _CACHE[key]
 
