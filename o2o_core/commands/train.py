@@ -1,7 +1,7 @@
 """``o2o train``: train one method on one task's ``train_cat_train_shape`` split.
 
     o2o train --task placement --data data --out runs/placement-ours [--method ours]
-              [--preset small|paper] [--steps N] [--queries Q] [--resume]
+              [--preset small|paper] [--steps N] [--queries Q] [--resume] [--init WEIGHTS]
     torchrun --nproc_per_node 2 -m o2o_core.cli train ...      # DDP, same flags
 
 Writes RUN/checkpoint.safetensors + .json (latest weights), RUN/checkpoints/step-*.*,
@@ -9,6 +9,9 @@ RUN/train_state.pt (for --resume), RUN/log.csv and RUN/tb/ (TensorBoard).
 Validation (loss, accuracy, AP, F-score in the log) uses DIR/<task>/train_cat_test_shape
 when it exists, as the reference trainer does; no checkpoint is selected by it (the last
 one is the result), so evaluation on that split stays fair.
+``--init WEIGHTS`` starts from trained weights of the same method, preset and task (e.g. the
+shipped o2o_core/weights/<task>.safetensors) with a fresh optimiser
+(o2o_core/training/init_weights.py); the file and its sha256 go into the run's train_config.
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ def register(subparsers) -> None:
     p.add_argument("--preset", default="small", choices=("small", "paper"))
     p.add_argument("--steps", type=int, default=1000, help="total optimisation steps (default 1000)")
     p.add_argument("--resume", action="store_true", help="continue RUN from its last checkpoint")
+    p.add_argument("--init", default=None, metavar="WEIGHTS",
+                   help="start from these weights (a .safetensors of the same method, preset and task, e.g. "
+                        "o2o_core/weights/<task>.safetensors) with a fresh optimiser; recorded in the run")
     p.add_argument("--batch-size", type=int, default=32, help="global batch, half positives (default 32)")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--lr-decay", type=float, default=0.9, help="StepLR factor (default 0.9)")
@@ -81,11 +87,12 @@ def build_config(args):
         seed=args.seed, checkpoint_every=args.checkpoint_every, val_every=args.val_every,
         log_every=args.log_every, val_size=args.val_size, num_workers=args.workers,
         threads=args.threads, device=args.device, amp=args.amp,
-        scene_points=args.scene_points, object_points=args.object_points, queries=args.queries)
+        scene_points=args.scene_points, object_points=args.object_points, queries=args.queries,
+        init=getattr(args, "init", None))
 
 
-def _check_resume(config, run_dir) -> None:
-    """--resume must repeat the run's settings (only --steps may grow)."""
+def _check_resume(config, run_dir) -> dict:
+    """--resume must repeat the run's settings (only --steps may grow); returns the saved config."""
     import json
     from pathlib import Path
 
@@ -98,6 +105,7 @@ def _check_resume(config, run_dir) -> None:
         if key in saved and saved[key] != getattr(config, key):
             raise ValueError(f"--resume: the run was trained with {key}={saved[key]!r}, "
                              f"this command says {getattr(config, key)!r}")
+    return saved
 
 
 def run(args) -> int:
@@ -113,9 +121,16 @@ def run(args) -> int:
     config = build_config(args)
     run_dir = Path(args.out)
     if args.resume:
-        _check_resume(config, run_dir)
+        if config.init is not None:
+            raise ValueError("--init starts a new run from weights; --resume continues RUN from its own")
+        saved = _check_resume(config, run_dir)
+        config.init, config.init_sha256 = saved.get("init"), saved.get("init_sha256")   # kept in the record
     elif (run_dir / "checkpoint.safetensors").exists():
         raise ValueError(f"{run_dir} already holds a run; pass --resume to continue it or choose another --out")
+    if config.init is not None and not args.resume:
+        from o2o_core.training.init_weights import check_init_weights
+
+        config.init_sha256 = check_init_weights(config.init, config.method, config.preset, config.task)["sha256"]
     train_data = TrialDataset(split_path(args.data, args.task, TRAIN_SPLIT))
     val_path = split_path(args.data, args.task, EVAL_SPLITS[0], required=False) if config.val_size else None
     val_data = TrialDataset(val_path) if val_path is not None else None

@@ -81,6 +81,8 @@ class TrainConfig:
             every sample its own scene subsample and encoding.  Q > 1 draws grouped
             batches of ``batch_size / Q`` scans (even) x Q trials, each scan and each
             distinct acting object encoded once (training/grouped_sampler.py).
+        init, init_sha256: the weights file the run started from (``--init``) and its
+            sha256, or None for freshly initialised weights (training/init_weights.py).
     """
 
     task: str = "placement"
@@ -107,6 +109,8 @@ class TrainConfig:
     scene_points: int | None = None
     object_points: int | None = None
     queries: int = 1
+    init: str | None = None
+    init_sha256: str | None = None
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:

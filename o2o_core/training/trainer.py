@@ -144,7 +144,11 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
     device = info.device
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.seed)
-    model = build_model(config.method, config.preset, config.task).to(device)
+    model = build_model(config.method, config.preset, config.task)
+    if config.init and not resume:            # --init: trained weights, fresh optimiser below
+        from o2o_core.training.init_weights import init_weights
+        init_weights(model, config.init, config.init_sha256)
+    model = model.to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=config.lr_decay_every,
                                                 gamma=config.lr_decay)
