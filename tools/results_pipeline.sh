@@ -7,8 +7,16 @@
 #   tools/results_pipeline.sh STAGE [TASK...]      (repository root, venv active)
 #
 # STAGE: data (val + eval + train splits) | data-val | data-eval | data-train |
-#        train-ours | train-others | eval | ship | tables | all (default).
+#        train-ours | train-others | eval | ship | records | tables | summary | figures |
+#        all (default).
 # TASKs default to all four, in the order the run does them.
+#
+# `records` copies the run's small files of each TASK (split manifests, log.csv and
+# checkpoint.json of every run, the evaluation report; never shards or weights) into
+# RECORDS (docs/results/records, committed; o2o_core/evaluation/records.py).  `tables`
+# builds everything docs/RESULTS.md shows from RECORDS alone: the Markdown tables
+# (docs/results/tables.md), `summary` (docs/results/summary.json) and `figures`
+# (docs/results/<task>-learning-curves.png); plus the paper-style tables of RUNS/eval.
 #
 # Defaults are this repository's published run (docs/RESULTS.md), sized for a 2-core CPU
 # machine; override with the environment:
@@ -16,7 +24,8 @@
 #   TRAIN_POSITIVES (20000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES (1000 per
 #   evaluation split; EVAL_POSITIVES_<TASK>), VAL_TRIALS (1200),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
-#   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command).
+#   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command),
+#   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -26,6 +35,8 @@ RUNS=${RUNS:-runs}
 WORKERS=${WORKERS:-2}
 PARALLEL=${PARALLEL:-2}
 O2O=${O2O:-o2o}
+RECORDS=${RECORDS:-docs/results/records}
+RESULTS_DIR=${RESULTS_DIR:-docs/results}
 ALL_TASKS="placement stacking fitting pushing"
 METHODS_OTHER=${METHODS_OTHER:-"b-posnor b-bbox b-3branch ablated"}
 POINTS="--points 1024 --object-points 256"    # the small preset's n; objects subsampled to m=128
@@ -132,24 +143,49 @@ stage_ship() {
     --report "$RUNS/eval/$1.json" --dest o2o_core/weights
 }
 
+stage_records() {  # the task's small files -> RECORDS (idempotent)
+  python -m o2o_core.evaluation.records --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
+    --out "$RECORDS" "$1"
+}
+
+records_or_warn() {  # inside `all`: a failed copy must not stop the run
+  stage_records "$1" || echo "warning: records of $1 not copied to $RECORDS" >&2
+}
+
+stage_summary() {
+  python -m o2o_core.evaluation.summary --records "$RECORDS" --out "$RESULTS_DIR/summary.json"
+}
+
+stage_figures() {
+  python -m o2o_core.evaluation.curves_plot --records "$RECORDS" --out "$RESULTS_DIR"
+}
+
 stage_tables() {
-  $O2O eval --from-reports "$RUNS"/eval/*.json --markdown "$RUNS/eval/comparison.md"
-  $O2O eval --from-reports "$RUNS"/eval/*.json --ablation --markdown "$RUNS/eval/ablation.md"
+  if compgen -G "$RUNS/eval/*.json" > /dev/null; then
+    $O2O eval --from-reports "$RUNS"/eval/*.json --markdown "$RUNS/eval/comparison.md"
+    $O2O eval --from-reports "$RUNS"/eval/*.json --ablation --markdown "$RUNS/eval/ablation.md"
+  fi
+  mkdir -p "$RESULTS_DIR"
+  python -m o2o_core.evaluation.results_tables --records "$RECORDS" > "$RESULTS_DIR/tables.md"
+  stage_summary
+  stage_figures
 }
 
 stage="${1:-all}"
 shift || true
 tasks="${*:-$ALL_TASKS}"
 case "$stage" in
-  data|data-val|data-eval|data-train|train-ours|train-others|eval|ship)
+  data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records)
     fn="stage_${stage//-/_}"
     for task in $tasks; do "$fn" "$task"; done ;;
-  tables) stage_tables ;;
+  tables|summary|figures) "stage_$stage" ;;
   all)
-    # users gain even if the run is cut short: each task's data and `ours` first
-    for task in $tasks; do stage_data "$task"; done
-    for task in $tasks; do stage_train_ours "$task"; stage_eval "$task"; stage_ship "$task"; done
+    # users gain even if the run is cut short: each task's data and `ours` first; the
+    # records follow each step, so that what is finished can be committed at once
+    for task in $tasks; do stage_data "$task"; records_or_warn "$task"; done
+    for task in $tasks; do stage_train_ours "$task"; stage_eval "$task"; records_or_warn "$task"; stage_ship "$task"; done
     for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
+    for task in $tasks; do stage_records "$task"; done
     stage_tables ;;
-  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|tables|all [TASK...]" >&2; exit 2 ;;
+  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|tables|summary|figures|all [TASK...]" >&2; exit 2 ;;
 esac

@@ -33,6 +33,15 @@ def validation_curve(records: Records, task: str, method: str) -> dict[str, np.n
             "ap": np.array([r["val_ap"] for r in rows], dtype=np.float64)}
 
 
+def _validation_note(records: Records, task: str) -> str:
+    """`` (N validation trials of SPLIT)`` from ours' train config and the validation manifest."""
+    config = ((records.checkpoint(task, "ours") or {}).get("extra") or {}).get("train_config") or {}
+    splits = [(split, m.get("trials")) for use, split, m in records.splits(task) if use == "validation"]
+    if not config.get("val_size") or len(splits) != 1 or not splits[0][1]:
+        return ""
+    return f" ({min(config['val_size'], splits[0][1])} validation trials of {splits[0][0]})"
+
+
 def plot_task(records: Records, task: str, out: str | Path) -> Path | None:
     """Write the figure of ``task`` to ``out``; None (nothing written) without a logged run."""
     curves = {m: c for m in METHODS if (c := validation_curve(records, task, m)) is not None}
@@ -58,7 +67,7 @@ def plot_task(records: Records, task: str, out: str | Path) -> Path | None:
     for ax in (by_step, by_hours):
         ax.grid(alpha=0.3)
     by_step.legend(fontsize=8, loc="lower right")
-    fig.suptitle(f"{task}: validation AP during training")
+    fig.suptitle(f"{task}: validation AP during training{_validation_note(records, task)}")
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

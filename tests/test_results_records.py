@@ -1,0 +1,114 @@
+"""tools/results_pipeline.sh records / tables: the run's small files into docs/results/records
+(nothing large, idempotent) and everything the results page shows rebuilt from them."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from results_fixtures import make_run
+
+from o2o_core.evaluation.records import Records, copy_records, read_report
+
+REPO = Path(__file__).resolve().parents[1]
+PIPELINE = REPO / "tools" / "results_pipeline.sh"
+
+
+def _pipeline(stage: str, run: Path, records: Path, *tasks: str, results: Path | None = None):
+    env = {**os.environ, "DATA": str(run / "data"), "EVAL_DATA": str(run / "data-eval"), "RUNS": str(run / "runs"),
+           "RECORDS": str(records), "RESULTS_DIR": str(results or records.parent / "results"),
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    return subprocess.run(["bash", str(PIPELINE), stage, *tasks], env=env, capture_output=True, text=True,
+                          timeout=600)
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_pipeline_script_parses():
+    subprocess.run(["bash", "-n", str(PIPELINE)], check=True)
+
+
+def test_records_stage_copies_the_small_files_only_and_is_idempotent(tmp_path):
+    make_run(tmp_path / "run")
+    records = tmp_path / "records"
+    done = _pipeline("records", tmp_path / "run", records, "placement")
+    assert done.returncode == 0, done.stderr
+    first = _files(records)
+    methods = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
+    assert set(first) == ({f"data/placement/{s}/manifest.json" for s in ("train_cat_train_shape", "train_cat_test_shape")}
+                          | {f"data-eval/placement/{s}/manifest.json" for s in ("train_cat_test_shape", "test_cat")}
+                          | {f"runs/placement-{m}/{f}" for m in methods for f in ("log.csv", "checkpoint.json")}
+                          | {"eval/placement.json"})            # placement only; no shard, weight, state, tb
+    for name, data in first.items():
+        source = tmp_path / "run" / ("runs/" + name if name.startswith("eval/") else name)
+        assert source.read_bytes() == data
+    again = _pipeline("records", tmp_path / "run", records, "placement")
+    assert again.returncode == 0 and "records: 0 file(s) changed" in again.stdout
+    assert _files(records) == first
+    everything = _pipeline("records", tmp_path / "run", records)
+    assert everything.returncode == 0 and "fitting" in everything.stdout
+    assert "eval/fitting.json" in _files(records)
+
+
+def test_a_large_report_is_stored_gzipped_and_read_back_the_same(tmp_path):
+    truth = make_run(tmp_path / "run")
+    run, records = tmp_path / "run", tmp_path / "records"
+    copy_records(run / "data", run / "data-eval", run / "runs", records, ["fitting"], gzip_above=10_000)
+    packed = records / "eval" / "fitting.json.gz"
+    assert packed.is_file() and not (records / "eval" / "fitting.json").exists()
+    assert gzip.decompress(packed.read_bytes()) == (run / "runs" / "eval" / "fitting.json").read_bytes()
+    assert Records.at(records).report("fitting") == truth["reports"]["fitting"] == read_report(packed)
+    before = packed.read_bytes()
+    assert copy_records(run / "data", run / "data-eval", run / "runs", records, ["fitting"], gzip_above=10_000) == []
+    assert packed.read_bytes() == before                   # same bytes on a rerun (no time stamp)
+    # the report shrinks below the limit (or the limit grows): back to plain, no stale twin
+    changed = copy_records(run / "data", run / "data-eval", run / "runs", records, ["fitting"])
+    assert set(changed) == {records / "eval" / "fitting.json", packed}
+    assert sorted(p.name for p in (records / "eval").iterdir()) == ["fitting.json"]
+
+
+def test_both_forms_of_one_report_are_refused(tmp_path):
+    make_run(tmp_path / "run")
+    records = tmp_path / "records"
+    copy_records(tmp_path / "run" / "data", tmp_path / "run" / "data-eval", tmp_path / "run" / "runs", records)
+    report = records / "eval" / "placement.json"
+    (records / "eval" / "placement.json.gz").write_bytes(gzip.compress(report.read_bytes()))
+    with pytest.raises(ValueError, match="keep one"):
+        Records.at(records).report("placement")
+
+
+def test_an_updated_record_is_copied_again(tmp_path):
+    make_run(tmp_path / "run")
+    run, records = tmp_path / "run", tmp_path / "records"
+    copy_records(run / "data", run / "data-eval", run / "runs", records)
+    log = run / "runs" / "fitting-ours" / "log.csv"
+    log.write_text(log.read_text() + "950,999,0.001,0.5,0.8,12,0.4,0.8,0.91,0.7\n")
+    assert copy_records(run / "data", run / "data-eval", run / "runs", records) == [
+        records / "runs" / "fitting-ours" / "log.csv"]
+    assert Records.at(records).table_step("fitting") == 950
+
+
+def test_tables_stage_builds_tables_summary_and_figures_from_the_records(tmp_path):
+    make_run(tmp_path / "run")
+    records, results = tmp_path / "records", tmp_path / "results"
+    assert _pipeline("records", tmp_path / "run", records).returncode == 0
+    # the tables must come from the records, not from the run: take the run's reports away
+    for report in (tmp_path / "run" / "runs" / "eval").glob("*.json"):
+        report.unlink()
+    done = _pipeline("tables", tmp_path / "run", records, results=results)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((results / "summary.json").read_text())
+    assert sorted(summary["tasks"]) == ["fitting", "placement"]
+    assert summary["tasks"]["fitting"]["evaluation"]["test_cat"]["methods"]["ours"]["step"] == 900
+    tables = (results / "tables.md").read_text()
+    assert "### Does ours have the best AP?" in tables and "| fitting | test_cat | 900 |" in tables
+    for task in ("placement", "fitting"):
+        assert (results / f"{task}-learning-curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not (results / "pushing-learning-curves.png").exists()
