@@ -96,8 +96,15 @@ def wait_log(client, log_path: Path, text: str, timeout: float = 20.0) -> bool:
 
 def test_01_scene_before_any_object_is_reported(client, node):
     xyz, _ = table_scene(np.random.default_rng(0))
-    client.publish_scene(xyz)
-    assert wait_log(client, node[1], "[no_object]"), node[1].read_text()[-2000:]
+    # republished until seen: the first message can go before discovery has matched the
+    # node's subscription (the test's first publication; it happened on a loaded machine)
+    seen = False
+    for _ in range(20):
+        client.publish_scene(xyz)
+        if wait_log(client, node[1], "[no_object]", timeout=1.0):
+            seen = True
+            break
+    assert seen, node[1].read_text()[-2000:]
 
 
 def test_02_topic_round_trip(client):
