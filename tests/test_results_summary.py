@@ -13,7 +13,8 @@ from results_fixtures import EVAL_SPLITS, make_run
 
 from o2o_core.evaluation.metrics import average_precision, f_score
 from o2o_core.evaluation.records import Records, copy_records
-from o2o_core.evaluation.summary import bootstrap_ap_difference, build_summary, main, summary_json
+from o2o_core.evaluation.summary import (bootstrap_ap_difference, build_summary, main, resampled_average_precision,
+                                         summary_json)
 
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED = REPO / "docs" / "results" / "records"
@@ -161,3 +162,15 @@ def test_committed_summary_agrees_with_committed_records():
     for task in json.loads(summary_path.read_text())["tasks"]:
         if records.log(task, "ours"):
             assert (REPO / "docs" / "results" / f"{task}-learning-curves.png").is_file()
+
+
+def test_resampled_average_precision_equals_the_ap_of_the_resampled_trials():
+    rng = np.random.default_rng(5)
+    labels = (rng.random(300) < 0.2).astype(int)
+    scores = np.round(labels * 0.3 + rng.random(300), 1)          # one decimal: many tied scores
+    rows = [rng.integers(0, 300, 300) for _ in range(20)] + [np.zeros(300, dtype=int)]   # last: no positive
+    labels[0] = 0
+    counts = np.stack([np.bincount(r, minlength=300) for r in rows])
+    got = resampled_average_precision(scores, labels, counts)
+    want = [average_precision(scores[r], labels[r]) for r in rows]
+    assert np.allclose(got[:-1], want[:-1], rtol=0, atol=1e-12) and np.isnan(got[-1]) and np.isnan(want[-1])

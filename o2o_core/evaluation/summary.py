@@ -39,7 +39,6 @@ from pathlib import Path
 
 import numpy as np
 
-from o2o_core.evaluation.metrics import average_precision
 from o2o_core.evaluation.records import METHODS, Records, cpu_hours
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.data_paths import EVAL_SPLITS
@@ -50,18 +49,47 @@ DRAWS = 1000
 SEED = 0
 
 
+def resampled_average_precision(scores: np.ndarray, labels: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """AP of every bootstrap draw at once: ``scores`` [T], ``labels`` [T] in {0, 1}, ``counts``
+    [D, T] how often draw d picked trial t; returns [D] (NaN for a draw without a positive).
+
+    Equals :func:`o2o_core.evaluation.metrics.average_precision` of the resampled trials
+    (``scores[rows]``, ``labels[rows]``; tested): copies of a trial tie, so they fall into
+    one step of the precision-recall curve, and a score no draw picked adds a zero step.
+    """
+    scores = np.asarray(scores, dtype=np.float64)
+    order = np.argsort(-scores, kind="mergesort")
+    weights = np.asarray(counts, dtype=np.float64)[:, order]
+    last_of_each_score = np.r_[np.flatnonzero(np.diff(scores[order])), len(scores) - 1]
+    true_pos = np.cumsum(weights * np.asarray(labels, dtype=np.float64)[order], axis=1)[:, last_of_each_score]
+    predicted = np.cumsum(weights, axis=1)[:, last_of_each_score]
+    positives = true_pos[:, -1:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        precision = np.where(predicted > 0, true_pos / np.maximum(predicted, 1), 0.0)
+        recall = true_pos / positives
+    steps = np.diff(recall, axis=1, prepend=0.0)
+    ap = np.sum(steps * precision, axis=1)
+    ap[positives[:, 0] == 0] = math.nan
+    return ap
+
+
 def bootstrap_ap_difference(a: np.ndarray, b: np.ndarray, labels: np.ndarray, draws: int = DRAWS,
                             seed: int = SEED) -> tuple[float, float]:
-    """95 % interval of AP(a) - AP(b) in points, resampling trials with replacement (paired).
+    """95 % interval of AP(a) - AP(b) in points, resampling trials with replacement (paired:
+    both methods see the same draw).
 
     ``a``, ``b``: scores [T] of two methods on the same trials; ``labels`` [T] in {0, 1}.
+    Draw d picks ``rng.integers(0, T, T)`` of ``numpy.random.default_rng(seed)``.
     """
     rng = np.random.default_rng(seed)
+    count = len(labels)
+    chunk = max(1, 2_000_000 // max(1, count))          # draws per batch: [chunk, T] float64 arrays
     diffs = []
-    for _ in range(draws):
-        rows = rng.integers(0, len(labels), len(labels))
-        diffs.append(average_precision(a[rows], labels[rows]) - average_precision(b[rows], labels[rows]))
-    lo, hi = np.nanpercentile(np.asarray(diffs) * 100, [2.5, 97.5])
+    for start in range(0, draws, chunk):
+        counts = np.stack([np.bincount(rng.integers(0, count, count), minlength=count)
+                           for _ in range(min(chunk, draws - start))])
+        diffs.append(resampled_average_precision(a, labels, counts) - resampled_average_precision(b, labels, counts))
+    lo, hi = np.nanpercentile(np.concatenate(diffs) * 100, [2.5, 97.5])
     return float(lo), float(hi)
 
 
