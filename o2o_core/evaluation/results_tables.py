@@ -121,6 +121,18 @@ def _pct(value) -> str:
     return "n/a" if value is None else f"{100 * value:.1f}"
 
 
+def _points(value) -> str:
+    return "n/a" if value is None else f"{value:+.1f}"
+
+
+def _margins(summary: dict, key: str):
+    """(task, split, ours' step, margin) of every comparison ``key`` in the summary."""
+    for task, entry in summary["tasks"].items():
+        for split, result in entry["evaluation"].items():
+            if result[key] is not None:
+                yield task, split, result["methods"]["ours"]["step"], result[key]
+
+
 def verdict_table(summary: dict) -> str:
     """Markdown: per task and split, ours' AP minus the best other method's at the table
     step (points), who that is, and the paired-bootstrap 95 % interval of the difference
@@ -128,15 +140,10 @@ def verdict_table(summary: dict) -> str:
     lines = ["| task | split | step | ours AP (%) | best other method | its AP (%) | ours - best (points) "
              "| 95 % interval (bootstrap) | ours best? |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for task, entry in summary["tasks"].items():
-        for split, result in entry["evaluation"].items():
-            margin = result["ours_vs_best_other"]
-            if margin is None:
-                continue
-            best = margin["margin_points"] is not None and margin["margin_points"] > 0
-            lines.append(f"| {task} | {split} | {result['methods']['ours']['step']} | {_pct(margin['ours_ap'])} | "
-                         f"{margin['method']} | {_pct(margin['other_ap'])} | {margin['margin_points']:+.1f} | "
-                         f"{_interval(margin)} | {'yes' if best else 'no'} |")
+    for task, split, step, m in _margins(summary, "ours_vs_best_other"):
+        best = m["margin_points"] is not None and m["margin_points"] > 0
+        lines.append(f"| {task} | {split} | {step} | {_pct(m['ours_ap'])} | {m['method']} | {_pct(m['other_ap'])} | "
+                     f"{_points(m['margin_points'])} | {_interval(m)} | {'yes' if best else 'no'} |")
     return "\n".join(lines)
 
 
@@ -146,13 +153,9 @@ def ablation_margin_table(summary: dict) -> str:
     lines = ["| task | split | step | ours AP (%) | ablated AP (%) | ours - ablated (points) "
              "| 95 % interval (bootstrap) |",
              "|---|---|---|---|---|---|---|"]
-    for task, entry in summary["tasks"].items():
-        for split, result in entry["evaluation"].items():
-            margin = result["ours_vs_ablated"]
-            if margin is None:
-                continue
-            lines.append(f"| {task} | {split} | {result['methods']['ours']['step']} | {_pct(margin['ours_ap'])} | "
-                         f"{_pct(margin['other_ap'])} | {margin['margin_points']:+.1f} | {_interval(margin)} |")
+    for task, split, step, m in _margins(summary, "ours_vs_ablated"):
+        lines.append(f"| {task} | {split} | {step} | {_pct(m['ours_ap'])} | {_pct(m['other_ap'])} | "
+                     f"{_points(m['margin_points'])} | {_interval(m)} |")
     return "\n".join(lines)
 
 
