@@ -31,7 +31,7 @@ def one_torch_thread():
 def tiny_preset():
     """A few-point network preset with the paper's layer widths, so model tests take seconds:
     192 scene points (set abstractions 48/24/12/6 centres, 8 neighbours), 48 object points
-    (24/8 centres), 24 seeds.  (``o2o_core.inference.benchmark.TINY`` is the larger tiny
+    (24/8 centres), 24 seeds.  (``o2o_core.benchmarks.inference.TINY`` is the larger tiny
     preset of the inference benchmark and its tests.)"""
     from o2o_core.models import Preset
 

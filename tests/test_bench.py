@@ -38,7 +38,7 @@ def test_bench_tiny_prints_json_last_line(capsys):
 
 @pytest.mark.parametrize("features", [NATIVE_BF16, NO_BF16], ids=["native-bf16", "no-bf16"])
 def test_bench_bf16_follows_the_cpu_features(features):
-    from o2o_core.inference.benchmark import run_benchmark
+    from o2o_core.benchmarks.inference import run_benchmark
 
     result = run_benchmark(preset="tiny", repeats=1, yaw_samples=2, bf16=True, features=features)
     assert result["cpu_features"] == features.as_dict()

@@ -5,13 +5,13 @@ import pytest
 from PIL import Image
 
 from o2o_core.evaluation.figures import heatmap_figure, sensitivity_figure, spread_heat, top_marks
-from o2o_core.inference.bench_scene import mug_cloud, table_scan
-from o2o_core.inference.benchmark import TINY
+from o2o_core.benchmarks.scene import mug_cloud, table_scan
+from o2o_core.benchmarks.inference import TINY
 
 
 @pytest.fixture(scope="module")
 def sample_and_model():
-    from o2o_core.inference.random_model import randomised_model
+    from o2o_core.benchmarks.random_model import randomised_model
 
     xyz, normals = table_scan(1500, items=2, seed=4, dense=30000)
     sample = dict(scene_xyz=xyz, scene_normals=normals, applicable=normals[:, 2] > 0.5,

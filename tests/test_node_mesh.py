@@ -2,7 +2,7 @@
 acting object, the same heatmap as publishing its sampled cloud, ``object_cloud`` taking
 over, a bad mesh rejected with a reason (at run time and at start-up).
 
-One node process (seeded random placement weights, o2o_core.inference.random_model: this
+One node process (seeded random placement weights, o2o_core.benchmarks.random_model: this
 checks the plumbing, not the predictions) in a random ROS_DOMAIN_ID and namespace.
 """
 
@@ -45,7 +45,7 @@ def files(tmp_path_factory):
     import trimesh
 
     from o2o_core.checkpoint import save_checkpoint
-    from o2o_core.inference.random_model import randomised_model
+    from o2o_core.benchmarks.random_model import randomised_model
 
     root = tmp_path_factory.mktemp("mesh_node")
     # random weights whose logits spread (an untrained model's heatmap hardly depends on the object)

@@ -1,7 +1,7 @@
 """``o2o bench``: inference speed of the fast path vs the reference and the FLOP floor.
 
 Prints progress to stderr and, as its last stdout line, one JSON object (see
-o2o_core/inference/benchmark.py for every key; ``cpu_features`` names the CPU's detected
+o2o_core/benchmarks/inference.py for every key; ``cpu_features`` names the CPU's detected
 instruction sets).  Uses a randomly initialised network.
 """
 
@@ -35,7 +35,7 @@ def register(subparsers) -> None:
 def _run(args) -> int:
     import json
 
-    from o2o_core.inference.benchmark import run_benchmark
+    from o2o_core.benchmarks.inference import run_benchmark
 
     if args.repeats < 1:
         raise ValueError(f"--repeats must be >= 1, got {args.repeats}")

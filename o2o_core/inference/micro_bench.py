@@ -70,7 +70,7 @@ def knn_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
 def encoder_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
     """Plain vs inference-form set abstractions, 8 yaws of the object + the scene, fp32 and bf16."""
     from o2o_core.inference.folding import fold_model_batchnorm
-    from o2o_core.inference.random_model import randomised_model
+    from o2o_core.benchmarks.random_model import randomised_model
     from o2o_core.inference.yaw import rotate_about_z, yaw_grid
     from o2o_core.models.pointnet2 import use_inference_form
     from o2o_core.models.presets import PRESETS
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
-    from o2o_core.inference.bench_scene import mug_cloud, table_scan
+    from o2o_core.benchmarks.scene import mug_cloud, table_scan
 
     before = torch.get_num_threads()
     torch.set_num_threads(1)

@@ -1,6 +1,6 @@
 """``o2o bench``: fast path vs the straightforward reference vs the FLOP floor, in one run.
 
-Inputs are realistic (bench_scene.py: a z-buffered scan of a table with a few items and a
+Inputs are realistic (scene.py: a z-buffered scan of a table with a few items and a
 mug-sized acting object) and the network is **randomly initialised** (random_model.py;
 BN statistics drawn at random, critic calibrated on this scene so the heatmap spans
 [0, 1]).  Timings are medians over ``repeats`` full ``Predictor.predict`` calls made in
@@ -97,10 +97,10 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
 
     from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
 
-    from o2o_core.inference.bench_scene import mug_cloud, table_scan
-    from o2o_core.inference.flop_floor import gemm_throughput, kernel_mlp_flops
+    from o2o_core.benchmarks.scene import mug_cloud, table_scan
+    from o2o_core.benchmarks.flop_floor import gemm_throughput, kernel_mlp_flops
     from o2o_core.inference.predictor import Predictor
-    from o2o_core.inference.random_model import calibrate_logits, randomised_model
+    from o2o_core.benchmarks.random_model import calibrate_logits, randomised_model
 
     if preset not in BENCH_PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(BENCH_PRESETS)}")

@@ -1,0 +1,20 @@
+"""Benchmarks of o2o_core (not tests): one module per benchmark, each runnable on its own.
+
+Every benchmark prints its figures as one JSON object (the last stdout line) and times
+the variants it compares in the same process, so their ratios are what to compare across
+machines (docs/PERFORMANCE.md records each command with its CPU).
+
+Benchmarks:
+
+- ``inference``: ``o2o bench``, ``Predictor.predict``'s fast path against the
+  straightforward reference and the FLOP floor of the object-kernel convolution.
+
+Their shared inputs: ``scene`` (a synthetic table-top scan and a mug, numpy + trimesh),
+``random_model`` (a seeded random network with non-trivial BatchNorm statistics),
+``flop_floor`` (FLOP counts and GEMM throughput measured in the same run).  Tests use
+``scene``, ``random_model`` and ``inference.TINY`` (a tiny preset) as fixtures.
+
+Layering: a benchmark may import any other part of ``o2o_core``; nothing in ``o2o_core``
+imports ``o2o_core.benchmarks`` except the ``o2o`` subcommands that run them
+(``o2o_core/commands``).
+"""
