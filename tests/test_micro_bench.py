@@ -1,9 +1,9 @@
-"""``python -m o2o_core.inference.micro_bench`` runs and its fast forms agree with the plain ones (no timing asserts)."""
+"""``python -m o2o_core.benchmarks.inference_micro`` runs and its fast forms agree with the plain ones (no timing asserts)."""
 
 import json
 
 from o2o_core import native
-from o2o_core.inference.micro_bench import main
+from o2o_core.benchmarks.inference_micro import main
 
 
 def test_micro_bench_prints_agreeing_figures(capsys):

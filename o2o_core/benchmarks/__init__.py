@@ -8,6 +8,8 @@ Benchmarks:
 
 - ``inference``: ``o2o bench``, ``Predictor.predict``'s fast path against the
   straightforward reference and the FLOP floor of the object-kernel convolution.
+- ``inference_micro``: two fast-path pieces on one thread against their plain forms (the
+  native 3-NN scalar vs vector search, the encoders' plain vs inference form).
 
 Their shared inputs: ``scene`` (a synthetic table-top scan and a mug, numpy + trimesh),
 ``random_model`` (a seeded random network with non-trivial BatchNorm statistics),

@@ -1,6 +1,6 @@
 """Micro-benchmarks of two fast-path pieces, on one thread, against their plain forms.
 
-    python -m o2o_core.inference.micro_bench [--repeats 5]
+    python -m o2o_core.benchmarks.inference_micro [--repeats 5]
 
 On the bench scene of ``o2o bench`` (paper preset: 10 000 scene points, the 1000-point mug,
 1000 FPS seeds), it prints one JSON object with median times (ms) of:
