@@ -112,3 +112,41 @@ def test_tables_stage_builds_tables_summary_and_figures_from_the_records(tmp_pat
     for task in ("placement", "fitting"):
         assert (results / f"{task}-learning-curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not (results / "pushing-learning-curves.png").exists()
+
+
+def test_records_of_a_real_tiny_train_and_eval_give_the_summary(tmp_path):
+    """The real writers (o2o train, o2o eval, the synthetic data writer), not fabricated files."""
+    from o2o_core import cli
+    from o2o_core.evaluation.summary import build_summary
+    from o2o_core.training.synthetic import write_synthetic_split
+
+    run = tmp_path / "run"
+    for seed, (root, split) in enumerate((("data", "train_cat_train_shape"), ("data", "train_cat_test_shape"),
+                                          ("data-eval", "train_cat_test_shape"), ("data-eval", "test_cat"))):
+        write_synthetic_split(run / root, "placement", split, scans=4, trials_per_scan=8, n=256, m=48, seed=seed)
+    tiny = ["--batch-size", "8", "--scene-points", "128", "--object-points", "32", "--threads", "1",
+            "--val-size", "16", "--no-progress", "--no-tensorboard"]
+    for method in ("ours", "ablated"):
+        assert cli.main(["train", "--task", "placement", "--method", method, "--data", str(run / "data"),
+                         "--out", str(run / "runs" / f"placement-{method}"), "--steps", "6", "--checkpoint-every", "3",
+                         "--val-every", "3", "--log-every", "3", *tiny]) == 0
+    assert cli.main(["eval", "--task", "placement", "--data", str(run / "data-eval"), "--no-progress", "--threads", "1",
+                     "--runs", *(str(run / "runs" / f"placement-{m}" / "checkpoints" / "step-0000006.safetensors")
+                                 for m in ("ours", "ablated")), "--out", str(run / "runs" / "eval" / "placement.json")]) == 0
+    records = tmp_path / "records"
+    copy_records(run / "data", run / "data-eval", run / "runs", records)
+    assert not [p for p in records.rglob("*") if p.suffix in (".safetensors", ".h5", ".pt")]
+    summary = build_summary(Records.at(records), draws=50)["tasks"]["placement"]
+    assert summary["table_step"] == 6 and summary["excluded_runs"] == []
+    assert summary["data"]["training"]["train_cat_train_shape"]["trials"] == 32
+    report = json.loads((run / "runs" / "eval" / "placement.json").read_text())
+    for split in ("train_cat_test_shape", "test_cat"):
+        result = summary["evaluation"][split]
+        assert result["trials"] == report["splits"][split]["trials"] == 32
+        for entry in report["runs"]:
+            got = result["methods"][entry["method"]]
+            assert (got["step"], got["threads"], got["trials"]) == (6, 1, 32)
+            assert got["ap"] == pytest.approx(entry["metrics"][split]["ap"], abs=1e-6)
+            assert got["train_cpu_hours"] > 0
+        assert result["ours_vs_best_other"]["method"] == "ablated"
+        assert len(result["ours_vs_ablated"]["interval_points"]) == 2
