@@ -88,33 +88,6 @@ def yaw_quaternion(yaw: float) -> np.ndarray:
     return np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
 
 
-def downsample_indices(xyz: np.ndarray, max_points: int) -> np.ndarray | None:
-    """Farthest-point sample ``max_points`` of ``xyz`` [n, 3] -> sorted indices [max_points].
-
-    ``None`` when n <= max_points (nothing to do).  Deterministic (starts at point 0;
-    o2o_core.ops.farthest_point_sample).  Sorted so the sampled points keep input order.
-    """
-    n = int(xyz.shape[0])
-    if n <= max_points:
-        return None
-    import torch
-
-    from o2o_core.ops.fps import farthest_point_sample
-
-    with torch.no_grad():
-        idx = farthest_point_sample(torch.from_numpy(np.ascontiguousarray(xyz, np.float32))[None],
-                                    int(max_points))[0].numpy()
-    return np.sort(idx)
-
-
-def spread_to_all(values: np.ndarray, sampled_xyz: np.ndarray, all_xyz: np.ndarray) -> np.ndarray:
-    """Give every point of ``all_xyz`` [n, 3] the value [s] of its nearest sampled point [s, 3]."""
-    from scipy.spatial import cKDTree
-
-    _, nearest = cKDTree(sampled_xyz).query(all_xyz, k=1)
-    return np.asarray(values)[nearest]
-
-
 def box_size(xyz: np.ndarray) -> np.ndarray:
     """Axis-aligned box size [3] of ``xyz`` [m, 3] (metres)."""
     return (xyz.max(axis=0) - xyz.min(axis=0)).astype(np.float64)

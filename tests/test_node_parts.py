@@ -133,7 +133,8 @@ class HeightPredictor:
 
     model_id, device, task = "height", "cpu", "placement"
 
-    def predict(self, scene_xyz, object_xyz, num_seeds=None, scene_normals=None, yaw_samples=1, **_):
+    def predict(self, scene_xyz, object_xyz, num_seeds=None, scene_normals=None, yaw_samples=1, **options):
+        self.max_points = options.get("max_points")
         z = scene_xyz[:, 2]
         return SimpleNamespace(heatmap=(z - z.min()) / max(float(np.ptp(z)), 1e-9), inference_ms=1.0)
 
@@ -144,18 +145,21 @@ class HeightPredictor:
                                 point_index=int(i), yaw=0.5) for i in order]
 
 
-def test_pipeline_maps_frames_indices_and_downsampling():
+def test_pipeline_maps_frames_and_indices_and_passes_the_point_limit():
+    """The Predictor does the down-sampling (tests/test_predictor_dense.py); the pipeline
+    hands it max_scene_points and maps suggestions back to the input frame."""
     rng = np.random.default_rng(5)
     grav = rng.uniform(-1, 1, size=(3000, 3)).astype(np.float32)
     t = geometry.transform_from_xyz_rpy([0.1, 0.2, 0.3, np.pi / 2, 0, 0])  # input z is not up
     xyz_input = geometry.apply_transform(geometry.invert(t), grav)
     scene = decode_scene(_cloud(xyz_input), t, 10**6)
     obj = rng.uniform(-0.05, 0.05, size=(100, 3)).astype(np.float32)
-    full = predict_scene(HeightPredictor(), scene, obj, PredictSettings(top_k=3, max_scene_points=5000), t)
-    small = predict_scene(HeightPredictor(), scene, obj, PredictSettings(top_k=3, max_scene_points=500), t)
+    stand_in = HeightPredictor()
+    full = predict_scene(stand_in, scene, obj, PredictSettings(top_k=3, max_scene_points=5000), t)
+    assert stand_in.max_points == 5000
+    small = predict_scene(stand_in, scene, obj, PredictSettings(top_k=3, max_scene_points=500), t)
+    assert stand_in.max_points == 500
     assert full.heat.shape == small.heat.shape == (3000,)
-    assert small.downsampled_to == 500 and full.downsampled_to is None
-    assert np.corrcoef(full.heat, small.heat)[0, 1] > 0.95  # nearest-sample spread keeps the field
     for out in (full, small):
         best = out.suggestions[0]
         # contact point is the input-frame point at point_index, and the pose is 0.1 m "up" in gravity

@@ -51,8 +51,11 @@ class Prediction:
         yaws: [Y] the yaws searched (radians; yaws[0] = 0 = the object as given).
         applicable: [n] bool task mask.
         inference_ms: wall time of the whole ``predict`` call.
-        timings: per-stage milliseconds (normals, encoders + seed FPS, knn, kernel, interpolate).
+        timings: per-stage milliseconds (normals, encoders + seed FPS, knn, kernel, interpolate;
+            downsample when the scene was down-sampled).
         task: the model's task.
+        downsampled_to: points the network saw when ``max_points`` down-sampled the scene
+            (:mod:`o2o_core.inference.dense`), else None.
     """
 
     heatmap: np.ndarray
@@ -66,6 +69,7 @@ class Prediction:
     inference_ms: float
     timings: dict = field(default_factory=dict)
     task: str = ""
+    downsampled_to: int | None = None
 
 
 def resolve_device(device: str | torch.device) -> torch.device:
@@ -176,7 +180,8 @@ class Predictor:
 
     # ------------------------------------------------------------------ prediction
     def predict(self, scene_xyz, object_xyz, num_seeds: int | None = None, scene_normals=None,
-                yaw_samples: int = 1, sensor_origin=(0.0, 0.0, 0.0), reference: bool = False) -> Prediction:
+                yaw_samples: int = 1, sensor_origin=(0.0, 0.0, 0.0), reference: bool = False,
+                max_points: int | None = None) -> Prediction:
         """Whole-scene heatmap for the acting object (see the module docstring).
 
         Args:
@@ -187,7 +192,32 @@ class Predictor:
                 means "facing up").
             yaw_samples: Y yaws searched in one batched pass.
             reference: use the straightforward reference path (for checks and ``o2o bench``).
+            max_points: above this many points the scene is down-sampled first and every
+                point takes the value of its nearest sampled point
+                (:mod:`o2o_core.inference.dense`); None: never.  ``heatmap``,
+                ``applicable`` and ``seed_index`` always refer to the caller's n points.
         """
+        if max_points is not None:
+            from o2o_core.inference.dense import downsample_indices, nearest_sampled
+
+            t0 = time.perf_counter()
+            scene = as_cloud("scene_xyz", scene_xyz)
+            rows = downsample_indices(scene, int(max_points))
+            if rows is not None:
+                normals = None if scene_normals is None else as_normals("scene_normals", scene_normals,
+                                                                         scene.shape[0])[rows]
+                down_ms = 1e3 * (time.perf_counter() - t0)
+                res = self.predict(scene[rows], object_xyz, num_seeds=num_seeds, scene_normals=normals,
+                                   yaw_samples=yaw_samples, sensor_origin=sensor_origin, reference=reference)
+                t1 = time.perf_counter()
+                nearest = nearest_sampled(scene[rows], scene)
+                res.heatmap = res.heatmap[nearest]
+                res.applicable = res.applicable[nearest]
+                res.seed_index = rows[res.seed_index].astype(np.int64)
+                res.downsampled_to = int(len(rows))
+                res.timings["downsample_ms"] = down_ms + 1e3 * (time.perf_counter() - t1)
+                res.inference_ms += res.timings["downsample_ms"]
+                return res
         from o2o_core.inference.normals import estimate_normals
         from o2o_core.inference.parallel import default_workers
         from o2o_core.inference.seed_scoring import encode, fast_seed_logits, reference_seed_logits
