@@ -10,6 +10,8 @@ Benchmarks:
   straightforward reference and the FLOP floor of the object-kernel convolution.
 - ``inference_micro``: two fast-path pieces on one thread against their plain forms (the
   native 3-NN scalar vs vector search, the encoders' plain vs inference form).
+- ``network``: the network's training step (forward + BCE + backward + Adam) against its
+  FLOP floor, and the point ops (FPS, 3-NN by k-d tree vs brute force, ball query).
 
 Their shared inputs: ``scene`` (a synthetic table-top scan and a mug, numpy + trimesh),
 ``random_model`` (a seeded random network with non-trivial BatchNorm statistics),

@@ -23,7 +23,7 @@ halve both: n = 1024 scene points (~3 cm spacing on a 1 m table), m = 128 object
 per ball (a 0.1 m ball holds ~30-40 of the 1024 points, so 32 samples would mostly be
 repeats), the same metric radii; object SA centres 64/16/global with 16 samples (a 5 cm
 ball holds ~10-15 of 128 points); k = 256 seeds for the whole-scene heatmap.
-Measure the step with ``python -m o2o_core.models.benchmark``.
+Measure the step with ``python -m o2o_core.benchmarks.network``.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@
   (interpolate.py): paper eq. 1, t = 3.
 - :func:`gather_points`, :func:`group_points` (gather.py).
 
-Measure them with ``python -m o2o_core.models.benchmark`` (k-d tree vs brute force in the same run).
+Measure them with ``python -m o2o_core.benchmarks.network`` (k-d tree vs brute force in the same run).
 """
 
 from .fps import farthest_point_sample

@@ -14,7 +14,7 @@ Frame-free: works on any ``[B, N, 3]`` positions (metres).  Two backends:
   the torch path so the no-repeat rule below always holds.
 - ``"auto"`` (default): open3d on CPU when it imports, torch otherwise.
 
-Measure with ``python -m o2o_core.models.benchmark``.
+Measure with ``python -m o2o_core.benchmarks.network``.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Benchmark of the network's training step and of the point ops (not a test).
 
-    python -m o2o_core.models.benchmark [--preset small] [--batch 32] [--repeats 5]
+    python -m o2o_core.benchmarks.network [--preset small] [--batch 32] [--repeats 5]
                                         [--threads 0] [--device cpu|cuda] [--skip-ops] [--bf16] [--bf16-ab]
 
 Training step: forward + BCE + backward + Adam on random clouds of the preset's sizes,
@@ -65,7 +65,7 @@ def forward_linear_flops(model: torch.nn.Module, run) -> int:
 
 def bench_train_step(preset: str, batch: int, repeats: int, device: torch.device, method: str = "ours",
                      bf16: bool = False, bf16_ab: bool = False) -> dict:
-    from . import build_model, get_preset
+    from o2o_core.models import build_model, get_preset
 
     p = get_preset(preset)
     g = torch.Generator().manual_seed(0)
@@ -113,8 +113,8 @@ def bench_train_step(preset: str, batch: int, repeats: int, device: torch.device
 
 
 def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
-    from ..ops import ball_query, farthest_point_sample, knn
-    from . import get_preset
+    from o2o_core.ops import ball_query, farthest_point_sample, knn
+    from o2o_core.models import get_preset
 
     p = get_preset(preset)
     g = torch.Generator().manual_seed(1)
