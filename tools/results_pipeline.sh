@@ -21,8 +21,9 @@
 # Defaults are this repository's published run (docs/RESULTS.md), sized for a 2-core CPU
 # machine; override with the environment:
 #   DATA (data), EVAL_DATA (data-eval), RUNS (runs), WORKERS (2, datagen processes),
-#   TRAIN_POSITIVES (20000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES (1000 per
-#   evaluation split; EVAL_POSITIVES_<TASK>), VAL_TRIALS (1200),
+#   TRAIN_POSITIVES (20000, pushing 10000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
+#   (per evaluation split: 1000, fitting and pushing 500; EVAL_POSITIVES_<TASK>),
+#   VAL_TRIALS (1200),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures).
@@ -52,6 +53,15 @@ per_task() {  # per_task VAR task default: $VAR_<TASK> if set, else $VAR, else d
   echo "${!name:-${!generic:-$3}}"
 }
 
+budget_default() {  # budget_default train|eval task: positives that fit the ~40 machine-hour
+  # budget on 2 cores (docs/RESULTS.md): the rare-positive tasks' evaluation splits first
+  # shrink to 500, then pushing's training split to 10000 (a rerun with more extends a split)
+  case "$1:$2" in
+    eval:fitting|eval:pushing) echo 500 ;; eval:*) echo 1000 ;;
+    train:pushing) echo 10000 ;; train:*) echo 20000 ;;
+  esac
+}
+
 expected_rate() {  # positive rate of each task's training split, for the first wave's size
   case "$1" in
     placement) echo 0.45 ;; stacking) echo 0.22 ;; fitting) echo 0.12 ;; pushing) echo 0.085 ;;
@@ -78,14 +88,15 @@ stage_data_val() {  # the validation split training logs AP on (seed 1)
 
 stage_data_eval() {  # the evaluation splits (seed 2, independent of validation)
   local positives
-  positives=$(per_task EVAL_POSITIVES "$1" 1000)
+  positives=$(per_task EVAL_POSITIVES "$1" "$(budget_default eval "$1")")
   for split in train_cat_test_shape test_cat; do
     datagen "$1" "$split" "$EVAL_DATA" 2 10 $(trials_for "$1" "$positives")
   done
 }
 
 stage_data_train() {
-  datagen "$1" train_cat_train_shape "$DATA" 0 20 $(trials_for "$1" "$(per_task TRAIN_POSITIVES "$1" 20000)")
+  datagen "$1" train_cat_train_shape "$DATA" 0 20 \
+    $(trials_for "$1" "$(per_task TRAIN_POSITIVES "$1" "$(budget_default train "$1")")")
 }
 
 stage_data() { stage_data_val "$1"; stage_data_eval "$1"; stage_data_train "$1"; }
