@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from o2o_core import cli
-from o2o_core.training.bench_train import RESULT_KEYS, run_bench_train
+from o2o_core.benchmarks.grouped_training import RESULT_KEYS, run_bench_train
 
 
 def test_bench_train_reports_every_key_and_equal_logits():

@@ -12,6 +12,8 @@ Benchmarks:
   native 3-NN scalar vs vector search, the encoders' plain vs inference form).
 - ``network``: the network's training step (forward + BCE + backward + Adam) against its
   FLOP floor, and the point ops (FPS, 3-NN by k-d tree vs brute force, ball query).
+- ``grouped_training``: ``o2o bench-train``, a training step on grouped batches (G scans
+  x Q queries) against one query per sample, on the same synthetic samples.
 
 Their shared inputs: ``scene`` (a synthetic table-top scan and a mug, numpy + trimesh),
 ``random_model`` (a seeded random network with non-trivial BatchNorm statistics),

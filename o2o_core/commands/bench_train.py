@@ -1,7 +1,7 @@
 """``o2o bench-train``: training throughput of grouped batches vs one query per sample.
 
 Prints progress to stderr and, as its last stdout line, one JSON object (keys in
-o2o_core/training/bench_train.py).  Uses a randomly initialised network on synthetic scans.
+o2o_core/benchmarks/grouped_training.py).  Uses a randomly initialised network on synthetic scans.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def _run(args) -> int:
     from o2o_core.training.omp import prefer_passive_wait
 
     policy = prefer_passive_wait()          # before torch loads (o2o_core/training/omp.py)
-    from o2o_core.training.bench_train import run_bench_train
+    from o2o_core.benchmarks.grouped_training import run_bench_train
 
     if args.groups < 2 or args.groups % 2:
         raise ValueError(f"--groups must be even and >= 2, got {args.groups}")
