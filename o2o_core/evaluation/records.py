@@ -95,6 +95,7 @@ class Records:
         return out
 
     def run_dir(self, task: str, method: str) -> Path:
+        """``RUNS/<task>-<method>``."""
         return self.runs / f"{task}-{method}"
 
     def log(self, task: str, method: str) -> list[dict]:
