@@ -1,8 +1,10 @@
 """Benchmarks of o2o_core (not tests): one module per benchmark, each runnable on its own.
 
-Every benchmark prints its figures as one JSON object (the last stdout line) and times
-the variants it compares in the same process, so their ratios are what to compare across
-machines (docs/PERFORMANCE.md records each command with its CPU).
+Each benchmark runs as ``python -m o2o_core.benchmarks.<name>`` (or its ``o2o`` subcommand)
+and times the variants it compares in the same process, so their ratios are what to
+compare across machines (docs/PERFORMANCE.md records each command with its CPU).  All but
+``training_throughput`` (one line per preset, JSON with ``--out``) print one JSON object
+as the last stdout line.
 
 Benchmarks:
 
@@ -14,6 +16,8 @@ Benchmarks:
   FLOP floor, and the point ops (FPS, 3-NN by k-d tree vs brute force, ball query).
 - ``grouped_training``: ``o2o bench-train``, a training step on grouped batches (G scans
   x Q queries) against one query per sample, on the same synthetic samples.
+- ``training_throughput``: samples/s of ``o2o train``'s own loop on a synthetic dataset
+  with the paper's cloud sizes.
 
 Their shared inputs: ``scene`` (a synthetic table-top scan and a mug, numpy + trimesh),
 ``random_model`` (a seeded random network with non-trivial BatchNorm statistics),

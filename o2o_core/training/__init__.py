@@ -7,7 +7,7 @@ grouped_sampler / grouped_samples (batches of G scans x Q trials, each scan and 
 object encoded once), augment, samples (trials -> network inputs), distributed
 (torchrun/DDP), logger (CSV + TensorBoard), state (checkpoints, resume), trainer (the
 loop), data_paths (where ``--data DIR`` keeps each split), omp (OpenMP wait policy),
-throughput, curve_compare (AP vs training seconds).
+curve_compare (AP vs training seconds).
 """
 
 from .config import AugmentConfig, TrainConfig

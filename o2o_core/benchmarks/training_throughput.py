@@ -1,6 +1,6 @@
 """Training throughput (samples/s) of a preset, measured by the real training loop.
 
-    python -m o2o_core.training.throughput --presets small paper --steps 12 [--device cpu] [--amp bf16]
+    python -m o2o_core.benchmarks.training_throughput --presets small paper --steps 12 [--device cpu] [--amp bf16]
 
 Writes a synthetic dataset with the paper's cloud sizes (n = 10000 scan points, m = 1000
 object points; training subsamples them to each preset's sizes, as with real data), runs
