@@ -1,7 +1,7 @@
 """Benchmarks of o2o_core (not tests): one module per benchmark, each runnable on its own.
 
-Each benchmark runs as ``python -m o2o_core.benchmarks.<name>`` (or its ``o2o`` subcommand)
-and times the variants it compares in the same process, so their ratios are what to
+Each benchmark runs as an ``o2o`` subcommand (``inference``, ``grouped_training``) or as
+``python -m o2o_core.benchmarks.<name>`` (the others), and times the variants it compares in the same process, so their ratios are what to
 compare across machines (docs/PERFORMANCE.md records each command with its CPU).  All but
 ``training_throughput`` (one line per preset, JSON with ``--out``) print one JSON object
 as the last stdout line.
