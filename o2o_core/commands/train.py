@@ -115,7 +115,7 @@ def run(args) -> int:
 
     prefer_passive_wait()                   # before torch loads (o2o_core/training/omp.py)
     from o2o_core.data import TrialDataset
-    from o2o_core.training.data_paths import EVAL_SPLITS, TRAIN_SPLIT, split_path
+    from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT, split_path
     from o2o_core.training.trainer import train
 
     config = build_config(args)

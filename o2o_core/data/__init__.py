@@ -1,6 +1,9 @@
 """Dataset format (HDF5 shards + manifest) and the reader that yields training samples.
 
     from o2o_core.data import TrialDataset, ShardWriter
+
+Modules: schema (shard layout), writer, reader, manifest, splits (which split trains and
+which evaluate, and where ``--data DIR`` keeps each).
 """
 
 from .manifest import read_manifest, summarize_split, write_manifest

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o2o_core.training.data_paths import EVAL_SPLITS, split_path
+from o2o_core.data.splits import EVAL_SPLITS, split_path
 
 
 def heatmap_scores(pred, dataset, indices) -> tuple[np.ndarray, np.ndarray]:

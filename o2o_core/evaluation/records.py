@@ -34,7 +34,7 @@ from pathlib import Path
 from o2o_core.data.schema import MANIFEST_NAME
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import validation_points
-from o2o_core.training.data_paths import EVAL_SPLITS, TRAIN_SPLIT
+from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.training.logger import read_log
 
 #: The methods of the run, ``ours`` first (table row order).

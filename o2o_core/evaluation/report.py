@@ -19,7 +19,7 @@ import json
 import math
 from pathlib import Path
 
-from o2o_core.training.data_paths import EVAL_SPLITS
+from o2o_core.data.splits import EVAL_SPLITS
 
 #: Row order and printed names of the paper's tables.
 METHOD_NAMES: dict[str, str] = {

@@ -41,7 +41,7 @@ import numpy as np
 
 from o2o_core.evaluation.records import METHODS, Records, cpu_hours
 from o2o_core.tasks import TASK_NAMES
-from o2o_core.training.data_paths import EVAL_SPLITS
+from o2o_core.data.splits import EVAL_SPLITS
 
 FORMAT = "o2o-afford-results-summary"
 FORMAT_VERSION = 1
