@@ -16,7 +16,8 @@ It succeeds when all of these hold (the paper's three criteria, the reference's 
 Fast-path shortcuts (all off in ``reference_mode`` and with ``use_sleep`` off), each exact
 under the simulated physics: once every body sleeps (checked every 10 steps), phase 1
 steps on to its end without pose checks (a sleeping scene with nothing acting on it
-cannot move), and phase 2 stops as a success.  Checks are never sampled: drift and
+cannot move; with ``skip_asleep_steps``, fitting's option, those steps are not run at
+all, which leaves every pose and label as it was), and phase 2 stops as a success.  Checks are never sampled: drift and
 rotation can exceed a threshold and come back, so every awake step is checked.
 
 Sleeping.  PhysX puts a body to sleep when its kinetic energy stays below a threshold
@@ -126,9 +127,12 @@ def drop_test(scene, entity, config: dict, min_z: float, target: str | None) -> 
                     info["asleep_at"] = steps
                     break
                 # phase 1 runs to its end, but with every body asleep and nothing acting on
-                # the scene no pose can change: the remaining steps need no checks
-                for _ in range(count - i):
-                    step()
+                # the scene no pose can change: the remaining steps need no checks; with
+                # ``skip_asleep_steps`` (fitting) they are not even stepped: a step of a
+                # scene that sleeps through changes no state (tests/test_env_drop_skip.py)
+                if not config.get("skip_asleep_steps", False):
+                    for _ in range(count - i):
+                        step()
                 info["asleep_in_phase1_at"] = steps
                 steps += count - i
                 break

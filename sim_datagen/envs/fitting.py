@@ -17,14 +17,18 @@ acting object then lies inside the closed object's volume (its whole box within 
 heavy object's closed box, ``inside_tolerance``); a blocked door or drawer is a failure.
 
 Fast path vs ``reference_mode``: the fast path stops closing early when the parts stall
-while open for ``close_stall_steps`` (blocked), and as a success once everything sleeps
-with the parts closed; parts may only sleep once closed.  ``reference_mode`` keeps every
-body awake and runs the reference's loop (until 5000 closed steps or 20000 steps).
+while open (blocked: over an aligned ``close_stall_steps`` window, or a sliding
+``close_stall_short_steps`` one, see :meth:`FittingEnv._stalled`), when too few steps are
+left for 5000 closed ones, and as a success once everything sleeps with the parts closed;
+parts may only sleep once closed.  The drop test does not step its scene once every body
+sleeps (``skip_asleep_steps``).  ``reference_mode`` keeps every body awake and runs the
+reference's loop (until 5000 closed steps or 20000 steps).
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 
@@ -43,6 +47,7 @@ class FittingEnv(TaskEnv):
     task = "fitting"
     DEFAULTS = {
         **DROP_DEFAULTS,
+        "skip_asleep_steps": True,     # drop test: phase 1's steps after every body sleeps are not run
         "open_probability": 0.5,
         "heavy_scale_range": (1.0, 1.0),
         "settle_still_steps": 5000,
@@ -53,6 +58,8 @@ class FittingEnv(TaskEnv):
         "close_max_steps": 20000,
         "close_overshoot": 0.02,       # closing drives aim this far past the closed limit
         "close_stall_steps": 2000,     # not closed and moved < stall_move over this many steps: blocked
+        "close_stall_short_steps": 300,  # ... or over this many, any window ending on a multiple of
+        "close_stall_every": 100,        # this many steps (sliding; see FittingEnv._stalled)
         "stall_move": 1e-4,
         "inside_tolerance": 5e-3,      # the acting object's box may poke out this far (m)
         "max_heavy_draws": 20,         # draws until a heavy asset with a movable part
@@ -199,8 +206,9 @@ class FittingEnv(TaskEnv):
 
     def _drive_closed(self, sim, art, closed, close_to, may_sleep: float) -> tuple[bool, int]:
         """Drive every joint towards ``close_to`` -> (all within tolerance of ``closed`` for
-        ``close_still_steps``, steps).  Fast path only: stops early when the parts stall
-        while open, or, as a success, once everything sleeps with the parts closed."""
+        ``close_still_steps``, steps).  Fast path only: stops early, as a failure, when the
+        parts stall while open (:meth:`_stalled`), or, as a success, once everything sleeps
+        with the parts closed."""
         cfg = self.config
         fast = shortcuts_on(cfg)
         # a driven part creeping to its target falls asleep short of it (PhysX sleeps on
@@ -209,25 +217,61 @@ class FittingEnv(TaskEnv):
         hold_joints(art, close_to, set_qpos=False)
         still = 0
         window = int(cfg["close_stall_steps"])
+        short, every = int(cfg["close_stall_short_steps"]), int(cfg["close_stall_every"])
+        if short % every:
+            raise ValueError(f"close_stall_short_steps ({short}) must be a multiple of close_stall_every ({every})")
         tolerance = float(cfg["close_tolerance"])
+        max_steps, still_steps = int(cfg["close_max_steps"]), int(cfg["close_still_steps"])
         physx_step = sim.physx_system.step
         mark = np.array(art.qpos)
-        for step in range(1, int(cfg["close_max_steps"]) + 1):
+        marks = deque([mark], maxlen=short // every + 1)     # qpos every ``every`` steps, oldest first
+        for step in range(1, max_steps + 1):
             physx_step()
             qpos = art.qpos
             if np.abs(qpos - closed).max() < tolerance:
                 if still == 0 and fast:
                     art.set_sleep_threshold(may_sleep)
                 still += 1
-                if still >= cfg["close_still_steps"] or (fast and still % 50 == 0 and all_asleep(sim)):
+                if still >= still_steps or (fast and still % 50 == 0 and all_asleep(sim)):
                     return True, step
             else:
                 if still and fast:
                     art.set_sleep_threshold(0.0)
                 still = 0
-            if fast and step % window == 0:
-                # open and (almost) not moving over a whole window: the part is blocked
-                if still == 0 and np.abs(qpos - mark).max() < cfg["stall_move"]:
+            if not fast:
+                continue
+            if step % every == 0:
+                marks.append(np.array(qpos))
+                if still == 0 and step >= short and self._stalled(qpos, marks[0]):
+                    # creeping on at the stall's rate for every step left, a part this far
+                    # from closed would still not get there (see _stalled)
+                    creep = (max_steps - still_steps - step) / short * float(cfg["stall_move"])
+                    if np.abs(qpos - closed).max() > creep:
+                        return False, step
+            if still == 0 and step > max_steps - still_steps:
+                return False, step        # too late for still_steps closed steps: exact
+            if step % window == 0:
+                # open and (almost) not moving over a whole aligned window: the part is blocked
+                if still == 0 and self._stalled(qpos, mark):
                     return False, step
                 mark = qpos
-        return False, int(cfg["close_max_steps"])
+        return False, max_steps
+
+    def _stalled(self, qpos, before) -> bool:
+        """Every joint moved less than ``stall_move`` since ``before`` [dof] (the parts are open).
+
+        Why a stall decides "blocked".  The acting object is welded to its link, so each
+        part with what it carries is one body on one joint, driven closed by a PD drive
+        aimed ``close_overshoot`` past the closed position: free, a part reaches its limit
+        still moving fast (in generated trials every 100-step window before closing moved
+        at least 9e-3, 90x ``stall_move``; docs/PERFORMANCE.md).  All joints moving less
+        than 1e-4 over ``close_stall_short_steps`` (300) steps means every body of the
+        scene is held by contact against the drives; nothing else in the scene moves or
+        can act on it, so it stays held.  The short rule also asks that the part be too far
+        from closed to creep there, at that stall's rate, within the steps left for the
+        reference's 5000 closed steps.  The 2000-step aligned windows of the earlier rule
+        are still tested, so every trial that rule called blocked stays blocked; the short
+        sliding window only finds the stall sooner.  Borderline cases:
+        tests/test_env_fitting_stall.py.
+        """
+        return bool(np.abs(np.asarray(qpos) - before).max() < self.config["stall_move"])

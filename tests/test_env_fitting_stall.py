@@ -1,0 +1,104 @@
+"""Fitting's fast-path exits while closing and in the drop test give the labels of the paths
+without them: a drawer blocked by a tall bottle is found blocked by the short sliding
+stall window long before the 2000-step windows (and the reference path, 20000 steps,
+agrees); freely closing parts, from every open degree, never look stalled; skipping the
+drop test's steps after everything sleeps changes no pose."""
+
+import numpy as np
+import pytest
+import sapien
+
+from sim_datagen.envs import SceneInstance, make_env
+
+SPLIT = "train_cat_train_shape"
+NO_SHORT = {"close_stall_short_steps": 10**6}     # only the 2000-step aligned windows
+
+
+def _drawer_scene(env, lib, fraction: float):
+    scene = env.build_scene(np.random.default_rng(0), SPLIT, heavy=lib.get("cabinet", 0),
+                            open_joints=["drawer_0_joint"], open_fraction=fraction)
+    assert isinstance(scene, SceneInstance), scene
+    return scene
+
+
+def _on_drawer(scene, lib, x_link: float):
+    """World point on drawer 0's up surface at link-frame x (outside the cabinet when open)."""
+    art = scene.extras["articulation"]
+    link = next(l for l in art.links if l.name == "drawer_0")
+    part = next(p for p in lib.get("cabinet", 0).parts if p.link == "drawer_0")
+    return np.asarray((link.entity_pose * sapien.Pose([x_link, 0.0, part.up_surfaces[0].z])).p)
+
+
+def _close(env, scene):
+    """(ok, steps) of closing the scene's parts with nothing on them, from its snapshot."""
+    scene.restore()
+    art = scene.extras["articulation"]
+    try:
+        return env._drive_closed(scene.scene, art, scene.extras["closed"], scene.extras["close_to"],
+                                 scene.extras["may_sleep"])
+    finally:
+        scene.restore()
+
+
+def test_a_blocked_drawer_is_found_by_the_short_window_with_the_reference_label(lib):
+    fast, old = make_env("fitting", lib), make_env("fitting", lib, NO_SHORT)
+    ref = make_env("fitting", lib, {"reference_mode": True, "use_sleep": False})
+    scene = _drawer_scene(fast, lib, 1.0)
+    trial = fast.make_trial(scene, _on_drawer(scene, lib, -0.15), lib.get("bottle", 0), 0.0, 1.0)
+    outs = {name: env.run_trial(scene, trial) for name, env in (("fast", fast), ("old", old), ("ref", ref))}
+    assert outs["fast"].reason == outs["old"].reason == outs["ref"].reason == "blocked"
+    assert outs["fast"].label is outs["old"].label is outs["ref"].label is False
+    assert outs["fast"].meta["close_steps"] < 2000 <= outs["old"].meta["close_steps"]
+    assert outs["ref"].meta["close_steps"] == ref.config["close_max_steps"]
+    # still blocked at the same place: the rest of the steps did not move it
+    assert outs["fast"].meta["final_qpos"] == pytest.approx(outs["ref"].meta["final_qpos"], abs=1e-3)
+
+
+@pytest.mark.parametrize("fraction", [0.02, 0.1, 0.5, 1.0])
+def test_freely_closing_parts_never_look_stalled(lib, fraction):
+    """From every open degree (at 0.02 the part starts next to its limit and closes slowest)
+    the drawer closes, in the very same step with the short window as without it; so does
+    the drawer with a short can on it."""
+    fast, old = make_env("fitting", lib), make_env("fitting", lib, NO_SHORT)
+    scene = _drawer_scene(fast, lib, fraction)
+    assert _close(fast, scene) == _close(old, scene)
+    assert _close(fast, scene)[0] is True
+    if fraction >= 0.5:
+        trial = fast.make_trial(scene, _on_drawer(scene, lib, -0.15), lib.get("can", 0), 0.0, 1.0)
+        a, b = fast.run_trial(scene, trial), old.run_trial(scene, trial)
+        assert a.label is b.label is True and a.meta["close_steps"] == b.meta["close_steps"]
+
+
+def test_a_stall_within_creeping_reach_of_closed_is_left_to_the_aligned_windows(lib):
+    """The short window stops only a part too far from closed to creep there at the stall's
+    rate in the steps left.  With ``stall_move`` 1 (any motion "stalls") that reach is
+    (20000 - 5000 - 300) / 300 m, beyond the blocked drawer's distance: the short window
+    must hold back and the first aligned window (step 2000) decides."""
+    env = make_env("fitting", lib, {"stall_move": 1.0})
+    scene = _drawer_scene(env, lib, 1.0)
+    trial = env.make_trial(scene, _on_drawer(scene, lib, -0.15), lib.get("bottle", 0), 0.0, 1.0)
+    out = env.run_trial(scene, trial)
+    assert out.reason == "blocked" and out.meta["close_steps"] == 2000, out.meta
+
+
+def test_skipping_the_steps_of_a_sleeping_drop_changes_no_pose(lib):
+    skip, step = make_env("fitting", lib), make_env("fitting", lib, {"skip_asleep_steps": False})
+    scene = _drawer_scene(skip, lib, 1.0)
+    top = lib.get("cabinet", 0).size[2]
+    for point, acting in ((_on_drawer(scene, lib, -0.15), "bottle"), (_on_drawer(scene, lib, -0.15), "can"),
+                          ([-0.1, 0.0, top], "can")):
+        trial = skip.make_trial(scene, point, lib.get(acting, 0), 0.0, 1.0)
+        a, b = skip.run_trial(scene, trial), step.run_trial(scene, trial)
+        assert "asleep_in_phase1_at" in a.meta, a.meta        # the skip was exercised
+        assert (a.label, a.reason) == (b.label, b.reason)
+        assert a.meta["final_pose"] == b.meta["final_pose"]     # bit-identical
+        assert a.meta["steps"] == b.meta["steps"] and a.meta.get("close_steps") == b.meta.get("close_steps")
+
+
+def test_placement_never_skips_drop_steps(lib):
+    """The skip is fitting's alone: placement's drop test (same module) keeps stepping, so
+    placement's labels and poses are those of the code before the option."""
+    assert make_env("fitting", lib).config["skip_asleep_steps"] is True
+    assert "skip_asleep_steps" not in make_env("placement", lib).config
+    with pytest.raises(ValueError, match="unknown placement env option"):
+        make_env("placement", lib, {"skip_asleep_steps": True})
