@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
+from o2o_core.data.samples import subsample_scene
 from o2o_core.training.augment import augment_trial
 from o2o_core.training.config import AugmentConfig, TrainConfig
 from o2o_core.training.sampler import BalancedBatchSampler
-from o2o_core.training.samples import TrainingSamples, subsample_scene
+from o2o_core.training.samples import TrainingSamples
 
 
 def _labels_categories():

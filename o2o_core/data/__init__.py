@@ -3,7 +3,8 @@
     from o2o_core.data import TrialDataset, ShardWriter
 
 Modules: schema (shard layout), writer, reader, manifest, splits (which split trains and
-which evaluate, and where ``--data DIR`` keeps each).
+which evaluate, and where ``--data DIR`` keeps each), samples (trials -> network inputs,
+subsampled, for evaluation and training).
 """
 
 from .manifest import read_manifest, summarize_split, write_manifest

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from o2o_core.training.samples import EvaluationSamples
+from o2o_core.data.samples import EvaluationSamples
 
 #: Keys of ``model.config`` (or its ``preset`` sub-dict) that name the network's input sizes.
 _SCENE_KEYS = ("n_scene", "scene_points", "num_scene_points")

@@ -22,10 +22,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from o2o_core.data.samples import subsample_object
 from o2o_core.training.augment import augment_group
 from o2o_core.training.config import AugmentConfig
 from o2o_core.training.grouped_sampler import Group
-from o2o_core.training.samples import augmented_negative_point, subsample_object
+from o2o_core.training.samples import augmented_negative_point
 
 
 def subsample_scene_queries(n: int, query_rows, count: int | None,
