@@ -23,7 +23,7 @@ import numpy as np
 
 from o2o_core.checkpoint import FORMAT, FORMAT_VERSION
 from o2o_core.data.manifest import write_manifest
-from o2o_core.evaluation.metrics import binary_metrics
+from o2o_core.metrics import binary_metrics
 from o2o_core.training.logger import TrainLogger
 
 METHODS = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")

@@ -1,20 +1,14 @@
-"""Evaluation (``o2o eval``): the paper's metrics, scoring trials, tables and figures.
+"""Evaluation (``o2o eval``) of trained runs and the results run's reports.
 
-    from o2o_core.evaluation import average_precision, f_score, binary_metrics, score_trials
+Modules: predict (score simulated trials), report (``o2o eval``'s JSON reports and the
+paper-style Markdown tables), figures (heatmaps like the paper's Fig. 5 and the
+size/rotation sensitivity figure like Fig. 6), bf16_check (the Predictor's bf16 path
+against fp32: AP on labelled trials), records (the results run's small records), summary
+(``docs/results/summary.json``), results_tables (docs/RESULTS.md's tables), curves_plot
+(learning-curve figures).
 
-Modules: metrics (F-score, AP at threshold 0.5), predict (score simulated trials),
-report (JSON reports and the paper-style Markdown tables), figures (heatmaps like the
-paper's Fig. 5 and the size/rotation sensitivity figure like Fig. 6), bf16_check (the
-Predictor's bf16 path against fp32: AP on labelled trials).
+The paper's metrics (F-score, AP) are :mod:`o2o_core.metrics`, shared with training-time
+validation.  Layering (docs/architecture.md): evaluation may import
+:mod:`o2o_core.training` (run logs, the convergence rule); training never imports
+evaluation.
 """
-
-from .metrics import average_precision, binary_metrics, confusion, f_score
-
-
-def score_trials(*args, **kwargs):
-    """:func:`o2o_core.evaluation.predict.score_trials` (imports torch on first use)."""
-    from .predict import score_trials as _score
-    return _score(*args, **kwargs)
-
-
-__all__ = ["average_precision", "binary_metrics", "confusion", "f_score", "score_trials"]

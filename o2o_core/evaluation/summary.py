@@ -53,7 +53,7 @@ def resampled_average_precision(scores: np.ndarray, labels: np.ndarray, counts: 
     """AP of every bootstrap draw at once: ``scores`` [T], ``labels`` [T] in {0, 1}, ``counts``
     [D, T] how often draw d picked trial t; returns [D] (NaN for a draw without a positive).
 
-    Equals :func:`o2o_core.evaluation.metrics.average_precision` of the resampled trials
+    Equals :func:`o2o_core.metrics.average_precision` of the resampled trials
     (``scores[rows]``, ``labels[rows]``; tested): copies of a trial tie, so they fall into
     one step of the precision-recall curve, and a score no draw picked adds a zero step.
     """

@@ -8,6 +8,8 @@ Average precision is the step-wise area under the precision-recall curve over ev
 distinct score (the definition of scikit-learn's ``average_precision_score``):
 ``AP = sum_k (R_k - R_{k-1}) P_k`` with thresholds at the distinct scores in decreasing
 order; tied scores form one step.
+
+Used by training-time validation, ``o2o eval`` and the bf16 check (numpy only).
 """
 
 from __future__ import annotations
