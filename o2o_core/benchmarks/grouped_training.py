@@ -99,7 +99,7 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
     from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
     from o2o_core.models import build_model, get_preset
     from o2o_core.training.grouped_samples import flatten_groups, grouped_logits
-    from o2o_core.evaluation.predict import forward_batch
+    from o2o_core.scoring import forward_batch
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")

@@ -177,7 +177,7 @@ def grouped_logits(model: torch.nn.Module, batch: dict, device: torch.device) ->
 def flatten_groups(batch: dict) -> dict:
     """The same G * Q samples as a one-query-per-sample batch (group-major order):
     scene_xyz / scene_normals [B, n, 3] (each group's scene repeated), object_xyz [B, m, 3],
-    query_index [B, 1], label [B] — what :func:`o2o_core.evaluation.predict.forward_batch` takes."""
+    query_index [B, 1], label [B] — what :func:`o2o_core.scoring.forward_batch` takes."""
     g, q = batch["query_index"].shape
     return {
         "scene_xyz": batch["scene_xyz"].repeat_interleave(q, dim=0),

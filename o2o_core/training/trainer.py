@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from o2o_core.metrics import binary_metrics
-from o2o_core.evaluation.predict import forward_batch, model_input_sizes, score_trials
+from o2o_core.scoring import forward_batch, model_input_sizes, score_trials
 from o2o_core.provenance import source_revision
 from o2o_core.training import distributed as dist_utils
 from o2o_core.training.config import TrainConfig

@@ -1,4 +1,9 @@
-"""Score simulated trials with a trained model (evaluation and training-time validation)."""
+"""Score simulated trials with a trained model (``o2o eval`` and training-time validation).
+
+A model's success probabilities on dataset trials, as simulated (no augmentation).  Shared
+by :mod:`o2o_core.training` (validation) and :mod:`o2o_core.evaluation`, so it sits below
+both (docs/architecture.md).
+"""
 
 from __future__ import annotations
 
