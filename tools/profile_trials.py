@@ -8,8 +8,9 @@ samples the trials once, then
 1. runs every trial once under cProfile and prints the top entries by own time
    (``--top``), with milliseconds per trial and PhysX steps per trial;
 2. times the same trials ``--repeats`` times with the default env (every shortcut on) and
-   with the task's every-step variant, interleaved, and prints the medians, their ratio
-   and whether the labels are identical.
+   with the task's every-step variant (or ``--baseline-config``: e.g. the path before a
+   shortcut), interleaved trial by trial (the first of the two alternating), and prints
+   the medians, their ratio and whether the labels are identical.
 
 Every-step variants: pushing ``{"reach_margin": 1e9}`` (the pusher is never out of reach,
 so the early exit never fires), stacking ``{"use_sleep": False}`` (no all-asleep exit),
@@ -44,7 +45,20 @@ def _parse(argv):
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--top", type=int, default=12)
+    ap.add_argument("--baseline-config", default=None, metavar="JSON",
+                    help="env options of the variant to time against (default: the task's every-step "
+                         "variant), e.g. '{\"upright_exit\": false}' for the path before a shortcut")
+    ap.add_argument("--no-profile", action="store_true", help="skip the cProfile run")
     args = ap.parse_args(argv)
+    if args.baseline_config is not None:
+        import json
+
+        try:
+            args.baseline_config = json.loads(args.baseline_config)
+        except json.JSONDecodeError as exc:
+            ap.error(f"--baseline-config is not JSON: {exc}")
+        if not isinstance(args.baseline_config, dict):
+            ap.error("--baseline-config must be a JSON object")
     for name in ("scenes", "trials_per_scene", "repeats", "top"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
@@ -89,40 +103,58 @@ def main(argv=None) -> int:
 
     lib = AssetLibrary()
     fast = make_env(args.task, lib)
-    full = make_env(args.task, lib, EVERY_STEP[args.task])
+    baseline = EVERY_STEP[args.task] if args.baseline_config is None else args.baseline_config
+    full = make_env(args.task, lib, baseline)
     work = _work(fast, args)
     n = sum(len(t) for _, t in work)
     print(f"{args.task}: {n} trials on {len(work)} scenes; CPU {cpu_features().model}; "
           f"load average {os.getloadavg()[0]:.1f}")
 
+    if not args.no_profile:
+        _profile(fast, work, n, args.top)
+
+    times = {"shortcuts": [], "baseline": []}
+    same, changed = True, 0
+    envs = {"shortcuts": fast, "baseline": full}
+    for rep in range(args.repeats):
+        spent = {"shortcuts": 0.0, "baseline": 0.0}
+        labels = {"shortcuts": [], "baseline": []}
+        k = 0
+        for scene, trials in work:
+            for trial in trials:
+                # trial by trial, the two variants in turn, the first one alternating: a
+                # change of the machine's load hits both alike
+                order = ("shortcuts", "baseline") if (k + rep) % 2 == 0 else ("baseline", "shortcuts")
+                k += 1
+                for name in order:
+                    t0 = time.perf_counter()
+                    labels[name].append(envs[name].run_trial(scene, trial).label)
+                    spent[name] += time.perf_counter() - t0
+        for name in times:
+            times[name].append(spent[name] / n)
+        changed = max(changed, sum(a != b for a, b in zip(labels["shortcuts"], labels["baseline"])))
+        same = same and labels["shortcuts"] == labels["baseline"]
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    print(f"median of {args.repeats}: shortcuts {med['shortcuts'] * 1000:.1f} ms/trial, baseline "
+          f"{baseline} {med['baseline'] * 1000:.1f} ms/trial, ratio "
+          f"{med['baseline'] / med['shortcuts']:.2f}; labels identical: {same} ({changed} of {n} differ); "
+          f"load average {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+def _profile(env, work, n: int, top: int) -> None:
+    """Run every trial once under cProfile; print ms/trial, steps/trial and the top entries."""
     profile = cProfile.Profile()
     t0 = time.perf_counter()
     profile.enable()
-    _, steps = _run(fast, work)
+    _, steps = _run(env, work)
     profile.disable()
     wall = time.perf_counter() - t0
     print(f"cProfile run: {wall / n * 1000:.1f} ms/trial, {steps / n:.0f} steps/trial "
           f"({wall / max(steps, 1) * 1e6:.0f} us/step incl. Python)")
     text = io.StringIO()
-    pstats.Stats(profile, stream=text).sort_stats("tottime").print_stats(args.top)
+    pstats.Stats(profile, stream=text).sort_stats("tottime").print_stats(top)
     print("\n".join(line for line in text.getvalue().splitlines() if line.strip())[-4000:])
-
-    times = {"shortcuts": [], "every-step": []}
-    same = True
-    for _ in range(args.repeats):
-        for name, env in (("shortcuts", fast), ("every-step", full)):
-            t0 = time.perf_counter()
-            labels, _ = _run(env, work)
-            times[name].append((time.perf_counter() - t0) / n)
-            if name == "shortcuts":
-                reference = labels
-            else:
-                same = same and labels == reference
-    med = {k: float(np.median(v)) for k, v in times.items()}
-    print(f"median of {args.repeats}: shortcuts {med['shortcuts'] * 1000:.1f} ms/trial, every-step "
-          f"{EVERY_STEP[args.task]} {med['every-step'] * 1000:.1f} ms/trial, ratio "
-          f"{med['every-step'] / med['shortcuts']:.2f}; labels identical: {same}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -24,7 +24,10 @@ ended differently from the same trial in a rebuilt scene (final poses bit-identi
 only 19 of 60 trials, labels agreeing in 57 of 60).  A fresh scene has no history: the
 trial is bit-identical whether it follows others or not, and whether the scene was
 rebuilt from its seed or not.  ``reference_mode`` disables PhysX sleeping on the scene
-object and the pusher and takes no shortcut.
+object and the pusher and takes no shortcut.  The generator's shortcuts, each exact: the
+pusher can no longer reach an untouched item (:meth:`PushingEnv._push`), the item sleeps
+after a still step (:func:`reference_rest`), the item is tilted past the tolerance with
+too little energy to stand up again (``upright_exit``, :mod:`.upright`).
 """
 
 from __future__ import annotations
@@ -61,9 +64,9 @@ def _boxes_meet(reach, done, end, margin: float) -> bool:
     return bool(np.all(lo <= ohi) and np.all(olo <= hi))
 
 
-def reference_rest(sim, entity, still_steps: int, max_steps: int,
-                   stop_when_asleep: bool = False) -> tuple[bool, int]:
-    """The reference code's rest rule after the push -> (rested, steps taken).
+def reference_rest(sim, entity, still_steps: int, max_steps: int, stop_when_asleep: bool = False,
+                   decided=None, decided_every: int = 10) -> tuple[bool, int, bool]:
+    """The reference code's rest rule after the push -> (rested, steps taken, decided).
 
     Still for one step: the horizontal position moved less than 1e-5 m (any of x, y; z is
     not watched) and the quaternion chord distance ``|q - q_prev| / pi * 180`` is below 1e-2
@@ -76,27 +79,37 @@ def reference_rest(sim, entity, still_steps: int, max_steps: int,
     still step has rested, exactly: a sleeping body keeps its pose, and after the push
     nothing is left that could wake it (the pusher stands still), so every later step
     would be still as well.  A body that rocks never falls asleep and runs the full rule.
+
+    ``decided`` (the generator's path): a callable asked every ``decided_every`` steps;
+    True stops the rule with ``decided`` set (rested False): the caller has proven the
+    label whatever the remaining steps would do (:class:`~.upright.UprightBound`).
     """
     from .checks import rigid_component
 
     body = rigid_component(entity)
     step = sim.physx_system.step
     chord_limit = 1e-2 * math.pi / 180.0
+    sqrt = math.sqrt
+    every = max(1, int(decided_every))
     pose = body.entity_pose
-    (x0, y0, _z), q0 = pose.p.tolist(), pose.q.tolist()
+    (x0, y0, _z), (a0, b0, c0, d0) = pose.p.tolist(), pose.q.tolist()
     still = 0
     for k in range(1, max_steps + 1):
         step()
         pose = body.entity_pose
-        (x, y, _z), q = pose.p.tolist(), pose.q.tolist()
-        diff = math.sqrt(sum((a - b) ** 2 for a, b in zip(q, q0)))
-        flip = math.sqrt(sum((a + b) ** 2 for a, b in zip(q, q0)))
+        (x, y, _z), (a, b, c, d) = pose.p.tolist(), pose.q.tolist()
+        # the chord test of the reference, as plain float arithmetic (same values as
+        # sqrt(sum((q - q0) ** 2)), summed in the same order)
+        diff = sqrt((a - a0) ** 2 + (b - b0) ** 2 + (c - c0) ** 2 + (d - d0) ** 2)
+        flip = sqrt((a + a0) ** 2 + (b + b0) ** 2 + (c + c0) ** 2 + (d + d0) ** 2)
         ok = abs(x - x0) < 1e-5 and abs(y - y0) < 1e-5 and min(diff, flip) < chord_limit
         still = still + 1 if ok else 0
         if still >= still_steps or (stop_when_asleep and ok and body.is_sleeping):
-            return True, k
-        x0, y0, q0 = x, y, q
-    return False, max_steps
+            return True, k, False
+        if decided is not None and k % every == 0 and decided():
+            return False, k, True
+        x0, y0, a0, b0, c0, d0 = x, y, a, b, c, d
+    return False, max_steps, False
 
 
 def _sleeping():
@@ -141,6 +154,11 @@ class PushingEnv(TaskEnv):
         # PhysX sleep threshold of the scene object in trials (SAPIEN's default 0.005 froze
         # items that keep rocking, which the reference, without sleeping, never saw at rest)
         "sleep_threshold": 1e-6,
+        # fast path: stop the rest phase once the item is tilted past ``min_up_cos`` with too
+        # little energy to stand up again (upright.py); heights in metres
+        "upright_exit": True,
+        "upright_penetration": 2e-3,
+        "upright_margin": 3e-3,
     }
 
     def _build(self, rng, split, item=None, yaw: float | None = None, scale: float | None = None):
@@ -225,14 +243,26 @@ class PushingEnv(TaskEnv):
             meta.update(judged)
             return label, reason, meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
         # the reference waited up to 20000 steps after the push for 5000 still steps; the
-        # generator's path stops as soon as the item sleeps (exact: see reference_rest)
-        rested, rest_steps = reference_rest(sim, target, cfg["settle_still_steps"], cfg["max_steps"],
-                                            stop_when_asleep=not reference and cfg["use_sleep"])
+        # generator's path stops as soon as the item sleeps (exact: see reference_rest), or
+        # once its energy keeps it tilted past the tolerance for good (exact: see upright.py)
+        bound = None
+        if not reference and cfg["upright_exit"]:
+            from .upright import UprightBound
+
+            bound = UprightBound(target, _entity_collision_vertices(target), q0, cfg["min_up_cos"],
+                                 cfg["upright_penetration"], cfg["upright_margin"]).cannot_return
+        rested, rest_steps, decided = reference_rest(sim, target, cfg["settle_still_steps"], cfg["max_steps"],
+                                                     stop_when_asleep=not reference and cfg["use_sleep"],
+                                                     decided=bound)
         steps += rest_steps
         meta.update({"steps": steps, "final_pose": pose_dict(pusher), "scene_final_pose": pose_dict(target)})
         timings = {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
         label, reason, judged = self._judge(p0, q0, target.pose, forward)
         meta.update(judged, rested=bool(rested))
+        if decided:
+            # tilted past the tolerance now and for good: "toppled", rested or not
+            meta["early_exit"] = "cannot_return_upright"
+            return label, reason, meta, timings
         if not rested and reason != "toppled":
             # still moving after max_steps and not (yet) off its upright: undecided
             return None, "scene_object_never_rested", meta, timings
