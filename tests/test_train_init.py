@@ -1,5 +1,5 @@
 """``o2o train --init WEIGHTS``: the run starts from those weights (fresh optimiser), records them,
-and refuses weights of another task, method or preset, or with mis-shaped tensors."""
+and refuses weights of another task, method or preset, with mis-shaped tensors or without sidecar."""
 
 import hashlib
 import json
@@ -10,7 +10,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from o2o_core import cli
-from o2o_core.checkpoint import CheckpointError
+from o2o_core.checkpoint import CheckpointError, save_checkpoint
 from o2o_core.models import build_model
 from o2o_core.training.init_weights import init_weights
 from o2o_core.training.synthetic import write_synthetic_split
@@ -81,20 +81,23 @@ def test_weights_of_another_task_method_or_preset_are_refused(data, tmp_path, ca
     assert not (tmp_path / "run" / "checkpoint.safetensors").exists()
 
 
-def test_a_mis_shaped_tensor_or_a_file_without_config_is_refused(data, tmp_path, capsys):
+def test_a_mis_shaped_tensor_or_weights_without_their_sidecar_are_refused(data, tmp_path, capsys):
     model = build_model("ours", "small", "placement")
+    weights, meta_path = save_checkpoint(tmp_path / "bad", model)
     state = {k: v.clone() for k, v in model.state_dict().items()}
     key = next(k for k, v in state.items() if v.dim() == 2)
     state[key] = torch.zeros(state[key].shape[0], state[key].shape[1] + 1)
-    bad = tmp_path / "bad.safetensors"
-    save_file(state, str(bad), metadata={"config": json.dumps(model.config, sort_keys=True)})
+    save_file(state, str(weights), metadata={"format": "o2o-afford-checkpoint",
+                                             "config": json.dumps(model.config, sort_keys=True)})
+    meta = json.loads(meta_path.read_text())
+    meta["weights_sha256"] = hashlib.sha256(weights.read_bytes()).hexdigest()     # consistent, but mis-shaped
+    meta_path.write_text(json.dumps(meta))
     with pytest.raises(CheckpointError, match=f"tensor {key} has shape"):
-        init_weights(build_model("ours", "small", "placement"), bad)
-    assert _train(data, tmp_path / "run", "--steps", "1", "--init", str(bad)) == 2
+        init_weights(build_model("ours", "small", "placement"), weights)
+    assert _train(data, tmp_path / "run", "--steps", "1", "--init", str(weights)) == 2
     assert f"tensor {key} has shape" in capsys.readouterr().err
-    bare = tmp_path / "bare.safetensors"
-    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(bare))
-    with pytest.raises(CheckpointError, match="carry no model config"):
-        init_weights(build_model("ours", "small", "placement"), bare)
+    meta_path.unlink()
+    with pytest.raises(CheckpointError, match="metadata .* not found"):
+        init_weights(build_model("ours", "small", "placement"), weights)
     with pytest.raises(CheckpointError, match="not found"):
         init_weights(model, tmp_path / "missing.safetensors")
