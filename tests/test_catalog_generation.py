@@ -101,6 +101,11 @@ def test_digest_follows_content_not_place_and_splits_are_keyed_by_content(tmp_pa
     cfg = dict(task="placement", split="test_cat", trials=5, out=str(tmp_path / "d"))
     old, new = (GenerationConfig(**cfg, catalog=s).identity() for s in (spec, moved))
     assert identity_differences(old, new) == ""                    # a moved catalogue resumes
+    reworded = json.loads(json.dumps(new))
+    reworded["catalog"]["skipped"][0]["reason"] = "said in other words"
+    assert identity_differences(old, reworded) == ""
+    reworded["catalog"]["skipped"] = reworded["catalog"]["skipped"][:1]         # but which entries counts
+    assert "another catalogue" in identity_differences(old, reworded)
     trimesh.creation.cylinder(radius=0.06, height=0.15, sections=16).export(tmp_path / "b" / "meshes" / "jar.obj")
     changed = resolve_catalog(tmp_path / "b" / "real.yaml")
     assert changed["digest"] != spec["digest"]

@@ -18,8 +18,8 @@ out; workers never load it.  ``digest`` is :func:`~sim_datagen.assets.catalog.ca
 of the catalogue as read (skipped entries do not count); a worker that reads another digest
 from ``path`` (the files changed during the run) stops with an error.  Paths in ``skipped``
 are relative to the catalogue's folder (the YAML file's folder, or the scanned folder), so
-a moved catalogue keeps its identity; ``path`` itself is not part of it
-(:data:`~sim_datagen.generation.plan.RESUME_IGNORED`).  On a Ray cluster ``path`` must be
+a moved catalogue keeps its identity; ``path`` itself, and the wording of the reasons, are
+not part of it (:func:`~sim_datagen.generation.plan.comparable`).  On a Ray cluster ``path`` must be
 readable on every node, as ``--out`` must be writable.
 """
 

@@ -10,8 +10,9 @@ The plan's *identity* (everything that changes what a shard contains) is stored 
 and ``--workers`` may change: more trials = more shards, names stay fixed).  A run with
 ``--catalog`` adds one key, ``catalog`` (the spec of
 :mod:`sim_datagen.generation.catalog_spec`: digest, procedural fill, usable and skipped
-entries, and the path workers load it from, which a resume may change); a run without one
-has exactly the identity it always had, so older split directories resume as before.
+entries, and the path workers load it from, which a resume may change: :func:`comparable`);
+a run without one has exactly the identity it always had, so older split directories
+resume as before.
 """
 
 from __future__ import annotations
@@ -89,16 +90,16 @@ class GenerationConfig:
 
 IDENTITY_FIELDS = ("task", "split", "seed", "trials_per_shard", "trials_per_scene", "n_points",
                    "object_points", "camera", "env_config", "env_factory", "max_scene_attempts")
-#: (key, sub-key) pairs of the identity a resume may change: where the catalogue is read from.
-RESUME_IGNORED = (("catalog", "path"),)
-
 
 def comparable(identity: dict) -> dict:
-    """``identity`` without :data:`RESUME_IGNORED` (what a resume must repeat)."""
+    """What a resume must repeat of ``identity``: all of it, except, with a catalogue, the
+    path it is read from and the wording of the skipped entries' reasons (which entries were
+    skipped still counts)."""
     out = dict(identity)
-    for key, sub in RESUME_IGNORED:
-        if isinstance(out.get(key), dict):
-            out[key] = {k: v for k, v in out[key].items() if k != sub}
+    if isinstance(out.get("catalog"), dict):
+        catalog = {k: v for k, v in out["catalog"].items() if k != "path"}
+        catalog["skipped"] = [[s.get("path"), s.get("category")] for s in catalog.get("skipped", [])]
+        out["catalog"] = catalog
     return out
 
 
@@ -176,7 +177,7 @@ def load_or_create_plan(cfg: GenerationConfig) -> dict:
         if details:
             raise ValueError(f"{cfg.split_dir} was generated with other settings ({details}); "
                              f"rerun with the same settings to resume, or use a new --out")
-        return {**plan, "identity": identity}       # equal but for RESUME_IGNORED (the catalogue's path)
+        return {**plan, "identity": identity}       # equal as far as comparable() looks
     plan = {"identity": identity, "name_workers": int(cfg.workers)}
     cfg.split_dir.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
