@@ -24,5 +24,13 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"lib/{PACKAGE}", ["scripts/affordance_node", "scripts/affordance_lifecycle_node"]),
     ],
-    entry_points={"console_scripts": ["o2o = o2o_core.cli:main"]},
+    entry_points={
+        "console_scripts": ["o2o = o2o_core.cli:main"],
+        # Packages of `o2o` subcommands (o2o_core/cli.py), visited in name order.
+        "o2o.commands": [
+            "core = o2o_core.commands",
+            "datagen = sim_datagen.commands",
+            "ros = o2o_afford_ros.commands",
+        ],
+    },
 )
