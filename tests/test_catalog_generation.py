@@ -46,15 +46,17 @@ def _fake_env_importable(monkeypatch, tmp_path):
 
 
 def _catalogue(root: Path) -> Path:
-    """safe (heavy) + jar (item): test categories, so always test_cat; plus two bad entries."""
+    """safe (heavy) + jar (item): test categories, so always test_cat; plus three bad entries."""
     meshes = root / "meshes"
     meshes.mkdir(parents=True)
     trimesh.creation.box(extents=(0.5, 0.5, 0.6)).export(meshes / "safe.obj")
     trimesh.creation.cylinder(radius=0.05, height=0.15, sections=16).export(meshes / "jar.obj")
     (meshes / "broken.obj").write_text("not a mesh\n")
+    (meshes / "bad.urdf").write_text("<robot name='x'><link name='a'>\n")
     yaml = root / "real.yaml"
     yaml.write_text("assets:\n  - {path: meshes/safe.obj, category: safe}\n  - {path: meshes/jar.obj, category: jar}\n"
-                    "  - {path: meshes/broken.obj, category: bucket}\n  - {path: meshes/gone.obj, category: jar}\n")
+                    "  - {path: meshes/broken.obj, category: bucket}\n  - {path: meshes/gone.obj, category: jar}\n"
+                    "  - {path: meshes/bad.urdf, category: microwave}\n")
     return yaml
 
 
@@ -93,8 +95,8 @@ def test_identity_without_catalogue_is_the_old_one_and_old_plans_resume(tmp_path
 def test_digest_follows_content_not_place_and_splits_are_keyed_by_content(tmp_path):
     yaml = _catalogue(tmp_path / "a")
     spec = resolve_catalog(yaml)
-    assert spec["entries"] == {"jar": 1, "safe": 1} and spec["skipped_count"] == 2
-    assert {s["path"] for s in spec["skipped"]} == {"meshes/broken.obj", "meshes/gone.obj"}
+    assert spec["entries"] == {"jar": 1, "safe": 1} and spec["skipped_count"] == 3
+    assert {s["path"] for s in spec["skipped"]} == {"meshes/broken.obj", "meshes/gone.obj", "meshes/bad.urdf"}
     shutil.copytree(tmp_path / "a", tmp_path / "b")
     moved = resolve_catalog(tmp_path / "b" / "real.yaml")
     assert moved["digest"] == spec["digest"] and moved["path"] != spec["path"]
@@ -135,13 +137,13 @@ def test_datagen_skips_bad_entries_once_records_the_digest_and_refuses_another_c
     out = tmp_path / "data"
     r = _datagen(out, yaml, "--trials", "20", "--trials-per-shard", "10", "--workers", "2", "--no-procedural")
     assert r.returncode == 0, r.stderr[-3000:]
-    for bad in ("meshes/broken.obj", "meshes/gone.obj"):
+    for bad in ("meshes/broken.obj", "meshes/gone.obj", "meshes/bad.urdf"):
         assert r.stderr.count(f"skipped catalogue entry {bad}") == 1, r.stderr
     assert "catalogue safe x1" in r.stderr and "catalogue jar x1" in r.stderr
     split_dir = out / "placement" / "test_cat"
     manifest = json.loads((split_dir / "manifest.json").read_text())
     catalog = manifest["config"]["catalog"]
-    assert catalog["digest"] == resolve_catalog(yaml)["digest"] and catalog["skipped_count"] == 2
+    assert catalog["digest"] == resolve_catalog(yaml)["digest"] and catalog["skipped_count"] == 3
     assert catalog["procedural"] is False and manifest["trials"] == 20
     # both worker processes built their library from the catalogue: only its assets appear
     assert _shard_assets(split_dir) == ({("safe", "file")}, {("jar", 0)})

@@ -78,9 +78,12 @@ def _entry_files(entry: "CatalogEntry") -> list[tuple[str, Path]]:
     files = [(entry.path.name, entry.path)]
     if entry.path.suffix.lower() == ".urdf":
         from .loaders.urdf_model import parse_urdf
-        model = parse_urdf(entry.path)
+        try:
+            model = parse_urdf(entry.path)
+        except (ValueError, OSError):       # a broken URDF: its bytes alone (loading it fails anyway)
+            return files
         meshes = {g.mesh_file for geo in model.links.values() for kind in geo.values() for g in kind
-                  if g.mesh_file is not None}
+                  if g.mesh_file is not None and g.mesh_file.is_file()}
         files += [(str(m.relative_to(entry.path.parent)) if m.is_relative_to(entry.path.parent) else m.name, m)
                   for m in sorted(meshes)]
     return files
