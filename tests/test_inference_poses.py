@@ -8,7 +8,8 @@ from o2o_core.inference.folding import fold_shared_mlp
 from o2o_core.inference.normals import estimate_normals
 from o2o_core.inference.poses import make_suggestions, non_max_suppression, start_position
 from o2o_core.inference.three_nn import three_nn_brute, three_nn_kdtree
-from o2o_core.inference.yaw import yaw_grid, yaw_quaternion_xyzw
+from o2o_core.inference.yaw import yaw_grid
+from o2o_core.rotations import yaw_to_quat_xyzw
 from o2o_core.tasks import get_task
 
 
@@ -65,7 +66,7 @@ def test_yaw_helpers():
     assert yaw_grid(1).tolist() == [0.0]
     with pytest.raises(ValueError):
         yaw_grid(0)
-    q = yaw_quaternion_xyzw(1.0)
+    q = yaw_to_quat_xyzw(1.0)
     assert np.linalg.norm(q) == pytest.approx(1.0) and q[:2].tolist() == [0.0, 0.0]
 
 

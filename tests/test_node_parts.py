@@ -22,6 +22,7 @@ from o2o_afford_ros import geometry, params
 from o2o_afford_ros.inputs import InputError, decode_object, decode_scene
 from o2o_afford_ros.latest import LatestSlot
 from o2o_afford_ros.pipeline import PredictSettings, predict_scene
+from o2o_core.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix, yaw_to_quat_xyzw
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,14 +55,14 @@ def test_transform_and_pose_round_trip():
     p = rng.normal(size=(5, 3)).astype(np.float32)
     back = geometry.apply_transform(geometry.invert(t), geometry.apply_transform(t, p))
     np.testing.assert_allclose(back, p, atol=1e-5)
-    q = geometry.yaw_quaternion(0.9)
+    q = yaw_to_quat_xyzw(0.9)
     pos, quat = geometry.pose_to_frame(t, [1, 2, 3], q)
     pos2, quat2 = geometry.pose_to_frame(geometry.invert(t), pos, quat)
     np.testing.assert_allclose(pos2, [1, 2, 3], atol=1e-9)
-    np.testing.assert_allclose(geometry.matrix_from_quaternion(quat2),
-                               geometry.matrix_from_quaternion(q), atol=1e-9)
+    np.testing.assert_allclose(quat_xyzw_to_matrix(quat2),
+                               quat_xyzw_to_matrix(q), atol=1e-9)
     for r in (np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])):
-        np.testing.assert_allclose(geometry.matrix_from_quaternion(geometry.quaternion_from_matrix(r)), r,
+        np.testing.assert_allclose(quat_xyzw_to_matrix(matrix_to_quat_xyzw(r)), r,
                                    atol=1e-9)
     with pytest.raises(ValueError, match="6 finite"):
         geometry.transform_from_xyz_rpy([0, 0, 0])
@@ -140,7 +141,7 @@ class HeightPredictor:
 
     def suggest_poses(self, res, scene_xyz, object_xyz, top_k=5, min_distance=0.05, min_score=0.0):
         order = np.argsort(-res.heatmap)[:top_k]
-        return [SimpleNamespace(position=scene_xyz[i] + [0, 0, 0.1], orientation_xyzw=geometry.yaw_quaternion(0.5),
+        return [SimpleNamespace(position=scene_xyz[i] + [0, 0, 0.1], orientation_xyzw=yaw_to_quat_xyzw(0.5),
                                 contact_point=scene_xyz[i], score=float(res.heatmap[i]),
                                 point_index=int(i), yaw=0.5) for i in order]
 
@@ -166,8 +167,8 @@ def test_pipeline_maps_frames_and_indices_and_passes_the_point_limit():
         np.testing.assert_allclose(best.contact_point, xyz_input[best.point_index], atol=1e-5)
         up = geometry.apply_transform(t, best.position[None].astype(np.float32))[0] - grav[best.point_index]
         np.testing.assert_allclose(up, [0, 0, 0.1], atol=1e-5)
-        rot = t[:3, :3] @ geometry.matrix_from_quaternion(best.orientation_xyzw)
-        np.testing.assert_allclose(rot, geometry.matrix_from_quaternion(geometry.yaw_quaternion(0.5)), atol=1e-6)
+        rot = t[:3, :3] @ quat_xyzw_to_matrix(best.orientation_xyzw)
+        np.testing.assert_allclose(rot, quat_xyzw_to_matrix(yaw_to_quat_xyzw(0.5)), atol=1e-6)
 
 
 def test_help_lists_every_parameter_with_its_resolved_value(capsys):

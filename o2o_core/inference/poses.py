@@ -89,7 +89,7 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
         candidate_score: [k] probabilities (best yaw).
         candidate_yaw: [k] the yaw (radians) that gave each score.
     """
-    from o2o_core.inference.yaw import yaw_quaternion_xyzw
+    from o2o_core.rotations import yaw_to_quat_xyzw
 
     scene_xyz = np.asarray(scene_xyz)
     candidate_index = np.asarray(candidate_index, dtype=np.int64)
@@ -101,7 +101,7 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
         yaw = float(candidate_yaw[j])
         point = scene_xyz[index].astype(np.float64)
         out.append(PoseSuggestion(position=start_position(task, point, object_xyz, yaw),
-                                  orientation_xyzw=yaw_quaternion_xyzw(yaw),
+                                  orientation_xyzw=yaw_to_quat_xyzw(yaw),
                                   contact_point=point, score=float(candidate_score[j]),
                                   point_index=index, yaw=yaw))
     return out

@@ -8,7 +8,6 @@ the cloud anyway, so only the orientation matters.  Quaternions are (x, y, z, w)
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import torch
@@ -48,9 +47,3 @@ def rotate_about_z(object_xyz: torch.Tensor, yaws: torch.Tensor) -> torch.Tensor
     if bool(zero.any()):
         out[zero] = object_xyz
     return out
-
-
-def yaw_quaternion_xyzw(yaw: float) -> np.ndarray:
-    """[4] float64 unit quaternion (x, y, z, w) of a rotation by ``yaw`` about +z."""
-    half = 0.5 * float(yaw)
-    return np.array([0.0, 0.0, math.sin(half), math.cos(half)])

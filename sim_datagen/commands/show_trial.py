@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from o2o_core.rotations import quat_wxyz_to_matrix
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -17,17 +19,9 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def quat_wxyz_to_matrix(q) -> np.ndarray:
-    """[4] unit quaternion (w, x, y, z) -> [3,3] rotation."""
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
 def _pose44(pose: dict) -> np.ndarray:
     mat = np.eye(4)
-    mat[:3, :3] = quat_wxyz_to_matrix(pose["q"])
+    mat[:3, :3] = quat_wxyz_to_matrix(pose["q"], normalize=True)
     mat[:3, 3] = pose["p"]
     return mat
 
