@@ -1,9 +1,11 @@
 """How far from a stall are freely closing parts?  Evidence for fitting's short stall window.
 
-    .venv/bin/python tools/fitting_close_margin.py --scenes 20 --seed 21
+    .venv/bin/python tools/fitting_close_margin.py --scenes 20 --seed 21 \
+        --env-config '{"close_stall_short_steps": 1000000}'
 
 Builds and scans fitting scenes the generator's way (open3d camera, 10000 points), runs
-their trials with the default env and records every joint position of every closing
+their trials with the default env (plus ``--env-config``; the one above turns the short
+stall window off, so blocked trials run to the 2000-step windows) and records every joint position of every closing
 (``FittingEnv._drive_closed``, after the drop test).  For each window length L it prints,
 over the trials whose parts closed (``closed`` / ``outside``), the smallest motion of the
 joints (max over joints) across any L-step window ending on a multiple of 100 steps before
@@ -62,14 +64,18 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=20)
     ap.add_argument("--trials-per-scene", type=int, default=10)
     ap.add_argument("--seed", type=int, default=21)
+    ap.add_argument("--env-config", default="{}", help="JSON dict of fitting env options")
     args = ap.parse_args(argv)
+    import json
+
+    env_config = json.loads(args.env_config)
 
     from o2o_core.cpu_features import cpu_features
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.camera import Camera
     from sim_datagen.envs import make_env
 
-    env = make_env("fitting", AssetLibrary())
+    env = make_env("fitting", AssetLibrary(), env_config)
     drive_closed = env._drive_closed
     traces: list = []
 

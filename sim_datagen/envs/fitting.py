@@ -263,8 +263,9 @@ class FittingEnv(TaskEnv):
         Why a stall decides "blocked".  The acting object is welded to its link, so each
         part with what it carries is one body on one joint, driven closed by a PD drive
         aimed ``close_overshoot`` past the closed position: free, a part reaches its limit
-        still moving fast (in generated trials every 100-step window before closing moved
-        at least 9e-3, 90x ``stall_move``; docs/PERFORMANCE.md).  All joints moving less
+        still moving fast (in 71 generated closing trials every 100-step window before the
+        parts closed moved at least 7e-3, 70x ``stall_move``; tools/fitting_close_margin.py,
+        docs/PERFORMANCE.md).  All joints moving less
         than 1e-4 over ``close_stall_short_steps`` (300) steps means every body of the
         scene is held by contact against the drives; nothing else in the scene moves or
         can act on it, so it stays held.  The short rule also asks that the part be too far
