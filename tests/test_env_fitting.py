@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
-import sapien
 
 from sim_datagen.envs import LABEL_HEAVY, LABEL_PART, SceneInstance, make_env
 
 from env_small_run import small_run
+from fitting_cases import drawer_open_scene, on_drawer
 
 SPLIT = "train_cat_train_shape"
 
@@ -19,20 +19,7 @@ def env(lib):
 @pytest.fixture(scope="module")
 def drawer_scene(env, lib):
     """Cabinet 0 with only its drawer pulled fully open (its door stays closed)."""
-    cabinet = lib.get("cabinet", 0)
-    scene = env.build_scene(np.random.default_rng(0), SPLIT, heavy=cabinet, open_joints=["drawer_0_joint"],
-                            open_fraction=1.0)
-    assert isinstance(scene, SceneInstance), scene
-    return scene
-
-
-def _on_drawer(scene, lib, x_link: float):
-    """World point on drawer 0's up surface at link-frame x (outside the cabinet when open)."""
-    art = scene.extras["articulation"]
-    link = next(l for l in art.links if l.name == "drawer_0")
-    part = next(p for p in lib.get("cabinet", 0).parts if p.link == "drawer_0")
-    surface = part.up_surfaces[0]
-    return np.asarray((link.entity_pose * sapien.Pose([x_link, 0.0, surface.z])).p), surface.clearance
+    return drawer_open_scene(env, lib, 1.0)
 
 
 def test_scene_has_an_open_part_and_labels(drawer_scene):
@@ -42,7 +29,7 @@ def test_scene_has_an_open_part_and_labels(drawer_scene):
 
 
 def test_too_tall_item_blocks_the_drawer_and_a_short_one_fits(env, lib, drawer_scene):
-    point, clearance = _on_drawer(drawer_scene, lib, -0.15)
+    point, clearance = on_drawer(drawer_scene, lib, -0.15)
     tall, short = lib.get("bottle", 0), lib.get("can", 0)
     assert tall.size[2] > clearance > short.size[2]
     blocked = env.run_trial(drawer_scene, env.make_trial(drawer_scene, point, tall, 0.0, 1.0))
@@ -66,7 +53,7 @@ def test_drawer_that_closes_with_the_object_outside_fails(env, lib, drawer_scene
 
 def test_reference_mode_holds_the_closed_parts_for_5000_steps(lib, drawer_scene):
     ref = make_env("fitting", lib, {"reference_mode": True})
-    point, _ = _on_drawer(drawer_scene, lib, -0.15)
+    point, _ = on_drawer(drawer_scene, lib, -0.15)
     fits = ref.run_trial(drawer_scene, ref.make_trial(drawer_scene, point, lib.get("can", 0), 0.0, 1.0))
     assert fits.label is True and fits.reason == "closed", fits
     assert fits.meta["close_steps"] >= 5000 and fits.meta["steps"] == 12002

@@ -4,29 +4,13 @@ stall window long before the 2000-step windows (and the reference path, 20000 st
 agrees); freely closing parts, from every open degree, never look stalled; skipping the
 drop test's steps after everything sleeps changes no pose."""
 
-import numpy as np
 import pytest
-import sapien
 
-from sim_datagen.envs import SceneInstance, make_env
+from sim_datagen.envs import make_env
 
-SPLIT = "train_cat_train_shape"
+from fitting_cases import drawer_open_scene, on_drawer
+
 NO_SHORT = {"close_stall_short_steps": 10**6}     # only the 2000-step aligned windows
-
-
-def _drawer_scene(env, lib, fraction: float):
-    scene = env.build_scene(np.random.default_rng(0), SPLIT, heavy=lib.get("cabinet", 0),
-                            open_joints=["drawer_0_joint"], open_fraction=fraction)
-    assert isinstance(scene, SceneInstance), scene
-    return scene
-
-
-def _on_drawer(scene, lib, x_link: float):
-    """World point on drawer 0's up surface at link-frame x (outside the cabinet when open)."""
-    art = scene.extras["articulation"]
-    link = next(l for l in art.links if l.name == "drawer_0")
-    part = next(p for p in lib.get("cabinet", 0).parts if p.link == "drawer_0")
-    return np.asarray((link.entity_pose * sapien.Pose([x_link, 0.0, part.up_surfaces[0].z])).p)
 
 
 def _close(env, scene):
@@ -43,8 +27,8 @@ def _close(env, scene):
 def test_a_blocked_drawer_is_found_by_the_short_window_with_the_reference_label(lib):
     fast, old = make_env("fitting", lib), make_env("fitting", lib, NO_SHORT)
     ref = make_env("fitting", lib, {"reference_mode": True, "use_sleep": False})
-    scene = _drawer_scene(fast, lib, 1.0)
-    trial = fast.make_trial(scene, _on_drawer(scene, lib, -0.15), lib.get("bottle", 0), 0.0, 1.0)
+    scene = drawer_open_scene(fast, lib, 1.0)
+    trial = fast.make_trial(scene, on_drawer(scene, lib, -0.15)[0], lib.get("bottle", 0), 0.0, 1.0)
     outs = {name: env.run_trial(scene, trial) for name, env in (("fast", fast), ("old", old), ("ref", ref))}
     assert outs["fast"].reason == outs["old"].reason == outs["ref"].reason == "blocked"
     assert outs["fast"].label is outs["old"].label is outs["ref"].label is False
@@ -60,11 +44,11 @@ def test_freely_closing_parts_never_look_stalled(lib, fraction):
     the drawer closes, in the very same step with the short window as without it; so does
     the drawer with a short can on it."""
     fast, old = make_env("fitting", lib), make_env("fitting", lib, NO_SHORT)
-    scene = _drawer_scene(fast, lib, fraction)
+    scene = drawer_open_scene(fast, lib, fraction)
     assert _close(fast, scene) == _close(old, scene)
     assert _close(fast, scene)[0] is True
     if fraction >= 0.5:
-        trial = fast.make_trial(scene, _on_drawer(scene, lib, -0.15), lib.get("can", 0), 0.0, 1.0)
+        trial = fast.make_trial(scene, on_drawer(scene, lib, -0.15)[0], lib.get("can", 0), 0.0, 1.0)
         a, b = fast.run_trial(scene, trial), old.run_trial(scene, trial)
         assert a.label is b.label is True and a.meta["close_steps"] == b.meta["close_steps"]
 
@@ -75,17 +59,17 @@ def test_a_stall_within_creeping_reach_of_closed_is_left_to_the_aligned_windows(
     (20000 - 5000 - 300) / 300 m, beyond the blocked drawer's distance: the short window
     must hold back and the first aligned window (step 2000) decides."""
     env = make_env("fitting", lib, {"stall_move": 1.0})
-    scene = _drawer_scene(env, lib, 1.0)
-    trial = env.make_trial(scene, _on_drawer(scene, lib, -0.15), lib.get("bottle", 0), 0.0, 1.0)
+    scene = drawer_open_scene(env, lib, 1.0)
+    trial = env.make_trial(scene, on_drawer(scene, lib, -0.15)[0], lib.get("bottle", 0), 0.0, 1.0)
     out = env.run_trial(scene, trial)
     assert out.reason == "blocked" and out.meta["close_steps"] == 2000, out.meta
 
 
 def test_skipping_the_steps_of_a_sleeping_drop_changes_no_pose(lib):
     skip, step = make_env("fitting", lib), make_env("fitting", lib, {"skip_asleep_steps": False})
-    scene = _drawer_scene(skip, lib, 1.0)
+    scene = drawer_open_scene(skip, lib, 1.0)
     top = lib.get("cabinet", 0).size[2]
-    for point, acting in ((_on_drawer(scene, lib, -0.15), "bottle"), (_on_drawer(scene, lib, -0.15), "can"),
+    for point, acting in ((on_drawer(scene, lib, -0.15)[0], "bottle"), (on_drawer(scene, lib, -0.15)[0], "can"),
                           ([-0.1, 0.0, top], "can")):
         trial = skip.make_trial(scene, point, lib.get(acting, 0), 0.0, 1.0)
         a, b = skip.run_trial(scene, trial), step.run_trial(scene, trial)

@@ -72,8 +72,9 @@ def main(argv=None) -> int:
 
     from o2o_core.cpu_features import cpu_features
     from sim_datagen.assets import AssetLibrary
-    from sim_datagen.camera import Camera
     from sim_datagen.envs import make_env
+
+    from profile_trials import _work                # tools/ is on the path when run as a script
 
     env = make_env("fitting", AssetLibrary(), env_config)
     drive_closed = env._drive_closed
@@ -86,20 +87,8 @@ def main(argv=None) -> int:
         return result
 
     env._drive_closed = recorded
-    cam = Camera(fps_pool=2)
-    rng = np.random.default_rng(args.seed)
     closing, blocked = [], []
-    done = 0
-    while done < args.scenes:
-        scene = env.build_scene(rng, args.split)
-        if not scene:
-            continue
-        scan = cam.scan(scene.meshes(), cam.sample_pose(rng, scene.center), n_points=10000, rng=rng)
-        app, pos = env.masks(scene, scan)
-        trials = env.sample_trials(scene, scan, app, pos, rng, args.trials_per_scene, args.split)
-        if not trials:
-            continue
-        done += 1
+    for scene, trials in _work(env, args):          # built and scanned as profile_trials does
         for trial in trials:
             traces.clear()
             out = env.run_trial(scene, trial)
