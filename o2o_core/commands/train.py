@@ -18,77 +18,42 @@ from __future__ import annotations
 
 import argparse
 
-_TASKS = ("placement", "fitting", "pushing", "stacking")
-_METHODS = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
+from o2o_core.config_flags import ConfigFlags, field_values, resolve
 
 
 def register(subparsers) -> None:
+    """The flags: TrainConfig's fields (defaults, types and help from the dataclass) + run options."""
+    from o2o_core.training.config import AugmentConfig, TrainConfig
+
     p = subparsers.add_parser(
         "train", help="train an affordance network on simulated trials",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", required=True, choices=_TASKS)
+    flags = ConfigFlags(p)
+    flags.add_fields(TrainConfig, "task")
     p.add_argument("--data", required=True, help="dataset directory (DIR/<task>/<split>/shard-*.h5)")
     p.add_argument("--out", required=True, help="run directory for checkpoints and logs")
-    p.add_argument("--method", default="ours", choices=_METHODS)
-    p.add_argument("--preset", default="small", choices=("small", "paper"))
-    p.add_argument("--steps", type=int, default=1000, help="total optimisation steps (default 1000)")
+    flags.add_fields(TrainConfig, "method", "preset", "steps")
     p.add_argument("--resume", action="store_true", help="continue RUN from its last checkpoint")
-    p.add_argument("--init", default=None, metavar="WEIGHTS",
-                   help="start from these weights (a .safetensors of the same method, preset and task, e.g. "
-                        "o2o_core/weights/<task>.safetensors) with a fresh optimiser; recorded in the run")
-    p.add_argument("--batch-size", type=int, default=32, help="global batch, half positives (default 32)")
-    p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--lr-decay", type=float, default=0.9, help="StepLR factor (default 0.9)")
-    p.add_argument("--lr-decay-every", type=int, default=5000, help="steps between decays (default 5000)")
-    p.add_argument("--weight-decay", type=float, default=1e-5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="auto", help="auto | cpu | cuda[:N] (default auto)")
-    p.add_argument("--amp", default="none", choices=("none", "bf16"),
-                   help="bf16 autocast for the network (default none: float32); on a CPU without native "
-                        "bf16 (AMX / AVX512-BF16) the run stays float32 and warns")
-    p.add_argument("--queries", type=int, default=1, metavar="Q",
-                   help="trials per scanned scene in a batch: batch-size/Q scans (even) x Q trials, each "
-                        "scan and acting object encoded once (default 1: one query per sample)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
-    p.add_argument("--checkpoint-every", type=int, default=500, help="steps (0: only at the end)")
-    p.add_argument("--val-every", type=int, default=250, help="steps (0: only at the end)")
-    p.add_argument("--val-size", type=int, default=512, help="validation trials (0: no validation)")
-    p.add_argument("--log-every", type=int, default=10, help="steps between log.csv rows")
-    p.add_argument("--scene-points", type=int, default=None,
-                   help="scene points fed per sample (default: the preset's n; smaller only for smoke tests)")
-    p.add_argument("--object-points", type=int, default=None,
-                   help="object points fed per sample (default: the preset's m)")
-    p.add_argument("--yaw-range", type=float, default=None,
-                   help="yaw augmentation, degrees (default: 180, pushing 0)")
-    p.add_argument("--scale-jitter", type=float, default=0.05, help="scale augmentation (default 0.05)")
-    p.add_argument("--no-mirror", action="store_true", help="no y-mirror augmentation")
-    p.add_argument("--no-augmented-negatives", action="store_true",
-                   help="placement/fitting: do not add applicable-but-not-possible negatives")
-    p.add_argument("--no-category-balance", action="store_true", help="sample trials uniformly")
+    flags.add_fields(TrainConfig, "init", "batch_size", "lr", "lr_decay", "lr_decay_every", "weight_decay",
+                     "seed", "device", "amp", "queries", "threads", "num_workers", "checkpoint_every",
+                     "val_every", "val_size", "log_every", "scene_points", "object_points")
+    flags.add_fields(AugmentConfig, "yaw_range_deg", "scale_jitter", "mirror_y")
+    flags.add_fields(TrainConfig, "augmented_negatives", "category_balanced")
     p.add_argument("--no-tensorboard", action="store_true")
+    flags.add_config_argument("batch-size: 64")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def build_config(args):
-    """TrainConfig from parsed arguments (ValueError on bad values)."""
+    """TrainConfig from parsed arguments, ``--config`` file applied (ValueError on bad values)."""
     from o2o_core.training.config import AugmentConfig, DEFAULT_YAW_RANGE_DEG, TrainConfig
 
-    yaw = DEFAULT_YAW_RANGE_DEG[args.task] if args.yaw_range is None else args.yaw_range
-    return TrainConfig(
-        task=args.task, method=args.method, preset=args.preset, steps=args.steps,
-        batch_size=args.batch_size, lr=args.lr, lr_decay=args.lr_decay,
-        lr_decay_every=args.lr_decay_every, weight_decay=args.weight_decay,
-        augmented_negatives=False if args.no_augmented_negatives else None,
-        category_balanced=not args.no_category_balance,
-        augment=AugmentConfig(yaw_range_deg=yaw, mirror_y=not args.no_mirror,
-                              scale_jitter=args.scale_jitter),
-        seed=args.seed, checkpoint_every=args.checkpoint_every, val_every=args.val_every,
-        log_every=args.log_every, val_size=args.val_size, num_workers=args.workers,
-        threads=args.threads, device=args.device, amp=args.amp,
-        scene_points=args.scene_points, object_points=args.object_points, queries=args.queries,
-        init=getattr(args, "init", None))
+    args = resolve(args)
+    augment = field_values(args, AugmentConfig)
+    if augment["yaw_range_deg"] is None:
+        augment["yaw_range_deg"] = DEFAULT_YAW_RANGE_DEG[args.task]
+    return TrainConfig(**field_values(args, TrainConfig), augment=AugmentConfig(**augment))
 
 
 def _check_resume(config, run_dir) -> dict:

@@ -23,9 +23,11 @@ Augmentation (label-preserving transformations of one trial, applied on the fly)
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
 from dataclasses import dataclass, field
 
-from o2o_core.tasks import get_task
+from o2o_core.config_flags import option
+from o2o_core.tasks import TASK_NAMES, get_task
 
 #: Tasks whose trainer adds augmented negatives (reference: all but pushing/stacking).
 AUGMENTED_NEGATIVE_TASKS: frozenset[str] = frozenset({"placement", "fitting"})
@@ -33,15 +35,27 @@ AUGMENTED_NEGATIVE_TASKS: frozenset[str] = frozenset({"placement", "fitting"})
 DEFAULT_YAW_RANGE_DEG: dict[str, float] = {
     "placement": 180.0, "fitting": 180.0, "pushing": 0.0, "stacking": 180.0,
 }
+#: The trainable methods (the names of ``o2o_core.models.affordance.METHODS``, kept here so
+#: that ``o2o train --help`` needs no torch; a test keeps the two equal).
+METHOD_NAMES: tuple[str, ...] = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
+PRESET_NAMES: tuple[str, ...] = ("small", "paper")
+
+
+def _yaw_default_text() -> str:
+    """'180, pushing 0': the usual yaw range of :data:`DEFAULT_YAW_RANGE_DEG`, then the exceptions."""
+    usual = Counter(DEFAULT_YAW_RANGE_DEG.values()).most_common(1)[0][0]
+    others = [f"{task} {deg:g}" for task, deg in DEFAULT_YAW_RANGE_DEG.items() if deg != usual]
+    return ", ".join([f"{usual:g}"] + others)
 
 
 @dataclass
 class AugmentConfig:
     """Label-preserving augmentation of one trial (see the module docstring)."""
 
-    yaw_range_deg: float = 0.0
-    mirror_y: bool = True
-    scale_jitter: float = 0.05
+    yaw_range_deg: float = option(0.0, flag="--yaw-range", flag_default=None,
+                                  help=f"yaw augmentation, degrees (default: {_yaw_default_text()})")
+    mirror_y: bool = option(True, flag="--no-mirror", switch=False, help="no y-mirror augmentation")
+    scale_jitter: float = option(0.05, help="scale augmentation (default %(default)s)")
 
     def validate(self) -> None:
         if not 0.0 <= self.yaw_range_deg <= 180.0:
@@ -85,31 +99,43 @@ class TrainConfig:
             sha256, or None for freshly initialised weights (training/init_weights.py).
     """
 
-    task: str = "placement"
-    method: str = "ours"
-    preset: str = "small"
-    steps: int = 1000
-    batch_size: int = 32
-    lr: float = 1e-3
-    lr_decay: float = 0.9
-    lr_decay_every: int = 5000
-    weight_decay: float = 1e-5
-    augmented_negatives: bool | None = None
-    category_balanced: bool = True
+    # ``option``: also a flag of ``o2o train`` (o2o_core/config_flags.py), its default and help here
+    task: str = option("placement", required=True, choices=TASK_NAMES)
+    method: str = option("ours", choices=METHOD_NAMES)
+    preset: str = option("small", choices=PRESET_NAMES)
+    steps: int = option(1000, help="total optimisation steps (default %(default)s)")
+    batch_size: int = option(32, help="global batch, half positives (default %(default)s)")
+    lr: float = option(1e-3)
+    lr_decay: float = option(0.9, help="StepLR factor (default %(default)s)")
+    lr_decay_every: int = option(5000, help="steps between decays (default %(default)s)")
+    weight_decay: float = option(1e-5)
+    augmented_negatives: bool | None = option(
+        None, flag="--no-augmented-negatives", switch=False,
+        help="placement/fitting: do not add applicable-but-not-possible negatives")
+    category_balanced: bool = option(True, flag="--no-category-balance", switch=False,
+                                     help="sample trials uniformly")
     augment: AugmentConfig | None = None
-    seed: int = 0
-    checkpoint_every: int = 500
-    val_every: int = 250
-    log_every: int = 10
-    val_size: int = 512
-    num_workers: int = 0
-    threads: int | None = None
-    device: str = "auto"
-    amp: str = "none"
-    scene_points: int | None = None
-    object_points: int | None = None
-    queries: int = 1
-    init: str | None = None
+    seed: int = option(0)
+    checkpoint_every: int = option(500, help="steps (0: only at the end)")
+    val_every: int = option(250, help="steps (0: only at the end)")
+    log_every: int = option(10, help="steps between log.csv rows")
+    val_size: int = option(512, help="validation trials (0: no validation)")
+    num_workers: int = option(0, flag="--workers", help="DataLoader worker processes (default %(default)s)")
+    threads: int | None = option(None, help="torch CPU threads")
+    device: str = option("auto", help="auto | cpu | cuda[:N] (default %(default)s)")
+    amp: str = option("none", choices=("none", "bf16"),
+                      help="bf16 autocast for the network (default %(default)s: float32); on a CPU without "
+                           "native bf16 (AMX / AVX512-BF16) the run stays float32 and warns")
+    scene_points: int | None = option(
+        None, help="scene points fed per sample (default: the preset's n; smaller only for smoke tests)")
+    object_points: int | None = option(None, help="object points fed per sample (default: the preset's m)")
+    queries: int = option(1, metavar="Q",
+                          help="trials per scanned scene in a batch: batch-size/Q scans (even) x Q trials, each "
+                               "scan and acting object encoded once (default %(default)s: one query per sample)")
+    init: str | None = option(None, metavar="WEIGHTS",
+                              help="start from these weights (a .safetensors of the same method, preset and "
+                                   "task, e.g. o2o_core/weights/<task>.safetensors) with a fresh optimiser; "
+                                   "recorded in the run")
     init_sha256: str | None = None
     extra: dict = field(default_factory=dict)
 
