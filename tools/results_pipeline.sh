@@ -27,6 +27,7 @@
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures).
+# The same recipes as --config files: configs/results/ (configs/README.md; a test keeps them equal).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

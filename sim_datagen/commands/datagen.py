@@ -4,39 +4,33 @@ from __future__ import annotations
 
 import json
 
+from o2o_core.config_flags import ConfigFlags, field_values, resolve
 from sim_datagen.commands._args import add_catalog_arguments, catalog_from_args, parse_env_config
 
 
 def register(subparsers) -> None:
+    """The flags: GenerationConfig's fields (defaults, types and help from the dataclass) + run options."""
+    from sim_datagen.generation.plan import GenerationConfig
+
     p = subparsers.add_parser(
         "datagen", help="simulate labelled trials into HDF5 shards (resumable, parallel)",
         description="Simulate trials of TASK on SPLIT and write OUT/<task>/<split>/shard-*.h5 + manifest.json. "
                     "Rerunning the same command keeps finished shards and redoes the rest.")
-    p.add_argument("--task", required=True, help="placement | fitting | pushing | stacking")
-    p.add_argument("--split", required=True, help="train_cat_train_shape | train_cat_test_shape | test_cat")
-    p.add_argument("--trials", type=int, default=None,
-                   help="labelled trials to generate (discards excluded); required unless --dry-run")
-    p.add_argument("--out", default=None, help="dataset root directory; required unless --dry-run")
-    p.add_argument("--workers", type=int, default=1, help="parallel worker processes / Ray CPUs (default 1)")
+    flags = ConfigFlags(p)
+    flags.add_fields(GenerationConfig, "task", "split", "trials", "out", "workers")
     p.add_argument("--backend", default="local", help="local (processes) | ray")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster instead of starting a local one")
-    p.add_argument("--seed", type=int, default=0, help="master seed; shard seeds derive from it (default 0)")
-    p.add_argument("--trials-per-shard", type=int, default=100,
-                   help="labelled trials per shard file (default 100); a killed worker loses at most its shard")
-    p.add_argument("--trials-per-scene", type=int, default=50,
-                   help="trials simulated from one built, settled and scanned scene (default 50)")
-    p.add_argument("--points", type=int, default=10000, help="scan points after FPS, n (default 10000)")
-    p.add_argument("--object-points", type=int, default=1000, help="acting-object cloud size, m (default 1000)")
-    p.add_argument("--camera", default="open3d", help="camera backend: open3d (CPU) | sapien (Vulkan)")
-    p.add_argument("--image-size", type=int, default=448, help="camera image width = height in pixels (default 448)")
-    p.add_argument("--camera-distance", type=float, default=4.0, help="metres from the scene centre (default 4)")
+    flags.add_fields(GenerationConfig, "seed", "trials_per_shard", "trials_per_scene", "n_points", "object_points")
+    # the camera dict of GenerationConfig, one flag per entry
+    flags.add_argument("--camera", default="open3d", help="camera backend: open3d (CPU) | sapien (Vulkan)")
+    flags.add_argument("--image-size", type=int, default=448,
+                       help="camera image width = height in pixels (default %(default)s)")
+    flags.add_argument("--camera-distance", type=float, default=4.0,
+                       help="metres from the scene centre (default %(default)g)")
     p.add_argument("--env-config", default="{}", help="JSON dict of task-environment options")
-    p.add_argument("--env-factory", default=None,
-                   help="module:function building a custom environment (advanced; tests use a fake one)")
+    flags.add_fields(GenerationConfig, "env_factory")
     add_catalog_arguments(p)
-    p.add_argument("--target-positives", type=int, default=None,
-                   help="keep adding shards until this many positives exist (capped by --max-trials)")
-    p.add_argument("--max-trials", type=int, default=None, help="cap for --target-positives (default 20x --trials)")
+    flags.add_fields(GenerationConfig, "target_positives", "max_trials")
     p.add_argument("--measure-amortisation", type=int, default=0, metavar="K",
                    help="after generating, time K trials amortised vs rebuilt per trial; stored in the manifest")
     p.add_argument("--dry-run", action="store_true",
@@ -46,14 +40,19 @@ def register(subparsers) -> None:
                    help="--dry-run: scenes in the pilot, --trials-per-scene trials each (default 3)")
     p.add_argument("--ray-workers", type=int, default=32,
                    help="--dry-run: also estimate for this many Ray workers (default 32)")
+    flags.add_config_argument("trials-per-scene: 20")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from sim_datagen.generation import GenerationConfig, WorkerDied, generate
-    from sim_datagen.generation.plan import DEFAULT_ENV_FACTORY
+def build_config(args):
+    """GenerationConfig from parsed arguments, ``--config`` file applied (ValueError on bad values).
 
+    Without ``--dry-run``, ``--trials`` and ``--out`` are required; a dry run uses 1 and '.'.
+    """
+    from sim_datagen.generation.plan import DEFAULT_ENV_FACTORY, GenerationConfig
+
+    args = resolve(args)
     env_config = parse_env_config(args.env_config)
     if args.dry_run:
         if args.target_positives is None:
@@ -62,14 +61,20 @@ def run(args) -> int:
         for flag, value in (("--trials", args.trials), ("--out", args.out)):
             if value is None:
                 raise ValueError(f"{flag} is required (unless --dry-run)")
-    cfg = GenerationConfig(
-        task=args.task, split=args.split, trials=args.trials if args.trials is not None else 1,
-        out=args.out if args.out is not None else ".", seed=args.seed, workers=args.workers,
-        trials_per_shard=args.trials_per_shard, trials_per_scene=args.trials_per_scene, n_points=args.points,
-        object_points=args.object_points, camera={"backend": args.camera, "distance": args.camera_distance,
-                                                "width": args.image_size, "height": args.image_size},
-        env_config=env_config, env_factory=args.env_factory or DEFAULT_ENV_FACTORY,
-        target_positives=args.target_positives, max_trials=args.max_trials).validate()
+    fields = field_values(args, GenerationConfig)
+    fields["trials"] = 1 if args.trials is None else args.trials
+    fields["out"] = "." if args.out is None else args.out
+    fields["env_factory"] = fields["env_factory"] or DEFAULT_ENV_FACTORY
+    camera = {"backend": args.camera, "distance": args.camera_distance,
+              "width": args.image_size, "height": args.image_size}
+    return GenerationConfig(**fields, camera=camera, env_config=env_config).validate()
+
+
+def run(args) -> int:
+    from sim_datagen.generation import WorkerDied, generate
+
+    args = resolve(args)
+    cfg = build_config(args)
     cfg.catalog = catalog_from_args(args, "datagen")
     if args.dry_run:
         return _dry_run(cfg, args)

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from o2o_core.categories import SPLITS
+from o2o_core.config_flags import option
 from o2o_core.data import schema
 from o2o_core.tasks import TASK_NAMES
 
@@ -36,23 +37,31 @@ DEFAULT_ENV_FACTORY = "sim_datagen.generation.shard_worker:make_default_env"
 
 @dataclass
 class GenerationConfig:
-    """Everything ``o2o datagen`` needs.  Fields in :data:`IDENTITY_FIELDS` fix shard contents."""
+    """Everything ``o2o datagen`` needs.  Fields in :data:`IDENTITY_FIELDS` fix shard contents.
 
-    task: str
-    split: str
-    trials: int
-    out: str
-    seed: int = 0
-    workers: int = 1
-    trials_per_shard: int = 100
-    trials_per_scene: int = 50
-    n_points: int = 10000
-    object_points: int = 1000
+    A field declared with ``option`` is also a flag of ``o2o datagen`` (its default and help
+    live here; o2o_core/config_flags.py).
+    """
+
+    task: str = option(required=True, help="placement | fitting | pushing | stacking")
+    split: str = option(required=True, help="train_cat_train_shape | train_cat_test_shape | test_cat")
+    trials: int = option(help="labelled trials to generate (discards excluded); required unless --dry-run")
+    out: str = option(help="dataset root directory; required unless --dry-run")
+    seed: int = option(0, help="master seed; shard seeds derive from it (default %(default)s)")
+    workers: int = option(1, help="parallel worker processes / Ray CPUs (default %(default)s)")
+    trials_per_shard: int = option(100, help="labelled trials per shard file (default %(default)s); a killed "
+                                             "worker loses at most its shard")
+    trials_per_scene: int = option(50, help="trials simulated from one built, settled and scanned scene "
+                                            "(default %(default)s)")
+    n_points: int = option(10000, flag="--points", help="scan points after FPS, n (default %(default)s)")
+    object_points: int = option(1000, help="acting-object cloud size, m (default %(default)s)")
     camera: dict = field(default_factory=lambda: {"backend": "open3d"})
     env_config: dict = field(default_factory=dict)
-    env_factory: str = DEFAULT_ENV_FACTORY
-    target_positives: int | None = None
-    max_trials: int | None = None
+    env_factory: str = option(DEFAULT_ENV_FACTORY, help="module:function building a custom environment "
+                                                         "(advanced; tests use a fake one)")
+    target_positives: int | None = option(
+        None, help="keep adding shards until this many positives exist (capped by --max-trials)")
+    max_trials: int | None = option(None, help="cap for --target-positives (default 20x --trials)")
     max_scene_attempts: int = 200
     catalog: dict | None = None          # the catalogue spec (catalog_spec.resolve_catalog) or None
 
