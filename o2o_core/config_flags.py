@@ -10,7 +10,8 @@ absent, its default.  Help texts may use ``%(default)s`` (argparse fills it in).
 ``--config FILE.yaml`` (:meth:`ConfigFlags.add_config_argument`) reads a YAML mapping whose
 keys are the *long flag names without the leading dashes* (``batch-size: 64``,
 ``no-mirror: true``), each value what the flag takes (an integer, a number, a string,
-``true``/``false`` for a switch, ``null`` where the flag's default is None).  Precedence:
+``true``/``false`` for a switch, ``null`` where the flag's default is None; ``1e-3``
+is a number, as in YAML 1.2).  Precedence:
 the dataclass default < the config file < a flag given on the command line.  Unknown keys,
 keys of required flags (they stay on the command line) and values of the wrong type are
 rejected with a ``ValueError`` naming the file, the key and what is valid.
@@ -66,15 +67,13 @@ class FlagSpec:
 
 def option(default: Any = MISSING, *, help: str | None = None, flag: str | None = None,
            choices=None, metavar: str | None = None, required: bool = False, switch: Any = NOT_SET,
-           flag_default: Any = NOT_SET, default_factory: Any = MISSING) -> Any:
+           flag_default: Any = NOT_SET) -> Any:
     """A ``dataclasses.field`` that is also a command-line flag (see the module docstring)."""
     spec = FlagSpec(help=help, flag=flag, choices=tuple(choices) if choices is not None else None,
                     metavar=metavar, required=required, switch=switch, default=flag_default)
     kwargs: dict[str, Any] = {"metadata": {METADATA_KEY: spec}}
     if default is not MISSING:
         kwargs["default"] = default
-    if default_factory is not MISSING:
-        kwargs["default_factory"] = default_factory
     return dataclasses.field(**kwargs)
 
 
@@ -84,11 +83,7 @@ def flag_fields(cls) -> list[dataclasses.Field]:
 
 
 def _field_default(f: dataclasses.Field) -> Any:
-    if f.default is not MISSING:
-        return f.default
-    if f.default_factory is not MISSING:
-        return f.default_factory()
-    return None
+    return None if f.default is MISSING else f.default
 
 
 def _value_type(cls, name: str) -> type:
@@ -209,7 +204,7 @@ class ConfigFlags:
 
         path = Path(path)
         try:
-            data = yaml.safe_load(path.read_text())
+            data = yaml.load(path.read_text(), Loader=_loader())
         except FileNotFoundError:
             raise FileNotFoundError(f"--config: {path} does not exist") from None
         except yaml.YAMLError as exc:
@@ -231,6 +226,21 @@ class ConfigFlags:
                                  f"give --{key} on the command line")
             values[flag.dest] = _checked(path, flag, value)
         return values
+
+
+def _loader():
+    """yaml.SafeLoader that also reads ``1e-3`` as a number (YAML 1.2; PyYAML's 1.1 wants ``1.0e-3``)."""
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
+    return Loader
 
 
 def _checked(path: Path, flag: _Flag, value: Any) -> Any:

@@ -148,10 +148,10 @@ def test_train_flags_set_the_fields_they_name():
 
 
 def test_train_config_file_then_command_line(tmp_path):
-    cfg = write(tmp_path, "steps: 2000\nqueries: 4\nlr: 0.002\nno-mirror: true\nyaw-range: 90\n"
+    cfg = write(tmp_path, "steps: 2000\nqueries: 4\nlr: 2e-3\nweight-decay: 1e-6\nno-mirror: true\nyaw-range: 90\n"
                           "workers: 2\nthreads: 1\nmethod: ablated\n")
     from_file = train.build_config(train_args(["--task", "fitting", *REQUIRED, "--config", cfg]))
-    assert from_file == TrainConfig(task="fitting", steps=2000, queries=4, lr=0.002, num_workers=2, threads=1,
+    assert from_file == TrainConfig(task="fitting", steps=2000, queries=4, lr=0.002, weight_decay=1e-6, num_workers=2, threads=1,
                                     method="ablated", augment=AugmentConfig(yaw_range_deg=90.0, mirror_y=False))
     both = train.build_config(train_args(["--task", "fitting", *REQUIRED, "--config", cfg, "--steps", "1000",
                                           "--yaw-range", "180"]))
@@ -169,3 +169,32 @@ def test_train_config_file_errors(tmp_path):
         train.build_config(train_args(["--task", "fitting", *REQUIRED, "--config", write(tmp_path, "amp: fp16")]))
     with pytest.raises(ValueError, match="'task' cannot come from a file"):
         train.build_config(train_args(["--task", "fitting", *REQUIRED, "--config", write(tmp_path, "task: x")]))
+
+
+def test_a_run_with_a_config_file_records_the_effective_config(tmp_path, capsys):
+    """``o2o train --config`` end to end: checkpoint.json's train_config is the merged config."""
+    import json
+
+    from o2o_core import cli
+    from o2o_core.training.synthetic import write_synthetic_split
+
+    for seed, split in enumerate(("train_cat_train_shape", "train_cat_test_shape")):
+        write_synthetic_split(tmp_path / "data", "placement", split, scans=2, trials_per_scan=8, n=128, m=32,
+                              seed=seed)
+    base = ["train", "--task", "placement", "--data", str(tmp_path / "data"), "--no-progress", "--no-tensorboard"]
+    flags = ["--steps", "2", "--batch-size", "4", "--scene-points", "64", "--object-points", "16",
+             "--threads", "1", "--val-size", "8", "--log-every", "1", "--queries", "2"]
+    assert cli.main([*base, "--out", str(tmp_path / "flags"), *flags]) == 0
+    cfg = write(tmp_path, "steps: 3\nbatch-size: 4\nscene-points: 64\nobject-points: 16\nthreads: 1\n"
+                          "val-size: 8\nlog-every: 1\nqueries: 2\n")
+    assert cli.main([*base, "--out", str(tmp_path / "file"), "--config", cfg, "--steps", "2"]) == 0
+
+    def recorded(run):
+        meta = json.loads((tmp_path / run / "checkpoint.json").read_text())
+        return meta.get("train_config") or meta["extra"]["train_config"]
+
+    assert recorded("file") == recorded("flags")
+    assert recorded("file")["steps"] == 2 and recorded("file")["queries"] == 2
+    bad = write(tmp_path, "stepz: 3\n", "bad.yaml")
+    assert cli.main([*base, "--out", str(tmp_path / "bad"), "--config", bad]) == 2
+    assert "unknown key 'stepz'" in capsys.readouterr().err
