@@ -159,6 +159,7 @@ class PushingEnv(TaskEnv):
         "upright_exit": True,
         "upright_penetration": 2e-3,
         "upright_margin": 3e-3,
+        "upright_every": 50,          # steps between the exit's tests (it only ends the rest sooner)
     }
 
     def _build(self, rng, split, item=None, yaw: float | None = None, scale: float | None = None):
@@ -253,7 +254,7 @@ class PushingEnv(TaskEnv):
                                  cfg["upright_penetration"], cfg["upright_margin"]).cannot_return
         rested, rest_steps, decided = reference_rest(sim, target, cfg["settle_still_steps"], cfg["max_steps"],
                                                      stop_when_asleep=not reference and cfg["use_sleep"],
-                                                     decided=bound)
+                                                     decided=bound, decided_every=cfg["upright_every"])
         steps += rest_steps
         meta.update({"steps": steps, "final_pose": pose_dict(pusher), "scene_final_pose": pose_dict(target)})
         timings = {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}

@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from .checks import quat_to_matrix, rigid_component, tilt_cos
+from .checks import quat_to_matrix, rigid_component
 
 GRAVITY = 9.81
 
@@ -53,38 +53,48 @@ class UprightBound:
         min_up_cos: the upright tolerance (cos of the largest tilt still upright).
         penetration: metres an item may sink into the ground.
         margin: metres of height kept for the solver's energy errors.
+
+    Each call costs a few microseconds (plain floats): it reads the pose and velocities,
+    and bounds the rotational energy from above by the largest principal moment of inertia
+    (a larger energy only makes the exit rarer).
     """
 
     def __init__(self, entity, vertices: np.ndarray, q0, min_up_cos: float,
                  penetration: float = 2e-3, margin: float = 3e-3):
         self.body = rigid_component(entity)
-        self.q0 = np.asarray(q0, dtype=np.float64)
         self.min_up_cos = float(min_up_cos)
-        cm = self.body.cmass_local_pose
-        self._cm_p = np.asarray(cm.p, dtype=np.float64)
-        self._cm_r = quat_to_matrix(cm.q)
-        self._inertia = np.asarray(self.body.inertia, dtype=np.float64)     # principal, cmass frame
-        self._mass = float(self.body.mass)
-        u = np.asarray(vertices, dtype=np.float64) - self._cm_p
+        cm_p = np.asarray(self.body.cmass_local_pose.p, dtype=np.float64)
+        self._cm = [float(v) for v in cm_p]
+        mass = float(self.body.mass)
+        self._spin = float(np.max(self.body.inertia)) / mass       # I_max / m, m^2
+        u = np.asarray(vertices, dtype=np.float64) - cm_p
         h0 = float(-u[:, 2].min())
         r = float(np.linalg.norm(u, axis=1).max())
-        start_tilt = math.acos(max(-1.0, min(1.0, float(quat_to_matrix(self.q0)[2, 2]))))
+        self._up0 = [float(v) for v in quat_to_matrix(q0)[:, 2]]  # start body z axis, world
+        start_tilt = math.acos(max(-1.0, min(1.0, self._up0[2])))
         alpha = math.acos(self.min_up_cos) + start_tilt
         #: least height (m) of the centre of mass of any upright pose, less the margin
         self.floor = h0 - 2.0 * r * math.sin(alpha / 2.0) - float(penetration) - float(margin)
 
-    def height_equivalent(self) -> float:
-        """E / (m g) in metres: centre-of-mass height plus kinetic energy as height."""
-        pose = self.body.entity_pose
-        rot = quat_to_matrix(pose.q)
-        z_com = float(pose.p[2]) + float(rot[2] @ self._cm_p)
-        v = np.asarray(self.body.linear_velocity, dtype=np.float64)
-        w = (rot @ self._cm_r).T @ np.asarray(self.body.angular_velocity, dtype=np.float64)
-        kinetic = 0.5 * self._mass * float(v @ v) + 0.5 * float(self._inertia @ (w * w))
-        return z_com + kinetic / (self._mass * GRAVITY)
+    def height_equivalent(self, pose=None) -> float:
+        """E / (m g) in metres, at most: centre-of-mass height plus kinetic energy as height."""
+        pose = self.body.entity_pose if pose is None else pose
+        w, x, y, z = pose.q.tolist()
+        cx, cy, cz = self._cm
+        z_com = pose.p.tolist()[2] + 2.0 * (x * z - w * y) * cx + 2.0 * (y * z + w * x) * cy \
+            + (1.0 - 2.0 * (x * x + y * y)) * cz
+        vx, vy, vz = self.body.linear_velocity.tolist()
+        ax, ay, az = self.body.angular_velocity.tolist()
+        kinetic = 0.5 * (vx * vx + vy * vy + vz * vz) + 0.5 * self._spin * (ax * ax + ay * ay + az * az)
+        return z_com + kinetic / GRAVITY
 
     def cannot_return(self) -> bool:
         """True when the item is tilted past the tolerance and its energy keeps it there."""
-        if tilt_cos(self.q0, self.body.entity_pose.q) >= self.min_up_cos:
+        pose = self.body.entity_pose
+        w, x, y, z = pose.q.tolist()
+        ux, uy, uz = self._up0
+        up_cos = ux * 2.0 * (x * z + w * y) + uy * 2.0 * (y * z - w * x) + uz * (1.0 - 2.0 * (x * x + y * y))
+        # 1e-9 below the tolerance: pushing's judge (tilt_cos, numpy) then calls it toppled too
+        if up_cos >= self.min_up_cos - 1e-9:
             return False
-        return self.height_equivalent() < self.floor
+        return self.height_equivalent(pose) < self.floor
