@@ -93,7 +93,7 @@ def yaw_to_quat_xyzw(yaw: float) -> np.ndarray:
 def yaw_of_quat_wxyz(q: Sequence[float]) -> float:
     """Heading (radians, about +z) of the body x axis of orientation ``q`` (w, x, y, z)."""
     m = quat_wxyz_to_matrix(q)
-    return float(math.atan2(m[1, 0], m[0, 0]))
+    return float(np.arctan2(m[1, 0], m[0, 0]))
 
 
 def wxyz_to_xyzw(q: Sequence[float]) -> np.ndarray:

@@ -6,26 +6,27 @@ import pytest
 from o2o_core.tasks import box_center_and_size, get_task
 from sim_datagen.envs import TASK_ENVS, make_env
 from sim_datagen.envs.acting import acting_cloud, cambase_box, start_root_pose
-from sim_datagen.envs.checks import quat_to_matrix, rotation_angle_deg, tilt_cos, yaw_of, yaw_quat
+from o2o_core.rotations import quat_wxyz_to_matrix, yaw_of_quat_wxyz, yaw_to_quat_wxyz
+from sim_datagen.envs.checks import rotation_angle_deg, tilt_cos
 
 
 def _cambase(azimuth: float) -> np.ndarray:
     """A cambase2world with the camera at some place, forward axis at ``azimuth``."""
     m = np.eye(4)
-    m[:3, :3] = quat_to_matrix(yaw_quat(azimuth))
+    m[:3, :3] = quat_wxyz_to_matrix(yaw_to_quat_wxyz(azimuth))
     m[:3, 3] = [-3.0, 1.0, 2.5]
     return m
 
 
 def test_rotation_angle_is_exact_for_small_and_large_angles():
     for deg in (0.0, 0.01, 1.0, 5.0, 90.0, 179.0):
-        assert rotation_angle_deg(yaw_quat(0.3), yaw_quat(0.3 + np.radians(deg))) == pytest.approx(deg, abs=1e-6)
+        assert rotation_angle_deg(yaw_to_quat_wxyz(0.3), yaw_to_quat_wxyz(0.3 + np.radians(deg))) == pytest.approx(deg, abs=1e-6)
     q = np.float32([0.70710677, 0.0, 0.0, 0.70710677])
     assert rotation_angle_deg(q, q) < 1e-6            # float32 copies: no spurious 0.04 deg
     assert rotation_angle_deg(q, -q) < 1e-6            # q and -q are the same rotation
-    assert yaw_of(yaw_quat(1.2)) == pytest.approx(1.2)
+    assert yaw_of_quat_wxyz(yaw_to_quat_wxyz(1.2)) == pytest.approx(1.2)
     tipped = np.array([np.cos(0.25), np.sin(0.25), 0.0, 0.0])   # 30 deg about x
-    assert tilt_cos(yaw_quat(0.0), tipped) == pytest.approx(np.cos(0.5))
+    assert tilt_cos(yaw_to_quat_wxyz(0.0), tipped) == pytest.approx(np.cos(0.5))
 
 
 def test_make_env_names_and_options(lib):
@@ -72,7 +73,7 @@ def test_start_pose_puts_the_cambase_box_centre_at_p_plus_offset(lib, task):
     point = np.array([0.2, -0.1, 0.6])
     pos, quat = start_root_pose(get_task(task), asset, yaw, scale, point, c2w)
     verts = np.concatenate([p.vertices for p in asset.collision_parts]) * scale
-    world = verts @ quat_to_matrix(quat).T + pos
+    world = verts @ quat_wxyz_to_matrix(quat).T + pos
     cb = (world - c2w[:3, 3]) @ c2w[:3, :3]
     centre, size = box_center_and_size(cb)
     point_cb = c2w[:3, :3].T @ (point - c2w[:3, 3])

@@ -10,7 +10,8 @@ import pytest
 import sapien
 
 from sim_datagen.envs import SceneInstance, make_env
-from sim_datagen.envs.checks import quat_to_matrix, rigid_component, tilt_cos
+from o2o_core.rotations import quat_wxyz_to_matrix
+from sim_datagen.envs.checks import rigid_component, tilt_cos
 from sim_datagen.envs.pushing import _entity_collision_vertices
 from sim_datagen.envs.upright import UprightBound
 from sim_datagen.physics import entity_world_meshes
@@ -48,7 +49,7 @@ def test_no_upright_pose_puts_the_centre_of_mass_below_the_bound(lib, category):
     q0 = np.asarray(entity.pose.q, dtype=np.float64)
     bound = UprightBound(entity, vertices, q0, env.config["min_up_cos"], penetration=0.0, margin=0.0)
     com = np.asarray(rigid_component(entity).cmass_local_pose.p, dtype=np.float64)
-    start_tilt = math.acos(min(1.0, quat_to_matrix(q0)[2, 2]))
+    start_tilt = math.acos(min(1.0, quat_wxyz_to_matrix(q0)[2, 2]))
     heights = []
     for rot in _random_rotations(np.random.default_rng(1), 3000, math.acos(env.config["min_up_cos"]) + start_tilt):
         heights.append(float(rot[2] @ com - (vertices @ rot.T)[:, 2].min()))
@@ -67,7 +68,7 @@ def test_an_item_on_its_edge_past_the_tolerance_falls_back_and_is_never_cut_shor
     vertices = _entity_collision_vertices(target)
     tip = sapien.Pose(q=[math.cos(math.radians(5)), 0.0, math.sin(math.radians(5)), 0.0])   # 10 deg about y
     pose = target.pose * tip
-    lowest = float((vertices @ quat_to_matrix(pose.q).T)[:, 2].min() + pose.p[2])
+    lowest = float((vertices @ quat_wxyz_to_matrix(pose.q).T)[:, 2].min() + pose.p[2])
     target.set_pose(sapien.Pose(np.asarray(pose.p) - [0.0, 0.0, lowest - 1e-3], pose.q))   # on its edge, 1 mm up
     bound = UprightBound(target, vertices, q0, env.config["min_up_cos"])
     assert tilt_cos(q0, target.pose.q) < env.config["min_up_cos"]

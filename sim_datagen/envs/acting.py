@@ -13,16 +13,15 @@ from collections import OrderedDict
 
 import numpy as np
 
+from o2o_core.rotations import quat_wxyz_to_matrix, yaw_to_quat_wxyz
 from o2o_core.surface import SurfaceSampler
-
-from .checks import quat_to_matrix, yaw_quat
 
 
 def _rotation(orientation) -> np.ndarray:
     """Yaw (float, radians about z) or wxyz quaternion [4] -> [3, 3]."""
     if np.ndim(orientation) == 0:
-        return quat_to_matrix(yaw_quat(float(orientation)))
-    return quat_to_matrix(orientation)
+        return quat_wxyz_to_matrix(yaw_to_quat_wxyz(float(orientation)))
+    return quat_wxyz_to_matrix(orientation)
 
 
 def collision_vertices(asset, scale: float) -> np.ndarray:
@@ -92,7 +91,7 @@ def start_root_pose(task_spec, asset, orientation, scale: float, point_world,
     point_cb = c2w[:3, :3].T @ (np.asarray(point_world, dtype=np.float64) - c2w[:3, 3])
     target_cb = task_spec.start_center(point_cb, size_cb)
     position = c2w[:3, :3] @ (target_cb - centre_cb) + c2w[:3, 3]
-    quat = yaw_quat(float(orientation)) if np.ndim(orientation) == 0 else np.asarray(orientation, float)
+    quat = yaw_to_quat_wxyz(float(orientation)) if np.ndim(orientation) == 0 else np.asarray(orientation, float)
     return position, quat
 
 

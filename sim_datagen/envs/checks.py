@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from o2o_core.rotations import quat_wxyz_to_matrix
+
 
 def rotation_angle_deg(q0, q1) -> float:
     """Angle in degrees of the rotation between unit quaternions ``q0`` and ``q1`` (wxyz)."""
@@ -34,28 +36,7 @@ def rotation_angle_deg(q0, q1) -> float:
 
 def tilt_cos(q0, q1) -> float:
     """Cosine of the angle between the body z axes of orientations ``q0`` and ``q1`` (wxyz)."""
-    return float(np.dot(quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]))
-
-
-def quat_to_matrix(q) -> np.ndarray:
-    """Unit quaternion (wxyz) -> [3, 3] rotation matrix."""
-    w, x, y, z = (float(v) for v in q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def yaw_quat(yaw: float) -> np.ndarray:
-    """Rotation by ``yaw`` radians about world z as a wxyz quaternion [4]."""
-    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-
-
-def yaw_of(q) -> float:
-    """Heading (radians) of the body x axis of orientation ``q`` (wxyz) about world z."""
-    m = quat_to_matrix(q)
-    return float(np.arctan2(m[1, 0], m[0, 0]))
+    return float(np.dot(quat_wxyz_to_matrix(q0)[:, 2], quat_wxyz_to_matrix(q1)[:, 2]))
 
 
 class PoseWatch:

@@ -32,12 +32,12 @@ from collections import deque
 
 import numpy as np
 
+from o2o_core.rotations import quat_wxyz_to_matrix
 from o2o_core.tasks import task_masks
 
-from .acting import pose_dict, spawn_item, start_root_pose
+from .acting import collision_vertices, pose_dict, spawn_item, start_root_pose
 from .base import LABEL_GROUND, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
-from .acting import collision_vertices
-from .checks import all_asleep, body_under, contact_impulses, quat_to_matrix, rigid_component, settle
+from .checks import all_asleep, body_under, contact_impulses, rigid_component, settle
 from .drop import DROP_DEFAULTS, drop_test, shortcuts_on, trial_sleeping
 from .heavy import (closed_positions, closing_targets, hold_joints, load_heavy, open_positions,
                     world_bounds)
@@ -170,7 +170,7 @@ class FittingEnv(TaskEnv):
     def _inside(self, entity, trial, closed_bounds) -> bool:
         """The acting object's world box lies within the heavy object's closed box."""
         pose = entity.pose
-        verts = collision_vertices(trial.acting, trial.scale) @ quat_to_matrix(pose.q).T + np.asarray(pose.p)
+        verts = collision_vertices(trial.acting, trial.scale) @ quat_wxyz_to_matrix(pose.q).T + np.asarray(pose.p)
         tol = float(self.config["inside_tolerance"])
         return bool((verts.min(0) >= closed_bounds[0] - tol).all() and (verts.max(0) <= closed_bounds[1] + tol).all())
 

@@ -37,6 +37,8 @@ import time
 
 import numpy as np
 
+from o2o_core.rotations import quat_wxyz_to_matrix, yaw_to_quat_wxyz
+
 from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_ITEM, Discard, SceneInstance, TaskEnv
 from .checks import contact_partners, settle, tilt_cos
@@ -171,7 +173,7 @@ class PushingEnv(TaskEnv):
         item = item if item is not None else self.assets.sample(rng, split, heavy=False)
         yaw = float(rng.uniform(0, 2 * np.pi)) if yaw is None else float(yaw)
         scale = float(rng.uniform(*cfg["scene_scale_range"])) if scale is None else float(scale)
-        quat = np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+        quat = yaw_to_quat_wxyz(yaw)
         entity = spawn_item(scene, item, [0.0, 0.0, 0.002], quat, scale, "scene-object")
         t0 = time.perf_counter()
         ok, steps = settle(scene, [entity], cfg["settle_still_steps"], cfg["settle_max_steps"],
@@ -310,10 +312,9 @@ class PushingEnv(TaskEnv):
     def _reach_boxes(pusher, target, trial, pos, quat):
         """World boxes (lo, hi) of the pusher at its start pose and of the scene object now."""
         from .acting import collision_vertices
-        from .checks import quat_to_matrix
 
         def box(vertices, q, p):
-            pts = vertices @ quat_to_matrix(q).T + np.asarray(p, dtype=np.float64)
+            pts = vertices @ quat_wxyz_to_matrix(q).T + np.asarray(p, dtype=np.float64)
             return pts.min(0), pts.max(0)
 
         pose = target.pose

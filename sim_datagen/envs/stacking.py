@@ -46,11 +46,12 @@ import time
 import numpy as np
 import trimesh
 
+from o2o_core.rotations import quat_wxyz_to_matrix, yaw_of_quat_wxyz, yaw_to_quat_wxyz
 from o2o_core.tasks import get_task
 
 from .acting import cambase_box, pose_dict, spawn_item, start_root_pose
 from .base import LABEL_GROUND, LABEL_ITEM, Discard, SceneInstance, TaskEnv, scan_points_world
-from .checks import PoseWatch, all_asleep, contact_partners, quat_to_matrix, settle, touching, yaw_of
+from .checks import PoseWatch, all_asleep, contact_partners, settle, touching
 
 
 class StackingEnv(TaskEnv):
@@ -86,7 +87,7 @@ class StackingEnv(TaskEnv):
         i_yaw = float(rng.uniform(0, 2 * np.pi)) if item_yaw is None else float(item_yaw)
         i_scale = float(rng.uniform(*cfg["scene_scale_range"])) if item_scale is None else float(item_scale)
 
-        act = spawn_item(scene, acting, [0, 0, 0.002], _yaw_q(a_yaw), a_scale, "acting")
+        act = spawn_item(scene, acting, [0, 0, 0.002], yaw_to_quat_wxyz(a_yaw), a_scale, "acting")
         ok, _ = settle(scene, [act], cfg["settle_still_steps"], cfg["settle_max_steps"], use_sleep=cfg["use_sleep"])
         if not ok:
             return Discard("acting_never_settled")
@@ -164,7 +165,7 @@ class StackingEnv(TaskEnv):
         return None, steps
 
     def _upright(self, entity) -> bool:
-        return quat_to_matrix(entity.pose.q)[2, 2] >= 1.0 - self.config["upright_tolerance"]
+        return quat_wxyz_to_matrix(entity.pose.q)[2, 2] >= 1.0 - self.config["upright_tolerance"]
 
     # ------------------------------------------------------------------ trials
     def sample_trials(self, scene, scan, applicable, possible, rng, count: int, split: str):
@@ -219,7 +220,7 @@ class StackingEnv(TaskEnv):
         centre = self.stacked_centre(scene, c2w)
         root = np.asarray(settled.p, dtype=np.float64) + (point - centre) * np.array([1.0, 1.0, 0.0])
         offset = float(np.linalg.norm(point[:2] - centre[:2]))
-        return self.make_trial(scene, point, scene.extras["acting"], yaw_of(q), scene.extras["acting_scale"], c2w,
+        return self.make_trial(scene, point, scene.extras["acting"], yaw_of_quat_wxyz(q), scene.extras["acting_scale"], c2w,
                                point_index=point_index, rng=rng, orientation=q, acting_root=root.tolist(),
                                stack_offset=offset)
 
@@ -298,6 +299,3 @@ class StackingEnv(TaskEnv):
                 break
         return True, "stable", steps
 
-
-def _yaw_q(yaw: float) -> np.ndarray:
-    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])

@@ -38,7 +38,9 @@ import math
 
 import numpy as np
 
-from .checks import quat_to_matrix, rigid_component
+from o2o_core.rotations import quat_wxyz_to_matrix
+
+from .checks import rigid_component
 
 GRAVITY = 9.81
 
@@ -70,7 +72,7 @@ class UprightBound:
         u = np.asarray(vertices, dtype=np.float64) - cm_p
         h0 = float(-u[:, 2].min())
         r = float(np.linalg.norm(u, axis=1).max())
-        self._up0 = [float(v) for v in quat_to_matrix(q0)[:, 2]]  # start body z axis, world
+        self._up0 = [float(v) for v in quat_wxyz_to_matrix(q0)[:, 2]]  # start body z axis, world
         start_tilt = math.acos(max(-1.0, min(1.0, self._up0[2])))
         alpha = math.acos(self.min_up_cos) + start_tilt
         #: least height (m) of the centre of mass of any upright pose, less the margin
