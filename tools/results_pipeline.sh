@@ -25,7 +25,7 @@
 #   (per evaluation split: 1000, fitting and pushing 500; EVAL_POSITIVES_<TASK>),
 #   VAL_TRIALS (1200),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
-#   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command),
+#   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command), PY (python),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures).
 # The same recipes as --config files: configs/results/ (configs/README.md; a test keeps them equal).
 set -euo pipefail
@@ -36,6 +36,7 @@ EVAL_DATA=${EVAL_DATA:-data-eval}
 RUNS=${RUNS:-runs}
 WORKERS=${WORKERS:-2}
 PARALLEL=${PARALLEL:-2}
+PY=${PY:-python}                               # the venv's python (PY=.venv/bin/python without an active venv)
 O2O=${O2O:-o2o}
 RECORDS=${RECORDS:-docs/results/records}
 RESULTS_DIR=${RESULTS_DIR:-docs/results}
@@ -117,7 +118,7 @@ stage_train_ours() {  # ours, to convergence (python -m o2o_core.training.conver
   steps=$MIN_STEPS
   while true; do
     train_to "$1" ours "$steps" "${THREADS:-2}"
-    next=$(python -m o2o_core.training.convergence "$RUNS/$1-ours/log.csv" --min-steps "$MIN_STEPS" \
+    next=$($PY -m o2o_core.training.convergence "$RUNS/$1-ours/log.csv" --min-steps "$MIN_STEPS" \
            --max-steps "$MAX_STEPS" --next)
     case "$next" in converged|max-steps) break ;; esac
     steps=$next
@@ -125,7 +126,7 @@ stage_train_ours() {  # ours, to convergence (python -m o2o_core.training.conver
 }
 
 ours_steps() {  # the step ours stopped at
-  python -m o2o_core.training.convergence "$RUNS/$1-ours/log.csv" --last-step
+  $PY -m o2o_core.training.convergence "$RUNS/$1-ours/log.csv" --last-step
 }
 
 stage_train_others() {  # the other methods, each to ours' step count, PARALLEL at a time
@@ -151,12 +152,12 @@ stage_eval() {  # every method at ours' final step; the shipped model's figures
 }
 
 stage_ship() {
-  python -m o2o_core.training.ship --run "$RUNS/$1-ours/checkpoints/step-$(printf "%07d" "$(ours_steps "$1")").safetensors" \
+  $PY -m o2o_core.training.ship --run "$RUNS/$1-ours/checkpoints/step-$(printf "%07d" "$(ours_steps "$1")").safetensors" \
     --report "$RUNS/eval/$1.json" --dest o2o_core/weights
 }
 
 stage_records() {  # the task's small files -> RECORDS (idempotent)
-  python -m o2o_core.evaluation.records --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
+  $PY -m o2o_core.evaluation.records --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
     --out "$RECORDS" "$1"
 }
 
@@ -165,11 +166,11 @@ records_or_warn() {  # inside `all`: a failed copy must not stop the run
 }
 
 stage_summary() {
-  python -m o2o_core.evaluation.summary --records "$RECORDS" --out "$RESULTS_DIR/summary.json"
+  $PY -m o2o_core.evaluation.summary --records "$RECORDS" --out "$RESULTS_DIR/summary.json"
 }
 
 stage_figures() {
-  python -m o2o_core.evaluation.curves_plot --records "$RECORDS" --out "$RESULTS_DIR"
+  $PY -m o2o_core.evaluation.curves_plot --records "$RECORDS" --out "$RESULTS_DIR"
 }
 
 stage_tables() {
@@ -178,7 +179,7 @@ stage_tables() {
     $O2O eval --from-reports "$RUNS"/eval/*.json --ablation --markdown "$RUNS/eval/ablation.md"
   fi
   mkdir -p "$RESULTS_DIR"
-  python -m o2o_core.evaluation.results_tables --records "$RECORDS" > "$RESULTS_DIR/tables.md"
+  $PY -m o2o_core.evaluation.results_tables --records "$RECORDS" > "$RESULTS_DIR/tables.md"
   stage_summary
   stage_figures
 }
