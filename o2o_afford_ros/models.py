@@ -13,6 +13,7 @@ import warnings
 from collections import OrderedDict
 from pathlib import Path
 
+from o2o_core.checkpoint import shipped_weights_path
 from o2o_core.tasks import get_task
 
 MAX_CACHED = 4
@@ -20,9 +21,7 @@ MAX_CACHED = 4
 
 def shipped_weights(task: str) -> Path:
     """Path of the shipped weights of ``task``: o2o_core/weights/<task>.safetensors."""
-    import o2o_core
-
-    return Path(o2o_core.__file__).resolve().parent / "weights" / f"{get_task(task).name}.safetensors"
+    return shipped_weights_path(task)
 
 
 def resolve_weights(task: str, weights: str) -> Path:

@@ -29,6 +29,16 @@ FORMAT = "o2o-afford-checkpoint"
 FORMAT_VERSION = 1
 WEIGHTS_SUFFIX = ".safetensors"
 META_SUFFIX = ".json"
+#: Where the shipped weights live: o2o_core/weights/<task>.safetensors (+ .json sidecar).
+SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+
+def shipped_weights_path(task: str) -> Path:
+    """Path of the shipped weights of ``task`` (``SHIPPED_WEIGHTS_DIR/<task>.safetensors``;
+    it may not exist).  ValueError for an unknown task name."""
+    from o2o_core.tasks import get_task
+
+    return SHIPPED_WEIGHTS_DIR / f"{get_task(task).name}{WEIGHTS_SUFFIX}"
 
 
 class CheckpointError(ValueError):

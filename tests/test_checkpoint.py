@@ -112,3 +112,18 @@ def test_extra_must_be_json(tmp_path, tiny_preset):
     model, _ = _trained_model(tiny_preset)
     with pytest.raises(ValueError):
         save_checkpoint(tmp_path / "c", model, {"bad": object()})
+
+
+def test_one_home_for_the_shipped_weights_path():
+    """The Predictor, the node and `ship` all use o2o_core.checkpoint.shipped_weights_path."""
+    from pathlib import Path
+
+    import o2o_core
+    from o2o_afford_ros.models import shipped_weights
+    from o2o_core.checkpoint import SHIPPED_WEIGHTS_DIR, shipped_weights_path
+
+    assert SHIPPED_WEIGHTS_DIR == Path(o2o_core.__file__).resolve().parent / "weights"
+    assert shipped_weights_path("placement") == SHIPPED_WEIGHTS_DIR / "placement.safetensors"
+    assert shipped_weights("fitting") == shipped_weights_path("fitting")
+    with pytest.raises(ValueError):
+        shipped_weights_path("juggling")

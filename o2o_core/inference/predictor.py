@@ -169,12 +169,11 @@ class Predictor:
     @classmethod
     def default(cls, task: str, device: str = "auto", dtype: str = "fp32", **options) -> "Predictor":
         """The shipped weights ``o2o_core/weights/<task>.safetensors`` (FileNotFoundError if absent)."""
-        from o2o_core.tasks import get_task
+        from o2o_core.checkpoint import shipped_weights_path
 
-        name = get_task(task).name
-        path = Path(__file__).resolve().parent.parent / "weights" / f"{name}.safetensors"
+        path = shipped_weights_path(task)
         if not path.is_file():
-            raise FileNotFoundError(f"no shipped weights for task {name!r}: {path} does not exist; "
+            raise FileNotFoundError(f"no shipped weights for task {path.stem!r}: {path} does not exist; "
                                     f"train one with `o2o train` and pass its checkpoint instead")
         return cls.from_checkpoint(path, device=device, dtype=dtype, **options)
 

@@ -46,9 +46,11 @@ def ship(run: str | Path, dest: str | Path, report: str | Path | None = None) ->
 
 
 def main(argv=None) -> int:
+    from o2o_core.checkpoint import SHIPPED_WEIGHTS_DIR
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run", required=True, help="training run directory or checkpoint .safetensors")
-    parser.add_argument("--dest", default=str(Path(__file__).resolve().parents[1] / "weights"))
+    parser.add_argument("--dest", default=str(SHIPPED_WEIGHTS_DIR))
     parser.add_argument("--report", help="o2o eval --out report with this run's metrics")
     args = parser.parse_args(argv)
     path = ship(args.run, args.dest, args.report)
