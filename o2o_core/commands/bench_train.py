@@ -6,7 +6,7 @@ o2o_core/benchmarks/grouped_training.py).  Uses a randomly initialised network o
 
 from __future__ import annotations
 
-_METHODS = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
+from o2o_core.methods import METHODS as _METHODS
 
 
 def register(subparsers) -> None:

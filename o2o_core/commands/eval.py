@@ -16,12 +16,14 @@ import argparse
 import json
 from pathlib import Path
 
+from o2o_core.tasks import TASK_NAMES
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "eval", help="evaluate trained runs: F-score / AP per split, tables, figures",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=("placement", "fitting", "pushing", "stacking"))
+    p.add_argument("--task", choices=TASK_NAMES)
     p.add_argument("--data", help="dataset directory (DIR/<task>/<split>/shard-*.h5)")
     p.add_argument("--runs", nargs="+", help="run directories or .safetensors checkpoints")
     p.add_argument("--out", help="write the JSON report here")

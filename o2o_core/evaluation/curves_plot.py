@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from o2o_core.evaluation.records import METHODS, Records
+from o2o_core.evaluation.records import Records
+from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
 
 

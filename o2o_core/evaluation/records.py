@@ -32,13 +32,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from o2o_core.data.schema import MANIFEST_NAME
+from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import validation_points
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.training.logger import read_log
 
-#: The methods of the run, ``ours`` first (table row order).
-METHODS: tuple[str, ...] = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
 #: Files a run directory contributes to the records (never weights or optimiser state).
 RUN_FILES: tuple[str, ...] = ("log.csv", "checkpoint.json")
 #: Reports larger than this are stored gzip'd.

@@ -34,6 +34,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from ..methods import METHODS
 from ..ops import farthest_point_sample, gather_points, interpolate_features, idw_weights
 from ..tasks import get_task
 from .baselines import BoxObjectEncoder, PosNorSceneEncoder, SeedPositionBranch
@@ -42,7 +43,6 @@ from .inputs import box_center_size, check_cloud, check_object_index, check_quer
 from .pointnet2 import ObjectEncoder, SceneEncoder
 from .presets import Preset, get_preset
 
-METHODS = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
 #: Bumped when a change makes old checkpoints incompatible.
 MODEL_VERSION = 1
 

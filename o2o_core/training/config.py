@@ -27,6 +27,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from o2o_core.config_flags import option
+from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES, get_task
 
 #: Tasks whose trainer adds augmented negatives (reference: all but pushing/stacking).
@@ -35,9 +36,8 @@ AUGMENTED_NEGATIVE_TASKS: frozenset[str] = frozenset({"placement", "fitting"})
 DEFAULT_YAW_RANGE_DEG: dict[str, float] = {
     "placement": 180.0, "fitting": 180.0, "pushing": 0.0, "stacking": 180.0,
 }
-#: The trainable methods (the names of ``o2o_core.models.affordance.METHODS``, kept here so
-#: that ``o2o train --help`` needs no torch; a test keeps the two equal).
-METHOD_NAMES: tuple[str, ...] = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
+#: The trainable methods (one list for every package: o2o_core/methods.py, torch-free).
+METHOD_NAMES: tuple[str, ...] = METHODS
 PRESET_NAMES: tuple[str, ...] = ("small", "paper")
 
 
