@@ -11,7 +11,7 @@ OUT=${OUT:-runs/q-compare}
 BUDGET=${BUDGET:-1200}
 mkdir -p $SNAP/placement/train_cat_train_shape
 for f in $(ls data/placement/train_cat_train_shape/shard-*.h5 | head -${SHARDS:-60}); do ln -f $f $SNAP/placement/train_cat_train_shape/; done
-cp data/placement/train_cat_train_shape/manifest.json $SNAP/placement/train_cat_train_shape/ 2>/dev/null || true
+# (no manifest: it would list the shards left out; training reads the shards themselves)
 mkdir -p $SNAP/placement/train_cat_test_shape
 for f in data/placement/train_cat_test_shape/shard-*.h5; do ln -f $f $SNAP/placement/train_cat_test_shape/; done
 cp data/placement/train_cat_test_shape/manifest.json $SNAP/placement/train_cat_test_shape/
