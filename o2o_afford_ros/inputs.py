@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from o2o_core.boxes import box_centred
+
 from o2o_afford_ros import geometry
 from o2o_afford_ros.pointcloud2 import CloudFormatError, read_points_numpy, read_xyz
 
@@ -123,5 +125,4 @@ def orient_object(xyz: np.ndarray, to_gravity: np.ndarray, what: str = "object c
     if len(xyz) < MIN_OBJECT_POINTS:
         raise InputError("too_few_points", f"{what} has {len(xyz)} valid points; "
                                            f"at least {MIN_OBJECT_POINTS} are needed")
-    center = (xyz.max(axis=0) + xyz.min(axis=0)) / 2
-    return (xyz - center).astype(np.float32)
+    return box_centred(xyz).astype(np.float32)

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from o2o_core.boxes import box_center_and_size
+
 #: A scan point is "up-facing" when its unit normal's z component exceeds this.
 UP_NORMAL_Z = 0.95
 #: Fitting: points within this distance below the heavy object's top belong to placement.
@@ -91,13 +93,6 @@ def get_task(name: str) -> TaskSpec:
         return TASKS[name]
     except KeyError:
         raise ValueError(f"unknown task {name!r}; expected one of {', '.join(TASK_NAMES)}") from None
-
-
-def box_center_and_size(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Axis-aligned box of ``points`` [m, 3] -> (centre [3], size [3])."""
-    points = np.asarray(points)
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    return (lo + hi) / 2, hi - lo
 
 
 def place_object(task: str, object_xyz: np.ndarray, point: np.ndarray) -> np.ndarray:

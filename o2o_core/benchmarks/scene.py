@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from o2o_core.boxes import box_centred
+
 #: Camera intrinsics of the scan (``sim_datagen.camera`` defaults).
 IMAGE_SIZE = 448
 FOVY_DEG = 35.0
@@ -125,5 +127,4 @@ def mug_cloud(m: int = 1000, seed: int = 0) -> np.ndarray:
     handle = trimesh.creation.box((0.03, 0.012, 0.06))
     handle.apply_translation((0.055, 0, 0))
     pts, _ = _sample([outer, inner, handle], m, rng)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    return (pts - (lo + hi) / 2).astype(np.float32)
+    return box_centred(pts).astype(np.float32)

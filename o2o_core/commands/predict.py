@@ -128,7 +128,7 @@ def _start_box(pose, object_xyz):
     import torch
 
     from o2o_core.inference.yaw import rotate_about_z
-    from o2o_core.tasks import box_center_and_size
+    from o2o_core.boxes import box_center_and_size
 
     turned = rotate_about_z(torch.as_tensor(np.asarray(object_xyz, np.float32)),
                             torch.tensor([float(pose.yaw)]))[0].numpy()

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from o2o_core.boxes import box_center_and_size
 from o2o_core.tasks import place_object
 
 
@@ -120,7 +121,7 @@ def _object_normals(xyz):
     from o2o_core.inference.normals import estimate_normals
 
     normals = estimate_normals(xyz, sensor_origin=None)
-    centre = (xyz.max(axis=0) + xyz.min(axis=0)) / 2
+    centre, _ = box_center_and_size(xyz)
     inward = (normals * (xyz - centre)).sum(axis=1) < 0
     normals[inward] *= -1.0
     return normals
@@ -221,7 +222,7 @@ def heatmap_figure(path: str | Path, model, task: str, examples: list[dict], dev
 def transformed_object(object_xyz: np.ndarray, scale: float = 1.0, yaw_deg: float = 0.0) -> np.ndarray:
     """The acting cloud [m, 3] scaled about and rotated (about z) around its box centre."""
     obj = np.asarray(object_xyz, np.float32)
-    center = (obj.max(0) + obj.min(0)) / 2
+    center, _ = box_center_and_size(obj)
     c, s = np.cos(np.deg2rad(yaw_deg)), np.sin(np.deg2rad(yaw_deg))
     rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], np.float32)
     return ((obj - center) @ rot.T * scale).astype(np.float32)

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from o2o_core.tasks import box_center_and_size, get_task
+from o2o_core.boxes import box_center_and_size
+from o2o_core.tasks import get_task
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from o2o_core.boxes import box_center_and_size
+
 
 def yaw_grid(samples: int) -> np.ndarray:
     """[Y] float32 yaw angles 2*pi*y/Y in radians; ``samples`` >= 1."""
@@ -35,8 +37,7 @@ def rotate_about_z(object_xyz: torch.Tensor, yaws: torch.Tensor) -> torch.Tensor
     if object_xyz.dim() != 2 or object_xyz.shape[1] != 3:
         raise ValueError(f"object_xyz must have shape [m, 3], got {tuple(object_xyz.shape)}")
     yaws = yaws.to(object_xyz.device, torch.float64).reshape(-1)
-    lo, hi = object_xyz.amin(0), object_xyz.amax(0)
-    center = (lo + hi) / 2
+    center, _ = box_center_and_size(object_xyz)
     local = (object_xyz - center).double()
     c, s = torch.cos(yaws), torch.sin(yaws)
     x = c[:, None] * local[None, :, 0] - s[:, None] * local[None, :, 1]

@@ -34,12 +34,13 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from ..boxes import box_center_and_size, box_centred
 from ..methods import METHODS
 from ..ops import farthest_point_sample, gather_points, interpolate_features, idw_weights
 from ..tasks import get_task
 from .baselines import BoxObjectEncoder, PosNorSceneEncoder, SeedPositionBranch
 from .heads import Critic, ObjectKernelConv
-from .inputs import box_center_size, check_cloud, check_object_index, check_query
+from .inputs import check_cloud, check_object_index, check_query
 from .pointnet2 import ObjectEncoder, SceneEncoder
 from .presets import Preset, get_preset
 
@@ -85,18 +86,18 @@ class AffordanceModel(nn.Module):
     @staticmethod
     def scene_center(scene_xyz: torch.Tensor) -> torch.Tensor:
         """Centre used to zero-centre the scene: its box centre, [B, n, 3] -> [B, 1, 3]."""
-        return box_center_size(scene_xyz)[0].unsqueeze(1)
+        return box_center_and_size(scene_xyz)[0].unsqueeze(1)
 
     def kernel_points(self, object_xyz: torch.Tensor) -> torch.Tensor:
         """Box-centred kernel points [B, m', 3] of the object [B, m, 3] (m' = m, or 26 for b-bbox)."""
-        centred = object_xyz - box_center_size(object_xyz)[0].unsqueeze(1)
+        centred = box_centred(object_xyz)
         if isinstance(self.object_encoder, BoxObjectEncoder):
             return self.object_encoder.kernel_points(centred)
         return centred
 
     def object_offset(self, object_xyz: torch.Tensor) -> torch.Tensor:
         """Task offset r_T(O) [B, 3] from the object's box size."""
-        return get_task(self.task).start_offset(box_center_size(object_xyz)[1])
+        return get_task(self.task).start_offset(box_center_and_size(object_xyz)[1])
 
     def kernel_base(self, object_xyz: torch.Tensor) -> torch.Tensor:
         """Object kernel for a seed at the origin, ``o_j - c_box + r_T(O)``: [B, m, 3] -> [B, m', 3]."""
@@ -124,7 +125,7 @@ class AffordanceModel(nn.Module):
         m' = m, or 26 box-lattice points for b-bbox; f_o = 0 for ablated and b-3branch.
         """
         object_xyz = check_cloud("object_xyz", object_xyz)
-        return self.object_encoder(object_xyz - box_center_size(object_xyz)[0].unsqueeze(1))
+        return self.object_encoder(box_centred(object_xyz))
 
     # ------------------------------------------------------------------ correlation + critic
     def score(self, scene_xyz: torch.Tensor, scene_feats: torch.Tensor, object_xyz: torch.Tensor,

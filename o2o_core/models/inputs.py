@@ -57,8 +57,3 @@ def check_object_index(object_index, batch: int, q: int, objects: int) -> torch.
         raise ValueError(f"object_index values must lie in [0, {objects}) (the acting objects given)")
     return object_index.long()
 
-
-def box_center_size(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Axis-aligned box of each cloud: x [B, N, 3] -> (centre [B, 3], size [B, 3])."""
-    lo, hi = x.min(dim=1).values, x.max(dim=1).values
-    return (lo + hi) / 2, hi - lo

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from o2o_core.boxes import box_centred
 from o2o_core.tasks import task_masks
 
 
@@ -100,7 +101,7 @@ def write_synthetic_split(out_dir: str | Path, task: str, split: str, scans: int
                     else:
                         size = rng.uniform([0.05, 0.05, 0.05], [0.2, 0.2, 0.2])
                         obj = (rng.uniform(-0.5, 0.5, size=(m, 3)) * size).astype(np.float32)
-                        obj -= (obj.max(0) + obj.min(0)) / 2
+                        obj = box_centred(obj)
                         shared.append(obj)
                     table = np.flatnonzero(ground) if t % 2 == 0 and ground.any() else np.arange(n)
                     point = int(table[rng.integers(len(table))])

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from o2o_core.boxes import box_center_and_size
+
 ROLE_COLORS = {"body": (0.72, 0.62, 0.50), "drawer": (0.35, 0.55, 0.80), "door": (0.45, 0.72, 0.45),
                "shelf": (0.85, 0.75, 0.30), "item": (0.80, 0.45, 0.40)}
 BACKGROUND = np.array([1.0, 1.0, 1.0])
@@ -46,9 +48,8 @@ def render(meshes: list[tuple[trimesh.Trimesh, tuple]], size: int = 256, azimuth
         colors.append(np.tile(np.asarray(rgb, np.float32), (len(mesh.faces), 1)))
         normals.append(np.asarray(mesh.face_normals, np.float32))
     allv = np.concatenate([np.asarray(m.vertices) for m, _ in meshes])
-    lo, hi = allv.min(0), allv.max(0)
-    center = (lo + hi) / 2
-    radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-3)
+    center, size = box_center_and_size(allv)
+    radius = max(float(np.linalg.norm(size)) / 2, 1e-3)
     az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
     direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     eye = center + direction * radius / np.sin(np.radians(fov_deg) / 2) * 1.05

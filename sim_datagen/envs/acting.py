@@ -13,6 +13,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from o2o_core.boxes import box_center_and_size, box_centred
 from o2o_core.rotations import quat_wxyz_to_matrix, yaw_to_quat_wxyz
 from o2o_core.surface import SurfaceSampler
 
@@ -37,9 +38,7 @@ def cambase_box(asset, orientation, scale: float, cambase2world: np.ndarray):
     The centre is relative to the object's origin (translation not applied).
     """
     rot_cb = np.asarray(cambase2world, dtype=np.float64)[:3, :3].T @ _rotation(orientation)
-    pts = collision_vertices(asset, scale) @ rot_cb.T
-    lo, hi = pts.min(0), pts.max(0)
-    return (lo + hi) / 2, hi - lo
+    return box_center_and_size(collision_vertices(asset, scale) @ rot_cb.T)
 
 
 #: Per-asset surface samplers kept in memory (most recently used).
@@ -76,8 +75,7 @@ def acting_cloud(asset, orientation, scale: float, cambase2world: np.ndarray, co
     pts = _surface_sampler(asset).sample(int(count), rng)
     rot_cb = np.asarray(cambase2world, dtype=np.float64)[:3, :3].T @ _rotation(orientation)
     pts = (pts * scale) @ rot_cb.T
-    lo, hi = pts.min(0), pts.max(0)
-    return (pts - (lo + hi) / 2).astype(np.float32)
+    return box_centred(pts).astype(np.float32)
 
 
 def start_root_pose(task_spec, asset, orientation, scale: float, point_world,
