@@ -83,7 +83,7 @@ def shard_name(worker: int, k: int) -> str:
 
 
 def split_dir(out_dir, task: str, split: str):
-    """``<out>/<task>/<split>`` as a :class:`pathlib.Path`."""
+    """``<out>/<task>/<split>`` as a :class:`pathlib.Path`: the one place of the dataset layout."""
     from pathlib import Path
 
     return Path(out_dir) / task / split

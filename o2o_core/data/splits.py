@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from o2o_core.categories import SPLITS
+from o2o_core.data.schema import split_dir
 from o2o_core.tasks import get_task
 
 TRAIN_SPLIT = "train_cat_train_shape"
@@ -22,7 +23,7 @@ def split_path(data_dir: str | Path, task: str, split: str, required: bool = Tru
     data_dir = Path(data_dir)
     if not data_dir.exists():
         raise FileNotFoundError(f"data directory {data_dir} does not exist")
-    path = data_dir / task / split
+    path = split_dir(data_dir, task, split)
     if path.is_dir() and any(path.glob("shard-*.h5")):
         return path
     if required:

@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from o2o_core.data.schema import MANIFEST_NAME
+from o2o_core.data.schema import MANIFEST_NAME, split_dir
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import validation_points
@@ -88,7 +88,7 @@ class Records:
             sources += [(self.eval_data, s, "evaluation") for s in EVAL_SPLITS]
         out = []
         for root, split, use in sources:
-            path = root / task / split / MANIFEST_NAME
+            path = split_dir(root, task, split) / MANIFEST_NAME
             if path.is_file():
                 out.append((use, split, json.loads(path.read_text())))
         return out
@@ -205,9 +205,10 @@ def copy_records(data: Path, eval_data: Path, runs: Path, out: Path, tasks=TASK_
         for src_root, dest_root, splits in ((data, out / "data", (TRAIN_SPLIT, *EVAL_SPLITS)),
                                             (eval_data, out / "data-eval", EVAL_SPLITS)):
             for split in splits:
-                src = src_root / task / split / MANIFEST_NAME
-                if src.is_file() and _copy(src, dest_root / task / split / MANIFEST_NAME):
-                    changed.append(dest_root / task / split / MANIFEST_NAME)
+                src = split_dir(src_root, task, split) / MANIFEST_NAME
+                dest = split_dir(dest_root, task, split) / MANIFEST_NAME
+                if src.is_file() and _copy(src, dest):
+                    changed.append(dest)
         for method in METHODS:
             for name in RUN_FILES:
                 src, dest = runs / f"{task}-{method}" / name, out / "runs" / f"{task}-{method}" / name

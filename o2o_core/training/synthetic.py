@@ -79,10 +79,10 @@ def write_synthetic_split(out_dir: str | Path, task: str, split: str, scans: int
     ``objects_per_scan`` None gives every trial its own acting object (as ``o2o datagen``
     does); K makes the trials of a scan cycle through K objects (identical clouds), to
     measure what shared acting objects would save."""
-    from o2o_core.data import ShardWriter, shard_name, summarize_split, write_manifest
+    from o2o_core.data import ShardWriter, shard_name, split_dir as split_dir_of, summarize_split, write_manifest
 
     rng = np.random.default_rng(seed)
-    split_dir = Path(out_dir) / task / split
+    split_dir = split_dir_of(out_dir, task, split)
     per_shard = np.diff(np.linspace(0, scans, shards + 1).astype(int))
     for k, shard_scans in enumerate(per_shard):
         trials = positives = 0
