@@ -108,6 +108,29 @@ def test_cli_bad_input_exits_2_with_one_line():
     assert r.returncode == 2 and r.stdout.strip().count("\n") == 0 and "trials" in r.stdout + r.stderr
     r = _cli("--task", "placement", "--split", "test_cat", "--trials", "3", "--env-config", "[1]")
     assert r.returncode == 2 and "JSON object" in r.stdout + r.stderr
+    r = _cli("--task", "placement", "--split", "test_cat", "--trials", "3", "--image-size", "4")
+    assert r.returncode == 2 and "--image-size" in r.stdout + r.stderr
+
+
+def test_audit_and_datagen_take_their_scan_flags_from_one_home():
+    """Same defaults as GenerationConfig and the camera; a changed default there changes both."""
+    from o2o_core import cli
+    from sim_datagen.camera import Camera
+    from sim_datagen.commands._args import camera_from_args
+    from sim_datagen.generation.plan import GenerationConfig
+
+    parser = cli.build_parser()
+    base = ["--task", "placement", "--split", "test_cat", "--trials", "3"]
+    audit = parser.parse_args(["audit", *base])
+    datagen = parser.parse_args(["datagen", *base, "--out", "x"])
+    generation = GenerationConfig(task="placement", split="test_cat", trials=3, out="x")
+    camera = Camera()
+    for args in (audit, datagen):
+        assert (args.points, args.object_points) == (generation.n_points, generation.object_points)
+        assert camera_from_args(args, "open3d") == {"backend": "open3d", "distance": camera.distance,
+                                                     "width": camera.intrinsics.width,
+                                                     "height": camera.intrinsics.height}
+    assert AuditConfig(task="placement", split="test_cat", trials=3).n_points == generation.n_points
 
 
 # ------------------------------------------------------------------ the real environments

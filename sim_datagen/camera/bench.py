@@ -24,6 +24,8 @@ import time
 
 import numpy as np
 
+from sim_datagen.camera.intrinsics import DEFAULT_IMAGE_SIZE
+
 
 def bench_scene():
     """[(trimesh, label)] of the benchmark scene (world frame, z up, metres)."""
@@ -44,7 +46,7 @@ def _timed(fn, *args) -> float:
     return time.perf_counter() - start
 
 
-def run(repeats: int = 7, size: int = 448, points: int = 10000, seed: int = 0) -> dict:
+def run(repeats: int = 7, size: int = DEFAULT_IMAGE_SIZE, points: int = 10000, seed: int = 0) -> dict:
     """Benchmark both backends -> the result dict (see the module docstring)."""
     from o2o_core.cpu_features import cpu_features
     from sim_datagen.camera import Camera
@@ -82,7 +84,7 @@ def run(repeats: int = 7, size: int = 448, points: int = 10000, seed: int = 0) -
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sim_datagen.camera.bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=7, help="timed viewpoints per backend (median)")
-    parser.add_argument("--size", type=int, default=448, help="image width = height in pixels")
+    parser.add_argument("--size", type=int, default=DEFAULT_IMAGE_SIZE, help="image width = height in pixels")
     parser.add_argument("--points", type=int, default=10000, help="points per scan after FPS")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .downsample import farthest_point_indices
-from .intrinsics import DepthImage, Intrinsics
+from .intrinsics import DEFAULT_IMAGE_SIZE, DepthImage, Intrinsics
 from .pose import ALTITUDE_RANGE_DEG, CameraPose, sample_spherical_pose, transform_directions, transform_points
 
 DEFAULT_DISTANCE = 4.0
@@ -72,8 +72,8 @@ class Camera:
             even spread at a fraction of the cost).  0 = FPS over every valid pixel.
     """
 
-    def __init__(self, backend: str = "open3d", width: int = 448, height: int = 448, fovy_deg: float = 35.0,
-                 near: float = 0.1, far: float = 100.0, distance: float = DEFAULT_DISTANCE,
+    def __init__(self, backend: str = "open3d", width: int = DEFAULT_IMAGE_SIZE, height: int = DEFAULT_IMAGE_SIZE,
+                 fovy_deg: float = 35.0, near: float = 0.1, far: float = 100.0, distance: float = DEFAULT_DISTANCE,
                  altitude_range_deg=ALTITUDE_RANGE_DEG, fps_pool: int = 4):
         if backend not in BACKENDS:
             raise ValueError(f"unknown camera backend {backend!r}; expected one of {', '.join(BACKENDS)}")

@@ -8,6 +8,9 @@ import functools
 
 import numpy as np
 
+#: Image width = height in pixels of every scan unless told otherwise (the paper's 448).
+DEFAULT_IMAGE_SIZE = 448
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -17,8 +20,8 @@ class Intrinsics:
     ``near``/``far`` clip depth (metres, measured along the optical axis).
     """
 
-    width: int = 448
-    height: int = 448
+    width: int = DEFAULT_IMAGE_SIZE
+    height: int = DEFAULT_IMAGE_SIZE
     fovy_deg: float = 35.0
     near: float = 0.1
     far: float = 100.0

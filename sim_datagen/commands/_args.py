@@ -19,6 +19,34 @@ def parse_env_config(text: str) -> dict:
     return env_config
 
 
+def add_scan_flags(flags) -> None:
+    """The scan's flags of ``o2o datagen`` and ``o2o audit`` on a :class:`ConfigFlags` table:
+    ``--points`` and ``--object-points`` (GenerationConfig's fields, their defaults and help),
+    ``--image-size`` and ``--camera-distance`` (the camera's defaults)."""
+    from sim_datagen.camera.camera import DEFAULT_DISTANCE
+    from sim_datagen.camera.intrinsics import DEFAULT_IMAGE_SIZE
+    from sim_datagen.generation.plan import GenerationConfig
+
+    flags.add_fields(GenerationConfig, "n_points", "object_points")
+    flags.add_argument("--image-size", type=int, default=DEFAULT_IMAGE_SIZE,
+                       help="camera image width = height in pixels (default %(default)s)")
+    flags.add_argument("--camera-distance", type=float, default=DEFAULT_DISTANCE,
+                       help="metres from the scene centre (default %(default)g)")
+
+
+def camera_from_args(args, backend: str) -> dict:
+    """The camera dict of GenerationConfig / AuditConfig from :func:`add_scan_flags`' flags.
+
+    Raises ValueError on an image smaller than 8 x 8 pixels or a distance <= 0.
+    """
+    if args.image_size < 8:
+        raise ValueError(f"--image-size must be >= 8, got {args.image_size}")
+    if not args.camera_distance > 0:
+        raise ValueError(f"--camera-distance must be > 0, got {args.camera_distance}")
+    return {"backend": backend, "distance": args.camera_distance,
+            "width": args.image_size, "height": args.image_size}
+
+
 def add_catalog_arguments(parser) -> None:
     """``--catalog FILE_OR_DIR`` and ``--procedural/--no-procedural`` (``o2o datagen``, ``o2o audit``)."""
     import argparse

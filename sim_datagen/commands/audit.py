@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 
-from sim_datagen.commands._args import add_catalog_arguments, catalog_from_args, parse_env_config
+from o2o_core.config_flags import ConfigFlags
+from sim_datagen.commands._args import (add_catalog_arguments, add_scan_flags, camera_from_args, catalog_from_args,
+                                        parse_env_config)
 
 
 def register(subparsers) -> None:
@@ -23,9 +25,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, help="write every trial's record and the result to DIR/audit-<task>-<split>-seed<K>.json")
     p.add_argument("--trials-per-scene", type=int, default=10,
                    help="trials sampled from one built and scanned scene (default 10)")
-    p.add_argument("--points", type=int, default=10000, help="scan points after FPS (default 10000)")
-    p.add_argument("--object-points", type=int, default=1000, help="acting-object cloud size (default 1000)")
-    p.add_argument("--image-size", type=int, default=448, help="camera image width = height (default 448)")
+    add_scan_flags(ConfigFlags(p))
     p.add_argument("--env-config", default="{}",
                    help="JSON dict of task-environment options for both paths (not the audit's own "
                         "rebuild_per_trial / reference_mode / use_sleep)")
@@ -46,12 +46,9 @@ def run(args) -> int:
     from sim_datagen.generation.plan import DEFAULT_ENV_FACTORY
 
     env_config = parse_env_config(args.env_config)
-    if args.image_size < 8:
-        raise ValueError(f"--image-size must be >= 8, got {args.image_size}")
     cfg = AuditConfig(task=args.task, split=args.split, trials=args.trials, seed=args.seed, workers=args.workers,
                       trials_per_scene=args.trials_per_scene, n_points=args.points,
-                      object_points=args.object_points,
-                      camera={"backend": "open3d", "width": args.image_size, "height": args.image_size},
+                      object_points=args.object_points, camera=camera_from_args(args, "open3d"),
                       env_config=env_config, env_factory=args.env_factory or DEFAULT_ENV_FACTORY,
                       max_disagreements=args.max_disagreements, only_jobs=args.job).validate()
     cfg.catalog = catalog_from_args(args, "audit")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 
 from o2o_core.config_flags import ConfigFlags, field_values, resolve
-from sim_datagen.commands._args import add_catalog_arguments, catalog_from_args, parse_env_config
+from sim_datagen.commands._args import (add_catalog_arguments, add_scan_flags, camera_from_args, catalog_from_args,
+                                        parse_env_config)
 
 
 def register(subparsers) -> None:
@@ -20,13 +21,9 @@ def register(subparsers) -> None:
     flags.add_fields(GenerationConfig, "task", "split", "trials", "out", "workers")
     p.add_argument("--backend", default="local", help="local (processes) | ray")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster instead of starting a local one")
-    flags.add_fields(GenerationConfig, "seed", "trials_per_shard", "trials_per_scene", "n_points", "object_points")
-    # the camera dict of GenerationConfig, one flag per entry
+    flags.add_fields(GenerationConfig, "seed", "trials_per_shard", "trials_per_scene")
+    add_scan_flags(flags)
     flags.add_argument("--camera", default="open3d", help="camera backend: open3d (CPU) | sapien (Vulkan)")
-    flags.add_argument("--image-size", type=int, default=448,
-                       help="camera image width = height in pixels (default %(default)s)")
-    flags.add_argument("--camera-distance", type=float, default=4.0,
-                       help="metres from the scene centre (default %(default)g)")
     p.add_argument("--env-config", default="{}", help="JSON dict of task-environment options")
     flags.add_fields(GenerationConfig, "env_factory")
     add_catalog_arguments(p)
@@ -65,9 +62,7 @@ def build_config(args):
     fields["trials"] = 1 if args.trials is None else args.trials
     fields["out"] = "." if args.out is None else args.out
     fields["env_factory"] = fields["env_factory"] or DEFAULT_ENV_FACTORY
-    camera = {"backend": args.camera, "distance": args.camera_distance,
-              "width": args.image_size, "height": args.image_size}
-    return GenerationConfig(**fields, camera=camera, env_config=env_config).validate()
+    return GenerationConfig(**fields, camera=camera_from_args(args, args.camera), env_config=env_config).validate()
 
 
 def run(args) -> int:

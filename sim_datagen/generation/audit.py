@@ -37,7 +37,7 @@ from o2o_core.categories import SPLITS
 from o2o_core.tasks import TASK_NAMES
 
 from .pilot import wilson_interval
-from .plan import DEFAULT_ENV_FACTORY
+from .plan import DEFAULT_ENV_FACTORY, DEFAULT_OBJECT_POINTS, DEFAULT_SCAN_POINTS
 from .scenes import next_scene
 
 #: Env options of the slow, reference-faithful path (added to the fast path's options).
@@ -54,8 +54,8 @@ class AuditConfig:
     seed: int = 0
     workers: int = 1
     trials_per_scene: int = 10
-    n_points: int = 10000
-    object_points: int = 1000
+    n_points: int = DEFAULT_SCAN_POINTS
+    object_points: int = DEFAULT_OBJECT_POINTS
     camera: dict = field(default_factory=lambda: {"backend": "open3d"})
     env_config: dict = field(default_factory=dict)     # applied to both paths
     env_factory: str = DEFAULT_ENV_FACTORY

@@ -33,6 +33,8 @@ from o2o_core.tasks import TASK_NAMES
 GENERATOR_VERSION = "sim_datagen-gen/1"
 PLAN_NAME = "plan.json"
 DEFAULT_ENV_FACTORY = "sim_datagen.generation.shard_worker:make_default_env"
+DEFAULT_SCAN_POINTS = 10000        # scan points after FPS, n (the paper's 10 000)
+DEFAULT_OBJECT_POINTS = 1000       # acting-object cloud size, m (the paper's 1 000)
 
 
 @dataclass
@@ -53,8 +55,8 @@ class GenerationConfig:
                                              "worker loses at most its shard")
     trials_per_scene: int = option(50, help="trials simulated from one built, settled and scanned scene "
                                             "(default %(default)s)")
-    n_points: int = option(10000, flag="--points", help="scan points after FPS, n (default %(default)s)")
-    object_points: int = option(1000, help="acting-object cloud size, m (default %(default)s)")
+    n_points: int = option(DEFAULT_SCAN_POINTS, flag="--points", help="scan points after FPS, n (default %(default)s)")
+    object_points: int = option(DEFAULT_OBJECT_POINTS, help="acting-object cloud size, m (default %(default)s)")
     camera: dict = field(default_factory=lambda: {"backend": "open3d"})
     env_config: dict = field(default_factory=dict)
     env_factory: str = option(DEFAULT_ENV_FACTORY, help="module:function building a custom environment "
