@@ -23,13 +23,13 @@ import numpy as np
 
 from o2o_core.checkpoint import FORMAT, FORMAT_VERSION
 from o2o_core.data.manifest import write_manifest
+from o2o_core.data.splits import EVAL_SPLITS
+from o2o_core.methods import METHODS
 from o2o_core.metrics import binary_metrics
 from o2o_core.training.logger import TrainLogger
 
-METHODS = ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated")
 STOPS = {"placement": 600, "fitting": 900}
 VAL_EVERY, LOG_EVERY = 100, 50
-EVAL_SPLITS = ("train_cat_test_shape", "test_cat")
 #: Score noise per method (smaller: better AP); ablated beats the baselines on purpose.
 NOISE = {"ours": 0.45, "b-posnor": 1.2, "b-bbox": 0.9, "b-3branch": 1.5, "ablated": 0.6}
 

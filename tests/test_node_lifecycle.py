@@ -23,6 +23,8 @@ rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("lifecycle_msgs.srv")
 pytest.importorskip("o2o_afford_msgs.msg")
 
+from node_process import node_client, node_command, node_process, seeded_checkpoint  # noqa: E402
+
 DOMAIN = random.Random(os.getpid() + 7).randint(101, 200)
 NAMESPACE = f"/t_life_{os.getpid()}"
 BAD_WEIGHTS = "/nonexistent/weights-for-the-lifecycle-test.safetensors"
@@ -45,44 +47,26 @@ def _scene(rng, n=1500):
 
 @pytest.fixture(scope="module")
 def weights(tmp_path_factory):
-    import torch
-
-    from o2o_core.checkpoint import save_checkpoint
-    from o2o_core.models import build_model
-
-    torch.manual_seed(0)
-    path, _ = save_checkpoint(tmp_path_factory.mktemp("weights") / "placement",
-                              build_model("ours", "small", "placement"), {"note": "seeded, untrained (test)"})
-    return str(path)
+    return seeded_checkpoint(tmp_path_factory.mktemp("weights"), "placement")
 
 
 @pytest.fixture(scope="module")
 def node(tmp_path_factory):
     """(process, log path) of a lifecycle node started with a weights path that does not exist."""
     log_path = tmp_path_factory.mktemp("lifecycle") / "node.log"
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), PYTHONUNBUFFERED="1",
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    cmd = [_executable(), "--ros-args", "-r", f"__ns:={NAMESPACE}", "-p", f"weights:={BAD_WEIGHTS}",
-           "-p", "device:=cpu", "-p", "max_scene_points:=1200", "-p", "diagnostics_period_s:=0.2",
-           "-p", "warn_throttle_s:=0.0"]
-    with open(log_path, "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-    yield proc, log_path
-    if proc.poll() is None:
-        proc.kill()
-        proc.wait()
+    cmd = node_command(NAMESPACE, f"weights:={BAD_WEIGHTS}", "device:=cpu", "max_scene_points:=1200",
+                       "diagnostics_period_s:=0.2", "warn_throttle_s:=0.0", executable=_executable())
+    with node_process(cmd, log_path, DOMAIN) as proc:
+        yield proc, log_path
 
 
 @pytest.fixture(scope="module")
 def client(node):
-    from o2o_afford_ros.client import AffordanceClient
+    def lifecycle_up(c, timeout):
+        return c.lifecycle_state(timeout=timeout) is not None
 
-    c = AffordanceClient(NAMESPACE, node_name="lifecycle_test_client", domain_id=DOMAIN)
-    if c.lifecycle_state(timeout=90.0) is None:
-        c.close()
-        pytest.fail(f"lifecycle node did not come up:\n{node[1].read_text()[-3000:]}")
-    yield c
-    c.close()
+    with node_client(NAMESPACE, "lifecycle_test_client", DOMAIN, node[1], ready=lifecycle_up) as c:
+        yield c
 
 
 def _diagnostics_after(client, predicate, timeout=10.0) -> dict:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import random
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +20,7 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("o2o_afford_msgs.msg")
 
+from node_process import node_client, node_command, node_env, node_process  # noqa: E402
 from o2o_afford_ros import pointcloud2 as pc2  # noqa: E402
 from o2o_core.io.mesh import mesh_cloud  # noqa: E402
 
@@ -57,35 +57,20 @@ def files(tmp_path_factory):
             "broken": str(root / "broken.obj"), "root": root}
 
 
-def _node_cmd(files, *extra):
-    return [sys.executable, str(ROOT / "scripts" / "affordance_node"), "--ros-args",
-            "-r", f"__ns:={NAMESPACE}", "-p", f"weights:={files['weights']}", "-p", "device:=cpu",
-            "-p", "warn_throttle_s:=0.0", *extra]
+def _node_cmd(files, *params):
+    return node_command(NAMESPACE, f"weights:={files['weights']}", "device:=cpu", "warn_throttle_s:=0.0",
+                        *params)
 
 
 @pytest.fixture(scope="module")
 def client(files):
-    from o2o_afford_ros.client import AffordanceClient
-
     log_path = files["root"] / "node.log"
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), PYTHONUNBUFFERED="1",
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     frame = "[" + ", ".join(str(v) for v in FRAME) + "]"
-    cmd = _node_cmd(files, "-p", f"object_mesh:={files['mug']}", "-p", f"object_mesh_scale:={SCALE}",
-                    "-p", f"object_mesh_frame:={frame}")
-    with open(log_path, "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-    c = AffordanceClient(NAMESPACE, node_name="mesh_client", domain_id=DOMAIN)
-    try:
-        if not c.wait_for_node(90.0):
-            pytest.fail(f"node did not come up:\n{log_path.read_text()[-3000:]}")
+    cmd = _node_cmd(files, f"object_mesh:={files['mug']}", f"object_mesh_scale:={SCALE}",
+                    f"object_mesh_frame:={frame}")
+    with node_process(cmd, log_path, DOMAIN), node_client(NAMESPACE, "mesh_client", DOMAIN, log_path) as c:
         c.log_path = log_path
         yield c
-    finally:
-        c.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 def _heat(client, scene) -> np.ndarray:
@@ -142,8 +127,8 @@ def test_bad_mesh_is_rejected_with_a_reason(client, files, key, fragment):
 
 
 def test_bad_mesh_at_start_up_stops_the_node_with_one_clear_line(files):
-    run = subprocess.run(_node_cmd(files, "-p", f"object_mesh:={files['broken']}"), capture_output=True,
-                         text=True, timeout=120, env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN)))
+    run = subprocess.run(_node_cmd(files, f"object_mesh:={files['broken']}"), capture_output=True,
+                         text=True, timeout=120, env=node_env(DOMAIN))
     assert run.returncode == 2, run.stderr[-2000:]
     assert "cannot load object_mesh" in run.stderr and "broken.obj" in run.stderr
     assert "Traceback" not in run.stderr

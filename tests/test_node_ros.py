@@ -24,6 +24,7 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("o2o_afford_msgs.msg")
 
+from node_process import node_client, node_command, node_process, seeded_checkpoint  # noqa: E402
 from o2o_afford_ros import pointcloud2 as pc2  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,49 +46,24 @@ def table_scene(rng, n=N_SCENE):
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory):
-    import torch
-
-    from o2o_core.checkpoint import save_checkpoint
-    from o2o_core.models import build_model
-
     out = tmp_path_factory.mktemp("weights")
-    paths = {}
-    for seed, task in enumerate(("placement", "fitting")):
-        torch.manual_seed(seed)
-        model = build_model("ours", "small", task)
-        weights, _ = save_checkpoint(out / task, model, {"note": "seeded, untrained (test)"})
-        paths[task] = str(weights)
-    return paths
+    return {task: seeded_checkpoint(out, task, seed) for seed, task in enumerate(("placement", "fitting"))}
 
 
 @pytest.fixture(scope="module")
 def node(checkpoints, tmp_path_factory):
     """(process, log path) of a node under NAMESPACE in DOMAIN."""
     log_path = tmp_path_factory.mktemp("node") / "node.log"
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), PYTHONUNBUFFERED="1",
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    cmd = [sys.executable, str(ROOT / "scripts" / "affordance_node"), "--ros-args",
-           "-r", f"__ns:={NAMESPACE}", "-p", f"weights:={checkpoints['placement']}",
-           "-p", "warn_throttle_s:=0.0", "-p", "max_input_points:=20000", "-p", "top_k:=4",
-           "-p", "device:=cpu", "-p", "max_scene_points:=1200"]
-    with open(log_path, "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-    yield proc, log_path
-    if proc.poll() is None:
-        proc.kill()
-        proc.wait()
+    cmd = node_command(NAMESPACE, f"weights:={checkpoints['placement']}", "warn_throttle_s:=0.0",
+                       "max_input_points:=20000", "top_k:=4", "device:=cpu", "max_scene_points:=1200")
+    with node_process(cmd, log_path, DOMAIN) as proc:
+        yield proc, log_path
 
 
 @pytest.fixture(scope="module")
 def client(node):
-    from o2o_afford_ros.client import AffordanceClient
-
-    c = AffordanceClient(NAMESPACE, node_name="test_client", domain_id=DOMAIN)
-    if not c.wait_for_node(90.0):
-        c.close()
-        pytest.fail(f"node did not come up:\n{node[1].read_text()[-3000:]}")
-    yield c
-    c.close()
+    with node_client(NAMESPACE, "test_client", DOMAIN, node[1]) as c:
+        yield c
 
 
 def wait_log(client, log_path: Path, text: str, timeout: float = 20.0) -> bool:
