@@ -30,16 +30,16 @@ class AffordanceClient:
                  node_under_test: str = "affordance_node", keep: int = 64,
                  domain_id: int | None = None):
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseArray
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseArray
-        from o2o_afford_msgs.msg import AffordanceResult
-        from o2o_afford_msgs.srv import PredictAffordance
         from sensor_msgs.msg import PointCloud2
         from visualization_msgs.msg import MarkerArray
+
+        from o2o_afford_msgs.msg import AffordanceResult
+        from o2o_afford_msgs.srv import PredictAffordance
 
         self.context = rclpy.Context()
         rclpy.init(args=[], context=self.context, domain_id=domain_id)

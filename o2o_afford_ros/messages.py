@@ -44,6 +44,7 @@ def pose_array(header, suggestions: list[Suggestion]):
 def pose_suggestion(s: Suggestion):
     """o2o_afford_msgs/PoseSuggestion from one :class:`Suggestion`."""
     from geometry_msgs.msg import Point
+
     from o2o_afford_msgs.msg import PoseSuggestion
 
     cx, cy, cz = (float(v) for v in s.contact_point)

@@ -22,19 +22,24 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
-from o2o_afford_msgs.msg import AffordanceResult
-from o2o_afford_msgs.srv import PredictAffordance
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
 from rclpy.service import Service
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
+from o2o_afford_msgs.msg import AffordanceResult
+from o2o_afford_msgs.srv import PredictAffordance
 from o2o_afford_ros import geometry, markers, messages
 from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array
 from o2o_afford_ros.inputs import InputError, decode_object, decode_scene, orient_object

@@ -166,8 +166,12 @@ def validate(name: str, value: Any) -> str | None:
 
 def descriptor(spec: ParamSpec):
     """The rcl_interfaces ParameterDescriptor of ``spec`` (ranges, read-only, constraints)."""
-    from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                    ParameterType)
+    from rcl_interfaces.msg import (
+        FloatingPointRange,
+        IntegerRange,
+        ParameterDescriptor,
+        ParameterType,
+    )
 
     types = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
              float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,

@@ -86,7 +86,7 @@ def save_checkpoint(path_stem, model: torch.nn.Module, extra: dict | None = None
         "weights_file": weights.name, "weights_sha256": _sha256(weights),
         "num_parameters": int(sum(p.numel() for p in model.parameters())),
         "torch_version": torch.__version__,
-        "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "data_digest": extra_json.get("data_digest"), "extra": extra_json,
     }
     meta_path.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")

@@ -24,9 +24,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import typing
+from collections.abc import Callable
 from dataclasses import MISSING, dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 #: The key of a field's metadata that holds its :class:`FlagSpec`.
 METADATA_KEY = "flag"

@@ -68,8 +68,8 @@ def _checkpoint(run: Path, task: str, method: str, stop: int, threads: int, thre
                                                      "threads": thread_flag, "val_size": 64},
                       "hardware": {"device": "cpu", "threads": threads}, "source": {"commit": "abc", "dirty": False}}}
     run.joinpath("checkpoint.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-    for junk in ("checkpoint.safetensors", "train_state.pt", "checkpoints/step-%07d.safetensors" % stop,
-                 "checkpoints/step-%07d.json" % stop, "tb/events.out.tfevents.1"):
+    for junk in ("checkpoint.safetensors", "train_state.pt", f"checkpoints/step-{stop:07d}.safetensors",
+                 f"checkpoints/step-{stop:07d}.json", "tb/events.out.tfevents.1"):
         path = run / junk
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(b"\0" * 256)

@@ -54,8 +54,7 @@ def resolved_parameters(*ros_args: str) -> dict:
 
 
 def test_package_is_in_the_venv_ament_index():
-    from ament_index_python.packages import (get_package_prefix,
-                                             get_package_share_directory)
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
     assert Path(get_package_prefix(PACKAGE)).resolve() == Path(sys.prefix).resolve()
     share = Path(get_package_share_directory(PACKAGE))

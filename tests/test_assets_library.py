@@ -8,8 +8,15 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from o2o_core.categories import (ALL_CATEGORIES, HEAVY_CATEGORIES, ITEM_CATEGORIES, SPLITS, TEST_CATEGORIES,
-                                 categories_for_split, shape_split)
+from o2o_core.categories import (
+    ALL_CATEGORIES,
+    HEAVY_CATEGORIES,
+    ITEM_CATEGORIES,
+    SPLITS,
+    TEST_CATEGORIES,
+    categories_for_split,
+    shape_split,
+)
 from sim_datagen.assets import AssetLibrary, PartInfo
 from sim_datagen.assets.export import export_asset
 

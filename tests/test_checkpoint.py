@@ -6,7 +6,12 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from o2o_core.checkpoint import CheckpointError, load_checkpoint, read_checkpoint_meta, save_checkpoint
+from o2o_core.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    read_checkpoint_meta,
+    save_checkpoint,
+)
 from o2o_core.models import build_model
 
 #: Checkpoints of the few-point ``tiny_preset`` model (tests/conftest.py), one torch thread.

@@ -13,7 +13,7 @@ import pytest
 
 from o2o_core.commands import train
 from o2o_core.config_flags import ConfigFlags, field_values, flag_fields, option, resolve
-from o2o_core.training.config import AugmentConfig, METHOD_NAMES, TrainConfig
+from o2o_core.training.config import METHOD_NAMES, AugmentConfig, TrainConfig
 
 REQUIRED = ["--data", "d", "--out", "o"]
 

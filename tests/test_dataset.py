@@ -7,8 +7,15 @@ import h5py
 import numpy as np
 import pytest
 
-from o2o_core.data import ShardWriter, TrialDataset, read_manifest, shard_name, summarize_split, write_manifest
-from o2o_core.data import schema
+from o2o_core.data import (
+    ShardWriter,
+    TrialDataset,
+    read_manifest,
+    schema,
+    shard_name,
+    summarize_split,
+    write_manifest,
+)
 
 
 def _write_shard(path, rng, n=64, m=16, scans=3, trials_per_scan=4, task="placement"):

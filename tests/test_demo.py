@@ -19,7 +19,7 @@ pytestmark = pytest.mark.ros
 pytest.importorskip("rclpy")
 pytest.importorskip("o2o_afford_msgs.msg")
 
-from o2o_afford_ros import demo_scenes  # noqa: E402
+from o2o_afford_ros import demo_scenes
 
 
 @pytest.fixture(scope="module")

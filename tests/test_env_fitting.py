@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from sim_datagen.envs import LABEL_HEAVY, LABEL_PART, SceneInstance, make_env
-
 from env_small_run import small_run
 from fitting_cases import drawer_open_scene, on_drawer
+
+from sim_datagen.envs import LABEL_HEAVY, LABEL_PART, SceneInstance, make_env
 
 SPLIT = "train_cat_train_shape"
 

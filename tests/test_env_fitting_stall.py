@@ -5,10 +5,9 @@ agrees); freely closing parts, from every open degree, never look stalled; skipp
 drop test's steps after everything sleeps changes no pose."""
 
 import pytest
+from fitting_cases import drawer_open_scene, on_drawer
 
 from sim_datagen.envs import make_env
-
-from fitting_cases import drawer_open_scene, on_drawer
 
 NO_SHORT = {"close_stall_short_steps": 10**6}     # only the 2000-step aligned windows
 

@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
+from env_small_run import small_run
 
 from sim_datagen.envs import LABEL_CLUTTER, LABEL_HEAVY, SceneInstance, make_env
 from sim_datagen.envs.heavy import hold_joints
 from sim_datagen.physics import entity_world_meshes
-
-from env_small_run import small_run
 
 SPLIT = "train_cat_train_shape"
 

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
+from env_small_run import small_run
 
 from sim_datagen.envs import LABEL_ITEM, SceneInstance, make_env
 from sim_datagen.physics import entity_world_meshes
-
-from env_small_run import small_run
 
 SPLIT = "train_cat_train_shape"
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import sapien
 
-from sim_datagen.envs import SceneInstance, make_env
 from o2o_core.rotations import quat_wxyz_to_matrix
+from sim_datagen.envs import SceneInstance, make_env
 from sim_datagen.envs.checks import rigid_component, tilt_cos
 from sim_datagen.envs.pushing import _entity_collision_vertices
 from sim_datagen.envs.upright import UprightBound

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from o2o_core.evaluation.figures import heatmap_figure, sensitivity_figure, spread_heat, top_marks
-from o2o_core.benchmarks.scene import mug_cloud, table_scan
 from o2o_core.benchmarks.inference import TINY
+from o2o_core.benchmarks.scene import mug_cloud, table_scan
+from o2o_core.evaluation.figures import heatmap_figure, sensitivity_figure, spread_heat, top_marks
 
 
 @pytest.fixture(scope="module")

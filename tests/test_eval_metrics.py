@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from o2o_core.metrics import average_precision, binary_metrics, confusion, f_score
 from o2o_core.evaluation.report import data_table, markdown_table, ours_beats_baselines
+from o2o_core.metrics import average_precision, binary_metrics, confusion, f_score
 
 
 def reference_ap(scores, labels):

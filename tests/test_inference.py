@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from o2o_core.inference import Predictor
-from o2o_core.benchmarks.scene import mug_cloud, table_scan
 from o2o_core.benchmarks.inference import TINY
 from o2o_core.benchmarks.random_model import calibrate_logits, randomised_model
+from o2o_core.benchmarks.scene import mug_cloud, table_scan
+from o2o_core.inference import Predictor
 from o2o_core.inference.yaw import rotate_about_z, yaw_grid
 
 

@@ -6,7 +6,12 @@ import torch
 from o2o_core.models import METHODS, PRESETS, Preset, build_model
 from o2o_core.models.baselines import BoxObjectEncoder, PosNorSceneEncoder, SeedPositionBranch
 from o2o_core.models.heads import Critic, ObjectKernelConv
-from o2o_core.models.pointnet2 import FeaturePropagation, ObjectEncoder, SceneEncoder, SetAbstraction
+from o2o_core.models.pointnet2 import (
+    FeaturePropagation,
+    ObjectEncoder,
+    SceneEncoder,
+    SetAbstraction,
+)
 
 #: Model tests use the few-point ``tiny_preset`` (tests/conftest.py) and one torch thread.
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

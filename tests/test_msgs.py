@@ -119,6 +119,7 @@ def test_interface_definitions_are_installed_in_the_ament_index():
 
 def test_affordance_result_crosses_processes_intact(tmp_path):
     from rclpy.serialization import deserialize_message
+
     from o2o_afford_msgs.msg import AffordanceResult
 
     topic, out, seed = _unique("result"), tmp_path / "received.cdr", 7
@@ -143,6 +144,7 @@ def test_affordance_result_crosses_processes_intact(tmp_path):
 
 def test_predict_service_call_crosses_processes(tmp_path):
     import rclpy
+
     from o2o_afford_msgs.srv import PredictAffordance
 
     service = _unique("predict")

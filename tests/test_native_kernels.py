@@ -183,10 +183,10 @@ def test_disabled_or_unbuildable_kernels_fall_back_with_a_clear_reason(monkeypat
 
 
 def test_predictor_without_native_kernels_uses_the_kdtree(monkeypatch):
-    from o2o_core.inference import Predictor
     from o2o_core.benchmarks.inference import TINY, _knn_used
-    from o2o_core.benchmarks.scene import mug_cloud, table_scan
     from o2o_core.benchmarks.random_model import randomised_model
+    from o2o_core.benchmarks.scene import mug_cloud, table_scan
+    from o2o_core.inference import Predictor
 
     monkeypatch.setattr(native, "_loaded", {"lib": None, "why": "disabled for this test"})
     xyz, normals = table_scan(TINY.n_scene, items=2, seed=2, dense=30000)

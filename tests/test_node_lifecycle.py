@@ -23,7 +23,7 @@ rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("lifecycle_msgs.srv")
 pytest.importorskip("o2o_afford_msgs.msg")
 
-from node_process import node_client, node_command, node_process, seeded_checkpoint  # noqa: E402
+from node_process import node_client, node_command, node_process, seeded_checkpoint
 
 DOMAIN = random.Random(os.getpid() + 7).randint(101, 200)
 NAMESPACE = f"/t_life_{os.getpid()}"

@@ -20,9 +20,10 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("o2o_afford_msgs.msg")
 
-from node_process import node_client, node_command, node_env, node_process  # noqa: E402
-from o2o_afford_ros import pointcloud2 as pc2  # noqa: E402
-from o2o_core.io.mesh import mesh_cloud  # noqa: E402
+from node_process import node_client, node_command, node_env, node_process
+
+from o2o_afford_ros import pointcloud2 as pc2
+from o2o_core.io.mesh import mesh_cloud
 
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN = random.Random(os.getpid() + 7).randint(101, 200)
@@ -44,8 +45,8 @@ def _scene(n=1200):
 def files(tmp_path_factory):
     import trimesh
 
-    from o2o_core.checkpoint import save_checkpoint
     from o2o_core.benchmarks.random_model import randomised_model
+    from o2o_core.checkpoint import save_checkpoint
 
     root = tmp_path_factory.mktemp("mesh_node")
     # random weights whose logits spread (an untrained model's heatmap hardly depends on the object)

@@ -24,8 +24,9 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("o2o_afford_msgs.msg")
 
-from node_process import node_client, node_command, node_process, seeded_checkpoint  # noqa: E402
-from o2o_afford_ros import pointcloud2 as pc2  # noqa: E402
+from node_process import node_client, node_command, node_process, seeded_checkpoint
+
+from o2o_afford_ros import pointcloud2 as pc2
 
 ROOT = Path(__file__).resolve().parents[1]
 N_SCENE, N_OBJECT = 1500, 200

@@ -4,9 +4,16 @@ import numpy as np
 import pytest
 import torch
 
-from o2o_core.ops import (ball_query, farthest_point_sample, gather_points, group_points, interpolate_features,
-                          interpolate_idw, idw_weights, knn)
-
+from o2o_core.ops import (
+    ball_query,
+    farthest_point_sample,
+    gather_points,
+    group_points,
+    idw_weights,
+    interpolate_features,
+    interpolate_idw,
+    knn,
+)
 
 #: Point-op tests run on one torch thread (tests/conftest.py).
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

@@ -5,9 +5,9 @@ import pytest
 
 sapien = pytest.importorskip("sapien")
 
-from sim_datagen.assets import AssetLibrary  # noqa: E402
-from sim_datagen.physics import (entity_world_meshes, load_articulated, load_item, make_scene,  # noqa: E402
-                                 scene as scene_module)
+from sim_datagen.assets import AssetLibrary
+from sim_datagen.physics import entity_world_meshes, load_articulated, load_item, make_scene
+from sim_datagen.physics import scene as scene_module
 
 LIB = AssetLibrary()
 

@@ -12,11 +12,17 @@ import pytest
 
 sapien = pytest.importorskip("sapien")
 
-from o2o_core.categories import HEAVY_CATEGORIES, ITEM_CATEGORIES  # noqa: E402
-from sim_datagen.assets import Asset, AssetLibrary  # noqa: E402
-from sim_datagen.assets import primitives as P  # noqa: E402
-from sim_datagen.physics import (drive_to_limit, joint_qpos, load_articulated, load_item,  # noqa: E402
-                                 make_scene, tilt_deg)
+from o2o_core.categories import HEAVY_CATEGORIES, ITEM_CATEGORIES
+from sim_datagen.assets import Asset, AssetLibrary
+from sim_datagen.assets import primitives as P
+from sim_datagen.physics import (
+    drive_to_limit,
+    joint_qpos,
+    load_articulated,
+    load_item,
+    make_scene,
+    tilt_deg,
+)
 
 LIB = AssetLibrary()
 DROP_STEPS, HOLD_STEPS = 1000, 1000          # 2 s to land and settle, 2 s to prove it stays

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
+from o2o_core.benchmarks.inference import TINY
+from o2o_core.benchmarks.random_model import randomised_model
+from o2o_core.benchmarks.scene import mug_cloud, table_scan
 from o2o_core.cli import main
 from o2o_core.cpu_features import CpuFeatures, cpu_features
 from o2o_core.inference import Predictor
-from o2o_core.benchmarks.scene import mug_cloud, table_scan
-from o2o_core.benchmarks.inference import TINY
-from o2o_core.benchmarks.random_model import randomised_model
 
 NATIVE_BF16 = CpuFeatures(model="Simulated Xeon (AMX)", machine="x86_64",
                           flags=frozenset({"avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile"}))

@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
-from o2o_core.cli import main
-from o2o_core.benchmarks.scene import mug_cloud, table_scan
 from o2o_core.benchmarks.inference import TINY
+from o2o_core.benchmarks.scene import mug_cloud, table_scan
+from o2o_core.cli import main
 from o2o_core.io import read_ply, write_ply
 
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
-    from o2o_core.checkpoint import save_checkpoint
     from o2o_core.benchmarks.random_model import randomised_model
+    from o2o_core.checkpoint import save_checkpoint
 
     root = tmp_path_factory.mktemp("predict")
     xyz, normals = table_scan(TINY.n_scene, items=2, seed=3, dense=40000)

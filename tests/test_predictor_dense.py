@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from o2o_core.inference import Predictor
-from o2o_core.inference.dense import downsample_indices, nearest_sampled
-from o2o_core.benchmarks.scene import mug_cloud, table_scan
 from o2o_core.benchmarks.inference import TINY
 from o2o_core.benchmarks.random_model import calibrate_logits, randomised_model
+from o2o_core.benchmarks.scene import mug_cloud, table_scan
+from o2o_core.inference import Predictor
+from o2o_core.inference.dense import downsample_indices, nearest_sampled
 
 
 @pytest.fixture(scope="module")

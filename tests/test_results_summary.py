@@ -11,10 +11,15 @@ import numpy as np
 import pytest
 from results_fixtures import EVAL_SPLITS, make_run
 
-from o2o_core.metrics import average_precision, f_score
 from o2o_core.evaluation.records import Records, copy_records
-from o2o_core.evaluation.summary import (bootstrap_ap_difference, build_summary, main, resampled_average_precision,
-                                         summary_json)
+from o2o_core.evaluation.summary import (
+    bootstrap_ap_difference,
+    build_summary,
+    main,
+    resampled_average_precision,
+    summary_json,
+)
+from o2o_core.metrics import average_precision, f_score
 
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED = REPO / "docs" / "results" / "records"

@@ -8,8 +8,15 @@ import pytest
 from results_fixtures import make_run
 
 from o2o_core.evaluation.records import Records, copy_records
-from o2o_core.evaluation.results_tables import (ablation_margin_table, curve_steps, curves_table, data_table, main,
-                                                training_table, verdict_table)
+from o2o_core.evaluation.results_tables import (
+    ablation_margin_table,
+    curve_steps,
+    curves_table,
+    data_table,
+    main,
+    training_table,
+    verdict_table,
+)
 from o2o_core.evaluation.summary import bootstrap_ap_difference, build_summary
 
 

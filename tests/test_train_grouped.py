@@ -11,9 +11,14 @@ import torch
 
 from o2o_core.models import METHODS, build_model
 from o2o_core.training.config import AugmentConfig
-from o2o_core.training.grouped_samples import (GroupedSamples, collate_groups, flatten_groups, grouped_logits,
-                                               subsample_scene_queries)
 from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
+from o2o_core.training.grouped_samples import (
+    GroupedSamples,
+    collate_groups,
+    flatten_groups,
+    grouped_logits,
+    subsample_scene_queries,
+)
 
 #: Few-point ``tiny_preset`` models (tests/conftest.py) on one torch thread.
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

@@ -70,11 +70,11 @@ def main(argv=None) -> int:
 
     env_config = json.loads(args.env_config)
 
+    from profile_trials import _work  # tools/ is on the path when run as a script
+
     from o2o_core.cpu_features import cpu_features
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.envs import make_env
-
-    from profile_trials import _work                # tools/ is on the path when run as a script
 
     env = make_env("fitting", AssetLibrary(), env_config)
     drive_closed = env._drive_closed

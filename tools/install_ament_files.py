@@ -59,8 +59,9 @@ _add_prefix()
 
 def read_data_files(setup_py: Path) -> list[tuple[str, list[str]]]:
     """setup.py's ``data_files`` as [(destination dir relative to the prefix, [source paths])]."""
-    import setuptools  # noqa: F401  (routes distutils to setuptools' copy)
     from distutils.core import run_setup
+
+    import setuptools  # noqa: F401  (routes distutils to setuptools' copy)
 
     cwd = os.getcwd()
     os.chdir(setup_py.parent)  # setup.py's globs are relative to its folder

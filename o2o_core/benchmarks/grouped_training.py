@@ -49,9 +49,9 @@ def _synthetic_batches(preset, groups: int, queries: int, count: int, trials_per
     """``count`` collated grouped batches of placement drawn from a synthetic split, and the
     seconds each took to prepare (trial reads, subsample, augmentation, collation)."""
     from o2o_core.data import TrialDataset
-    from o2o_core.training.grouped_samples import GroupedSamples, collate_groups
-    from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
     from o2o_core.training.config import AugmentConfig
+    from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
+    from o2o_core.training.grouped_samples import GroupedSamples, collate_groups
     from o2o_core.training.synthetic import write_synthetic_split
 
     split = write_synthetic_split(root, "placement", "bench", scans=max(8, 2 * groups), trials_per_scan=trials_per_scan,
@@ -98,8 +98,8 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
     """Time grouped vs one-query training steps; returns the result dict (see the module docstring)."""
     from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
     from o2o_core.models import build_model, get_preset
-    from o2o_core.training.grouped_samples import flatten_groups, grouped_logits
     from o2o_core.scoring import forward_batch
+    from o2o_core.training.grouped_samples import flatten_groups, grouped_logits
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")

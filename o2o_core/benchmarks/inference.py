@@ -95,12 +95,11 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
     """
     import torch
 
-    from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
-
-    from o2o_core.benchmarks.scene import mug_cloud, table_scan
     from o2o_core.benchmarks.flop_floor import gemm_throughput, kernel_mlp_flops
-    from o2o_core.inference.predictor import Predictor
     from o2o_core.benchmarks.random_model import calibrate_logits, randomised_model
+    from o2o_core.benchmarks.scene import mug_cloud, table_scan
+    from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
+    from o2o_core.inference.predictor import Predictor
 
     if preset not in BENCH_PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(BENCH_PRESETS)}")

@@ -40,8 +40,8 @@ def _median_ms(fn, repeats: int) -> float:
 def knn_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
     """Scalar vs vector native 3-NN of every kernel point (centred frame); {} without the C kernels."""
     from o2o_core import native
-    from o2o_core.inference.kernel_knn import KernelNN, group_points, vector_lanes
     from o2o_core.boxes import box_center_and_size
+    from o2o_core.inference.kernel_knn import KernelNN, group_points, vector_lanes
     from o2o_core.ops import farthest_point_sample
     from o2o_core.tasks import get_task
 
@@ -69,8 +69,8 @@ def knn_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
 
 def encoder_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
     """Plain vs inference-form set abstractions, 8 yaws of the object + the scene, fp32 and bf16."""
-    from o2o_core.inference.folding import fold_model_batchnorm
     from o2o_core.benchmarks.random_model import randomised_model
+    from o2o_core.inference.folding import fold_model_batchnorm
     from o2o_core.inference.yaw import rotate_about_z, yaw_grid
     from o2o_core.models.pointnet2 import use_inference_form
     from o2o_core.models.presets import PRESETS

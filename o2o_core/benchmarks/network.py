@@ -113,8 +113,8 @@ def bench_train_step(preset: str, batch: int, repeats: int, device: torch.device
 
 
 def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
-    from o2o_core.ops import ball_query, farthest_point_sample, knn
     from o2o_core.models import get_preset
+    from o2o_core.ops import ball_query, farthest_point_sample, knn
 
     p = get_preset(preset)
     g = torch.Generator().manual_seed(1)

@@ -64,9 +64,9 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
 
     from o2o_core.checkpoint import load_checkpoint
     from o2o_core.data import TrialDataset
+    from o2o_core.data.splits import EVAL_SPLITS, split_path
     from o2o_core.metrics import binary_metrics
     from o2o_core.scoring import score_trials
-    from o2o_core.data.splits import EVAL_SPLITS, split_path
     from o2o_core.training.distributed import resolve_device
 
     device = resolve_device(device)

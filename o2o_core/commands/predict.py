@@ -127,8 +127,8 @@ def _start_box(pose, object_xyz):
     import numpy as np
     import torch
 
-    from o2o_core.inference.yaw import rotate_about_z
     from o2o_core.boxes import box_center_and_size
+    from o2o_core.inference.yaw import rotate_about_z
 
     turned = rotate_about_z(torch.as_tensor(np.asarray(object_xyz, np.float32)),
                             torch.tensor([float(pose.yaw)]))[0].numpy()

@@ -47,7 +47,7 @@ def register(subparsers) -> None:
 
 def build_config(args):
     """TrainConfig from parsed arguments, ``--config`` file applied (ValueError on bad values)."""
-    from o2o_core.training.config import AugmentConfig, DEFAULT_YAW_RANGE_DEG, TrainConfig
+    from o2o_core.training.config import DEFAULT_YAW_RANGE_DEG, AugmentConfig, TrainConfig
 
     args = resolve(args)
     augment = field_values(args, AugmentConfig)

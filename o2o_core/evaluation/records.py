@@ -32,10 +32,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from o2o_core.data.schema import MANIFEST_NAME, split_dir
+from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import validation_points
-from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.training.logger import read_log
 
 #: Files a run directory contributes to the records (never weights or optimiser state).
@@ -75,7 +75,7 @@ class Records:
     reports: Path | tuple[Path, ...]
 
     @classmethod
-    def at(cls, root: str | Path) -> "Records":
+    def at(cls, root: str | Path) -> Records:
         """The records directory ``root`` (layout in the module docstring)."""
         root = Path(root)
         return cls(root / "data", root / "data-eval", root / "runs", root / "eval")

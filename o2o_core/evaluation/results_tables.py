@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from o2o_core.evaluation.records import Records, cpu_hours
-from o2o_core.methods import METHODS
 from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
+from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
 
 

@@ -39,10 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
+from o2o_core.data.splits import EVAL_SPLITS
 from o2o_core.evaluation.records import Records, cpu_hours
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
-from o2o_core.data.splits import EVAL_SPLITS
 
 FORMAT = "o2o-afford-results-summary"
 FORMAT_VERSION = 1

@@ -73,7 +73,7 @@ class FastKernelScorer:
         self.out_dim = layers[-1][0].shape[0]
         self.native = native_lib
 
-    def to(self, device) -> "FastKernelScorer":
+    def to(self, device) -> FastKernelScorer:
         """Move the weights to ``device`` (returns self; the native kernels are CPU only)."""
         if torch.device(device).type != "cpu":
             self.native = None

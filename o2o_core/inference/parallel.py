@@ -12,8 +12,8 @@ does).  Inference/grad mode is thread-local and is passed on to the workers.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
-from typing import Callable, Iterable
 
 import torch
 

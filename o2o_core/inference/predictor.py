@@ -158,7 +158,7 @@ class Predictor:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "auto", dtype: str = "fp32",
-                        **options) -> "Predictor":
+                        **options) -> Predictor:
         """Load a checkpoint (``o2o_core.checkpoint``; never unpickles); ``options`` go to __init__."""
         from o2o_core.checkpoint import load_checkpoint
 
@@ -167,7 +167,7 @@ class Predictor:
         return cls(model, device=device, dtype=dtype, model_id=digest, **options)
 
     @classmethod
-    def default(cls, task: str, device: str = "auto", dtype: str = "fp32", **options) -> "Predictor":
+    def default(cls, task: str, device: str = "auto", dtype: str = "fp32", **options) -> Predictor:
         """The shipped weights ``o2o_core/weights/<task>.safetensors`` (FileNotFoundError if absent)."""
         from o2o_core.checkpoint import shipped_weights_path
 

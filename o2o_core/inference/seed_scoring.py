@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import torch
 
 from o2o_core.inference.fast_kernel import block_queries
-from o2o_core.inference.parallel import default_workers, run_tasks
 from o2o_core.inference.kernel_knn import KernelNN, group_points
+from o2o_core.inference.parallel import default_workers, run_tasks
 from o2o_core.inference.three_nn import KdTreeNN, idw_from_distances, three_nn_brute
 
 
@@ -50,7 +50,7 @@ class Encodings:
     object_global: torch.Tensor
     kernel_base: torch.Tensor
 
-    def yaw(self, y: int) -> "Encodings":
+    def yaw(self, y: int) -> Encodings:
         """The encodings of yaw ``y`` alone (Y = 1)."""
         pick = slice(y, y + 1)
         return Encodings(self.scene_xyz, self.centred, self.scene_feats, self.objects[pick],

@@ -8,7 +8,6 @@ the cloud anyway, so only the orientation matters.  Quaternions are (x, y, z, w)
 
 from __future__ import annotations
 
-
 import numpy as np
 import torch
 

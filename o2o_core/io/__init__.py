@@ -5,10 +5,17 @@
     from o2o_core.io import MeshSurface, mesh_cloud, read_mesh_triangles
 """
 
-from o2o_core.io.ply import PlyCloud, ply_face_count, read_ply, write_ply
-from o2o_core.io.heatmap_image import HeatmapPicture, heat_colors, heatmap_picture, render_heatmap_png
+from o2o_core.io.heatmap_image import (
+    HeatmapPicture,
+    heat_colors,
+    heatmap_picture,
+    render_heatmap_png,
+)
 from o2o_core.io.mesh import MESH_SUFFIXES, MeshSurface, mesh_cloud, read_mesh_triangles
+from o2o_core.io.ply import PlyCloud, ply_face_count, read_ply, write_ply
 
-__all__ = ["PlyCloud", "ply_face_count", "read_ply", "write_ply", "heat_colors", "render_heatmap_png",
-           "heatmap_picture", "HeatmapPicture",
-           "MESH_SUFFIXES", "MeshSurface", "mesh_cloud", "read_mesh_triangles"]
+__all__ = [
+    "PlyCloud", "ply_face_count", "read_ply", "write_ply", "heat_colors", "render_heatmap_png",
+    "heatmap_picture", "HeatmapPicture", "MESH_SUFFIXES", "MeshSurface", "mesh_cloud",
+    "read_mesh_triangles",
+]

@@ -36,7 +36,7 @@ from torch import nn
 
 from ..boxes import box_center_and_size, box_centred
 from ..methods import METHODS
-from ..ops import farthest_point_sample, gather_points, interpolate_features, idw_weights
+from ..ops import farthest_point_sample, gather_points, idw_weights, interpolate_features
 from ..tasks import get_task
 from .baselines import BoxObjectEncoder, PosNorSceneEncoder, SeedPositionBranch
 from .heads import Critic, ObjectKernelConv
@@ -51,7 +51,7 @@ MODEL_VERSION = 1
 class AffordanceModel(nn.Module):
     """One affordance network; see the module docstring.  Build it with ``build_model``."""
 
-    def __init__(self, method: str = "ours", preset: "str | Preset" = "small", task: str = "placement"):
+    def __init__(self, method: str = "ours", preset: str | Preset = "small", task: str = "placement"):
         super().__init__()
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")

@@ -72,7 +72,7 @@ class Preset:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Preset":
+    def from_dict(cls, data: dict) -> Preset:
         """Inverse of :meth:`to_dict`; unknown keys raise ValueError."""
         names = {f.name for f in fields(cls)}
         unknown = set(data) - names
@@ -89,7 +89,7 @@ PRESETS: dict[str, Preset] = {
 }
 
 
-def get_preset(preset: "str | Preset | dict") -> Preset:
+def get_preset(preset: str | Preset | dict) -> Preset:
     """A :class:`Preset` from its name, itself, or its dict form."""
     if isinstance(preset, Preset):
         return preset

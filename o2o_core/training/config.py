@@ -64,7 +64,7 @@ class AugmentConfig:
             raise ValueError(f"scale_jitter must be in [0, 0.5), got {self.scale_jitter}")
 
     @classmethod
-    def for_task(cls, task: str) -> "AugmentConfig":
+    def for_task(cls, task: str) -> AugmentConfig:
         """The documented default augmentation of ``task``."""
         return cls(yaw_range_deg=DEFAULT_YAW_RANGE_DEG[get_task(task).name])
 
@@ -180,7 +180,7 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "TrainConfig":
+    def from_dict(cls, data: dict) -> TrainConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - known
         if unknown:

@@ -17,7 +17,8 @@ so any even-sized contiguous slice of a batch (one DDP process's share) is balan
 
 from __future__ import annotations
 
-from typing import Iterator, NamedTuple
+from collections.abc import Iterator
+from typing import NamedTuple
 
 import numpy as np
 

@@ -79,7 +79,8 @@ def write_synthetic_split(out_dir: str | Path, task: str, split: str, scans: int
     ``objects_per_scan`` None gives every trial its own acting object (as ``o2o datagen``
     does); K makes the trials of a scan cycle through K objects (identical clouds), to
     measure what shared acting objects would save."""
-    from o2o_core.data import ShardWriter, shard_name, split_dir as split_dir_of, summarize_split, write_manifest
+    from o2o_core.data import ShardWriter, shard_name, summarize_split, write_manifest
+    from o2o_core.data import split_dir as split_dir_of
 
     rng = np.random.default_rng(seed)
     split_dir = split_dir_of(out_dir, task, split)

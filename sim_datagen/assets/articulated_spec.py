@@ -33,7 +33,7 @@ class BoxShape:
         return trimesh.creation.box(extents=self.size,
                                     transform=trimesh.transformations.translation_matrix(self.center))
 
-    def scaled(self, s: float) -> "BoxShape":
+    def scaled(self, s: float) -> BoxShape:
         return BoxShape(tuple(float(c) * s for c in self.center), tuple(float(v) * s for v in self.size))
 
 
@@ -50,7 +50,7 @@ class UpSurface:
     hi: tuple[float, float]
     clearance: float
 
-    def scaled(self, s: float) -> "UpSurface":
+    def scaled(self, s: float) -> UpSurface:
         return UpSurface(self.z * s, (self.lo[0] * s, self.lo[1] * s), (self.hi[0] * s, self.hi[1] * s),
                          self.clearance * s)
 
@@ -112,7 +112,7 @@ class ArticulatedSpec:
     def movable_joints(self) -> list[JointSpec]:
         return [j for j in self.joints if j.joint_type != "fixed"]
 
-    def scaled(self, s: float) -> "ArticulatedSpec":
+    def scaled(self, s: float) -> ArticulatedSpec:
         """Uniformly scaled copy (prismatic limits scale too, revolute limits do not)."""
         if s == 1.0:
             return self

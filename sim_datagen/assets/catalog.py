@@ -71,7 +71,7 @@ def _file_sha256(path: Path) -> str:
     return _DIGESTS[key]
 
 
-def _entry_files(entry: "CatalogEntry") -> list[tuple[str, Path]]:
+def _entry_files(entry: CatalogEntry) -> list[tuple[str, Path]]:
     """(name, path) of every file an entry reads: a folder's files, a file, a URDF's meshes."""
     if entry.path.is_dir():
         return [(str(p.relative_to(entry.path)), p) for p in sorted(entry.path.rglob("*")) if p.is_file()]
@@ -123,7 +123,7 @@ class Catalog:
     def add(self, entry: CatalogEntry) -> None:
         self.entries.setdefault(entry.category, []).append(entry)
 
-    def finish(self) -> "Catalog":
+    def finish(self) -> Catalog:
         for cat in self.entries:
             self.entries[cat] = sorted(set(self.entries[cat]), key=lambda e: str(e.path))
         return self
@@ -132,7 +132,7 @@ class Catalog:
         """Split of entry ``index`` of ``category``."""
         return self.entries[category][index].split()
 
-    def without(self, drop) -> "Catalog":
+    def without(self, drop) -> Catalog:
         """A copy without the entries in ``drop`` (a set of CatalogEntry); indices close up."""
         out = Catalog(skipped=list(self.skipped))
         for cat, entries in self.entries.items():

@@ -21,7 +21,14 @@ from __future__ import annotations
 import numpy as np
 
 from . import primitives as P
-from .items_common import ItemGeometry, bail_path, closed_round_body, radius_at, side_handle_path, with_tubes
+from .items_common import (
+    ItemGeometry,
+    bail_path,
+    closed_round_body,
+    radius_at,
+    side_handle_path,
+    with_tubes,
+)
 from .seeding import uniform as U
 
 GLASS, METAL_THIN, PLASTIC = 1200.0, 600.0, 700.0   # effective densities of closed (filled) bodies

@@ -23,8 +23,16 @@ from __future__ import annotations
 import numpy as np
 
 from . import primitives as P
-from .items_common import (ItemGeometry, bail_path, horizontal_loop_path, open_box_container,
-                           open_round_container, radius_at, side_handle_path, with_tubes)
+from .items_common import (
+    ItemGeometry,
+    bail_path,
+    horizontal_loop_path,
+    open_box_container,
+    open_round_container,
+    radius_at,
+    side_handle_path,
+    with_tubes,
+)
 from .seeding import uniform as U
 
 CERAMIC, PLASTIC, METAL, WICKER, CARDBOARD = 2300.0, 950.0, 2700.0, 400.0, 300.0

@@ -78,7 +78,7 @@ class AssetLibrary:
         if pool_size < 4:
             raise ValueError(f"pool_size must be >= 4, got {pool_size}")
         self.pool_size = int(pool_size)
-        self._memo: "OrderedDict[tuple, Asset]" = OrderedDict()
+        self._memo: OrderedDict[tuple, Asset] = OrderedDict()
         self._indices: dict[tuple[str, str], list[int]] = {}
 
     # ------------------------------------------------------------------ lookup

@@ -16,7 +16,13 @@ import numpy as np
 
 from .downsample import farthest_point_indices
 from .intrinsics import DEFAULT_IMAGE_SIZE, DepthImage, Intrinsics
-from .pose import ALTITUDE_RANGE_DEG, CameraPose, sample_spherical_pose, transform_directions, transform_points
+from .pose import (
+    ALTITUDE_RANGE_DEG,
+    CameraPose,
+    sample_spherical_pose,
+    transform_directions,
+    transform_points,
+)
 
 DEFAULT_DISTANCE = 4.0
 

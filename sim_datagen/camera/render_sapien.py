@@ -31,7 +31,7 @@ def vulkan_unavailable_reason() -> str | None:
         return "no Vulkan device: creating sapien.render.RenderSystem() timed out"
     if out.returncode == 0 and "ok" in out.stdout:
         return None
-    last = (out.stderr.strip().splitlines() or ["exit code %d" % out.returncode])[-1]
+    last = (out.stderr.strip().splitlines() or [f"exit code {out.returncode}"])[-1]
     return (f"no Vulkan device: sapien.render.RenderSystem() failed ({last}); "
             "`make setup-vulkan` installs a software one (Mesa lavapipe)")
 

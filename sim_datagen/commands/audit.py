@@ -5,8 +5,13 @@ from __future__ import annotations
 import json
 
 from o2o_core.config_flags import ConfigFlags
-from sim_datagen.commands._args import (add_catalog_arguments, add_scan_flags, camera_from_args, catalog_from_args,
-                                        parse_env_config)
+from sim_datagen.commands._args import (
+    add_catalog_arguments,
+    add_scan_flags,
+    camera_from_args,
+    catalog_from_args,
+    parse_env_config,
+)
 
 
 def register(subparsers) -> None:

@@ -9,8 +9,18 @@ TrialOutcome, Discard) and checks.py / drop.py the shared pose and contact check
 
 from __future__ import annotations
 
-from .base import (LABEL_CLUTTER, LABEL_GROUND, LABEL_HEAVY, LABEL_ITEM, LABEL_PART, Discard,
-                   SceneInstance, TaskEnv, TrialOutcome, TrialSpec)
+from .base import (
+    LABEL_CLUTTER,
+    LABEL_GROUND,
+    LABEL_HEAVY,
+    LABEL_ITEM,
+    LABEL_PART,
+    Discard,
+    SceneInstance,
+    TaskEnv,
+    TrialOutcome,
+    TrialSpec,
+)
 from .fitting import FittingEnv
 from .placement import PlacementEnv
 from .pushing import PushingEnv

@@ -43,7 +43,7 @@ def cambase_box(asset, orientation, scale: float, cambase2world: np.ndarray):
 
 #: Per-asset surface samplers kept in memory (most recently used).
 _SAMPLER_CACHE_SIZE = 512
-_samplers: "OrderedDict[tuple, SurfaceSampler]" = OrderedDict()
+_samplers: OrderedDict[tuple, SurfaceSampler] = OrderedDict()
 
 
 def _surface_sampler(asset) -> SurfaceSampler:

@@ -39,8 +39,14 @@ from .acting import collision_vertices, pose_dict, spawn_item, start_root_pose
 from .base import LABEL_GROUND, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
 from .checks import all_asleep, body_under, contact_impulses, rigid_component, settle
 from .drop import DROP_DEFAULTS, drop_test, shortcuts_on, trial_sleeping
-from .heavy import (closed_positions, closing_targets, hold_joints, load_heavy, open_positions,
-                    world_bounds)
+from .heavy import (
+    closed_positions,
+    closing_targets,
+    hold_joints,
+    load_heavy,
+    open_positions,
+    world_bounds,
+)
 
 
 class FittingEnv(TaskEnv):

@@ -27,8 +27,17 @@ from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_CLUTTER, LABEL_HEAVY, Discard, SceneInstance, TaskEnv
 from .checks import all_asleep, body_under, contact_partners, settle
 from .drop import DROP_DEFAULTS, drop_test, trial_sleeping
-from .heavy import (closed_positions, exposed_up_samples, has_movable_part, hold_joints, load_heavy,
-                    load_static_heavy, open_positions, surface_below, world_bounds)
+from .heavy import (
+    closed_positions,
+    exposed_up_samples,
+    has_movable_part,
+    hold_joints,
+    load_heavy,
+    load_static_heavy,
+    open_positions,
+    surface_below,
+    world_bounds,
+)
 
 #: Below the heavy object's bottom by this much an object has fallen off.
 FALL_MARGIN = 0.05

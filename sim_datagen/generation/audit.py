@@ -64,7 +64,7 @@ class AuditConfig:
     only_jobs: list | None = None                      # re-run just these jobs (same trials as in the full plan)
     catalog: dict | None = None                        # the catalogue spec (catalog_spec.resolve_catalog)
 
-    def validate(self) -> "AuditConfig":
+    def validate(self) -> AuditConfig:
         if self.task not in TASK_NAMES:
             raise ValueError(f"unknown task {self.task!r}; expected one of {', '.join(TASK_NAMES)}")
         if self.split not in SPLITS:

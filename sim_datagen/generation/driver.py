@@ -12,14 +12,21 @@ import json
 import math
 import time
 from contextlib import contextmanager
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from o2o_core.data import schema, write_manifest
 from o2o_core.data.manifest import merge_counts, shard_summaries
 from o2o_core.provenance import source_revision
 
 from .backends import ray_isolation_problem, run_local, run_ray
-from .plan import GENERATOR_VERSION, GenerationConfig, ShardTask, load_or_create_plan, plan_shards, shard_seed
+from .plan import (
+    GENERATOR_VERSION,
+    GenerationConfig,
+    ShardTask,
+    load_or_create_plan,
+    plan_shards,
+    shard_seed,
+)
 
 BACKENDS = ("local", "ray")
 
@@ -116,7 +123,7 @@ def generate(cfg: GenerationConfig, backend: str = "local", ray_address: str | N
         old = _read_old_manifest(split_dir)
         runs, amortisation = old.get("runs", []), old.get("amortisation")
         summaries = shard_summaries(split_dir)
-        run = {"started_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"), "backend": backend,
+        run = {"started_utc": datetime.now(UTC).isoformat(timespec="seconds"), "backend": backend,
                "workers": cfg.workers, "trials": 0, "positives": 0, "shards_written": 0, "shards_kept": 0,
                "wall_s": 0.0, "trials_per_s": None, "source": source_revision()}
         runs = runs + [run]

@@ -67,7 +67,7 @@ class GenerationConfig:
     max_scene_attempts: int = 200
     catalog: dict | None = None          # the catalogue spec (catalog_spec.resolve_catalog) or None
 
-    def validate(self) -> "GenerationConfig":
+    def validate(self) -> GenerationConfig:
         if self.task not in TASK_NAMES:
             raise ValueError(f"unknown task {self.task!r}; expected one of {', '.join(TASK_NAMES)}")
         if self.split not in SPLITS:

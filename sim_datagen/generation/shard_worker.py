@@ -18,6 +18,7 @@ from collections import Counter
 import numpy as np
 
 from o2o_core.data import ShardWriter
+
 from .plan import GENERATOR_VERSION, ShardTask
 from .scenes import next_scene
 

@@ -13,7 +13,7 @@ from collections import OrderedDict
 import trimesh
 
 MAX_ENTRIES = 200_000
-_REGISTRY: "OrderedDict[int, tuple[list[trimesh.Trimesh], float]]" = OrderedDict()
+_REGISTRY: OrderedDict[int, tuple[list[trimesh.Trimesh], float]] = OrderedDict()
 
 
 def register(entity, meshes: list[trimesh.Trimesh], scale: float = 1.0) -> None:

@@ -64,6 +64,7 @@ def cloud_to_values(msg) -> np.ndarray:
 def build_result(seed: int, n_points: int, n_suggestions: int):
     """A fully populated AffordanceResult whose every field depends on ``seed``."""
     from geometry_msgs.msg import Point, Pose
+
     from o2o_afford_msgs.msg import AffordanceResult, PoseSuggestion
 
     values = cloud_values(seed, n_points)
@@ -139,6 +140,7 @@ def _fail(message: str) -> int:
 
 def listen_result(node, topic: str, out: str) -> int:
     from rclpy.serialization import serialize_message
+
     from o2o_afford_msgs.msg import AffordanceResult
 
     got = []

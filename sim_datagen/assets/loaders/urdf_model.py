@@ -19,7 +19,6 @@ import trimesh.transformations as tf
 
 from .coacd_cache import cached_convex_parts, file_digest, load_mesh
 
-
 #: Name of the link added above a joint-less URDF's only link.
 EMPTY_ROOT = "o2o_root"
 
