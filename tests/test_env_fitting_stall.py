@@ -78,10 +78,7 @@ def test_skipping_the_steps_of_a_sleeping_drop_changes_no_pose(lib):
         assert a.meta["steps"] == b.meta["steps"] and a.meta.get("close_steps") == b.meta.get("close_steps")
 
 
-def test_placement_never_skips_drop_steps(lib):
-    """The skip is fitting's alone: placement's drop test (same module) keeps stepping, so
-    placement's labels and poses are those of the code before the option."""
-    assert make_env("fitting", lib).config["skip_asleep_steps"] is True
-    assert "skip_asleep_steps" not in make_env("placement", lib).config
-    with pytest.raises(ValueError, match="unknown placement env option"):
-        make_env("placement", lib, {"skip_asleep_steps": True})
+def test_both_drop_tasks_skip_sleeping_drop_steps_by_default_and_the_option_turns_it_off(lib):
+    for task in ("fitting", "placement"):
+        assert make_env(task, lib).config["skip_asleep_steps"] is True
+        assert make_env(task, lib, {"skip_asleep_steps": False}).config["skip_asleep_steps"] is False

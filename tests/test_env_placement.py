@@ -101,6 +101,24 @@ def test_rebuild_per_trial_gives_the_same_labels(env, lib, table_scene):
     assert all("rebuild" in o.timings for o in rebuilt)
 
 
+def test_skipping_the_steps_of_a_sleeping_drop_changes_no_pose(env, lib, table_scene):
+    """Placement's drop test skips phase 1's steps once every body sleeps: a resting mug and a
+    box on the bottle (off the surface) end bit-identical to stepping those steps."""
+    step = make_env("placement", lib, {"skip_asleep_steps": False})
+    top = table_scene.extras["top_z"]
+    trials = [env.make_trial(table_scene, [-0.15, 0.0, top], lib.get("mug", 0), 0.4, 1.0),
+              env.make_trial(table_scene, [0.0, 0.35, _top_of(_clutter(table_scene, "bottle"))],
+                             lib.get("box", 1), 0.0, 1.0)]
+    skipped = 0
+    for trial in trials:
+        a, b = env.run_trial(table_scene, trial), step.run_trial(table_scene, trial)
+        skipped += "asleep_in_phase1_at" in a.meta
+        assert (a.label, a.reason) == (b.label, b.reason)
+        assert a.meta["final_pose"] == b.meta["final_pose"]          # bit-identical
+        assert a.meta["steps"] == b.meta["steps"]
+    assert skipped >= 1, "no trial slept in phase 1: the skip was not exercised"
+
+
 def test_small_run_yields_positives_and_negatives(env):
     outcomes, scans, _ = small_run(env, SPLIT, seed=3, scenes=3, trials_per_scene=8)
     labels = [o.label for _, o in outcomes]

@@ -15,9 +15,9 @@ It succeeds when all of these hold (the paper's three criteria, the reference's 
 
 Fast-path shortcuts (all off in ``reference_mode`` and with ``use_sleep`` off), each exact
 under the simulated physics: once every body sleeps (checked every 10 steps), phase 1
-steps on to its end without pose checks (a sleeping scene with nothing acting on it
-cannot move; with ``skip_asleep_steps``, fitting's option, those steps are not run at
-all, which leaves every pose and label as it was), and phase 2 stops as a success.  Checks are never sampled: drift and
+ends without pose checks (a sleeping scene with nothing acting on it cannot move; with
+``skip_asleep_steps``, on by default, those steps are not run at all, which leaves every
+pose and label as it was; off, they are stepped), and phase 2 stops as a success.  Checks are never sampled: drift and
 rotation can exceed a threshold and come back, so every awake step is checked.
 
 Sleeping.  PhysX puts a body to sleep when its kinetic energy stays below a threshold
@@ -59,6 +59,9 @@ DROP_DEFAULTS = {
     "rest_sleep_steps": 200,
     "rest_sleep_move": 2e-6,
     "rest_sleep_rot_deg": 0.02,
+    # fast path only: phase 1's steps after every body sleeps are not run (exact: a step of a
+    # scene that sleeps through changes no state)
+    "skip_asleep_steps": True,
 }
 
 
@@ -128,9 +131,9 @@ def drop_test(scene, entity, config: dict, min_z: float, target: str | None) -> 
                     break
                 # phase 1 runs to its end, but with every body asleep and nothing acting on
                 # the scene no pose can change: the remaining steps need no checks; with
-                # ``skip_asleep_steps`` (fitting) they are not even stepped: a step of a
-                # scene that sleeps through changes no state (tests/test_env_drop_skip.py)
-                if not config.get("skip_asleep_steps", False):
+                # ``skip_asleep_steps`` they are not even stepped: a step of a scene that
+                # sleeps through changes no state (tests/test_env_fitting_stall.py)
+                if not config["skip_asleep_steps"]:
                     for _ in range(count - i):
                         step()
                 info["asleep_in_phase1_at"] = steps

@@ -53,7 +53,6 @@ class FittingEnv(TaskEnv):
     task = "fitting"
     DEFAULTS = {
         **DROP_DEFAULTS,
-        "skip_asleep_steps": True,     # drop test: phase 1's steps after every body sleeps are not run
         "open_probability": 0.5,
         "heavy_scale_range": (1.0, 1.0),
         "settle_still_steps": 5000,
