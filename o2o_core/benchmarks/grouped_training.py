@@ -119,7 +119,7 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
     for _ in range(2):
         torch.manual_seed(seed)
         models.append(build_model(method, p).train())
-        optims.append(torch.optim.Adam(models[-1].parameters(), lr=1e-3))
+        optims.append(torch.optim.Adam(models[-1].parameters(), lr=1e-3, foreach=True))   # as o2o train
 
     def step(k: int, batch: dict) -> float:
         model, opt = models[k], optims[k]

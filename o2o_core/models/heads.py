@@ -12,7 +12,7 @@ from collections import OrderedDict
 import torch
 from torch import nn
 
-from .layers import apply_pointwise, shared_mlp
+from .layers import apply_pointwise_max, shared_mlp
 
 
 class ObjectKernelConv(nn.Module):
@@ -34,7 +34,7 @@ class ObjectKernelConv(nn.Module):
         obj = object_feats if object_feats.dim() == 4 else object_feats.unsqueeze(1)
         obj = obj.expand(b, q, m, object_feats.shape[-1])
         x = torch.cat([scene_at_kernel, obj], dim=-1)
-        return apply_pointwise(self.mlp, x).max(dim=2).values
+        return apply_pointwise_max(self.mlp, x, dim=2)
 
 
 class Critic(nn.Module):

@@ -33,3 +33,21 @@ def apply_pointwise(mlp: nn.Module, x: torch.Tensor) -> torch.Tensor:
     lead = x.shape[:-1]
     y = mlp(x.reshape(-1, x.shape[-1]))
     return y.reshape(*lead, y.shape[-1])
+
+
+def apply_pointwise_max(mlp: nn.Sequential, x: torch.Tensor, dim: int) -> torch.Tensor:
+    """``apply_pointwise(mlp, x).max(dim=dim).values`` with a trailing ReLU applied after the pool.
+
+    ``max_k relu(z_k) = relu(max_k z_k)`` holds exactly in float arithmetic (ReLU is
+    monotonic), and so do the gradients: ``max`` routes the gradient to the first maximal
+    entry, which is the same entry before and after a ReLU whenever the maximum is
+    positive, and the ReLU zeroes it otherwise in both orders.  Only the ReLU runs on the
+    pooled tensor instead of the K-times larger one (forward and backward).
+
+    x [..., K, ..., C_in] with the pooled axis ``dim`` among the leading ones -> the shape
+    without ``dim``, C_out last.
+    """
+    mods = list(mlp.children())
+    if mods and isinstance(mods[-1], nn.ReLU):
+        return mods[-1](apply_pointwise(mlp[:-1], x).max(dim=dim).values)
+    return apply_pointwise(mlp, x).max(dim=dim).values

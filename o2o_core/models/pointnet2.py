@@ -24,7 +24,7 @@ import torch
 from torch import nn
 
 from ..ops import ball_query, farthest_point_sample, gather_points, group_points, interpolate_idw
-from .layers import apply_pointwise, shared_mlp
+from .layers import apply_pointwise, apply_pointwise_max, shared_mlp
 
 
 class SetAbstraction(nn.Module):
@@ -67,7 +67,7 @@ class SetAbstraction(nn.Module):
             idx = ball_query(new_xyz, xyz, self.radius, self.nsample)      # [B, S, K]
             rel = group_points(xyz, idx) - new_xyz.unsqueeze(2)            # [B, S, K, 3]
             grouped = torch.cat([rel, group_points(feats, idx)], dim=-1)  # [B, S, K, 3+C]
-        return new_xyz, apply_pointwise(self.mlp, grouped).max(dim=2).values
+        return new_xyz, apply_pointwise_max(self.mlp, grouped, dim=2)
 
     def _forward_inference(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The ``inference_form`` of :meth:`forward` (see the class docstring)."""

@@ -7,9 +7,11 @@ Backends (``backend=``):
 
 - ``"brute"``: pairwise distances in chunks of queries (``torch.cdist`` + ``topk``);
   the path on CUDA, and on CPU for small problems.
-- ``"kdtree"``: ``scipy.spatial.cKDTree`` per cloud with ``workers=-1``; on CPU it wins by
-  orders of magnitude at the paper's sizes (1M queries into 10k points: ~0.5 s versus
-  ~30 s brute force on this machine).
+- ``"kdtree"``: ``scipy.spatial.cKDTree`` per cloud; on CPU it wins by orders of magnitude
+  at the paper's sizes (1M queries into 10k points: ~0.5 s versus ~30 s brute force on
+  this machine).  The query runs on one thread below :data:`KDTREE_THREADED_MIN_QUERIES`
+  queries per cloud and on all cores (``workers=-1``) above; the thread count only splits
+  the queries between threads, so the neighbours are the same either way.
 - ``"auto"`` (default): kdtree on CPU when Q·N per cloud exceeds :data:`KDTREE_MIN_PAIRS`,
   brute force otherwise and always on CUDA.
 
@@ -24,9 +26,16 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .gather import gather_points
+
 #: CPU problems with more query x reference pairs per cloud than this use the k-d tree
 #: (measured: at 256 x 1024 pairs, batch 32, the tree is ~4x faster; at 64 x 128 brute force wins).
 KDTREE_MIN_PAIRS = 1 << 15
+#: Below this many queries per cloud the k-d tree query runs on the calling thread: starting
+#: the query threads costs more than they save (AMD EPYC Zen 3, 2 cores, shared: 1024
+#: queries into 1024 points, k = 3, build + query 1.1 ms on one thread vs 4.1 ms with
+#: ``workers=-1``; at 16384 queries 17 vs 19 ms).
+KDTREE_THREADED_MIN_QUERIES = 1 << 14
 #: Brute force keeps at most this many pairwise distances in memory at once (CPU / CUDA).
 BRUTE_CHUNK_PAIRS = 1 << 24
 BRUTE_CHUNK_PAIRS_CUDA = 1 << 26
@@ -68,8 +77,9 @@ def _knn_kdtree(query: torch.Tensor, ref: torch.Tensor, k: int) -> torch.Tensor:
     q_np = query.detach().cpu().double().numpy()
     r_np = ref.detach().cpu().double().numpy()
     out = np.empty((query.shape[0], query.shape[1], k), dtype=np.int64)
+    workers = -1 if query.shape[1] >= KDTREE_THREADED_MIN_QUERIES else 1
     for b in range(query.shape[0]):
-        _, ii = cKDTree(r_np[b]).query(q_np[b], k=k, workers=-1)
+        _, ii = cKDTree(r_np[b]).query(q_np[b], k=k, workers=workers)
         out[b] = ii.reshape(query.shape[1], k)
     return torch.from_numpy(out).to(query.device)
 
@@ -106,8 +116,7 @@ def knn(query: torch.Tensor, ref: torch.Tensor, k: int,
             idx = _knn_brute(query.float(), ref.float(), k_eff)
         if k_eff < k:
             idx = torch.cat([idx, idx[..., -1:].expand(*idx.shape[:-1], k - k_eff)], dim=-1)
-        rows = torch.arange(ref.shape[0], device=ref.device).view(-1, 1, 1)
-        dist = (query.detach().unsqueeze(2) - ref.detach()[rows, idx]).norm(dim=-1)
+        dist = (query.detach().unsqueeze(2) - gather_points(ref.detach(), idx)).norm(dim=-1)
     return dist, idx
 
 

@@ -149,7 +149,9 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
         from o2o_core.training.init_weights import init_weights
         init_weights(model, config.init, config.init_sha256)
     model = model.to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    # foreach: a few multi-tensor ops per step instead of ~10 per parameter tensor; the same
+    # arithmetic, bit-identical to the per-tensor loop (tests/test_train_step_exact.py)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=config.lr_decay_every,
                                                 gamma=config.lr_decay)
     start_step, train_seconds = 0, 0.0
