@@ -6,6 +6,8 @@ bit for bit (``torch.equal``), gradients included:
 * the k-d tree kNN queried with ``workers=-1`` and distances gathered by advanced indexing
   (now: one thread below ``KDTREE_THREADED_MIN_QUERIES`` queries, ``gather_points``); the
   tree and its query are the same, so neighbours are identical, ties included;
+* a set abstraction that gathers positions and features separately and concatenates
+  ``[x_k - c; f_k]`` (now: one gather of ``[x; f]``, the centre subtracted in place);
 * the MLP + max-pool of the set abstractions and of Conv_object with the last ReLU on every
   point (now: after the pool, :func:`~o2o_core.models.layers.apply_pointwise_max`);
 * Adam's per-tensor loop (now: ``foreach=True``, as ``o2o train`` builds it).
@@ -20,11 +22,18 @@ import pytest
 import torch
 
 from o2o_core.methods import METHODS
-from o2o_core.models import build_model, heads, pointnet2
+from o2o_core.models import build_model, heads
 from o2o_core.models.heads import ObjectKernelConv
 from o2o_core.models.layers import apply_pointwise, apply_pointwise_max, shared_mlp
 from o2o_core.models.pointnet2 import SetAbstraction
-from o2o_core.ops import ball_query, knn, neighbors
+from o2o_core.ops import (
+    ball_query,
+    farthest_point_sample,
+    gather_points,
+    group_points,
+    knn,
+    neighbors,
+)
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -59,10 +68,22 @@ def _pointwise_max_before(mlp, x, dim):
     return apply_pointwise(mlp, x).max(dim=dim).values
 
 
+def _set_abstraction_before(self, xyz, feats):
+    if self.npoint is None:
+        new_xyz = xyz.new_zeros(xyz.shape[0], 1, 3)
+        grouped = torch.cat([xyz, feats], dim=-1).unsqueeze(1)
+    else:
+        new_xyz = gather_points(xyz, farthest_point_sample(xyz, self.npoint))
+        idx = ball_query(new_xyz, xyz, self.radius, self.nsample)
+        rel = group_points(xyz, idx) - new_xyz.unsqueeze(2)
+        grouped = torch.cat([rel, group_points(feats, idx)], dim=-1)
+    return new_xyz, _pointwise_max_before(self.mlp, grouped, 2)
+
+
 @contextlib.contextmanager
 def _code_before(monkeypatch):
     with monkeypatch.context() as patch:
-        patch.setattr(pointnet2, "apply_pointwise_max", _pointwise_max_before)
+        patch.setattr(SetAbstraction, "forward", _set_abstraction_before)
         patch.setattr(heads, "apply_pointwise_max", _pointwise_max_before)
         patch.setattr(neighbors, "_knn_kdtree", _knn_kdtree_before)
         yield

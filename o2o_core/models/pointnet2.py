@@ -65,8 +65,10 @@ class SetAbstraction(nn.Module):
             centers = farthest_point_sample(xyz, self.npoint)              # [B, S]
             new_xyz = gather_points(xyz, centers)                          # [B, S, 3]
             idx = ball_query(new_xyz, xyz, self.radius, self.nsample)      # [B, S, K]
-            rel = group_points(xyz, idx) - new_xyz.unsqueeze(2)            # [B, S, K, 3]
-            grouped = torch.cat([rel, group_points(feats, idx)], dim=-1)  # [B, S, K, 3+C]
+            # one gather of [x; f] per point, then x_k - c in place: the same values as
+            # gathering x and f separately and concatenating [x_k - c; f_k] (S·K rows)
+            grouped = group_points(torch.cat([xyz, feats], dim=-1), idx)  # [B, S, K, 3+C]
+            grouped[..., :3] -= new_xyz.unsqueeze(2)
         return new_xyz, apply_pointwise_max(self.mlp, grouped, dim=2)
 
     def _forward_inference(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
