@@ -24,6 +24,10 @@ machine load hits them alike:
 
 Timed: forward + backward + optimiser only (batches are prepared beforehand), median over
 ``--repeats`` after one warm-up step each.  The last stdout line is one JSON object.
+
+Profile of the grouped step (phases, the point ops' cumulative time, the top ATen ops):
+``OMP_WAIT_POLICY=PASSIVE python -m o2o_core.benchmarks.grouped_training --profile --method M``
+(:func:`profile_train_step`).
 """
 
 from __future__ import annotations
@@ -162,3 +166,108 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
         "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
     }
     return result
+
+
+#: Python functions whose cumulative time :func:`profile_train_step` reports (module, name).
+PROFILED_FUNCTIONS = (
+    ("o2o_core.models.affordance", "encode_scene"), ("o2o_core.models.affordance", "encode_object"),
+    ("o2o_core.models.affordance", "score"), ("o2o_core.ops.fps", "farthest_point_sample"),
+    ("o2o_core.ops.neighbors", "ball_query"), ("o2o_core.ops.neighbors", "knn"),
+    ("o2o_core.ops.neighbors", "_knn_kdtree"), ("o2o_core.ops.neighbors", "_knn_brute"),
+)
+
+
+def profile_train_step(preset: str = "small", method: str = "ours", groups: int = 4, queries: int = 8,
+                       threads: int | None = 2, steps: int = 3, top: int = 12, seed: int = 0,
+                       foreach_adam: bool = True) -> dict:
+    """Where a grouped training step's time goes (the step ``o2o bench-train`` times).
+
+    Three passes over the same ``steps`` batches after one warm-up step: plain timing of
+    the forward (+ BCE), backward and Adam phases (medians); ``cProfile`` for the
+    cumulative time of :data:`PROFILED_FUNCTIONS` (encoders, scoring, the point ops);
+    ``torch.profiler`` for the ``top`` ATen ops by self CPU time (summed over the step's
+    threads, so shares are of CPU time, not of wall time).  All times are ms per step.
+    ``foreach_adam=False`` steps Adam tensor by tensor (torch's CPU default; the result is
+    bit-identical), to profile code from before ``o2o train`` used ``foreach``.
+    """
+    import cProfile
+    import pstats
+
+    from torch.profiler import ProfilerActivity, profile
+
+    from o2o_core.models import build_model, get_preset
+    from o2o_core.training.grouped_samples import grouped_logits
+
+    if threads is not None:
+        torch.set_num_threads(threads)
+    p = get_preset(preset)
+    with tempfile.TemporaryDirectory(prefix="o2o-profile-train-") as tmp:
+        batches, _ = _synthetic_batches(p, groups, queries, steps + 1, 32, None, seed, Path(tmp))
+    torch.manual_seed(seed)
+    model = build_model(method, p).train()
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3, foreach=True if foreach_adam else None)
+    cpu = torch.device("cpu")
+
+    def step(batch: dict) -> tuple[float, float, float]:
+        t0 = time.perf_counter()
+        logits = grouped_logits(model, batch, cpu)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, batch["label"].reshape(-1))
+        t1 = time.perf_counter()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        t2 = time.perf_counter()
+        opt.step()
+        return t1 - t0, t2 - t1, time.perf_counter() - t2
+
+    step(batches[0])
+    phases = [step(b) for b in batches[1:]]
+    forward, backward, optimiser = (1e3 * statistics.median(ph[i] for ph in phases) for i in range(3))
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for b in batches[1:]:
+        step(b)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    functions = {}
+    for module, name in PROFILED_FUNCTIONS:
+        path = sys.modules[module].__file__
+        cum = sum(v[3] for (file, _, func), v in stats.items() if func == name and file == path)
+        functions[f"{module.rsplit('.', 1)[1]}.{name}"] = 1e3 * cum / steps
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for b in batches[1:]:
+            step(b)
+    events = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
+    total = sum(e.self_cpu_time_total for e in events)
+    ops = [{"op": e.key, "self_cpu_ms": e.self_cpu_time_total / 1e3 / steps,
+            "share": e.self_cpu_time_total / total, "calls": e.count // steps} for e in events[:top]]
+    return {"method": method, "preset": p.name, "groups": groups, "queries": queries,
+            "threads": torch.get_num_threads(), "steps": steps, "foreach_adam": foreach_adam, "step_ms": forward + backward + optimiser,
+            "forward_ms": forward, "backward_ms": backward, "optimiser_ms": optimiser,
+            "functions_ms": functions, "top_ops": ops,
+            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
+
+
+def main(argv=None) -> None:
+    """``OMP_WAIT_POLICY=PASSIVE python -m o2o_core.benchmarks.grouped_training --profile``:
+    :func:`profile_train_step` as one JSON object (the A/B timing itself is ``o2o bench-train``;
+    set the wait policy as ``o2o bench-train`` does, before torch loads)."""
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description="Where a grouped training step's time goes (one JSON object).")
+    parser.add_argument("--profile", action="store_true", required=True, help="profile one grouped step")
+    parser.add_argument("--preset", default="small")
+    parser.add_argument("--method", default="ours")
+    parser.add_argument("--groups", type=int, default=4)
+    parser.add_argument("--queries", type=int, default=8)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=3)
+    parser.add_argument("--per-tensor-adam", action="store_true", help="Adam tensor by tensor (the code before)")
+    args = parser.parse_args(argv)
+    result = profile_train_step(args.preset, args.method, args.groups, args.queries, args.threads, args.steps,
+                                foreach_adam=not args.per_tensor_adam)
+    print(json.dumps({**result, "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "unset")}))
+
+
+if __name__ == "__main__":
+    main()
