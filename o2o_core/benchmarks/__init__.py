@@ -1,8 +1,8 @@
 """Benchmarks of o2o_core (not tests): one module per benchmark, each runnable on its own.
 
 Each benchmark runs as an ``o2o`` subcommand (``inference``, ``grouped_training``) or as
-``python -m o2o_core.benchmarks.<name>`` (the others), and times the variants it compares in the same process, so their ratios are what to
-compare across machines (docs/PERFORMANCE.md records each command with its CPU).  All but
+``python -m o2o_core.benchmarks.<name>`` (the others), and times the variants it compares
+in the same process, so their ratios are what to compare across machines (docs/PERFORMANCE.md records each command with its CPU).  All but
 ``training_throughput`` (one line per preset, JSON with ``--out``) print one JSON object
 as the last stdout line.
 
@@ -15,7 +15,9 @@ Benchmarks:
 - ``network``: the network's training step (forward + BCE + backward + Adam) against its
   FLOP floor, and the point ops (FPS, 3-NN by k-d tree vs brute force, ball query).
 - ``grouped_training``: ``o2o bench-train``, a training step on grouped batches (G scans
-  x Q queries) against one query per sample, on the same synthetic samples.
+  x Q queries) against one query per sample, on the same synthetic samples;
+  ``python -m o2o_core.benchmarks.grouped_training --profile --method M`` profiles one
+  grouped step instead (phases, encoders and point ops, top ATen ops).
 - ``training_throughput``: samples/s of ``o2o train``'s own loop on a synthetic dataset
   with the paper's cloud sizes.
 
