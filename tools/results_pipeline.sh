@@ -21,8 +21,8 @@
 # Defaults are this repository's published run (docs/RESULTS.md), sized for a 2-core CPU
 # machine; override with the environment:
 #   DATA (data), EVAL_DATA (data-eval), RUNS (runs), WORKERS (2, datagen processes),
-#   TRAIN_POSITIVES (20000, pushing 10000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
-#   (per evaluation split: 1000, fitting and pushing 500; EVAL_POSITIVES_<TASK>),
+#   TRAIN_POSITIVES (20000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
+#   (per evaluation split: 1000; EVAL_POSITIVES_<TASK>),
 #   VAL_TRIALS (1200),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command), PY (python),
@@ -55,12 +55,15 @@ per_task() {  # per_task VAR task default: $VAR_<TASK> if set, else $VAR, else d
   echo "${!name:-${!generic:-$3}}"
 }
 
-budget_default() {  # budget_default train|eval task: positives that fit the ~40 machine-hour
-  # budget on 2 cores (docs/RESULTS.md): the rare-positive tasks' evaluation splits first
-  # shrink to 500, then pushing's training split to 10000 (a rerun with more extends a split)
-  case "$1:$2" in
-    eval:fitting|eval:pushing) echo 500 ;; eval:*) echo 1000 ;;
-    train:pushing) echo 10000 ;; train:*) echo 20000 ;;
+budget_default() {  # budget_default train|eval task: the positives of a split
+  # 20000 for every training split and 1000 for every evaluation split: at the generation
+  # rates measured on 2 cores (docs/PERFORMANCE.md, "Data generation at the defaults") the
+  # whole run fits the ~40 machine-hour budget without shrinking any split.  Should a slower
+  # machine need it, shrink in this order: the evaluation splits of fitting and pushing to
+  # 500 (EVAL_POSITIVES_<TASK>), then pushing's training split to 10000 (TRAIN_POSITIVES_PUSHING);
+  # a rerun with more extends a split.
+  case "$1" in
+    eval) echo 1000 ;; train) echo 20000 ;;
   esac
 }
 
