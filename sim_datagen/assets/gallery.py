@@ -48,8 +48,8 @@ def render(meshes: list[tuple[trimesh.Trimesh, tuple]], size: int = 256, azimuth
         colors.append(np.tile(np.asarray(rgb, np.float32), (len(mesh.faces), 1)))
         normals.append(np.asarray(mesh.face_normals, np.float32))
     allv = np.concatenate([np.asarray(m.vertices) for m, _ in meshes])
-    center, size = box_center_and_size(allv)
-    radius = max(float(np.linalg.norm(size)) / 2, 1e-3)
+    center, extent = box_center_and_size(allv)
+    radius = max(float(np.linalg.norm(extent)) / 2, 1e-3)
     az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
     direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     eye = center + direction * radius / np.sin(np.radians(fov_deg) / 2) * 1.05
