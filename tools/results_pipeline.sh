@@ -7,8 +7,9 @@
 #   tools/results_pipeline.sh STAGE [TASK...]      (repository root, venv active)
 #
 # STAGE: data (val + eval + train splits) | data-val | data-eval | data-train |
-#        train-ours | train-others | eval | ship | records | tables | summary | figures |
-#        all (default).
+#        train-ours | train-others | eval | ship | records | status | tables | summary |
+#        figures | all (default).  `status` prints where the run stands and changes nothing
+#        (o2o_core/evaluation/run_status.py).
 # TASKs default to all four, in the order the run does them.
 #
 # `records` copies the run's small files of each TASK (split manifests, log.csv and
@@ -168,6 +169,13 @@ records_or_warn() {  # inside `all`: a failed copy must not stop the run
   stage_records "$1" || echo "warning: records of $1 not copied to $RECORDS" >&2
 }
 
+stage_status() {  # where the run stands: splits against their targets, runs and their verdicts
+  $PY -m o2o_core.evaluation.run_status --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
+    --train-positives "$(per_task TRAIN_POSITIVES "$1" "$(budget_default train "$1")")" \
+    --eval-positives "$(per_task EVAL_POSITIVES "$1" "$(budget_default eval "$1")")" \
+    --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS" "$1"
+}
+
 stage_summary() {
   $PY -m o2o_core.evaluation.summary --records "$RECORDS" --out "$RESULTS_DIR/summary.json"
 }
@@ -191,7 +199,7 @@ stage="${1:-all}"
 shift || true
 tasks="${*:-$ALL_TASKS}"
 case "$stage" in
-  data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records)
+  data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status)
     fn="stage_${stage//-/_}"
     for task in $tasks; do "$fn" "$task"; done ;;
   tables|summary|figures) "stage_$stage" ;;
@@ -203,5 +211,5 @@ case "$stage" in
     for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
     for task in $tasks; do stage_records "$task"; done
     stage_tables ;;
-  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|tables|summary|figures|all [TASK...]" >&2; exit 2 ;;
+  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|tables|summary|figures|all [TASK...]" >&2; exit 2 ;;
 esac
