@@ -59,8 +59,8 @@ per_task() {  # per_task VAR task default: $VAR_<TASK> if set, else $VAR, else d
 budget_default() {  # budget_default train|eval task: the positives of a split
   # 20000 for every training split and 1000 for every evaluation split: at the generation
   # rates measured on 2 cores (docs/PERFORMANCE.md, "Data generation at the defaults") the
-  # whole run fits the ~40 machine-hour budget without shrinking any split.  Should a slower
-  # machine need it, shrink in this order: the evaluation splits of fitting and pushing to
+  # whole run is estimated at 38-40 machine-hours, the ~40-hour budget's edge.  Should it
+  # not fit, shrink in this order: the evaluation splits of fitting and pushing to
   # 500 (EVAL_POSITIVES_<TASK>), then pushing's training split to 10000 (TRAIN_POSITIVES_PUSHING);
   # a rerun with more extends a split.
   case "$1" in
