@@ -22,6 +22,7 @@ PIPELINE = REPO / "tools" / "results_pipeline.sh"
 def _pipeline(stage: str, run: Path, records: Path, *tasks: str, results: Path | None = None):
     env = {**os.environ, "DATA": str(run / "data"), "EVAL_DATA": str(run / "data-eval"), "RUNS": str(run / "runs"),
            "RECORDS": str(records), "RESULTS_DIR": str(results or records.parent / "results"),
+           "PAGE": str((results or records.parent / "results") / "RESULTS.md"),
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     return subprocess.run(["bash", str(PIPELINE), stage, *tasks], env=env, capture_output=True, text=True,
                           timeout=600)
@@ -112,6 +113,9 @@ def test_tables_stage_builds_tables_summary_and_figures_from_the_records(tmp_pat
     for task in ("placement", "fitting"):
         assert (results / f"{task}-learning-curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not (results / "pushing-learning-curves.png").exists()
+    page = (results / "RESULTS.md").read_text()                 # the page, rendered whole, in PAGE
+    assert "## Comparison (paper Table 1 format)" in page and "| fitting | test_cat | 900 |" in page
+    assert "![placement-learning-curves](placement-learning-curves.png)" in page
 
 
 def test_records_of_a_real_tiny_train_and_eval_give_the_summary(tmp_path):

@@ -8,7 +8,7 @@
 #
 # STAGE: data (val + eval + train splits) | data-val | data-eval | data-train |
 #        train-ours | train-others | eval | ship | records | status | tables | summary |
-#        figures | all (default).  `status` prints where the run stands and changes nothing
+#        figures | page | all (default).  `status` prints where the run stands and changes nothing
 #        (o2o_core/evaluation/run_status.py).
 # TASKs default to all four, in the order the run does them.
 #
@@ -16,8 +16,10 @@
 # checkpoint.json of every run, the evaluation report; never shards or weights) into
 # RECORDS (docs/results/records, committed; o2o_core/evaluation/records.py).  `tables`
 # builds everything docs/RESULTS.md shows from RECORDS alone: the Markdown tables
-# (docs/results/tables.md), `summary` (docs/results/summary.json) and `figures`
-# (docs/results/<task>-learning-curves.png); plus the paper-style tables of RUNS/eval.
+# (docs/results/tables.md), `summary` (docs/results/summary.json), `figures`
+# (docs/results/<task>-learning-curves.png) and `page` (docs/RESULTS.md, rendered whole from
+# docs/RESULTS.template.md; o2o_core/evaluation/results_page.py); plus the paper-style
+# tables of RUNS/eval.
 #
 # Defaults are this repository's published run (docs/RESULTS.md), sized for a 2-core CPU
 # machine; override with the environment:
@@ -27,7 +29,8 @@
 #   VAL_TRIALS (1200),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command), PY (python),
-#   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures).
+#   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures),
+#   PAGE (docs/RESULTS.md).
 # The same recipes as --config files: configs/results/ (configs/README.md; a test keeps them equal).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -41,6 +44,7 @@ PY=${PY:-python}                               # the venv's python (PY=.venv/bin
 O2O=${O2O:-o2o}
 RECORDS=${RECORDS:-docs/results/records}
 RESULTS_DIR=${RESULTS_DIR:-docs/results}
+PAGE=${PAGE:-docs/RESULTS.md}
 ALL_TASKS="placement stacking fitting pushing"
 METHODS_OTHER=${METHODS_OTHER:-"b-posnor b-bbox b-3branch ablated"}
 POINTS="--points 1024 --object-points 256"    # the small preset's n; objects subsampled to m=128
@@ -184,6 +188,12 @@ stage_figures() {
   $PY -m o2o_core.evaluation.curves_plot --records "$RECORDS" --out "$RESULTS_DIR"
 }
 
+stage_page() {  # docs/RESULTS.md from docs/RESULTS.template.md, RECORDS and the shipped weights' JSON
+  $PY -m o2o_core.evaluation.results_page --records "$RECORDS" --results-dir "$RESULTS_DIR" --out "$PAGE" \
+    --train-positives "${TRAIN_POSITIVES:-$(budget_default train all)}" --eval-positives "${EVAL_POSITIVES:-$(budget_default eval all)}" \
+    --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS"
+}
+
 stage_tables() {
   if compgen -G "$RUNS/eval/*.json" > /dev/null; then
     $O2O eval --from-reports "$RUNS"/eval/*.json --markdown "$RUNS/eval/comparison.md"
@@ -193,6 +203,7 @@ stage_tables() {
   $PY -m o2o_core.evaluation.results_tables --records "$RECORDS" > "$RESULTS_DIR/tables.md"
   stage_summary
   stage_figures
+  stage_page
 }
 
 stage="${1:-all}"
@@ -202,7 +213,7 @@ case "$stage" in
   data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status)
     fn="stage_${stage//-/_}"
     for task in $tasks; do "$fn" "$task"; done ;;
-  tables|summary|figures) "stage_$stage" ;;
+  tables|summary|figures|page) "stage_$stage" ;;
   all)
     # users gain even if the run is cut short: each task's data and `ours` first; the
     # records follow each step, so that what is finished can be committed at once
@@ -211,5 +222,5 @@ case "$stage" in
     for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
     for task in $tasks; do stage_records "$task"; done
     stage_tables ;;
-  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|tables|summary|figures|all [TASK...]" >&2; exit 2 ;;
+  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|tables|summary|figures|page|all [TASK...]" >&2; exit 2 ;;
 esac

@@ -29,10 +29,25 @@ COMPARISON_METHODS: tuple[str, ...] = ("b-posnor", "b-bbox", "b-3branch", "ours"
 ABLATION_METHODS: tuple[str, ...] = ("ablated", "ours")
 TASK_ORDER: tuple[str, ...] = ("placement", "fitting", "pushing", "stacking")
 
-#: The paper's AP anchors for ours (train-cat test shapes, test categories), percent.
-PAPER_AP: dict[str, tuple[float, float]] = {
-    "placement": (91.1, 95.2), "fitting": (80.1, 86.3), "pushing": (46.9, 43.1), "stacking": (91.7, 90.8),
+#: The paper's Table 1 and ablation table: (F-score, AP) per method, each as (train-category
+#: test shapes, test categories), percent.
+PAPER_TABLE: dict[str, dict[str, tuple[tuple[float, float], tuple[float, float]]]] = {
+    "placement": {"b-posnor": ((62.1, 81.7), (60.5, 78.2)), "b-bbox": ((80.9, 90.6), (90.5, 94.5)),
+                  "b-3branch": ((63.8, 77.1), (69.8, 82.3)), "ablated": ((82.2, 91.3), (90.0, 95.3)),
+                  "ours": ((81.4, 90.0), (91.1, 95.2))},
+    "fitting": {"b-posnor": ((45.4, 59.3), (46.8, 66.7)), "b-bbox": ((69.5, 79.5), (80.1, 80.6)),
+                "b-3branch": ((48.2, 56.9), (47.1, 60.7)), "ablated": ((68.0, 78.3), (77.8, 84.2)),
+                "ours": ((73.6, 80.3), (80.1, 86.3))},
+    "pushing": {"b-posnor": ((31.9, 34.9), (37.0, 35.5)), "b-bbox": ((33.2, 35.0), (39.2, 37.6)),
+                "b-3branch": ((35.2, 36.6), (42.2, 36.4)), "ablated": ((34.9, 38.6), (40.5, 39.5)),
+                "ours": ((35.5, 40.3), (46.9, 43.1))},
+    "stacking": {"b-posnor": ((79.3, 77.9), (79.9, 76.5)), "b-bbox": ((85.7, 83.2), (87.7, 87.2)),
+                 "b-3branch": ((87.3, 84.8), (90.8, 88.2)), "ablated": ((82.6, 80.4), (87.2, 83.5)),
+                 "ours": ((89.6, 87.5), (91.7, 90.8))},
 }
+
+#: The paper's AP anchors for ours (train-cat test shapes, test categories), percent.
+PAPER_AP: dict[str, tuple[float, float]] = {task: rows["ours"][1] for task, rows in PAPER_TABLE.items()}
 
 
 def load_reports(paths) -> list[dict]:

@@ -39,6 +39,12 @@ class ConvergenceRule:
     smooth: int = 3
     growth: float = 1.25
 
+    def describe(self) -> str:
+        """The rule in one line of prose (the module docstring's)."""
+        return (f"at least {self.min_steps} steps, then stop once the validation AP, smoothed over "
+                f"{self.smooth} evaluations, has gained at most {100 * self.min_gain:.1f} points over the "
+                f"last {100 * self.window:.0f} % of the steps; at most {self.max_steps} steps")
+
 
 def validation_points(log_csv: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(steps [k] int, val_ap [k] float) of the rows of ``log_csv`` that logged a validation AP."""

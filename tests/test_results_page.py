@@ -1,0 +1,155 @@
+"""o2o_core.evaluation.results_page renders docs/RESULTS.md whole from records, weights and a template."""
+
+import json
+from pathlib import Path
+
+import pytest
+from results_fixtures import STOPS, make_run
+
+from o2o_core.evaluation.records import Records, copy_records
+from o2o_core.evaluation.report import PAPER_AP, PAPER_TABLE
+from o2o_core.evaluation.results_page import main, render, sections, shipped
+from o2o_core.evaluation.summary import build_summary
+from o2o_core.tasks import TASK_NAMES
+from o2o_core.training.convergence import ConvergenceRule
+
+REPO = Path(__file__).resolve().parents[1]
+PLACEHOLDERS = ("status", "comparison", "verdict", "ablation", "ablation_margins", "paper", "paper_gap",
+                "shipped", "data", "training", "curves", "curve_figures", "earlier")
+
+
+@pytest.fixture
+def records(tmp_path):
+    make_run(tmp_path / "run")
+    copy_records(tmp_path / "run" / "data", tmp_path / "run" / "data-eval", tmp_path / "run" / "runs",
+                 tmp_path / "records")
+    return Records.at(tmp_path / "records")
+
+
+def _sections(records, tmp_path, earlier=None, weights=None):
+    return sections(records, weights or tmp_path / "no-weights", tmp_path, tmp_path, earlier, 20000, 1000,
+                    ConvergenceRule(min_steps=500))
+
+
+def _template() -> str:
+    return "\n\n".join(f"## {name}\n\n{{{{{name}}}}}" for name in PLACEHOLDERS)
+
+
+def test_committed_results_page_is_the_rendering_of_the_committed_files(capsys):
+    """docs/RESULTS.md must be what the renderer makes of the committed template, records and
+    weights: a records commit that forgets to re-render the page fails here."""
+    code = main(["--records", str(REPO / "docs/results/records"), "--weights", str(REPO / "o2o_core/weights"),
+                 "--results-dir", str(REPO / "docs/results"), "--template", str(REPO / "docs/RESULTS.template.md"),
+                 "--earlier", str(REPO / "docs/RESULTS.earlier.md"), "--out", str(REPO / "docs/RESULTS.md"),
+                 "--check"])
+    assert code == 0, "docs/RESULTS.md is stale; run tools/results_pipeline.sh page\n" + capsys.readouterr().out
+
+
+def test_check_reports_a_stale_page_with_a_diff(records, tmp_path, capsys):
+    template = tmp_path / "template.md"
+    template.write_text("# Results\n\n{{data}}\n")
+    out = tmp_path / "RESULTS.md"
+    args = ["--records", str(tmp_path / "records"), "--template", str(template), "--out", str(out),
+            "--weights", str(tmp_path), "--earlier", str(tmp_path / "none.md")]
+    assert main(args) == 0
+    assert main([*args, "--check"]) == 0
+    out.write_text(out.read_text().replace("| placement | train_cat_train_shape", "| placement | edited", 1))
+    capsys.readouterr()
+    assert main([*args, "--check"]) == 1
+    assert "+| placement | train_cat_train_shape" in capsys.readouterr().out
+
+
+def test_verdict_counts_the_cells_from_the_margins(records, tmp_path):
+    summary = build_summary(records)
+    margins = [summary["tasks"][t]["evaluation"][s]["ours_vs_best_other"]
+               for t in STOPS for s in summary["tasks"][t]["evaluation"]]
+    best = sum(m["margin_points"] > 0 for m in margins)
+    resolved = sum(m["interval_points"][0] > 0 for m in margins)
+    page = render(_template(), _sections(records, tmp_path))
+    assert f"`ours` has the best AP in **{best} of {len(margins)}** evaluated cells" in page
+    assert f"excludes 0 in {resolved} of them" in page
+    assert f"**not met** ({len(margins)} of 8 cells evaluated)" in page
+    for task in STOPS:                                       # the paper-gap rows use the paper's AP
+        m = summary["tasks"][task]["evaluation"]["test_cat"]["ours_vs_best_other"]
+        ours, paper = 100 * m["ours_ap"], PAPER_AP[task][1]
+        assert f"| {task} | test_cat | {ours:.1f} | {paper:.1f} | {ours - paper:+.1f} |" in page
+
+
+def test_paper_anchors_are_the_paper_tables_ours_rows():
+    assert PAPER_AP == {t: PAPER_TABLE[t]["ours"][1] for t in PAPER_TABLE}
+    assert PAPER_AP["placement"] == (91.1, 95.2) and PAPER_TABLE["stacking"]["b-3branch"] == ((87.3, 84.8),
+                                                                                             (90.8, 88.2))
+
+
+def test_a_section_with_nothing_to_show_drops_its_heading_block_but_not_its_neighbours():
+    template = ("# Page\n\nintro\n\n## Comparison\n\nexplains the table\n\n{{comparison}}\n\n"
+                "### Verdict\n\n{{verdict}}\n\n```bash\n# a shell comment, not a heading\n```\n\n"
+                "## Data\n\n{{data}}\n")
+    page = render(template, {"comparison": None, "verdict": "V", "data": "D"})
+    assert "## Comparison" not in page and "explains the table" not in page
+    assert "### Verdict" not in page and "a shell comment" not in page     # inside the dropped block
+    assert "## Data\n\nD" in page and "intro" in page
+    page = render(template, {"comparison": "C", "verdict": None, "data": "D"})
+    assert "## Comparison\n\nexplains the table\n\nC" in page
+    assert "### Verdict" not in page and "a shell comment" not in page and "## Data" in page
+
+
+def test_an_unknown_placeholder_is_an_error(records, tmp_path, capsys):
+    with pytest.raises(ValueError, match=r"line 3: unknown section \{\{tabels\}\}"):
+        render("# Page\n\n{{tabels}}\n", {"data": "D"})
+    template = tmp_path / "template.md"
+    template.write_text("# Page\n\n{{tabels}}\n")
+    assert main(["--records", str(tmp_path / "records"), "--template", str(template),
+                 "--out", str(tmp_path / "out.md")]) == 2
+    assert "unknown section" in capsys.readouterr().err and not (tmp_path / "out.md").exists()
+
+
+def test_the_earlier_runs_tables_stay_until_every_task_is_evaluated(records, tmp_path):
+    earlier = tmp_path / "earlier.md"
+    earlier.write_text("## The earlier, smaller run (step 500)\n\nold tables\n")
+    parts = _sections(records, tmp_path, earlier)
+    assert parts["earlier"].endswith("old tables")
+    assert "2 of 4 tasks evaluated (placement, fitting)" in parts["status"]
+    assert "#the-earlier-smaller-run-step-500" in parts["status"]
+    placement = json.loads((records.reports / "placement.json").read_text())
+    for task in set(TASK_NAMES) - set(STOPS):               # a report for every task
+        for kind in ("data", "data-eval"):
+            for split_dir in (records.data.parent / kind / "placement").iterdir():
+                dest = records.data.parent / kind / task / split_dir.name
+                dest.mkdir(parents=True, exist_ok=True)
+                (dest / "manifest.json").write_text((split_dir / "manifest.json").read_text())
+        (records.reports / f"{task}.json").write_text(json.dumps({**placement, "task": task}))
+    parts = _sections(records, tmp_path, earlier)
+    assert parts["earlier"] is None
+    assert parts["status"].startswith("**The paper-scale run is complete**")
+    assert "#the-earlier" not in parts["status"]
+
+
+def test_nothing_evaluated_drops_the_result_sections(tmp_path):
+    split = tmp_path / "records" / "data" / "placement" / "train_cat_train_shape"
+    split.mkdir(parents=True)
+    split.joinpath("manifest.json").write_text(json.dumps({"trials": 200, "positives": 30, "scenes": 10}))
+    parts = _sections(Records.at(tmp_path / "records"), tmp_path)
+    for name in ("comparison", "verdict", "ablation", "ablation_margins", "paper_gap", "training", "curves",
+                 "curve_figures"):
+        assert parts[name] is None, name
+    assert "| placement | train_cat_train_shape | training | 200 | 30 |" in parts["data"]
+    assert "0 of 4 tasks evaluated" in parts["status"] and "training `train_cat_train_shape` 200 / 30" in parts["status"]
+
+
+def test_shipped_weights_say_whether_they_are_this_runs(records, tmp_path):
+    weights = tmp_path / "weights"
+    weights.mkdir()
+    run = records.run_dir("placement", "ours") / "checkpoint.json"
+    run.write_text(json.dumps({**json.loads(run.read_text()), "data_digest": "d1"}))
+    evaluation = {"train_cat_test_shape": {"ap": 0.912, "f_score": 0.8}, "test_cat": {"ap": 0.5, "f_score": 0.25}}
+    for task, step, digest in (("placement", STOPS["placement"], "d1"), ("fitting", STOPS["fitting"], "other")):
+        (weights / f"{task}.json").write_text(json.dumps({
+            "data_digest": digest, "num_parameters": 1787137, "weights_file": f"{task}.safetensors",
+            "extra": {"step": step, "data": {"trials": 44500, "positives": 21631}, "evaluation": evaluation}}))
+        (weights / f"{task}.safetensors").write_bytes(b"\0" * 2**20)
+    table = shipped(records, weights)
+    assert "| placement | 600 | 44500 | 21631 | 80.0 / 25.0 | 91.2 / 50.0 | 91.1 / 95.2 | this run |" in table
+    assert "| fitting | 900 | 44500 | 21631 | 80.0 / 25.0 | 91.2 / 50.0 | 80.1 / 86.3 | the earlier run |" in table
+    assert "Size: 2.0 MiB in all; 1.79 M float32 parameters per task." in table
+    assert "stacking" not in table
