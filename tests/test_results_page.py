@@ -153,3 +153,20 @@ def test_shipped_weights_say_whether_they_are_this_runs(records, tmp_path):
     assert "| fitting | 900 | 44500 | 21631 | 80.0 / 25.0 | 91.2 / 50.0 | 80.1 / 86.3 | the earlier run |" in table
     assert "Size: 2.0 MiB in all; 1.79 M float32 parameters per task." in table
     assert "stacking" not in table
+
+
+def test_the_templates_datagen_commands_are_what_the_pipeline_runs(tmp_path):
+    """The Commands section shows placement's datagen lines; the pipeline, with `o2o` replaced
+    by echo, must print the same lines (sizes, seeds and flags cannot drift apart)."""
+    import os
+    import subprocess
+
+    env = {**os.environ, "O2O": "echo o2o", "DATA": "data", "EVAL_DATA": "data-eval", "RUNS": str(tmp_path)}
+    for name in ("WORKERS", "TRAIN_POSITIVES", "EVAL_POSITIVES", "VAL_TRIALS"):
+        env.pop(name, None)
+    done = subprocess.run(["bash", str(REPO / "tools" / "results_pipeline.sh"), "data", "placement"], env=env,
+                          capture_output=True, text=True, timeout=60, check=True)
+    printed = [line for line in done.stdout.splitlines() if line.startswith("o2o datagen")]
+    shown = [line for line in (REPO / "docs" / "RESULTS.template.md").read_text().splitlines()
+             if line.startswith("o2o datagen --task placement")]
+    assert len(printed) == 4 and shown == printed
