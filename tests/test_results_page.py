@@ -14,7 +14,7 @@ from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import ConvergenceRule
 
 REPO = Path(__file__).resolve().parents[1]
-PLACEHOLDERS = ("status", "comparison", "verdict", "ablation", "ablation_margins", "paper", "paper_gap",
+PLACEHOLDERS = ("status", "comparison", "verdict", "ablation", "ablation_margins", "paper", "paper_gap", "figures",
                 "shipped", "data", "training", "curves", "curve_figures", "earlier")
 
 
@@ -170,3 +170,25 @@ def test_the_templates_datagen_commands_are_what_the_pipeline_runs(tmp_path):
     shown = [line for line in (REPO / "docs" / "RESULTS.template.md").read_text().splitlines()
              if line.startswith("o2o datagen --task placement")]
     assert len(printed) == 4 and shown == printed
+
+
+def test_ours_evaluation_figures_reach_the_records_and_the_page(tmp_path):
+    make_run(tmp_path / "run")
+    figures = tmp_path / "run" / "runs" / "figures"
+    for method in ("ours", "b-bbox"):                       # only ours' figures are kept
+        for name in ("heatmaps-test_cat.png", "sensitivity-train_cat_test_shape.png"):
+            path = figures / f"placement-{method}" / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(b"\x89PNG" + method.encode())
+    root = tmp_path / "docs" / "results" / "records"
+    copy_records(tmp_path / "run" / "data", tmp_path / "run" / "data-eval", tmp_path / "run" / "runs", root)
+    kept = sorted(p.relative_to(root).as_posix() for p in (root / "figures").rglob("*.png"))
+    assert kept == ["figures/placement-ours/heatmaps-test_cat.png",
+                    "figures/placement-ours/sensitivity-train_cat_test_shape.png"]
+    parts = sections(Records.at(root), tmp_path, tmp_path, tmp_path / "docs", None, 20000, 1000, ConvergenceRule())
+    assert "| placement |  | ![](results/records/figures/placement-ours/heatmaps-test_cat.png) |" in parts["figures"]
+    assert "[placement, `train_cat_test_shape`](results/records/figures/placement-ours/sensitivity-" in parts["figures"]
+    assert "fitting" not in parts["figures"]
+    empty = tmp_path / "empty"
+    (empty / "data").mkdir(parents=True)
+    assert sections(Records.at(empty), tmp_path, tmp_path, tmp_path, None, 1, 1, ConvergenceRule())["figures"] is None

@@ -16,6 +16,8 @@ everything large (shards, weights, optimiser state, TensorBoard files)::
     eval/<task>.json  or  eval/<task>.json.gz
                                              o2o eval --out report (o2o_core.evaluation.report) with
                                              per-trial scores; gzip'd when larger than 2 MiB
+    figures/<task>-ours/<kind>-<split>.png   o2o eval --figures of ours (kind: heatmaps,
+                                             sensitivity), drawn by the evaluation of the report
 
 The copy is idempotent: a file is written only when its content changed, and a report
 that switches between plain and gzip'd form leaves no stale twin behind.  :class:`Records`
@@ -40,6 +42,8 @@ from o2o_core.training.logger import read_log
 
 #: Files a run directory contributes to the records (never weights or optimiser state).
 RUN_FILES: tuple[str, ...] = ("log.csv", "checkpoint.json")
+#: Figures of a task's evaluation that the records keep: ``o2o eval --figures`` of ours.
+FIGURE_KINDS: tuple[str, ...] = ("heatmaps", "sensitivity")
 #: Reports larger than this are stored gzip'd.
 GZIP_ABOVE = 2 * 1024 * 1024
 
@@ -66,19 +70,21 @@ class Records:
 
     ``data``: training and validation splits; ``eval_data``: evaluation splits (None: none);
     ``runs``: ``<task>-<method>/`` run directories; ``reports``: either a directory holding
-    ``<task>.json[.gz]`` or explicit report files.
+    ``<task>.json[.gz]`` or explicit report files; ``figures``: ``<task>-ours/`` figure
+    directories (None: ``runs/figures``, where the run's ``o2o eval --figures`` writes them).
     """
 
     data: Path
     eval_data: Path | None
     runs: Path
     reports: Path | tuple[Path, ...]
+    figures: Path | None = None
 
     @classmethod
     def at(cls, root: str | Path) -> Records:
         """The records directory ``root`` (layout in the module docstring)."""
         root = Path(root)
-        return cls(root / "data", root / "data-eval", root / "runs", root / "eval")
+        return cls(root / "data", root / "data-eval", root / "runs", root / "eval", root / "figures")
 
     def splits(self, task: str) -> list[tuple[str, str, dict]]:
         """``(use, split, manifest)`` of every split of ``task`` on record; use is
@@ -92,6 +98,12 @@ class Records:
             if path.is_file():
                 out.append((use, split, json.loads(path.read_text())))
         return out
+
+    def figure(self, task: str, kind: str, split: str) -> Path | None:
+        """Ours' evaluation figure ``kind`` (FIGURE_KINDS) of ``split``, None when there is none."""
+        base = self.figures if self.figures is not None else self.runs / "figures"
+        path = base / f"{task}-ours" / f"{kind}-{split}.png"
+        return path if path.is_file() else None
 
     def run_dir(self, task: str, method: str) -> Path:
         """``RUNS/<task>-<method>``."""
@@ -196,7 +208,8 @@ def copy_records(data: Path, eval_data: Path, runs: Path, out: Path, tasks=TASK_
 
     ``data``, ``eval_data``: o2o datagen ``--out`` directories (training + validation,
     evaluation); ``runs``: the runs directory (``<task>-<method>/`` and ``eval/<task>.json``).
-    Only manifests, log.csv, checkpoint.json and reports are read; nothing else is copied.
+    Only manifests, log.csv, checkpoint.json, reports and ours' evaluation figures
+    (``runs/figures/<task>-ours/<kind>-<split>.png``) are read; nothing else is copied.
     Returns the paths in ``out`` that were written or removed (empty on a rerun).
     """
     data, eval_data, runs, out = map(Path, (data, eval_data, runs, out))
@@ -217,6 +230,12 @@ def copy_records(data: Path, eval_data: Path, runs: Path, out: Path, tasks=TASK_
         src = report_path(runs / "eval", task)
         if src is not None:
             changed += _copy_report(src, out / "eval", task, gzip_above)
+        for kind in FIGURE_KINDS:
+            for split in EVAL_SPLITS:
+                name = Path(f"{task}-ours") / f"{kind}-{split}.png"
+                src, dest = runs / "figures" / name, out / "figures" / name
+                if src.is_file() and _copy(src, dest):
+                    changed.append(dest)
     return changed
 
 

@@ -20,6 +20,7 @@ section built from files, none typed in:
   training data, evaluation metrics) and whether it is this run's;
 - ``data`` / ``training`` / ``curves``: ``o2o_core.evaluation.results_tables``;
   ``curve_figures``: the learning-curve PNGs that exist next to the page's results;
+  ``figures``: ours' evaluation figures on record (heatmaps, sensitivity);
 - ``earlier``: the ``--earlier`` file, kept verbatim while some task has no evaluation
   report on record (the earlier run's tables, until this run replaces them all).
 
@@ -180,15 +181,38 @@ def status(records: Records, train_positives: int, eval_positives: int, rule: Co
     return head + "\n\n" + "\n".join(lines)
 
 
-def curve_figures(results_dir: Path, page_dir: Path) -> str:
-    """Markdown images of the learning-curve PNGs in ``results_dir`` (links relative to the page)."""
+def _link(path: Path, page_dir: Path) -> str:
+    """``path`` relative to the page's directory (as written in the page), POSIX form."""
+    try:
+        return Path(path).resolve().relative_to(Path(page_dir).resolve()).as_posix()
+    except ValueError:
+        return Path(path).as_posix()
+
+
+def curve_figures(results_dir: Path, page_dir: Path) -> str | None:
+    """Markdown images of the learning-curve PNGs in ``results_dir``; None without any."""
     found = [results_dir / f"{t}-learning-curves.png" for t in TASK_NAMES
              if (results_dir / f"{t}-learning-curves.png").is_file()]
     if not found:
         return None
-    return "\n\n".join(f"![{p.stem}]({Path(*p.parts[len(page_dir.parts):]).as_posix()})"
-                       if p.parts[:len(page_dir.parts)] == page_dir.parts else f"![{p.stem}]({p.as_posix()})"
-                       for p in found)
+    return "\n\n".join(f"![{p.stem}]({_link(p, page_dir)})" for p in found)
+
+
+def evaluation_figures(records: Records, page_dir: Path) -> str | None:
+    """Markdown: per task with ours' evaluation figures on record, its heatmaps of both
+    splits and links to its sensitivity figures; None without any."""
+    rows, sensitivity = [], []
+    for task in TASK_NAMES:
+        heat = [records.figure(task, "heatmaps", s) for s in EVAL_SPLITS]
+        if any(heat):
+            rows.append(f"| {task} | " + " | ".join(f"![]({_link(p, page_dir)})" if p else "" for p in heat) + " |")
+        sensitivity += [f"[{task}, `{s}`]({_link(p, page_dir)})" for s in EVAL_SPLITS
+                        if (p := records.figure(task, "sensitivity", s))]
+    if not rows:
+        return None
+    table = ["| | held-out shapes of training categories | held-out categories |", "|---|---|---|", *rows]
+    return "\n".join(table) + ("\n\nSensitivity to the acting object's size and yaw: " + ", ".join(sensitivity) + "."
+                               if sensitivity else "")
 
 
 def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path, earlier: Path | None,
@@ -213,6 +237,7 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
         "training": results_tables.training_table(records) if logged else None,
         "curves": (results_tables.curves_table(records) or None) if logged else None,
         "curve_figures": curve_figures(results_dir, page_dir),
+        "figures": evaluation_figures(records, page_dir),
         "earlier": earlier.read_text().rstrip() if keep_earlier else None,
     }
 
