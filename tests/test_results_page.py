@@ -192,3 +192,11 @@ def test_ours_evaluation_figures_reach_the_records_and_the_page(tmp_path):
     empty = tmp_path / "empty"
     (empty / "data").mkdir(parents=True)
     assert sections(Records.at(empty), tmp_path, tmp_path, tmp_path, None, 1, 1, ConvergenceRule())["figures"] is None
+
+
+def test_scale_reads_counts_steps_and_preset_from_the_records(records, tmp_path):
+    parts = _sections(records, tmp_path)
+    assert "| positive trials per task (training) | >= 20,000" in parts["scale"]
+    assert "| 460 - 490 |" in parts["scale"]                      # 400 + stop // 10 per task
+    assert "batch 32, 600 - 900 steps" in parts["scale"] and "| `small` preset |" in parts["scale"]
+    assert "| evaluation trials per split | not stated | 1,000 |" in parts["scale"]

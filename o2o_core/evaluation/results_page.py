@@ -20,7 +20,8 @@ section built from files, none typed in:
   training data, evaluation metrics) and whether it is this run's;
 - ``data`` / ``training`` / ``curves``: ``o2o_core.evaluation.results_tables``;
   ``curve_figures``: the learning-curve PNGs that exist next to the page's results;
-  ``figures``: ours' evaluation figures on record (heatmaps, sensitivity);
+  ``figures``: ours' evaluation figures on record (heatmaps, sensitivity); ``scale``: the
+  paper's data, network and training against this run's;
 - ``earlier``: the ``--earlier`` file, kept verbatim while some task has no evaluation
   report on record (the earlier run's tables, until this run replaces them all).
 
@@ -181,6 +182,37 @@ def status(records: Records, train_positives: int, eval_positives: int, rule: Co
     return head + "\n\n" + "\n".join(lines)
 
 
+def _span(values) -> str:
+    values = sorted(v for v in values if v is not None)
+    if not values:
+        return "not yet"
+    return f"{values[0]:,}" if values[0] == values[-1] else f"{values[0]:,} - {values[-1]:,}"
+
+
+def scale(records: Records) -> str:
+    """Markdown: the paper's scale against this run's, from the manifests, logs and sidecars."""
+    train = [m for t in TASK_NAMES for use, _, m in records.splits(t) if use == "training"]
+    evaluation = [m for t in TASK_NAMES for use, _, m in records.splits(t) if use == "evaluation"]
+    steps = [records.table_step(t) for t in TASK_NAMES]
+    presets = set()
+    for task in TASK_NAMES:
+        preset = ((records.checkpoint(task, "ours") or {}).get("config") or {}).get("preset") or {}
+        if preset.get("name"):
+            sizes = (f": n = {preset['n_scene']}, m = {preset['n_object']}"
+                     if preset.get("n_scene") and preset.get("n_object") else "")
+            presets.add(f"`{preset['name']}` preset{sizes}")
+    rows = [("trials per task (training)", '"hundreds of thousands"', _span(m["trials"] for m in train)),
+            ("positive trials per task (training)", '>= 20,000 ("essential for a successful training")',
+             _span(m["positives"] for m in train)),
+            ("network", "`paper` preset: n = 10000, m = 1000", "; ".join(sorted(presets)) or "not yet"),
+            ("training", '1-2 days per task on a Titan Xp, "until convergence"',
+             f"batch 32, {_span(steps)} steps (ours to convergence, the others to ours' step), CPU"
+             if any(steps) else "not yet"),
+            ("evaluation trials per split", "not stated", _span(m["trials"] for m in evaluation)),
+            ("evaluation positives per split", "not stated", _span(m["positives"] for m in evaluation))]
+    return "\n".join(["| | paper | this run |", "|---|---|---|", *(f"| {a} | {b} | {c} |" for a, b, c in rows)])
+
+
 def _link(path: Path, page_dir: Path) -> str:
     """``path`` relative to the page's directory (as written in the page), POSIX form."""
     try:
@@ -238,6 +270,7 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
         "curves": (results_tables.curves_table(records) or None) if logged else None,
         "curve_figures": curve_figures(results_dir, page_dir),
         "figures": evaluation_figures(records, page_dir),
+        "scale": scale(records),
         "earlier": earlier.read_text().rstrip() if keep_earlier else None,
     }
 
