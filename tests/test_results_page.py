@@ -104,21 +104,29 @@ def test_an_unknown_placeholder_is_an_error(records, tmp_path, capsys):
     assert "unknown section" in capsys.readouterr().err and not (tmp_path / "out.md").exists()
 
 
-def test_the_earlier_runs_tables_stay_until_every_task_is_evaluated(records, tmp_path):
+def test_the_earlier_runs_tables_stay_until_every_method_is_evaluated_on_every_task(records, tmp_path):
     earlier = tmp_path / "earlier.md"
     earlier.write_text("## The earlier, smaller run (step 500)\n\nold tables\n")
     parts = _sections(records, tmp_path, earlier)
     assert parts["earlier"].endswith("old tables")
-    assert "2 of 4 tasks evaluated (placement, fitting)" in parts["status"]
+    assert "2 of 4 tasks evaluated (placement, fitting; with all five methods: fitting)" in parts["status"]
     assert "#the-earlier-smaller-run-step-500" in parts["status"]
-    placement = json.loads((records.reports / "placement.json").read_text())
-    for task in set(TASK_NAMES) - set(STOPS):               # a report for every task
+    fitting = json.loads((records.reports / "fitting.json").read_text())   # all five methods at 900
+    todo = [t for t in TASK_NAMES if t != "fitting"]
+    for i, task in enumerate(todo):                         # a complete report for every task
         for kind in ("data", "data-eval"):
-            for split_dir in (records.data.parent / kind / "placement").iterdir():
+            for split_dir in (records.data.parent / kind / "fitting").iterdir():
                 dest = records.data.parent / kind / task / split_dir.name
                 dest.mkdir(parents=True, exist_ok=True)
                 (dest / "manifest.json").write_text((split_dir / "manifest.json").read_text())
-        (records.reports / f"{task}.json").write_text(json.dumps({**placement, "task": task}))
+        (records.reports / f"{task}.json").write_text(json.dumps({**fitting, "task": task}))
+        for method in ("ours", "b-posnor", "b-bbox", "b-3branch", "ablated"):
+            run = records.run_dir(task, method)
+            run.mkdir(parents=True, exist_ok=True)
+            for name in ("log.csv", "checkpoint.json"):
+                (run / name).write_text((records.run_dir("fitting", method) / name).read_text())
+        if i < len(todo) - 1:                               # a task still incomplete: kept
+            assert _sections(records, tmp_path, earlier)["earlier"] is not None
     parts = _sections(records, tmp_path, earlier)
     assert parts["earlier"] is None
     assert parts["status"].startswith("**The paper-scale run is complete**")

@@ -22,8 +22,8 @@ section built from files, none typed in:
   ``curve_figures``: the learning-curve PNGs that exist next to the page's results;
   ``figures``: ours' evaluation figures on record (heatmaps, sensitivity); ``scale``: the
   paper's data, network and training against this run's;
-- ``earlier``: the ``--earlier`` file, kept verbatim while some task has no evaluation
-  report on record (the earlier run's tables, until this run replaces them all).
+- ``earlier``: the ``--earlier`` file, kept verbatim until every method is evaluated on
+  every task (the earlier run's tables, until this run replaces them all).
 
 A section with nothing to show yet (no evaluated task, no logged run, no figure) removes
 its whole heading block, from the heading above the placeholder to the next heading of the
@@ -86,7 +86,7 @@ def _cells(summary: dict, key: str):
                 yield task, split, result[key]
 
 
-def verdict(summary: dict) -> str:
+def verdict(summary: dict) -> str | None:
     """The margin table and the counts that answer 'does ours have the best AP'."""
     cells = list(_cells(summary, "ours_vs_best_other"))
     if not cells:
@@ -106,7 +106,7 @@ def verdict(summary: dict) -> str:
     return "\n".join(text)
 
 
-def paper_gap(summary: dict) -> str:
+def paper_gap(summary: dict) -> str | None:
     """Markdown: ours' AP against the paper's per evaluated (task, split)."""
     rows = []
     for task, split, m in _cells(summary, "ours_vs_best_other"):
@@ -155,13 +155,21 @@ def shipped(records: Records, weights: Path) -> str:
     return "\n".join(lines) + f"\n\nSize: {size / 2**20:.1f} MiB in all; {count} float32 parameters per task."
 
 
-def status(records: Records, train_positives: int, eval_positives: int, rule: ConvergenceRule,
+def complete_tasks(summary: dict) -> list[str]:
+    """Tasks whose evaluation holds every method at the table step on both splits."""
+    return [t for t in TASK_NAMES
+            if len(entry := summary["tasks"].get(t, {}).get("evaluation", {})) == len(EVAL_SPLITS)
+            and all(set(METHODS) <= set(result["methods"]) for result in entry.values())]
+
+
+def status(records: Records, summary: dict, train_positives: int, eval_positives: int, rule: ConvergenceRule,
            earlier_kept: bool = False) -> str:
     """Whether the run is complete, and a table of what is on record per task (``earlier_kept``:
     the page ends with the earlier run's tables, and says so)."""
     lines = ["| task | splits on record (trials / positives) | runs on record (step, validation AP %) |",
              "|---|---|---|"]
-    evaluated = [t for t in TASK_NAMES if records.report(t) is not None]
+    evaluated = [t for t in TASK_NAMES if summary["tasks"].get(t, {}).get("evaluation")]
+    complete = complete_tasks(summary)
     for task in TASK_NAMES:
         splits = [f"{s['use']} `{s['split']}` {s['trials']} / {s['positives']}"
                   for s in split_status(records, task, train_positives, eval_positives) if s["trials"] is not None]
@@ -169,14 +177,15 @@ def status(records: Records, train_positives: int, eval_positives: int, rule: Co
                 + (f", {r['verdict']})" if isinstance(r["verdict"], str) else ")")
                 for r in run_status(records, task, rule) if r["step"] is not None]
         lines.append(f"| {task} | {'; '.join(splits) or 'none yet'} | {'; '.join(runs) or 'none yet'} |")
-    if len(evaluated) == len(TASK_NAMES):
-        head = "**The paper-scale run is complete**: every task is evaluated."
+    if len(complete) == len(TASK_NAMES):
+        head = "**The paper-scale run is complete**: every method is evaluated on every task."
     else:
         head = (f"**The paper-scale run is under way**: {len(evaluated)} of {len(TASK_NAMES)} tasks evaluated"
-                + (f" ({', '.join(evaluated)})" if evaluated else "")
+                + (f" ({', '.join(evaluated)}; with all five methods: {', '.join(complete) or 'none yet'})"
+                   if evaluated else "")
                 + f".  Its targets: {train_positives} training positives per task, {eval_positives} per "
                 "evaluation split, `ours` to convergence (" + rule.describe() + ")."
-                + ("  Until every task is evaluated, the tables of the earlier, smaller run stay at the end "
+                + ("  Until every method is evaluated on every task, the tables of the earlier, smaller run stay at the end "
                    "of this page ([The earlier, smaller run](#the-earlier-smaller-run-step-500))." if earlier_kept else "")
                 + "  What is on record so far:")
     return head + "\n\n" + "\n".join(lines)
@@ -255,9 +264,9 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
     summary = build_summary(records, draws, seed)
     reports = [r for t in TASK_NAMES if (r := records.report(t)) is not None]
     logged = any(records.log(t, m) for t in TASK_NAMES for m in METHODS)
-    keep_earlier = earlier is not None and len(reports) < len(TASK_NAMES)
+    keep_earlier = earlier is not None and len(complete_tasks(summary)) < len(TASK_NAMES)
     return {
-        "status": status(records, train_positives, eval_positives, rule, keep_earlier),
+        "status": status(records, summary, train_positives, eval_positives, rule, keep_earlier),
         "comparison": markdown_table(reports, COMPARISON_METHODS).rstrip() if reports else None,
         "ablation": markdown_table(reports, ABLATION_METHODS).rstrip() if reports else None,
         "verdict": verdict(summary),
