@@ -130,6 +130,9 @@ def test_the_earlier_runs_tables_stay_until_every_method_is_evaluated_on_every_t
     parts = _sections(records, tmp_path, earlier)
     assert parts["earlier"] is None
     assert parts["status"].startswith("**The paper-scale run is complete**")
+    short = {**fitting, "task": "stacking", "runs": [r for r in fitting["runs"] if r["method"] != "ablated"]}
+    (records.reports / "stacking.json").write_text(json.dumps(short))   # every task reported, one method short
+    assert _sections(records, tmp_path, earlier)["earlier"] is not None
     assert "#the-earlier" not in parts["status"]
 
 
