@@ -154,3 +154,33 @@ def test_records_of_a_real_tiny_train_and_eval_give_the_summary(tmp_path):
             assert got["train_cpu_hours"] > 0
         assert result["ours_vs_best_other"]["method"] == "ablated"
         assert len(result["ours_vs_ablated"]["interval_points"]) == 2
+
+
+def test_data_ready_waits_for_every_split_to_reach_its_positives_or_its_cap(tmp_path):
+    """placement's sizes at the defaults: validation 1200 trials; evaluation 1000 positives,
+    cap 6900 trials; training 20000 positives, cap 133500 trials."""
+    def manifest(root, split, trials, positives):
+        path = tmp_path / root / "placement" / split / "manifest.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"trials": trials, "positives": positives}))
+
+    def ready() -> int:
+        env = {**os.environ, "DATA": str(tmp_path / "data"), "EVAL_DATA": str(tmp_path / "data-eval"),
+               "PY": sys.executable}
+        for name in ("VAL_TRIALS", "TRAIN_POSITIVES", "EVAL_POSITIVES"):
+            env.pop(name, None)
+        return subprocess.run(["bash", str(PIPELINE), "data-ready", "placement"], env=env, timeout=60).returncode
+
+    assert ready() != 0                                         # nothing generated yet
+    manifest("data", "train_cat_test_shape", 1200, 600)
+    manifest("data-eval", "train_cat_test_shape", 2300, 1000)
+    manifest("data-eval", "test_cat", 6899, 999)                # neither target nor cap
+    manifest("data", "train_cat_train_shape", 44500, 20000)
+    assert ready() != 0
+    manifest("data-eval", "test_cat", 6900, 999)                # the cap counts as finished
+    assert ready() == 0
+    manifest("data", "train_cat_train_shape", 44500, 19999)
+    assert ready() != 0
+    manifest("data", "train_cat_test_shape", 1199, 600)
+    manifest("data", "train_cat_train_shape", 44500, 20000)
+    assert ready() != 0                                         # the validation split is sized in trials

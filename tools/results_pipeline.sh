@@ -6,10 +6,13 @@
 #
 #   tools/results_pipeline.sh STAGE [TASK...]      (repository root, venv active)
 #
-# STAGE: data (val + eval + train splits) | data-val | data-eval | data-train |
+# STAGE: data (val + eval + train splits) | data-val | data-eval | data-train | data-ready |
 #        train-ours | train-others | eval | ship | records | status | tables | summary |
-#        figures | page | all (default).  `status` prints where the run stands and changes nothing
-#        (o2o_core/evaluation/run_status.py).
+#        figures | page | run | all (default).  `status` prints where the run stands and
+#        changes nothing (o2o_core/evaluation/run_status.py).  `data-ready TASK` exits 0 when
+#        every split of TASK is finished.  `all` does everything one stage after the other;
+#        `run` generates data and trains at once (each task's `ours` starts once its data is
+#        ready) and leaves shipping to `ship TASK`.
 # TASKs default to all four, in the order the run does them.
 #
 # `records` copies the run's small files of each TASK (split manifests, log.csv and
@@ -111,6 +114,29 @@ stage_data_train() {
 
 stage_data() { stage_data_val "$1"; stage_data_eval "$1"; stage_data_train "$1"; }
 
+split_done() {  # split_done root task split positives max_trials: reached its positives or its cap?
+  $PY -c 'import json, sys; m = json.load(open(sys.argv[1]))
+sys.exit(0 if m["positives"] >= int(sys.argv[2]) or m["trials"] >= int(sys.argv[3]) else 1)' \
+    "$1/$2/$3/manifest.json" "$4" "$5" 2> /dev/null
+}
+
+flag_of() {  # flag_of --flag "args...": the value after --flag
+  local want="$1" prev=""
+  for word in $2; do [ "$prev" = "$want" ] && { echo "$word"; return; }; prev="$word"; done
+}
+
+stage_data_ready() {  # exit 0 when every split of the task is finished (positives or trial cap reached)
+  local sizes split
+  # the validation split is sized in trials: a positives target above its trials never counts
+  split_done "$DATA" "$1" train_cat_test_shape "$((VAL_TRIALS + 1))" "$VAL_TRIALS" || return 1
+  sizes=$(trials_for "$1" "$(per_task EVAL_POSITIVES "$1" "$(budget_default eval "$1")")")
+  for split in train_cat_test_shape test_cat; do
+    split_done "$EVAL_DATA" "$1" "$split" "$(flag_of --target-positives "$sizes")" "$(flag_of --max-trials "$sizes")" || return 1
+  done
+  sizes=$(trials_for "$1" "$(per_task TRAIN_POSITIVES "$1" "$(budget_default train "$1")")")
+  split_done "$DATA" "$1" train_cat_train_shape "$(flag_of --target-positives "$sizes")" "$(flag_of --max-trials "$sizes")"
+}
+
 train_to() {  # train_to task method steps threads
   local out="$RUNS/$1-$2" resume=""
   mkdir -p "$RUNS/logs"
@@ -206,14 +232,38 @@ stage_tables() {
   stage_page
 }
 
+stage_run() {  # data and training at once (tasks in order): the data of every task in the
+  # background; each task's ours, evaluation and records as soon as its data is ready;
+  # then the other methods, their evaluation, the records and the tables.  Shipping stays a
+  # separate step (`ship TASK`, after checking the weights).  Resumable like every stage.
+  mkdir -p "$RUNS/logs"
+  (for task in $tasks; do stage_data "$task"; done) >> "$RUNS/logs/run-data.log" 2>&1 &
+  local data_job=$! task
+  for task in $tasks; do
+    until stage_data_ready "$task"; do
+      if ! kill -0 "$data_job" 2> /dev/null; then
+        stage_data_ready "$task" && break
+        echo "the data of $task is not finished and the data job has ended (see $RUNS/logs/run-data.log)" >&2
+        return 1
+      fi
+      sleep 60
+    done
+    echo "[$(date -u +%H:%M:%S)] data of $task ready"
+    stage_train_ours "$task"; stage_eval "$task"; records_or_warn "$task"
+  done
+  wait "$data_job"
+  for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; records_or_warn "$task"; done
+  stage_tables
+}
+
 stage="${1:-all}"
 shift || true
 tasks="${*:-$ALL_TASKS}"
 case "$stage" in
-  data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status)
+  data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|ship|records|status)
     fn="stage_${stage//-/_}"
     for task in $tasks; do "$fn" "$task"; done ;;
-  tables|summary|figures|page) "stage_$stage" ;;
+  tables|summary|figures|page|run) "stage_$stage" ;;
   all)
     # users gain even if the run is cut short: each task's data and `ours` first; the
     # records follow each step, so that what is finished can be committed at once
@@ -222,5 +272,5 @@ case "$stage" in
     for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
     for task in $tasks; do stage_records "$task"; done
     stage_tables ;;
-  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|tables|summary|figures|page|all [TASK...]" >&2; exit 2 ;;
+  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|data-ready|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
 esac
