@@ -90,6 +90,9 @@ def save_checkpoint(path_stem, model: torch.nn.Module, extra: dict | None = None
         "data_digest": extra_json.get("data_digest"), "extra": extra_json,
     }
     meta_path.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    # safetensors creates its file 0600 whatever the umask; give the weights the sidecar's
+    # mode (the umask's), so that shipped or shared weights are readable like the JSON
+    weights.chmod(meta_path.stat().st_mode & 0o777)
     return weights, meta_path
 
 

@@ -132,3 +132,17 @@ def test_one_home_for_the_shipped_weights_path():
     assert shipped_weights("fitting") == shipped_weights_path("fitting")
     with pytest.raises(ValueError):
         shipped_weights_path("juggling")
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_the_weights_file_gets_the_umasks_mode_like_its_sidecar(tmp_path, tiny_preset, umask):
+    """safetensors creates its file 0600 whatever the umask: shipped weights must be readable
+    by other users when the umask says so (and stay private when it does not)."""
+    import os
+
+    old = os.umask(umask)
+    try:
+        weights, meta = save_checkpoint(tmp_path / f"ckpt-{umask:o}", _trained_model(tiny_preset)[0])
+    finally:
+        os.umask(old)
+    assert weights.stat().st_mode & 0o777 == meta.stat().st_mode & 0o777 == 0o666 & ~umask
