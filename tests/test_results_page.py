@@ -211,3 +211,18 @@ def test_scale_reads_counts_steps_and_preset_from_the_records(records, tmp_path)
     assert "| 460 - 490 |" in parts["scale"]                      # 400 + stop // 10 per task
     assert "batch 32, 600 - 900 steps" in parts["scale"] and "| `small` preset |" in parts["scale"]
     assert "| evaluation trials per split | not stated | 1,000 |" in parts["scale"]
+
+
+def test_a_report_of_ours_alone_shows_its_row_and_the_paper_gap_but_no_margins(records, tmp_path):
+    """Right after ours converges the report holds ours only: no margin table may be printed
+    empty, and ours' AP against the paper's must still show."""
+    report = json.loads((records.reports / "placement.json").read_text())
+    (records.reports / "placement.json").write_text(json.dumps(
+        {**report, "runs": [r for r in report["runs"] if r["method"] == "ours"]}))
+    (records.reports / "fitting.json").unlink()
+    parts = _sections(records, tmp_path)
+    assert parts["verdict"] is None and parts["ablation"] is None and parts["ablation_margins"] is None
+    assert "| placement | Ours |" in parts["comparison"] and "B-Bbox" not in parts["comparison"]
+    ours = next(r for r in report["runs"] if r["method"] == "ours")["metrics"]["test_cat"]["ap"]
+    assert f"| placement | test_cat | {100 * ours:.1f} | 95.2 |" in parts["paper_gap"]
+    assert "fitting" not in parts["paper_gap"]

@@ -107,13 +107,17 @@ def verdict(summary: dict) -> str | None:
 
 
 def paper_gap(summary: dict) -> str | None:
-    """Markdown: ours' AP against the paper's per evaluated (task, split)."""
+    """Markdown: ours' AP against the paper's per evaluated (task, split); None before any."""
     rows = []
-    for task, split, m in _cells(summary, "ours_vs_best_other"):
-        paper = PAPER_TABLE[task]["ours"][1][EVAL_SPLITS.index(split)]
-        ours = 100 * m["ours_ap"]
-        rows.append(f"| {task} | {split} | {ours:.1f} | {paper:.1f} | {ours - paper:+.1f} | "
-                    f"{'yes' if ours >= paper else 'no'} |")
+    for task in TASK_NAMES:
+        for split in EVAL_SPLITS:
+            result = summary["tasks"].get(task, {}).get("evaluation", {}).get(split)
+            ap = ((result or {}).get("methods", {}).get("ours") or {}).get("ap")
+            if ap is None:
+                continue
+            paper, ours = PAPER_TABLE[task]["ours"][1][EVAL_SPLITS.index(split)], 100 * ap
+            rows.append(f"| {task} | {split} | {ours:.1f} | {paper:.1f} | {ours - paper:+.1f} | "
+                        f"{'yes' if ours >= paper else 'no'} |")
     if not rows:
         return None
     return "\n".join(["| task | split | ours AP (%) | paper AP (%) | ours - paper (points) | reached? |",
@@ -268,9 +272,11 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
     return {
         "status": status(records, summary, train_positives, eval_positives, rule, keep_earlier),
         "comparison": markdown_table(reports, COMPARISON_METHODS).rstrip() if reports else None,
-        "ablation": markdown_table(reports, ABLATION_METHODS).rstrip() if reports else None,
+        "ablation": (markdown_table(reports, ABLATION_METHODS).rstrip()
+                     if any(r["method"] == "ablated" for report in reports for r in report["runs"]) else None),
         "verdict": verdict(summary),
-        "ablation_margins": results_tables.ablation_margin_table(summary) if reports else None,
+        "ablation_margins": (results_tables.ablation_margin_table(summary)
+                             if any(_cells(summary, "ours_vs_ablated")) else None),
         "paper": paper_table(),
         "paper_gap": paper_gap(summary),
         "shipped": shipped(records, weights),
