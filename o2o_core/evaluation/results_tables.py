@@ -118,7 +118,8 @@ def _interval(margin: dict) -> str:
     return "" if interval is None else "{:+.1f} .. {:+.1f}".format(*interval)
 
 
-def _pct(value) -> str:
+def percent(value) -> str:
+    """A fraction as a percentage with one decimal, ``n/a`` for None."""
     return "n/a" if value is None else f"{100 * value:.1f}"
 
 
@@ -143,7 +144,7 @@ def verdict_table(summary: dict) -> str:
              "|---|---|---|---|---|---|---|---|---|"]
     for task, split, step, m in _margins(summary, "ours_vs_best_other"):
         best = m["margin_points"] is not None and m["margin_points"] > 0
-        lines.append(f"| {task} | {split} | {step} | {_pct(m['ours_ap'])} | {m['method']} | {_pct(m['other_ap'])} | "
+        lines.append(f"| {task} | {split} | {step} | {percent(m['ours_ap'])} | {m['method']} | {percent(m['other_ap'])} | "
                      f"{_points(m['margin_points'])} | {_interval(m)} | {'yes' if best else 'no'} |")
     return "\n".join(lines)
 
@@ -155,7 +156,7 @@ def ablation_margin_table(summary: dict) -> str:
              "| 95 % interval (bootstrap) |",
              "|---|---|---|---|---|---|---|"]
     for task, split, step, m in _margins(summary, "ours_vs_ablated"):
-        lines.append(f"| {task} | {split} | {step} | {_pct(m['ours_ap'])} | {_pct(m['other_ap'])} | "
+        lines.append(f"| {task} | {split} | {step} | {percent(m['ours_ap'])} | {percent(m['other_ap'])} | "
                      f"{_points(m['margin_points'])} | {_interval(m)} |")
     return "\n".join(lines)
 
