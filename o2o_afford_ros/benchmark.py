@@ -38,18 +38,9 @@ def _rss_mb(pid: int) -> float:
 
 
 def _latency(client, demo, frame: str, repeats: int, timeout: float) -> dict:
-    e2e, inference = [], []
-    for i in range(repeats + 1):
-        msg = client.cloud(demo.scene_xyz, frame, normals=demo.scene_normals)
-        sent = time.perf_counter()
-        client.publish_scene(msg)
-        got = client.wait_result(msg.header.stamp, timeout)
-        if got is None:
-            raise RuntimeError("no result within the timeout")
-        if i:  # first one is a warm-up
-            e2e.append((got["result"][0] - sent) * 1e3)
-            inference.append(got["result"][1].inference_ms)
-    overhead = np.asarray(e2e) - np.asarray(inference)
+    e2e, inference, _ = client.timed_round_trips(demo.scene_xyz, frame, repeats, timeout,
+                                                 normals=demo.scene_normals)
+    overhead = e2e - inference
     return dict(repeats=repeats, e2e_ms_median=float(np.median(e2e)),
                 inference_ms_median=float(np.median(inference)),
                 overhead_ms_median=float(np.median(overhead)), overhead_ms_max=float(overhead.max()),

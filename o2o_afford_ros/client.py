@@ -131,6 +131,34 @@ class AffordanceClient:
             return None
         return {t: self.find(t, stamp) for t in topics}
 
+    def timed_round_trips(self, scene_xyz: np.ndarray, frame_id: str, repeats: int, timeout: float,
+                          normals=None):
+        """Publish a scene ``repeats`` + 1 times, one at a time, and wait for each ``result``.
+
+        Args:
+            scene_xyz: (N, 3) float scene points in ``frame_id``; normals: (N, 3) or None.
+            repeats: timed round trips after one untimed warm-up (the first pass warms the model).
+        Returns:
+            (latencies, inference, last): latencies (repeats,) ms from publish to the result's
+            arrival in this process, inference (repeats,) the node's own ``inference_ms`` of each,
+            and the last AffordanceResult message.
+        Raises:
+            RuntimeError: a result did not arrive within ``timeout`` seconds.
+        """
+        latencies, inference, last = [], [], None
+        for i in range(repeats + 1):
+            msg = self.cloud(scene_xyz, frame_id, normals=normals)
+            sent = time.perf_counter()
+            self.publish_scene(msg)
+            got = self.wait_result(msg.header.stamp, timeout)
+            if got is None:
+                raise RuntimeError(f"no result for the scene within {timeout:.0f} s")
+            received, last = got["result"]
+            if i > 0:
+                latencies.append((received - sent) * 1e3)
+                inference.append(float(last.inference_ms))
+        return np.asarray(latencies), np.asarray(inference), last
+
     def call_predict(self, scene_msg, object_msg=None, task: str = "", top_k: int = 0,
                      timeout: float = 60.0):
         """Call the ``predict`` service -> its response (None on timeout)."""

@@ -77,19 +77,11 @@ def run_task(client, demo, repeats: int, timeout: float) -> dict:
 
     if not client.publish_object(demo.object_xyz, FRAME, confirm_timeout=timeout):
         raise RuntimeError(f"the node did not report the {demo.task} object cloud within {timeout:.0f} s")
-    latencies, inference = [], []
-    result = None
-    for i in range(repeats + 1):
-        msg = client.cloud(demo.scene_xyz, FRAME, normals=demo.scene_normals)
-        sent = time.perf_counter()
-        client.publish_scene(msg)
-        got = client.wait_result(msg.header.stamp, timeout)
-        if got is None:
-            raise RuntimeError(f"no result for the {demo.task} scene within {timeout:.0f} s")
-        received, result = got["result"]
-        if i > 0:  # the first pass warms the model up
-            latencies.append((received - sent) * 1e3)
-            inference.append(result.inference_ms)
+    try:
+        latencies, inference, result = client.timed_round_trips(demo.scene_xyz, FRAME, repeats, timeout,
+                                                                normals=demo.scene_normals)
+    except RuntimeError as exc:
+        raise RuntimeError(f"{demo.task}: {exc}") from None
     cloud = read_points_numpy(result.affordance_cloud, ["x", "y", "z", "affordance"])
     normals = demo.scene_normals if demo.scene_normals is not None and \
         len(demo.scene_normals) == len(cloud) else None          # every demo point is valid
