@@ -11,7 +11,8 @@ Borderline cases built in: the two tasks stop at different steps (placement 600,
 900); ours' log ends with a row after its last validation; ours trains with 2 threads and
 the others with 1, one of them known only from its hardware record; placement's report
 holds a b-3branch run at another step (with the best AP of all: it must be left out); one
-method's per-trial lists are in another trial order than ours'.
+method's per-trial lists are in another trial order than ours'; placement's report records
+each trial's categories (one scene category without positives), fitting's does not.
 """
 
 from __future__ import annotations
@@ -82,6 +83,16 @@ def _per_trial(rng, trials: np.ndarray, labels: np.ndarray, noise: float, revers
     return {"trial": trials[order].tolist(), "label": labels[order].tolist(), "score": scores[order].tolist()}
 
 
+def _categories(trials: np.ndarray, labels: np.ndarray) -> dict:
+    """Each trial's scene and object category: two scene categories alternating, a third
+    ("safe") on four negative trials only (a category without positives), objects in
+    thirds; listed in reverse trial order (joined by trial id, not position)."""
+    scene = np.where(np.arange(len(trials)) % 2 == 0, "table", "cabinet")
+    scene[np.flatnonzero(labels == 0)[:4]] = "safe"
+    obj = np.where(np.arange(len(trials)) % 3 == 0, "bowl", "mug")
+    return {"trial": trials[::-1].tolist(), "scene": scene[::-1].tolist(), "object": obj[::-1].tolist()}
+
+
 def _report(runs: Path, task: str, stop: int, rng, truth: dict) -> None:
     splits, entries = {}, []
     data = {}
@@ -91,6 +102,8 @@ def _report(runs: Path, task: str, stop: int, rng, truth: dict) -> None:
         data[split] = (trials, labels)
         splits[split] = {"path": f"data-eval/{task}/{split}", "trials": count, "positives": int(labels.sum()),
                          "trials_in_split": 1000}
+        if task == "placement":                             # fitting's report predates the categories
+            splits[split]["categories"] = _categories(trials, labels)
     plan = [(m, stop) for m in METHODS]
     if task == "placement":
         plan[3] = ("b-3branch", stop // 2)                  # evaluated at another step: left out

@@ -39,6 +39,30 @@ def _versus(per: dict, other: str, split: str) -> dict:
             "interval_points": list(bootstrap_ap_difference(a, b, labels, DRAWS, SEED))}
 
 
+def _by_category(report: dict, per: dict, split: str):
+    """Every method's AP per category of ``split``, from the fabricated report (None without
+    categories)."""
+    block = report["splits"][split].get("categories")
+    if block is None:
+        return None
+    out = {}
+    for role in ("scene", "object"):
+        category_of = dict(zip(block["trial"], block[role]))
+        out[role] = {}
+        for category in set(block[role]):
+            rows = {}
+            for method, trials in per.items():
+                p = trials[split]
+                keep = [i for i, t in enumerate(p["trial"]) if category_of[t] == category]
+                labels = [p["label"][i] for i in keep]
+                ap = average_precision([p["score"][i] for i in keep], labels) if sum(labels) else None
+                rows[method] = (len(keep), int(sum(labels)), ap)
+            trials_n, positives, _ = rows["ours"]
+            out[role][category] = {"trials": trials_n, "positives": positives,
+                                   "ap": {m: ap for m, (_, _, ap) in rows.items()}}
+    return out
+
+
 def expected_summary(truth: dict) -> dict:
     """The summary as it must be, built from what make_run wrote (not from the records)."""
     tasks = {}
@@ -67,7 +91,8 @@ def expected_summary(truth: dict) -> dict:
             evaluation[split] = {"trials": report["splits"][split]["trials"],
                                  "positives": report["splits"][split]["positives"], "methods": methods,
                                  "ours_vs_best_other": _versus(per, best, split),
-                                 "ours_vs_ablated": _versus(per, "ablated", split)}
+                                 "ours_vs_ablated": _versus(per, "ablated", split),
+                                 "by_category": _by_category(report, per, split)}
         tasks[task] = {"table_step": stop, "data": data, "evaluation": evaluation,
                        "excluded_runs": [{"method": r["method"], "step": r["step"]}
                                          for r in report["runs"] if r["step"] != stop]}
@@ -117,6 +142,10 @@ def test_every_number_of_the_summary_comes_from_the_records(run):
     for split in EVAL_SPLITS:
         assert "b-3branch" not in placement["evaluation"][split]["methods"]
         assert placement["evaluation"][split]["ours_vs_best_other"]["method"] == "ablated"
+        by_scene = placement["evaluation"][split]["by_category"]["scene"]
+        assert set(by_scene) == {"cabinet", "safe", "table"}
+        assert by_scene["safe"]["positives"] == 0 and set(by_scene["safe"]["ap"].values()) == {None}
+        assert summary["tasks"]["fitting"]["evaluation"][split]["by_category"] is None
 
 
 def test_the_check_catches_a_number_not_taken_from_a_record(run):
@@ -126,7 +155,9 @@ def test_the_check_catches_a_number_not_taken_from_a_record(run):
     for edit in (lambda s: s["tasks"]["fitting"]["data"]["training"]["train_cat_train_shape"].update(positives=1),
                  lambda s: s["tasks"]["placement"]["evaluation"]["test_cat"]["ours_vs_ablated"].update(
                      interval_points=[0.0, 1.0]),
-                 lambda s: s["tasks"]["fitting"]["evaluation"]["test_cat"]["methods"]["ours"].update(extra=0.5)):
+                 lambda s: s["tasks"]["fitting"]["evaluation"]["test_cat"]["methods"]["ours"].update(extra=0.5),
+                 lambda s: s["tasks"]["placement"]["evaluation"]["test_cat"]["by_category"]["scene"]["table"][
+                     "ap"].update(ours=0.5)):
         bad = copy.deepcopy(summary)
         edit(bad)
         with pytest.raises(AssertionError):

@@ -10,6 +10,8 @@ from results_fixtures import make_run
 from o2o_core.evaluation.records import Records, copy_records
 from o2o_core.evaluation.results_tables import (
     ablation_margin_table,
+    category_table,
+    category_tables,
     curve_steps,
     curves_table,
     data_table,
@@ -75,6 +77,31 @@ def test_verdict_compares_ours_with_the_best_other_method_at_the_table_step(reco
     assert "b-3branch" not in table.split("placement")[1].split("fitting")[0]
     ablation = ablation_margin_table(summary)
     assert len([line for line in ablation.splitlines() if line.startswith("| fitting | ")]) == 2
+
+
+def test_category_tables_show_every_methods_ap_per_category_the_rows_best_bold(records):
+    summary = build_summary(records[0], 50, 0)
+    text = category_tables(summary)
+    # placement's report records its trials' categories, fitting's does not
+    assert text.count("**placement, `") == 2 and "**fitting" not in text
+    result = summary["tasks"]["placement"]["evaluation"]["test_cat"]
+    table = category_table(result)
+    rows = {tuple(c.strip() for c in line.split("|")[1:3]): [c.strip() for c in line.split("|")[3:-1]]
+            for line in table.splitlines()[2:]}
+    assert set(rows) == {("scene", "cabinet"), ("scene", "safe"), ("scene", "table"),
+                         ("object", "bowl"), ("object", "mug")}
+    methods = list(result["methods"])
+    for (role, category), cells in rows.items():
+        entry = result["by_category"][role][category]
+        assert cells[0] == str(entry["trials"]) and cells[1].startswith(f"{entry['positives']} (")
+        aps = [entry["ap"][m] for m in methods]
+        if role == "scene" and category == "safe":            # no positive: no AP, nothing bold
+            assert cells[2:] == ["n/a"] * len(methods)
+            continue
+        best = max(aps)
+        for cell, ap in zip(cells[2:], aps):
+            assert cell == (f"**{100 * ap:.1f}**" if ap == best else f"{100 * ap:.1f}")
+    assert category_table(summary["tasks"]["fitting"]["evaluation"]["test_cat"]) is None
 
 
 def test_a_report_without_per_trial_scores_gives_no_interval(tmp_path):

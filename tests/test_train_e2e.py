@@ -16,6 +16,7 @@ import pytest
 import torch
 
 from o2o_core import cli
+from o2o_core.data import TrialDataset
 from o2o_core.training.logger import read_log
 from o2o_core.training.synthetic import write_synthetic_split
 
@@ -80,9 +81,15 @@ def test_train_resume_and_eval(synthetic_data, tmp_path):
                      "--markdown", str(table_path), "--no-progress", "--threads", "2", "--max-trials", "16"]) == 0
     report = json.loads(report_path.read_text())
     assert set(report["splits"]) == {"train_cat_test_shape", "test_cat"}
-    assert report["splits"]["test_cat"] == {"path": str(synthetic_data / "placement" / "test_cat"),
-                                            "trials": 16, "positives": report["splits"]["test_cat"]["positives"],
-                                            "trials_in_split": 32}
+    test_cat = report["splits"]["test_cat"]
+    categories = test_cat.pop("categories")
+    assert test_cat == {"path": str(synthetic_data / "placement" / "test_cat"),
+                        "trials": 16, "positives": test_cat["positives"], "trials_in_split": 32}
+    # each evaluated trial's categories, by the trial ids the runs' per-trial scores use
+    ds = TrialDataset(synthetic_data / "placement" / "test_cat")
+    assert sorted(categories["trial"]) == sorted(report["runs"][0]["per_trial"]["test_cat"]["trial"])
+    assert categories["scene"] == ds.scene_categories[categories["trial"]].tolist()
+    assert categories["object"] == ds.object_categories[categories["trial"]].tolist()
     first, second = (r["metrics"] for r in report["runs"])
     for split in report["splits"]:
         assert 0 <= first[split]["ap"] <= 1 and first[split]["count"] == 16

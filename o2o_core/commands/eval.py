@@ -81,7 +81,10 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
             idx = np.sort(np.random.default_rng([seed, 11]).permutation(len(ds))[:max_trials])
         datasets[split], subsets[split] = ds, idx
         splits[split] = {"path": str(path), "trials": int(len(idx)), "positives": int(ds.labels[idx].sum()),
-                         "trials_in_split": len(ds)}
+                         "trials_in_split": len(ds),
+                         "categories": {"trial": idx.tolist(),             # o2o_core/evaluation/by_category.py
+                                        "scene": ds.scene_categories[idx].tolist(),
+                                        "object": ds.object_categories[idx].tolist()}}
     if not datasets:
         raise FileNotFoundError(f"no evaluation split ({', '.join(EVAL_SPLITS)}) for {task} under {data}")
     report = {"task": task, "threshold": 0.5, "seed": seed, "splits": splits, "runs": []}

@@ -3,9 +3,16 @@
 A report is the JSON that ``o2o eval --out`` writes for one task::
 
     {"task": "placement", "threshold": 0.5,
-     "splits": {"train_cat_test_shape": {"trials": T, "positives": P, "path": ...}, "test_cat": {...}},
+     "splits": {"train_cat_test_shape": {"trials": T, "positives": P, "path": ...,
+                                         "categories": {"trial", "scene", "object": [T] lists}},
+                "test_cat": {...}},
      "runs": [{"run": "runs/placement-ours", "method": "ours", "preset": "small", "step": 2000,
-               "metrics": {"train_cat_test_shape": {binary_metrics...}, "test_cat": {...}}}, ...]}
+               "metrics": {"train_cat_test_shape": {binary_metrics...}, "test_cat": {...}},
+               "per_trial": {"<split>": {"trial", "label", "score": [T] lists}}}, ...]}
+
+(``categories``: each evaluated trial's scene and acting-object category,
+o2o_core/evaluation/by_category.py; ``per_trial``: each run's score of every trial, for the
+paired bootstrap and the per-category APs.)
 
 Tables follow the paper's Table 1 (main comparison) and its ablation table: one block
 per task, one row per method, cells "a / b" = train-category test shapes / test

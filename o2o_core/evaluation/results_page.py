@@ -13,7 +13,8 @@ section built from files, none typed in:
 - ``comparison`` / ``ablation``: the paper-format tables of every evaluated task
   (``o2o_core.evaluation.report``), ``verdict`` / ``ablation_margins``: ours' AP margins
   with their paired-bootstrap intervals (``o2o_core.evaluation.summary``) and a verdict
-  counted from them;
+  counted from them; ``categories``: every method's AP per scene and acting-object category
+  of each evaluated split (``o2o_core.evaluation.by_category``);
 - ``paper`` / ``paper_gap``: the paper's tables (``report.PAPER_TABLE``) and ours against its
   AP per evaluated cell;
 - ``shipped``: what ``o2o_core/weights/<task>.json`` says of each shipped checkpoint (step,
@@ -273,6 +274,7 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
         "verdict": verdict(summary),
         "ablation_margins": (results_tables.ablation_margin_table(summary)
                              if any(_cells(summary, "ours_vs_ablated")) else None),
+        "categories": results_tables.category_tables(summary),
         "paper": paper_table(),
         "paper_gap": paper_gap(summary),
         "shipped": shipped(records, weights),

@@ -19,6 +19,9 @@ files, none typed in:
   generation runs that wrote it) of every split, from each split's ``manifest.json``;
 - training: per run the task's table step, the training wall time and CPU-hours to it
   (log.csv ``wall_s`` x the run's threads), its last step and its median samples/s;
+- AP by category: per task and evaluation split, every method's AP on the trials of each
+  scene and acting-object category (``o2o_core.evaluation.by_category``), when the
+  report recorded them;
 - learning curves: per task, validation AP (%) of every run at about ``--curve-points``
   steps up to the table step (multiples of ours' validation interval, or ``--curve-every``).
 """
@@ -31,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from o2o_core.evaluation.by_category import ROLES
 from o2o_core.evaluation.records import Records, cpu_hours
 from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
 from o2o_core.methods import METHODS
@@ -161,6 +165,36 @@ def ablation_margin_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def category_table(split_summary: dict) -> str | None:
+    """Markdown: per scene and acting-object category of one evaluated split (a summary's
+    ``evaluation[split]``), its trials, positives (count and rate) and every method's AP (%)
+    on those trials, the best of the row bold; None when the report recorded no categories."""
+    by_category = split_summary.get("by_category")
+    if not by_category:
+        return None
+    methods = list(split_summary["methods"])
+    lines = ["| role | category | trials | positives | " + " | ".join(f"{m} AP (%)" for m in methods) + " |",
+             "|---|---|---|---|" + "---|" * len(methods)]
+    for role in ROLES:
+        for category, row in by_category[role].items():
+            aps = [row["ap"].get(m) for m in methods]
+            best = max((a for a in aps if a is not None), default=None)
+            cells = [f"**{percent(a)}**" if a is not None and a == best else percent(a) for a in aps]
+            rate = row["positives"] / row["trials"] if row["trials"] else None
+            lines.append(f"| {role} | {category} | {row['trials']} | {row['positives']} ({percent(rate)} %) | "
+                         + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def category_tables(summary: dict) -> str | None:
+    """Markdown: :func:`category_table` of every evaluated task and split that recorded its
+    trials' categories, each under a bold ``task, split`` line; None when none did."""
+    blocks = [f"**{task}, `{split}`**\n\n{table}"
+              for task, entry in summary["tasks"].items() for split, result in entry["evaluation"].items()
+              if (table := category_table(result)) is not None]
+    return "\n\n".join(blocks) if blocks else None
+
+
 def excluded_note(summary: dict) -> str:
     """One line per report run left out of the comparison (not at its task's table step)."""
     return "\n".join(f"- {task}: {run['method']} (step {run['step']}) is not at the table step "
@@ -177,6 +211,8 @@ def render(records: Records, curve_every: int | None = None, curve_points: int =
         note = excluded_note(summary)
         parts.append("### Does ours have the best AP?\n\n" + verdict_table(summary) + ("\n\n" + note if note else ""))
         parts.append("### Ours against the ablation\n\n" + ablation_margin_table(summary))
+        if (categories := category_tables(summary)) is not None:
+            parts.append("### AP by category\n\n" + categories)
     parts.append("### Data\n\n" + data_table(records))
     parts.append("### Training\n\n" + training_table(records))
     parts.append("### Learning curves (validation AP %)\n\n" + curves_table(records, curve_every, curve_points))

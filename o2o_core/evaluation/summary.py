@@ -17,7 +17,9 @@ same bytes.  Layout (``null`` where a record is missing)::
                                      "threads", "train_cpu_hours"}},
             "ours_vs_best_other": {"method", "ours_ap", "other_ap", "margin_points",
                                    "interval_points": [lo, hi]},
-            "ours_vs_ablated": {... the same with method "ablated"}}},
+            "ours_vs_ablated": {... the same with method "ablated"},
+            "by_category": {"scene" | "object": {"<category>": {"trials", "positives",
+                                                                "ap": {"<method>": ap}}}}}},
         "excluded_runs": [{"method", "step"}]}}}     # report runs not at the table step
 
 ``data`` counts come from the splits' manifests; ``evaluation`` from the ``o2o eval``
@@ -27,7 +29,9 @@ step's log.csv row x the run's torch threads (checkpoint.json) / 3600.  AP, F-sc
 fractions (6 decimals); margins and their paired-bootstrap 95 % intervals are AP points
 (3 decimals): ours minus the best other method (any method but ours, ablation included)
 and ours minus the ablation, resampling the evaluation trials with replacement, the same
-draw for both methods.
+draw for both methods.  ``by_category`` is every method's AP on the trials of each scene
+and acting-object category (``o2o_core.evaluation.by_category``; ``ap`` null for a category
+without positives, ``by_category`` null for a report that does not record categories).
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from o2o_core.data.splits import EVAL_SPLITS
+from o2o_core.evaluation.by_category import ROLES, category_metrics
 from o2o_core.evaluation.records import Records, cpu_hours
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
@@ -127,6 +132,18 @@ def comparison(ours: dict, other: dict, split: str, draws: int, seed: int) -> di
             "margin_points": _number(100 * (a - b), 3), "interval_points": interval}
 
 
+def _by_category(report: dict, runs: dict[str, dict], split: str) -> dict | None:
+    """{role: {category: trials, positives, AP per method}} of ``split``, None without categories."""
+    out = {}
+    for role in ROLES:
+        rows = category_metrics(report, {m: runs[m] for m in _method_order(runs)}, split, role)
+        if rows is None:
+            return None
+        out[role] = {c: {"trials": r["trials"], "positives": r["positives"],
+                         "ap": {m: _number(ap, 6) for m, ap in r["ap"].items()}} for c, r in rows.items()}
+    return out
+
+
 def _split_summary(records: Records, task: str, split: str, report: dict, runs: dict[str, dict],
                    draws: int, seed: int) -> dict:
     info = report.get("splits", {}).get(split, {})
@@ -140,7 +157,7 @@ def _split_summary(records: Records, task: str, split: str, report: dict, runs: 
                            "ap": _number(metrics.get("ap"), 6), "f_score": _number(metrics.get("f_score"), 6),
                            "threads": threads, "train_cpu_hours": _number(hours, 4)}
     out = {"trials": info.get("trials"), "positives": info.get("positives"), "methods": methods,
-           "ours_vs_best_other": None, "ours_vs_ablated": None}
+           "ours_vs_best_other": None, "ours_vs_ablated": None, "by_category": _by_category(report, runs, split)}
     if "ours" in runs:
         others = [m for m in _method_order(runs)
                   if m != "ours" and _number(runs[m]["metrics"][split].get("ap"), 6) is not None]

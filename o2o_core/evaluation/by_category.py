@@ -1,0 +1,73 @@
+"""Every method's AP on the trials of one scene or acting-object category of a split.
+
+``o2o eval`` records, per evaluation split, the categories of the trials it evaluated::
+
+    report["splits"][split]["categories"] = {
+        "trial":  [T] trial indices (as in each run's ``per_trial[split]["trial"]``),
+        "scene":  [T] scene (root object) category of each trial,
+        "object": [T] acting object category of each trial}
+
+Joined with each run's per-trial scores (by trial index, never by position) this gives,
+per category, the trials, the positives and every method's AP on exactly those trials.
+An AP within a category compares methods on the same trials; across categories it also
+moves with each category's positive rate, so read rows, not columns.  Reports written
+before the categories were recorded give None.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from o2o_core.metrics import average_precision
+
+#: The category roles of a trial, in the order the tables show them.
+ROLES = ("scene", "object")
+
+
+def trial_categories(report: dict, split: str, role: str) -> dict[int, str] | None:
+    """{trial index: its ``role`` category} of ``split``, None when the report has none."""
+    block = report.get("splits", {}).get(split, {}).get("categories")
+    if not block or role not in block:
+        return None
+    return dict(zip(block["trial"], block[role]))
+
+
+def _per_category(run: dict, split: str, category_of: dict[int, str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{category: (scores [t], labels [t])} of one run's per-trial scores on ``split``."""
+    per = run["per_trial"][split]
+    grouped: dict[str, tuple[list, list]] = {}
+    for trial, label, score in zip(per["trial"], per["label"], per["score"]):
+        scores, labels = grouped.setdefault(category_of[trial], ([], []))
+        scores.append(score)
+        labels.append(label)
+    return {c: (np.asarray(s, np.float64), np.asarray(lab, np.int64)) for c, (s, lab) in grouped.items()}
+
+
+def category_metrics(report: dict, runs: dict[str, dict], split: str, role: str) -> dict[str, dict] | None:
+    """Per ``role`` category of ``split``: trials, positives and each run's AP.
+
+    Args:
+        report: an ``o2o eval`` report (its ``splits`` block names each trial's categories).
+        runs: {method: report run} to compare, each with ``per_trial[split]``.
+    Returns:
+        {category: {"trials": int, "positives": int, "ap": {method: AP fraction, or None
+        for a category without positives}}}, categories sorted by name; None when the
+        report records no categories for ``split`` or a run has no per-trial scores.
+    """
+    category_of = trial_categories(report, split, role)
+    if category_of is None or not runs or any(split not in r.get("per_trial", {}) for r in runs.values()):
+        return None
+    grouped = {method: _per_category(run, split, category_of) for method, run in runs.items()}
+    first = grouped[next(iter(grouped))]
+    out = {}
+    for category in sorted(first):
+        labels = first[category][1]
+        aps = {}
+        for method, groups in grouped.items():
+            scores, method_labels = groups.get(category, (np.empty(0), np.empty(0, np.int64)))
+            if len(method_labels) != len(labels) or int(method_labels.sum()) != int(labels.sum()):
+                raise ValueError(f"{method} scored other {category} trials of {split} than {next(iter(grouped))}")
+            ap = average_precision(scores, method_labels) if len(method_labels) else float("nan")
+            aps[method] = None if np.isnan(ap) else ap
+        out[category] = {"trials": int(len(labels)), "positives": int(labels.sum()), "ap": aps}
+    return out
