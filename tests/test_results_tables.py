@@ -102,6 +102,10 @@ def test_category_tables_show_every_methods_ap_per_category_the_rows_best_bold(r
         for cell, ap in zip(cells[2:], aps):
             assert cell == (f"**{100 * ap:.1f}**" if ap == best else f"{100 * ap:.1f}")
     assert category_table(summary["tasks"]["fitting"]["evaluation"]["test_cat"]) is None
+    # one method alone: its APs, nothing bold (bold marks the best of a comparison)
+    alone = {**result, "methods": {"ours": result["methods"]["ours"]}}
+    assert "**" not in category_table(alone) and f"{100 * result['by_category']['scene']['table']['ap']['ours']:.1f}" \
+        in category_table(alone)
 
 
 def test_a_report_without_per_trial_scores_gives_no_interval(tmp_path):

@@ -168,7 +168,8 @@ def ablation_margin_table(summary: dict) -> str:
 def category_table(split_summary: dict) -> str | None:
     """Markdown: per scene and acting-object category of one evaluated split (a summary's
     ``evaluation[split]``), its trials, positives (count and rate) and every method's AP (%)
-    on those trials, the best of the row bold; None when the report recorded no categories."""
+    on those trials, the best of the row bold (where two or more have one); None when the
+    report recorded no categories."""
     by_category = split_summary.get("by_category")
     if not by_category:
         return None
@@ -178,7 +179,8 @@ def category_table(split_summary: dict) -> str | None:
     for role in ROLES:
         for category, row in by_category[role].items():
             aps = [row["ap"].get(m) for m in methods]
-            best = max((a for a in aps if a is not None), default=None)
+            known = [a for a in aps if a is not None]
+            best = max(known) if len(known) > 1 else None           # bold needs a comparison
             cells = [f"**{percent(a)}**" if a is not None and a == best else percent(a) for a in aps]
             rate = row["positives"] / row["trials"] if row["trials"] else None
             lines.append(f"| {role} | {category} | {row['trials']} | {row['positives']} ({percent(rate)} %) | "
