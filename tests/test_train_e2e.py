@@ -96,6 +96,15 @@ def test_train_resume_and_eval(synthetic_data, tmp_path):
         assert first[split]["ap"] == pytest.approx(second[split]["ap"], abs=1e-6)   # the same weights
     assert "| placement | Ours |" in table_path.read_text()
     assert cli.main(["eval", "--from-reports", str(report_path)]) == 0
+    # --by-category: both runs are ours, so each is named by its run path; the synthetic
+    # split's two scene and two object categories each get a row per split
+    assert cli.main(["eval", "--from-reports", str(report_path), "--by-category",
+                     "--markdown", str(table_path)]) == 0
+    text = table_path.read_text()
+    assert text.count("AP by category, placement `") == 2
+    assert f"ours ({straight}) AP (%)" in text and f"ours ({resumed / 'checkpoint.safetensors'}) AP (%)" in text
+    for row in ("| scene | table |", "| scene | cabinet |", "| object | box |", "| object | mug |"):
+        assert text.count(row) == 2, row
     assert cli.main(["eval", "--task", "placement", "--data", str(synthetic_data)]) == 2   # no --runs
 
 

@@ -1,13 +1,15 @@
 """``o2o eval``: F-score and AP (threshold 0.5) of trained runs on the held-out splits.
 
     o2o eval --task placement --data data --runs runs/placement-ours runs/placement-b-bbox
-             [--out report.json] [--markdown table.md] [--figures DIR]
-    o2o eval --from-reports r1.json r2.json ... --markdown table.md [--ablation]
+             [--out report.json] [--markdown table.md] [--figures DIR] [--by-category]
+    o2o eval --from-reports r1.json r2.json ... --markdown table.md [--ablation] [--by-category]
 
 Evaluates every trial of DIR/<task>/train_cat_test_shape and DIR/<task>/test_cat as it
 was simulated (no augmentation, no rebalancing).  A RUN is a training run directory
 (its checkpoint.safetensors) or a .safetensors file (e.g. o2o_core/weights/<task>.safetensors).
-Prints the paper-style table (cells "train-category test shapes / test categories").
+Prints the paper-style table (cells "train-category test shapes / test categories");
+``--by-category`` adds each run's AP per scene and acting-object category of every split.
+The report records each evaluated trial's categories and every run's per-trial scores.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="auto", help="auto | cpu | cuda[:N]")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     p.add_argument("--seed", type=int, default=0, help="decides subsets and point subsampling")
+    p.add_argument("--by-category", action="store_true",
+                   help="also print each run's AP per scene and acting-object category of every split")
     p.add_argument("--figures", help="write Fig.5/Fig.6-style PNGs of each run here")
     p.add_argument("--figure-count", type=int, default=3, help="scenes per heatmap figure")
     p.add_argument("--no-progress", action="store_true")
@@ -55,6 +59,27 @@ def resolve_checkpoint(run: str) -> Path:
 def _table(reports, ablation: bool) -> str:
     from o2o_core.evaluation.report import ABLATION_METHODS, COMPARISON_METHODS, markdown_table
     return markdown_table(reports, ABLATION_METHODS if ablation else COMPARISON_METHODS)
+
+
+def category_text(report: dict) -> str:
+    """Markdown: per split of ``report``, each run's AP per scene and acting-object category
+    (o2o_core/evaluation/by_category.py); a run is named by its method, or by method and run
+    path where two runs share a method.  Empty for a report without categories."""
+    from o2o_core.evaluation.by_category import ROLES, category_metrics
+    from o2o_core.evaluation.results_tables import category_table
+
+    methods = [r["method"] for r in report["runs"]]
+    runs = {(m if methods.count(m) == 1 else f"{m} ({r['run']})"): r for m, r in zip(methods, report["runs"])}
+    from o2o_core.data.splits import EVAL_SPLITS
+
+    blocks = []
+    for split in (s for s in EVAL_SPLITS if s in report["splits"]):
+        by_role = {role: category_metrics(report, runs, split, role) for role in ROLES}
+        if any(rows is None for rows in by_role.values()):
+            continue
+        table = category_table({"methods": runs, "by_category": by_role})
+        blocks.append(f"AP by category, {report['task']} `{split}`:\n\n{table}\n")
+    return "\n".join(blocks)
 
 
 def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_size=32, device="auto",
@@ -129,7 +154,7 @@ def run(args) -> int:
     from o2o_core.evaluation.report import load_reports
 
     if args.from_reports:
-        table = _table(load_reports(args.from_reports), args.ablation)
+        reports = load_reports(args.from_reports)
     else:
         missing = [flag for flag, value in (("--task", args.task), ("--data", args.data), ("--runs", args.runs))
                    if not value]
@@ -145,7 +170,10 @@ def run(args) -> int:
         if args.out:
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)
             Path(args.out).write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-        table = _table([report], args.ablation)
+        reports = [report]
+    table = _table(reports, args.ablation)
+    if args.by_category:
+        table += "".join("\n" + text for report in reports if (text := category_text(report)))
     if args.markdown:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(args.markdown).write_text(table)
