@@ -1,14 +1,18 @@
 """run_status: where a results run stands, read from its split manifests and log.csv files."""
 
+import math
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from results_fixtures import make_run
 
+from o2o_core.data.manifest import write_manifest
 from o2o_core.evaluation.records import Records
-from o2o_core.evaluation.run_status import main, run_status, split_status
+from o2o_core.evaluation.run_status import RECENT_ROWS, main, run_status, split_status
 from o2o_core.training.convergence import ConvergenceRule
+from o2o_core.training.logger import TrainLogger
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,3 +58,40 @@ def test_a_task_not_started_is_listed_as_such_and_the_pipeline_stage_prints_it(t
 def test_an_unknown_task_is_a_clear_error(capsys):
     assert main(["--data", "x", "shelving"]) == 2
     assert "unknown task" in capsys.readouterr().err
+
+
+def test_a_split_in_progress_has_its_latest_rate_and_the_hours_to_its_target(tmp_path):
+    split = tmp_path / "data" / "fitting" / "train_cat_train_shape"
+    write_manifest(split, {"task": "fitting", "split": "train_cat_train_shape", "trials": 1000, "positives": 100,
+                           "runs": [{"trials_per_s": 2.0}, {"trials_per_s": 5.0}]})     # the latest run counts
+    (train,) = [s for s in split_status(_records(tmp_path), "fitting", 400, 50) if s["use"] == "training"]
+    # 300 positives to go at 10 % -> 3000 trials at 5 trials/s -> 600 s
+    assert train["trials_per_s"] == 5.0 and train["hours_left"] == pytest.approx(600 / 3600)
+    (done,) = [s for s in split_status(_records(tmp_path), "fitting", 100, 50) if s["use"] == "training"]
+    assert done["hours_left"] is None
+
+
+def test_the_other_methods_train_to_ours_stop_and_say_how_long_they_have_left(tmp_path):
+    truth = make_run(tmp_path)
+    records = _records(tmp_path)
+    # ours below min_steps: the others wait for its stop
+    runs = {r["method"]: r for r in run_status(records, "placement", ConvergenceRule(min_steps=5000))}
+    assert {runs[m]["verdict"] for m in runs if m != "ours"} == {"after ours"}
+    rows = truth["logs"][("placement", "ours")][-RECENT_ROWS:]
+    want = (rows[-1]["wall_s"] - rows[0]["wall_s"]) / (rows[-1]["step"] - rows[0]["step"])
+    assert runs["ours"]["seconds_per_step"] == pytest.approx(want)
+    assert runs["ours"]["logged_step"] == 650                          # one row past its last validation
+    assert runs["ours"]["hours_left"] == pytest.approx((5000 - 650) * want / 3600)
+    # ours converged at 600 (any gain passes); b-bbox restarted and logged up to step 300 only
+    b_bbox = tmp_path / "runs" / "placement-b-bbox"
+    (b_bbox / "log.csv").unlink()
+    logger = TrainLogger(b_bbox, tensorboard=False)
+    for step in range(50, 301, 50):
+        logger.log(step, wall_s=2.0 * step, loss=0.5, **({"val_ap": 0.6} if step % 100 == 0 else {}))
+    logger.close()
+    rule = ConvergenceRule(min_steps=100, min_gain=math.inf)
+    runs = {r["method"]: r for r in run_status(records, "placement", rule)}
+    assert runs["ours"]["verdict"] == "converged" and runs["ours"]["hours_left"] is None
+    assert runs["b-posnor"]["verdict"] == "done"                        # at 600 already
+    assert runs["b-bbox"]["verdict"] == 600 and runs["b-bbox"]["seconds_per_step"] == pytest.approx(2.0)
+    assert runs["b-bbox"]["hours_left"] == pytest.approx(300 * 2.0 / 3600)

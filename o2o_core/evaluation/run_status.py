@@ -6,15 +6,21 @@
 ``tools/results_pipeline.sh status [TASK...]`` calls it with the run's own targets.  For each
 task it prints one line per split (trials and positives so far, against the positives the
 split is generated to) and one line per training run (last step with a validation AP, that
-AP, the convergence rule's verdict: ``converged``, ``max-steps`` or the step it trains to
-next; o2o_core/training/convergence.py).  It reads the split manifests and ``log.csv``
-files only, so it is safe to run beside the run; a split or run not started yet is
-listed as such.
+AP, its verdict: for ``ours`` the convergence rule's, ``converged``, ``max-steps`` or the
+step it trains to next (o2o_core/training/convergence.py); for the other methods ``done``
+or the step ours stopped at, which they train to).  Where a split or run is not finished yet, it
+adds its rate and the hours left at that rate: a split's trials/s of its latest generation
+run and the trials its positive rate so far needs to reach the target (the trial cap of
+``tools/results_pipeline.sh`` can stop it earlier); a run's training seconds per step over
+its last logged rows (``wall_s``: validation and checkpoints excluded) and the steps to the
+step it trains to next.  It reads the split manifests and ``log.csv`` files only, so it is
+safe to run beside the run; a split or run not started yet is listed as such.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -30,33 +36,81 @@ SPLIT_ROLES = (("validation", "train_cat_test_shape"),
                ("training", TRAIN_SPLIT))
 
 
+#: Logged rows (the last ones) whose training wall time gives a run's seconds per step.
+RECENT_ROWS = 10
+
+
+def _split_hours_left(manifest: dict, target: int | None) -> tuple[float | None, float | None]:
+    """(trials/s of the split's latest generation run, hours to ``target`` positives at that
+    rate and the positive rate so far); None where unknown or nothing is left."""
+    runs = manifest.get("runs") or []
+    rate = float(runs[-1].get("trials_per_s") or 0.0) if runs else 0.0
+    trials, positives = int(manifest["trials"]), int(manifest["positives"])
+    if target is None or positives >= target or rate <= 0.0:
+        return (rate or None), None
+    if positives == 0:
+        return rate, None
+    return rate, (target - positives) * trials / positives / rate / 3600.0
+
+
 def split_status(records: Records, task: str, train_positives: int, eval_positives: int) -> list[dict]:
-    """One dict per split role of ``task``: use, split, trials, positives (None: not started)
-    and the positives it is generated to (None for the validation split, sized in trials)."""
+    """One dict per split role of ``task``: use, split, trials, positives (None: not started),
+    the positives it is generated to (None for the validation split, sized in trials),
+    ``trials_per_s`` and ``hours_left`` (module docstring; None where unknown or done)."""
     found = {(use, split): manifest for use, split, manifest in records.splits(task)}
     targets = {"training": train_positives, "evaluation": eval_positives, "validation": None}
     out = []
     for use, split in SPLIT_ROLES:
         manifest = found.get((use, split))
+        rate, hours = (None, None) if manifest is None else _split_hours_left(manifest, targets[use])
         out.append({"use": use, "split": split, "target_positives": targets[use],
                     "trials": None if manifest is None else int(manifest["trials"]),
-                    "positives": None if manifest is None else int(manifest["positives"])})
+                    "positives": None if manifest is None else int(manifest["positives"]),
+                    "trials_per_s": rate, "hours_left": hours})
     return out
 
 
+def seconds_per_step(rows: list[dict], recent: int = RECENT_ROWS) -> float | None:
+    """Training seconds per step over the last ``recent`` logged rows of a log.csv (``wall_s``
+    against ``step``); None with fewer than two rows."""
+    rows = [r for r in rows if math.isfinite(r.get("wall_s", math.nan))][-recent:]
+    if len(rows) < 2 or rows[-1]["step"] <= rows[0]["step"]:
+        return None
+    return (rows[-1]["wall_s"] - rows[0]["wall_s"]) / (rows[-1]["step"] - rows[0]["step"])
+
+
 def run_status(records: Records, task: str, rule: ConvergenceRule) -> list[dict]:
-    """One dict per method: last validated step, its validation AP and the rule's verdict
-    (all None while the run has no validation AP yet)."""
+    """One dict per method: last validated step, its validation AP and its verdict (all
+    None while the run has no validation AP yet), its last logged step, its recent
+    ``seconds_per_step`` and the ``hours_left`` to the step it trains to next (None when
+    the verdict is final or the rate unknown).
+
+    ``ours``' verdict is the convergence rule's (``converged``, ``max-steps`` or the step it
+    trains to next); every other method trains to the step ours stopped at: ``done`` once
+    there, that step while below it, ``"after ours"`` while ours is still training."""
     out = []
-    for method in METHODS:
+    ours_stop = None
+    for method in METHODS:                         # ours first: the others' target is its stop
         log = records.run_dir(task, method) / "log.csv"
-        row = {"method": method, "step": None, "val_ap": None, "verdict": None}
+        row = {"method": method, "step": None, "val_ap": None, "verdict": None,
+               "logged_step": None, "seconds_per_step": None, "hours_left": None}
         try:
             steps, aps = validation_points(log)
         except (FileNotFoundError, ValueError):
             out.append(row)
             continue
-        row.update(step=int(steps[-1]), val_ap=float(aps[-1]), verdict=next_target(steps, aps, rule))
+        verdict = next_target(steps, aps, rule)
+        if method == "ours":
+            ours_stop = int(steps[-1]) if isinstance(verdict, str) else None
+        else:
+            verdict = "after ours" if ours_stop is None else ("done" if steps[-1] >= ours_stop else ours_stop)
+        rows = records.log(task, method)
+        rate = seconds_per_step(rows)
+        logged = int(rows[-1]["step"]) if rows else int(steps[-1])
+        row.update(step=int(steps[-1]), val_ap=float(aps[-1]), verdict=verdict, logged_step=logged,
+                   seconds_per_step=rate)
+        if isinstance(verdict, int) and rate is not None:
+            row["hours_left"] = max(0, verdict - logged) * rate / 3600.0
         out.append(row)
     return out
 
@@ -72,15 +126,19 @@ def render(task: str, splits: list[dict], runs: list[dict]) -> str:
         rate = s["positives"] / s["trials"] if s["trials"] else 0.0
         goal = "" if s["target_positives"] is None else f" of {s['target_positives']}"
         done = s["target_positives"] is not None and s["positives"] >= s["target_positives"]
+        pace = (f", {s['trials_per_s']:.1f} trials/s, ~{s['hours_left']:.1f} h left"
+                if s["hours_left"] is not None else "")
         lines.append(f"{name} {s['trials']:>7} trials, {s['positives']:>6}{goal} positives ({rate:.1%})"
-                     + ("  done" if done else ""))
+                     + ("  done" if done else pace))
     for r in runs:
         name = f"  train      {r['method']:<21}"
         if r["step"] is None:
             lines.append(f"{name} not started")
             continue
         verdict = r["verdict"] if isinstance(r["verdict"], str) else f"next: step {r['verdict']}"
-        lines.append(f"{name} step {r['step']:>6}, val AP {100 * r['val_ap']:.1f}, {verdict}")
+        pace = (f" (at step {r['logged_step']}, {r['seconds_per_step']:.2f} s/step, ~{r['hours_left']:.1f} h)"
+                if r["hours_left"] is not None else "")
+        lines.append(f"{name} step {r['step']:>6}, val AP {100 * r['val_ap']:.1f}, {verdict}{pace}")
     return "\n".join(lines)
 
 
