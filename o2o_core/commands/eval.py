@@ -65,13 +65,12 @@ def category_text(report: dict) -> str:
     """Markdown: per split of ``report``, each run's AP per scene and acting-object category
     (o2o_core/evaluation/by_category.py); a run is named by its method, or by method and run
     path where two runs share a method.  Empty for a report without categories."""
+    from o2o_core.data.splits import EVAL_SPLITS
     from o2o_core.evaluation.by_category import ROLES, category_metrics
     from o2o_core.evaluation.results_tables import category_table
 
     methods = [r["method"] for r in report["runs"]]
     runs = {(m if methods.count(m) == 1 else f"{m} ({r['run']})"): r for m, r in zip(methods, report["runs"])}
-    from o2o_core.data.splits import EVAL_SPLITS
-
     blocks = []
     for split in (s for s in EVAL_SPLITS if s in report["splits"]):
         by_role = {role: category_metrics(report, runs, split, role) for role in ROLES}
