@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from o2o_core.tasks import TASK_NAMES
@@ -172,7 +173,12 @@ def run(args) -> int:
         reports = [report]
     table = _table(reports, args.ablation)
     if args.by_category:
-        table += "".join("\n" + text for report in reports if (text := category_text(report)))
+        for report in reports:
+            text = category_text(report)
+            if not text:
+                print(f"note: the {report['task']} report records no trial categories (written by an older "
+                      "o2o eval, or without per-trial scores); evaluate again for --by-category", file=sys.stderr)
+            table += "\n" + text if text else ""
     if args.markdown:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(args.markdown).write_text(table)
