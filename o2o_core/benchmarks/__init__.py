@@ -1,6 +1,6 @@
 """Benchmarks of o2o_core (not tests): one module per benchmark, each runnable on its own.
 
-Each benchmark runs as an ``o2o`` subcommand (``inference``, ``grouped_training``) or as
+Each benchmark runs as an ``o2o`` subcommand (``inference``, ``grouped_training``, ``grouped_scoring``) or as
 ``python -m o2o_core.benchmarks.<name>`` (the others), and times the variants it compares
 in the same process, so their ratios are what to compare across machines (docs/PERFORMANCE.md records each command with its CPU).  All but
 ``training_throughput`` (one line per preset, JSON with ``--out``) print one JSON object
@@ -18,6 +18,8 @@ Benchmarks:
   x Q queries) against one query per sample, on the same synthetic samples;
   ``python -m o2o_core.benchmarks.grouped_training --profile --method M`` profiles one
   grouped step instead (phases, encoders and point ops, top ATen ops).
+- ``grouped_scoring``: ``o2o bench-eval``, scoring trials (``o2o eval``, validation) with
+  each scan's trials in one forward against one trial per sample, on the same trials.
 - ``training_throughput``: samples/s of ``o2o train``'s own loop on a synthetic dataset
   with the paper's cloud sizes.
 

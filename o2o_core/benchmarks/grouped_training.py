@@ -75,13 +75,23 @@ def _synthetic_batches(preset, groups: int, queries: int, count: int, trials_per
     return batches, seconds
 
 
-def _unit_spread_copy(model, flat: dict) -> torch.nn.Module:
-    """Eval copy of ``model`` whose critic logits have unit standard deviation on ``flat``."""
+def unit_spread_copy(model, spread: float) -> torch.nn.Module:
+    """Eval copy of ``model`` with its critic's output layer divided by ``spread`` (the
+    standard deviation of its logits on some inputs), so that on those inputs the copy's
+    logits have unit spread: a fresh critic is nearly constant, which would make any
+    difference between two scoring paths look small."""
     probe = copy.deepcopy(model).eval()
     with torch.no_grad():
-        spread = probe(flat["scene_xyz"], flat["scene_normals"], flat["object_xyz"], flat["query_index"]).std()
-        probe.critic.mlp.lin1.weight /= torch.clamp(spread, min=1e-12)
+        probe.critic.mlp.lin1.weight /= max(float(spread), 1e-12)
     return probe
+
+
+def _unit_spread_copy(model, flat: dict) -> torch.nn.Module:
+    """Eval copy of ``model`` whose critic logits have unit standard deviation on ``flat``."""
+    with torch.no_grad():
+        spread = copy.deepcopy(model).eval()(flat["scene_xyz"], flat["scene_normals"], flat["object_xyz"],
+                                             flat["query_index"]).std()
+    return unit_spread_copy(model, float(spread))
 
 
 def max_abs_logit_diff(model, batch: dict) -> float:
