@@ -9,13 +9,14 @@ from results_fixtures import STOPS, make_run
 from o2o_core.evaluation.records import Records, copy_records
 from o2o_core.evaluation.report import PAPER_AP, PAPER_TABLE
 from o2o_core.evaluation.results_page import main, render, sections, shipped
+from o2o_core.evaluation.run_status import task_targets
 from o2o_core.evaluation.summary import build_summary
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import ConvergenceRule
 
 REPO = Path(__file__).resolve().parents[1]
-PLACEHOLDERS = ("status", "comparison", "verdict", "ablation", "ablation_margins", "paper", "paper_gap", "figures",
-                "shipped", "data", "training", "curves", "curve_figures", "earlier")
+PLACEHOLDERS = ("status", "comparison", "verdict", "categories", "ablation", "ablation_margins", "paper",
+                "paper_gap", "figures", "shipped", "data", "training", "curves", "curve_figures", "earlier")
 
 
 @pytest.fixture
@@ -27,7 +28,8 @@ def records(tmp_path):
 
 
 def _sections(records, tmp_path, earlier=None, weights=None):
-    return sections(records, weights or tmp_path / "no-weights", tmp_path, tmp_path, earlier, 20000, 1000,
+    return sections(records, weights or tmp_path / "no-weights", tmp_path, tmp_path, earlier,
+                    task_targets("20000"), task_targets("1000"),
                     ConvergenceRule(min_steps=500))
 
 
@@ -196,13 +198,15 @@ def test_ours_evaluation_figures_reach_the_records_and_the_page(tmp_path):
     kept = sorted(p.relative_to(root).as_posix() for p in (root / "figures").rglob("*.png"))
     assert kept == ["figures/placement-ours/heatmaps-test_cat.png",
                     "figures/placement-ours/sensitivity-train_cat_test_shape.png"]
-    parts = sections(Records.at(root), tmp_path, tmp_path, tmp_path / "docs", None, 20000, 1000, ConvergenceRule())
+    parts = sections(Records.at(root), tmp_path, tmp_path, tmp_path / "docs", None, task_targets("20000"),
+                     task_targets("1000"), ConvergenceRule())
     assert "| placement |  | ![](results/records/figures/placement-ours/heatmaps-test_cat.png) |" in parts["figures"]
     assert "[placement, `train_cat_test_shape`](results/records/figures/placement-ours/sensitivity-" in parts["figures"]
     assert "fitting" not in parts["figures"]
     empty = tmp_path / "empty"
     (empty / "data").mkdir(parents=True)
-    assert sections(Records.at(empty), tmp_path, tmp_path, tmp_path, None, 1, 1, ConvergenceRule())["figures"] is None
+    assert sections(Records.at(empty), tmp_path, tmp_path, tmp_path, None, task_targets("1"), task_targets("1"),
+                    ConvergenceRule())["figures"] is None
 
 
 def test_scale_reads_counts_steps_and_preset_from_the_records(records, tmp_path):

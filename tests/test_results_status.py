@@ -1,6 +1,7 @@
 """run_status: where a results run stands, read from its split manifests and log.csv files."""
 
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -10,7 +11,16 @@ from results_fixtures import make_run
 
 from o2o_core.data.manifest import write_manifest
 from o2o_core.evaluation.records import Records
-from o2o_core.evaluation.run_status import RECENT_ROWS, main, run_status, split_status
+from o2o_core.evaluation.run_status import (
+    EVAL_TARGETS,
+    RECENT_ROWS,
+    TRAIN_TARGETS,
+    describe_targets,
+    main,
+    run_status,
+    split_status,
+    task_targets,
+)
 from o2o_core.training.convergence import ConvergenceRule
 from o2o_core.training.logger import TrainLogger
 
@@ -95,3 +105,33 @@ def test_the_other_methods_train_to_ours_stop_and_say_how_long_they_have_left(tm
     assert runs["b-posnor"]["verdict"] == "done"                        # at 600 already
     assert runs["b-bbox"]["verdict"] == 600 and runs["b-bbox"]["seconds_per_step"] == pytest.approx(2.0)
     assert runs["b-bbox"]["hours_left"] == pytest.approx(300 * 2.0 / 3600)
+
+
+def test_targets_take_a_default_and_per_task_exceptions():
+    assert task_targets("20000,pushing=10000") == {"placement": 20000, "fitting": 20000, "pushing": 10000,
+                                                   "stacking": 20000}
+    assert task_targets("placement=1,fitting=2,pushing=3,stacking=4")["stacking"] == 4
+    assert describe_targets(task_targets("1000,pushing=500")) == "1000 (pushing: 500)"
+    assert describe_targets(task_targets("7")) == "7"
+    for bad, message in (("pushing=10", "no value for"), ("x", "bad positives target"),
+                         ("0", "must be >= 1"), ("shelving=4,5", "unknown task")):
+        with pytest.raises(ValueError, match=message):
+            task_targets(bad)
+
+
+def test_the_pipelines_targets_are_the_python_defaults():
+    """tools/results_pipeline.sh's budget_default (through its targets function) gives what
+    run_status and results_page default to, so the page states the run's own targets."""
+    script = (ROOT / "tools" / "results_pipeline.sh").read_text()
+    functions = "\n".join(re.search(rf"^{name}\(\) {{.*?^}}", script, re.S | re.M).group(0)
+                          for name in ("per_task", "budget_default", "targets"))
+    all_tasks = re.search(r'^ALL_TASKS="([^"]+)"', script, re.M).group(1)
+    env = {"PATH": "/usr/bin:/bin"}
+    for kind, python in (("train", TRAIN_TARGETS), ("eval", EVAL_TARGETS)):
+        out = subprocess.run(["bash", "-c", f'ALL_TASKS="{all_tasks}"\n{functions}\ntargets {kind}'],
+                             capture_output=True, text=True, env=env, timeout=30, check=True).stdout.strip()
+        assert task_targets(out) == task_targets(python), kind
+        env_out = subprocess.run(["bash", "-c", f'ALL_TASKS="{all_tasks}"\n{functions}\ntargets {kind}'],
+                                 capture_output=True, text=True, timeout=30, check=True,
+                                 env={**env, f"{kind.upper()}_POSITIVES_PUSHING": "77"}).stdout
+        assert task_targets(env_out)["pushing"] == 77                  # the override reaches it

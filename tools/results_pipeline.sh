@@ -27,8 +27,8 @@
 # Defaults are this repository's published run (docs/RESULTS.md), sized for a 2-core CPU
 # machine; override with the environment:
 #   DATA (data), EVAL_DATA (data-eval), RUNS (runs), WORKERS (2, datagen processes),
-#   TRAIN_POSITIVES (20000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
-#   (per evaluation split: 1000; EVAL_POSITIVES_<TASK>),
+#   TRAIN_POSITIVES (20000, pushing 10000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
+#   (per evaluation split: 1000, pushing 500; EVAL_POSITIVES_<TASK>),
 #   VAL_TRIALS (1200),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command), PY (python),
@@ -64,15 +64,25 @@ per_task() {  # per_task VAR task default: $VAR_<TASK> if set, else $VAR, else d
 }
 
 budget_default() {  # budget_default train|eval task: the positives of a split
-  # 20000 for every training split and 1000 for every evaluation split: at the generation
-  # rates measured on 2 cores (docs/PERFORMANCE.md, "Data generation at the defaults") the
-  # whole run is estimated at 38-40 machine-hours, the ~40-hour budget's edge.  Should it
-  # not fit, shrink in this order: the evaluation splits of fitting and pushing to
-  # 500 (EVAL_POSITIVES_<TASK>), then pushing's training split to 10000 (TRAIN_POSITIVES_PUSHING);
-  # a rerun with more extends a split.
-  case "$1" in
-    eval) echo 1000 ;; train) echo 20000 ;;
+  # 20000 for every training split and 1000 for every evaluation split, except pushing's:
+  # at the generation and training rates measured on 2 cores (docs/PERFORMANCE.md, "Data
+  # generation at the defaults"; the run's own logs) the whole run was estimated above the
+  # ~40-hour budget, so it is shrunk in the agreed order: first the evaluation splits, of
+  # the task whose trials are slowest and rarest (pushing) to 500 positives each, then the
+  # training positives of that task to 10000.  The same targets:
+  # o2o_core/evaluation/run_status.py (TRAIN_TARGETS, EVAL_TARGETS; a test keeps them equal).
+  # A rerun with more (TRAIN_POSITIVES_PUSHING, EVAL_POSITIVES_PUSHING) extends a split.
+  case "$1:$2" in
+    eval:pushing) echo 500 ;; eval:*) echo 1000 ;;
+    train:pushing) echo 10000 ;; train:*) echo 20000 ;;
   esac
+}
+
+targets() {  # targets train|eval: "task=N,..." of every task, as run_status and results_page take them
+  local var=EVAL_POSITIVES out="" task
+  [ "$1" = train ] && var=TRAIN_POSITIVES
+  for task in $ALL_TASKS; do out="${out:+$out,}$task=$(per_task "$var" "$task" "$(budget_default "$1" "$task")")"; done
+  echo "$out"
 }
 
 expected_rate() {  # positive rate of each task's training split, for the first wave's size
@@ -201,8 +211,7 @@ records_or_warn() {  # inside `all`: a failed copy must not stop the run
 
 stage_status() {  # where the run stands: splits against their targets, runs and their verdicts
   $PY -m o2o_core.evaluation.run_status --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
-    --train-positives "$(per_task TRAIN_POSITIVES "$1" "$(budget_default train "$1")")" \
-    --eval-positives "$(per_task EVAL_POSITIVES "$1" "$(budget_default eval "$1")")" \
+    --train-positives "$(targets train)" --eval-positives "$(targets eval)" \
     --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS" "$1"
 }
 
@@ -216,7 +225,7 @@ stage_figures() {
 
 stage_page() {  # docs/RESULTS.md from docs/RESULTS.template.md, RECORDS and the shipped weights' JSON
   $PY -m o2o_core.evaluation.results_page --records "$RECORDS" --results-dir "$RESULTS_DIR" --out "$PAGE" \
-    --train-positives "${TRAIN_POSITIVES:-$(budget_default train all)}" --eval-positives "${EVAL_POSITIVES:-$(budget_default eval all)}" \
+    --train-positives "$(targets train)" --eval-positives "$(targets eval)" \
     --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS"
 }
 

@@ -52,7 +52,14 @@ from o2o_core.evaluation.report import (
     TASK_ORDER,
     markdown_table,
 )
-from o2o_core.evaluation.run_status import run_status, split_status
+from o2o_core.evaluation.run_status import (
+    EVAL_TARGETS,
+    TRAIN_TARGETS,
+    describe_targets,
+    run_status,
+    split_status,
+    task_targets,
+)
 from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
@@ -163,17 +170,19 @@ def complete_tasks(summary: dict) -> list[str]:
             and all(set(METHODS) <= set(result["methods"]) for result in entry.values())]
 
 
-def status(records: Records, summary: dict, train_positives: int, eval_positives: int, rule: ConvergenceRule,
-           earlier_kept: bool = False) -> str:
-    """Whether the run is complete, and a table of what is on record per task (``earlier_kept``:
-    the page ends with the earlier run's tables, and says so)."""
+def status(records: Records, summary: dict, train_positives: dict[str, int], eval_positives: dict[str, int],
+           rule: ConvergenceRule, earlier_kept: bool = False) -> str:
+    """Whether the run is complete, and a table of what is on record per task (targets:
+    {task: positives}; ``earlier_kept``: the page ends with the earlier run's tables, and
+    says so)."""
     lines = ["| task | splits on record (trials / positives) | runs on record (step, validation AP %) |",
              "|---|---|---|"]
     evaluated = [t for t in TASK_NAMES if summary["tasks"].get(t, {}).get("evaluation")]
     complete = complete_tasks(summary)
     for task in TASK_NAMES:
         splits = [f"{s['use']} `{s['split']}` {s['trials']} / {s['positives']}"
-                  for s in split_status(records, task, train_positives, eval_positives) if s["trials"] is not None]
+                  for s in split_status(records, task, train_positives[task], eval_positives[task])
+                  if s["trials"] is not None]
         runs = [f"{r['method']} {r['step']} ({100 * r['val_ap']:.1f}"
                 + (f", {r['verdict']})" if isinstance(r["verdict"], str) else ")")
                 for r in run_status(records, task, rule) if r["step"] is not None]
@@ -184,8 +193,9 @@ def status(records: Records, summary: dict, train_positives: int, eval_positives
         head = (f"**The paper-scale run is under way**: {len(evaluated)} of {len(TASK_NAMES)} tasks evaluated"
                 + (f" ({', '.join(evaluated)}; with all five methods: {', '.join(complete) or 'none yet'})"
                    if evaluated else "")
-                + f".  Its targets: {train_positives} training positives per task, {eval_positives} per "
-                "evaluation split, `ours` to convergence (" + rule.describe() + ")."
+                + f".  Its targets: {describe_targets(train_positives)} training positives per task, "
+                f"{describe_targets(eval_positives)} per evaluation split, `ours` to convergence ("
+                + rule.describe() + ")."
                 + ("  Until every method is evaluated on every task, the tables of the earlier, smaller run stay at the end "
                    "of this page ([The earlier, smaller run](#the-earlier-smaller-run-step-500))." if earlier_kept else "")
                 + "  What is on record so far:")
@@ -258,7 +268,7 @@ def evaluation_figures(records: Records, page_dir: Path) -> str | None:
 
 
 def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path, earlier: Path | None,
-             train_positives: int, eval_positives: int, rule: ConvergenceRule,
+             train_positives: dict[str, int], eval_positives: dict[str, int], rule: ConvergenceRule,
              draws: int = DRAWS, seed: int = SEED) -> dict[str, str | None]:
     """Every placeholder's Markdown (module docstring); None where there is nothing to show
     yet, which drops the placeholder's heading block from the page."""
@@ -341,8 +351,10 @@ def main(argv=None) -> int:
     p.add_argument("--earlier", type=Path, default=Path("docs/RESULTS.earlier.md"),
                    help="kept verbatim until every task is evaluated")
     p.add_argument("--out", type=Path, default=Path("docs/RESULTS.md"))
-    p.add_argument("--train-positives", type=int, default=20000)
-    p.add_argument("--eval-positives", type=int, default=1000)
+    p.add_argument("--train-positives", default=TRAIN_TARGETS, metavar="N[,TASK=N...]",
+                   help=f"the run's training split targets (default {TRAIN_TARGETS})")
+    p.add_argument("--eval-positives", default=EVAL_TARGETS, metavar="N[,TASK=N...]",
+                   help=f"the run's evaluation split targets (default {EVAL_TARGETS})")
     d = ConvergenceRule()
     p.add_argument("--min-steps", type=int, default=d.min_steps)
     p.add_argument("--max-steps", type=int, default=d.max_steps)
@@ -352,9 +364,12 @@ def main(argv=None) -> int:
         if not path.exists():
             p.error(f"no {what} {path}")
     rule = ConvergenceRule(min_steps=args.min_steps, max_steps=args.max_steps)
+    try:
+        targets = task_targets(args.train_positives), task_targets(args.eval_positives)
+    except ValueError as exc:
+        p.error(str(exc))
     parts = sections(Records.at(args.records), args.weights, args.results_dir, args.out.parent,
-                     args.earlier if args.earlier.is_file() else None, args.train_positives,
-                     args.eval_positives, rule)
+                     args.earlier if args.earlier.is_file() else None, *targets, rule)
     try:
         text = render(args.template.read_text(), parts)
     except ValueError as exc:

@@ -1,7 +1,8 @@
 """Where a results run stands, read from its directories while it runs.
 
     python -m o2o_core.evaluation.run_status --data data --eval-data data-eval --runs runs \\
-        [--train-positives 20000] [--eval-positives 1000] [--min-steps 5000] [--max-steps 40000] TASK...
+        [--train-positives 20000,pushing=10000] [--eval-positives 1000,pushing=500] \\
+        [--min-steps 5000] [--max-steps 40000] TASK...
 
 ``tools/results_pipeline.sh status [TASK...]`` calls it with the run's own targets.  For each
 task it prints one line per split (trials and positives so far, against the positives the
@@ -27,13 +28,52 @@ from pathlib import Path
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.evaluation.records import Records
 from o2o_core.methods import METHODS
-from o2o_core.tasks import get_task
+from o2o_core.tasks import TASK_NAMES, get_task
 from o2o_core.training.convergence import ConvergenceRule, next_target, validation_points
 
 #: The split roles of a results run, in the order it generates them.
 SPLIT_ROLES = (("validation", "train_cat_test_shape"),
                *(("evaluation", s) for s in EVAL_SPLITS),
                ("training", TRAIN_SPLIT))
+
+
+#: The results run's positives targets (``tools/results_pipeline.sh`` budget_default): a
+#: default for every task, then per-task exceptions, as ``--train-positives`` /
+#: ``--eval-positives`` take them.  Pushing is shrunk to fit the run's ~40 machine-hour
+#: budget (its trials are the slowest to simulate and the rarest to succeed).
+TRAIN_TARGETS = "20000,pushing=10000"
+EVAL_TARGETS = "1000,pushing=500"
+
+
+def task_targets(spec: str) -> dict[str, int]:
+    """``"N"``, ``"task=N,..."`` or ``"N,task=M,..."`` -> {task: positives} for every task
+    (a bare N is the default of the tasks not named); ValueError on a bad entry."""
+    default, named = None, {}
+    for entry in (e.strip() for e in str(spec).split(",") if e.strip()):
+        name, sep, value = entry.rpartition("=")
+        try:
+            number = int(value)
+        except ValueError:
+            raise ValueError(f"bad positives target {entry!r} (N or task=N)") from None
+        if number < 1:
+            raise ValueError(f"positives target {entry!r} must be >= 1")
+        if sep:
+            named[get_task(name.strip()).name] = number
+        else:
+            default = number
+    missing = [t for t in TASK_NAMES if t not in named and default is None]
+    if missing:
+        raise ValueError(f"positives target {spec!r} names no value for {', '.join(missing)}")
+    return {t: named.get(t, default) for t in TASK_NAMES}
+
+
+def describe_targets(targets: dict[str, int]) -> str:
+    """``"20000"`` when every task has that target, else the most common one with the
+    exceptions: ``"20000 (pushing: 10000)"``."""
+    values = [targets[t] for t in TASK_NAMES]
+    common = max(values, key=values.count)
+    others = [f"{t}: {targets[t]}" for t in TASK_NAMES if targets[t] != common]
+    return f"{common}" + (f" ({', '.join(others)})" if others else "")
 
 
 #: Logged rows (the last ones) whose training wall time gives a run's seconds per step.
@@ -149,21 +189,24 @@ def main(argv=None) -> int:
     p.add_argument("--data", default="data", help="training and validation splits (default data)")
     p.add_argument("--eval-data", default="data-eval", help="evaluation splits (default data-eval)")
     p.add_argument("--runs", default="runs", help="run directories <task>-<method> (default runs)")
-    p.add_argument("--train-positives", type=int, default=20000)
-    p.add_argument("--eval-positives", type=int, default=1000)
+    p.add_argument("--train-positives", default=TRAIN_TARGETS, metavar="N[,TASK=N...]",
+                   help=f"training split targets (default {TRAIN_TARGETS})")
+    p.add_argument("--eval-positives", default=EVAL_TARGETS, metavar="N[,TASK=N...]",
+                   help=f"evaluation split targets (default {EVAL_TARGETS})")
     d = ConvergenceRule()
     p.add_argument("--min-steps", type=int, default=d.min_steps)
     p.add_argument("--max-steps", type=int, default=d.max_steps)
     args = p.parse_args(argv)
     try:
         tasks = [get_task(t).name for t in args.tasks]
+        train, evaluation = task_targets(args.train_positives), task_targets(args.eval_positives)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     records = Records(Path(args.data), Path(args.eval_data), Path(args.runs), Path(args.runs) / "eval")
     rule = ConvergenceRule(min_steps=args.min_steps, max_steps=args.max_steps)
     for task in tasks:
-        print(render(task, split_status(records, task, args.train_positives, args.eval_positives),
+        print(render(task, split_status(records, task, train[task], evaluation[task]),
                      run_status(records, task, rule)))
     return 0
 
