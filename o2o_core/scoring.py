@@ -40,6 +40,18 @@ def forward_batch(model: torch.nn.Module, batch: dict, device: torch.device) -> 
     return logits.reshape(-1)
 
 
+def grouped_logits(model: torch.nn.Module, batch: dict, device: torch.device) -> torch.Tensor:
+    """Logits [G * Q] (group-major) of a batch of G scans x Q queries (scene_xyz /
+    scene_normals [G, n, 3], object_xyz [U, m, 3], query_index and object_index [G, Q]):
+    each scene and object encoded once (training's grouped batches, grouped scoring)."""
+    logits = model(batch["scene_xyz"].to(device, non_blocking=True),
+                   batch["scene_normals"].to(device, non_blocking=True),
+                   batch["object_xyz"].to(device, non_blocking=True),
+                   batch["query_index"].to(device, non_blocking=True),
+                   batch["object_index"].to(device, non_blocking=True))
+    return logits.reshape(-1)
+
+
 def scan_batches(dataset, indices: np.ndarray, batch_size: int) -> list[list[np.ndarray]]:
     """Positions into ``indices`` batched by scan: each batch a list of chunks, a chunk the
     positions of trials on one scan (at most ``batch_size``), a batch at most ``batch_size``
@@ -99,8 +111,6 @@ def _grouped_batch(chunks: list[list[dict]]) -> tuple[dict, np.ndarray]:
 def _grouped_logits(model, samples, batches, device, progress, desc) -> np.ndarray:
     """Logits [T] (positions order) of every trial, each scan's scene encoded once per batch;
     a chunk whose trials see different scene points is scored one trial per sample."""
-    from o2o_core.training.grouped_samples import grouped_logits
-
     out = np.empty(len(samples), np.float64)
     bar = None
     if progress:

@@ -96,7 +96,8 @@ def _unit_spread_copy(model, flat: dict) -> torch.nn.Module:
 
 def max_abs_logit_diff(model, batch: dict) -> float:
     """Largest |grouped - per-sample| logit in eval mode on ``batch`` (critic rescaled to unit spread)."""
-    from o2o_core.training.grouped_samples import flatten_groups, grouped_logits
+    from o2o_core.scoring import grouped_logits
+    from o2o_core.training.grouped_samples import flatten_groups
 
     flat = flatten_groups(batch)
     probe = _unit_spread_copy(model, flat)
@@ -112,8 +113,8 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
     """Time grouped vs one-query training steps; returns the result dict (see the module docstring)."""
     from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
     from o2o_core.models import build_model, get_preset
-    from o2o_core.scoring import forward_batch
-    from o2o_core.training.grouped_samples import flatten_groups, grouped_logits
+    from o2o_core.scoring import forward_batch, grouped_logits
+    from o2o_core.training.grouped_samples import flatten_groups
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
@@ -206,7 +207,7 @@ def profile_train_step(preset: str = "small", method: str = "ours", groups: int 
     from torch.profiler import ProfilerActivity, profile
 
     from o2o_core.models import build_model, get_preset
-    from o2o_core.training.grouped_samples import grouped_logits
+    from o2o_core.scoring import grouped_logits
 
     if threads is not None:
         torch.set_num_threads(threads)

@@ -13,7 +13,7 @@ A collated batch of G groups (cambase, float32 unless said):
 ``scene_xyz`` [G, n, 3], ``scene_normals`` [G, n, 3], ``object_xyz`` [U, m, 3] (the U
 distinct objects of the batch), ``object_index`` [G, Q] long (row of ``object_xyz`` of each
 query), ``query_index`` [G, Q] long (row in its group's scene), ``label`` [G, Q],
-``augmented`` [G, Q] bool.  :func:`grouped_logits` scores it, :func:`flatten_groups` turns
+``augmented`` [G, Q] bool.  :func:`o2o_core.scoring.grouped_logits` scores it, :func:`flatten_groups` turns
 it into the one-query-per-sample batch of the same samples (the reference path).
 """
 
@@ -162,16 +162,6 @@ def collate_groups(items: list[dict]) -> dict:
         "label": torch.stack([item["label"] for item in items]),
         "augmented": torch.stack([item["augmented"] for item in items]),
     }
-
-
-def grouped_logits(model: torch.nn.Module, batch: dict, device: torch.device) -> torch.Tensor:
-    """Logits [G * Q] (group-major) of a batch of groups: each scene and object encoded once."""
-    logits = model(batch["scene_xyz"].to(device, non_blocking=True),
-                   batch["scene_normals"].to(device, non_blocking=True),
-                   batch["object_xyz"].to(device, non_blocking=True),
-                   batch["query_index"].to(device, non_blocking=True),
-                   batch["object_index"].to(device, non_blocking=True))
-    return logits.reshape(-1)
 
 
 def flatten_groups(batch: dict) -> dict:

@@ -25,11 +25,11 @@ import torch
 
 from o2o_core.metrics import binary_metrics
 from o2o_core.provenance import source_revision
-from o2o_core.scoring import forward_batch, model_input_sizes, score_trials
+from o2o_core.scoring import forward_batch, grouped_logits, model_input_sizes, score_trials
 from o2o_core.training import distributed as dist_utils
 from o2o_core.training.config import TrainConfig
 from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
-from o2o_core.training.grouped_samples import GroupedSamples, collate_groups, grouped_logits
+from o2o_core.training.grouped_samples import GroupedSamples, collate_groups
 from o2o_core.training.logger import TrainLogger
 from o2o_core.training.sampler import BalancedBatchSampler
 from o2o_core.training.samples import TrainingSamples
