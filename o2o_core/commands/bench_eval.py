@@ -24,6 +24,8 @@ def register(subparsers) -> None:
     p.add_argument("--threads", type=int, default=None, metavar="T",
                    help="torch intra-op threads (default: torch's default, one per core)")
     p.add_argument("--repeats", type=int, default=5, metavar="R", help="timed repeats per path (median; default 5)")
+    p.add_argument("--data", metavar="SPLIT_DIR", help="score a real split's trials (its first --scans scans) ...")
+    p.add_argument("--weights", metavar="CHECKPOINT", help="... with this trained network (with --data)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
@@ -39,7 +41,8 @@ def _run(args) -> int:
 
     result = run_bench_eval(preset=args.preset, method=args.method, scans=args.scans,
                             trials_per_scan=args.trials_per_scan, batch_size=args.batch_size, threads=args.threads,
-                            repeats=args.repeats, seed=args.seed, progress=not args.no_progress)
+                            repeats=args.repeats, seed=args.seed, progress=not args.no_progress,
+                            data=args.data, weights=args.weights)
     result["omp_wait_policy"] = policy
     print(json.dumps({k: round(v, 6) if isinstance(v, float) else v for k, v in result.items()}), flush=True)
     return 0
