@@ -53,12 +53,11 @@ from o2o_core.evaluation.report import (
     markdown_table,
 )
 from o2o_core.evaluation.run_status import (
-    EVAL_TARGETS,
-    TRAIN_TARGETS,
+    add_run_arguments,
     describe_targets,
+    run_arguments,
     run_status,
     split_status,
-    task_targets,
 )
 from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
 from o2o_core.methods import METHODS
@@ -351,25 +350,18 @@ def main(argv=None) -> int:
     p.add_argument("--earlier", type=Path, default=Path("docs/RESULTS.earlier.md"),
                    help="kept verbatim until every task is evaluated")
     p.add_argument("--out", type=Path, default=Path("docs/RESULTS.md"))
-    p.add_argument("--train-positives", default=TRAIN_TARGETS, metavar="N[,TASK=N...]",
-                   help=f"the run's training split targets (default {TRAIN_TARGETS})")
-    p.add_argument("--eval-positives", default=EVAL_TARGETS, metavar="N[,TASK=N...]",
-                   help=f"the run's evaluation split targets (default {EVAL_TARGETS})")
-    d = ConvergenceRule()
-    p.add_argument("--min-steps", type=int, default=d.min_steps)
-    p.add_argument("--max-steps", type=int, default=d.max_steps)
+    add_run_arguments(p)
     p.add_argument("--check", action="store_true", help="compare with --out instead of writing it")
     args = p.parse_args(argv)
     for path, what in ((args.records, "records directory"), (args.template, "template")):
         if not path.exists():
             p.error(f"no {what} {path}")
-    rule = ConvergenceRule(min_steps=args.min_steps, max_steps=args.max_steps)
     try:
-        targets = task_targets(args.train_positives), task_targets(args.eval_positives)
+        train, evaluation, rule = run_arguments(args)
     except ValueError as exc:
         p.error(str(exc))
     parts = sections(Records.at(args.records), args.weights, args.results_dir, args.out.parent,
-                     args.earlier if args.earlier.is_file() else None, *targets, rule)
+                     args.earlier if args.earlier.is_file() else None, train, evaluation, rule)
     try:
         text = render(args.template.read_text(), parts)
     except ValueError as exc:

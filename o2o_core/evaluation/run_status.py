@@ -76,6 +76,24 @@ def describe_targets(targets: dict[str, int]) -> str:
     return f"{common}" + (f" ({', '.join(others)})" if others else "")
 
 
+def add_run_arguments(parser) -> None:
+    """The run's targets and convergence-rule flags (``run_status`` and ``results_page``)."""
+    parser.add_argument("--train-positives", default=TRAIN_TARGETS, metavar="N[,TASK=N...]",
+                        help=f"the run's training split targets (default {TRAIN_TARGETS})")
+    parser.add_argument("--eval-positives", default=EVAL_TARGETS, metavar="N[,TASK=N...]",
+                        help=f"the run's evaluation split targets (default {EVAL_TARGETS})")
+    d = ConvergenceRule()
+    parser.add_argument("--min-steps", type=int, default=d.min_steps)
+    parser.add_argument("--max-steps", type=int, default=d.max_steps)
+
+
+def run_arguments(args) -> tuple[dict[str, int], dict[str, int], ConvergenceRule]:
+    """(training targets, evaluation targets, convergence rule) from :func:`add_run_arguments`'
+    flags; ValueError on a bad target."""
+    return (task_targets(args.train_positives), task_targets(args.eval_positives),
+            ConvergenceRule(min_steps=args.min_steps, max_steps=args.max_steps))
+
+
 #: Logged rows (the last ones) whose training wall time gives a run's seconds per step.
 RECENT_ROWS = 10
 
@@ -189,22 +207,15 @@ def main(argv=None) -> int:
     p.add_argument("--data", default="data", help="training and validation splits (default data)")
     p.add_argument("--eval-data", default="data-eval", help="evaluation splits (default data-eval)")
     p.add_argument("--runs", default="runs", help="run directories <task>-<method> (default runs)")
-    p.add_argument("--train-positives", default=TRAIN_TARGETS, metavar="N[,TASK=N...]",
-                   help=f"training split targets (default {TRAIN_TARGETS})")
-    p.add_argument("--eval-positives", default=EVAL_TARGETS, metavar="N[,TASK=N...]",
-                   help=f"evaluation split targets (default {EVAL_TARGETS})")
-    d = ConvergenceRule()
-    p.add_argument("--min-steps", type=int, default=d.min_steps)
-    p.add_argument("--max-steps", type=int, default=d.max_steps)
+    add_run_arguments(p)
     args = p.parse_args(argv)
     try:
         tasks = [get_task(t).name for t in args.tasks]
-        train, evaluation = task_targets(args.train_positives), task_targets(args.eval_positives)
+        train, evaluation, rule = run_arguments(args)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     records = Records(Path(args.data), Path(args.eval_data), Path(args.runs), Path(args.runs) / "eval")
-    rule = ConvergenceRule(min_steps=args.min_steps, max_steps=args.max_steps)
     for task in tasks:
         print(render(task, split_status(records, task, train[task], evaluation[task]),
                      run_status(records, task, rule)))
