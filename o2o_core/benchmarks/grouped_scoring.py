@@ -58,7 +58,7 @@ def run_bench_eval(preset: str = "small", method: str = "ours", scans: int = 8, 
     ``data`` (a split directory) and ``weights`` (a checkpoint) go together: the real trials
     of the split's first ``scans`` scans, scored by that network (``preset``, ``method`` and
     ``trials_per_scan`` then come from the checkpoint and the split)."""
-    from o2o_core.benchmarks.grouped_training import unit_spread_copy
+    from o2o_core.benchmarks.grouped_training import set_torch_threads, unit_spread_copy
     from o2o_core.cpu_features import cpu_features
     from o2o_core.data import TrialDataset
     from o2o_core.models import build_model, get_preset
@@ -69,10 +69,7 @@ def run_bench_eval(preset: str = "small", method: str = "ours", scans: int = 8, 
                         ("repeats", repeats)):
         if value < 1:
             raise ValueError(f"{name} must be >= 1, got {value}")
-    if threads is not None:
-        if threads < 1:
-            raise ValueError(f"threads must be >= 1, got {threads}")
-        torch.set_num_threads(threads)
+    set_torch_threads(threads)
     if (data is None) != (weights is None):
         raise ValueError("--data and --weights go together (a real split and the network to score it)")
     if weights is not None:

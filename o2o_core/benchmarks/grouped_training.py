@@ -75,6 +75,14 @@ def _synthetic_batches(preset, groups: int, queries: int, count: int, trials_per
     return batches, seconds
 
 
+def set_torch_threads(threads: int | None) -> None:
+    """torch's intra-op threads for a benchmark (None: leave torch's default); ValueError below 1."""
+    if threads is not None:
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        torch.set_num_threads(threads)
+
+
 def unit_spread_copy(model, spread: float) -> torch.nn.Module:
     """Eval copy of ``model`` with its critic's output layer divided by ``spread`` (the
     standard deviation of its logits on some inputs), so that on those inputs the copy's
@@ -118,10 +126,7 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
-    if threads is not None:
-        if threads < 1:
-            raise ValueError(f"threads must be >= 1, got {threads}")
-        torch.set_num_threads(threads)
+    set_torch_threads(threads)
     dtype, warning = resolve_cpu_dtype("bf16" if bf16 else "fp32")
     if warning:
         print(f"warning: {warning}", file=sys.stderr, flush=True)
