@@ -131,6 +131,35 @@ class AffordanceClient:
             return None
         return {t: self.find(t, stamp) for t in topics}
 
+    def request(self, scene_xyz: np.ndarray, frame_id: str = "base_link", normals=None,
+                topics=("result",), timeout: float = 60.0, resend_s: float = 5.0):
+        """Publish a scene until the outputs of one copy arrive -> {topic: (time, msg)} or None.
+
+        One publish can go unanswered without anything being wrong: the default best-effort
+        ``scene_cloud`` subscription may drop a cloud, and right after discovery the node's
+        outputs can leave before its publishers have matched this client's subscriptions.
+        So the scene is sent again, with a new stamp, every ``resend_s`` seconds; the first
+        copy whose outputs arrive on all ``topics`` is returned.
+
+        Args:
+            scene_xyz: (N, 3) float scene points in ``frame_id``; normals: (N, 3) or None.
+            timeout: seconds in all before giving up.
+        """
+        end = time.monotonic() + timeout
+        stamps = []
+
+        def answered():
+            return next((s for s in stamps if all(self.find(t, s) for t in topics)), None)
+
+        while True:
+            stamps.append(self.publish_scene(self.cloud(scene_xyz, frame_id, normals=normals)))
+            left = end - time.monotonic()
+            if self.spin_until(lambda: answered() is not None, min(resend_s, max(left, 0.0))):
+                stamp = answered()
+                return {t: self.find(t, stamp) for t in topics}
+            if time.monotonic() >= end:
+                return None
+
     def timed_round_trips(self, scene_xyz: np.ndarray, frame_id: str, repeats: int, timeout: float,
                           normals=None):
         """Publish a scene ``repeats`` + 1 times, one at a time, and wait for each ``result``.

@@ -75,7 +75,7 @@ def client(files):
 
 
 def _heat(client, scene) -> np.ndarray:
-    got = client.wait_result(client.publish_scene(scene), 60.0, topics=("affordance_cloud",))
+    got = client.request(scene, topics=("affordance_cloud",), timeout=90.0)
     assert got is not None, client.log_path.read_text()[-3000:]
     return pc2.read_points_numpy(got["affordance_cloud"][1])[:, 3].copy()
 

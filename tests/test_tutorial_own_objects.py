@@ -147,9 +147,8 @@ def test_the_node_serves_the_new_weights_with_the_mesh_as_acting_object(tutorial
     client = AffordanceClient(namespace, node_name="own_objects_client", domain_id=domain)
     try:
         assert client.wait_for_node(90.0), log_path.read_text()[-3000:]
-        got = client.wait_result(client.publish_scene(scene, normals=normals), 60.0,
-                                 topics=("result", "affordance_cloud"))
-        assert got is not None, log_path.read_text()[-3000:]
+        got = client.request(scene, normals=normals, topics=("result", "affordance_cloud"), timeout=90.0)
+        assert got is not None, f"{client.diagnostics_values()}\n{log_path.read_text()[-3000:]}"
         assert got["result"][1].model_id == sha16          # the fine-tuned weights, not the shipped ones
         heat = pc2.read_points_numpy(got["affordance_cloud"][1])[:, 3]
         assert heat.shape == (len(scene),) and np.isfinite(heat).all() and 0 <= heat.min() <= heat.max() <= 1
