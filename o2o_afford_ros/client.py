@@ -162,11 +162,14 @@ class AffordanceClient:
 
     def timed_round_trips(self, scene_xyz: np.ndarray, frame_id: str, repeats: int, timeout: float,
                           normals=None):
-        """Publish a scene ``repeats`` + 1 times, one at a time, and wait for each ``result``.
+        """One untimed warm-up, then ``repeats`` timed round trips, one at a time.
+
+        The warm-up (it also warms the model) goes through :meth:`request`, so a first cloud
+        lost to discovery or best effort is sent again; each timed pass publishes once.
 
         Args:
             scene_xyz: (N, 3) float scene points in ``frame_id``; normals: (N, 3) or None.
-            repeats: timed round trips after one untimed warm-up (the first pass warms the model).
+            repeats: timed round trips after the warm-up.
         Returns:
             (latencies, inference, last): latencies (repeats,) ms from publish to the result's
             arrival in this process, inference (repeats,) the node's own ``inference_ms`` of each,
@@ -174,8 +177,11 @@ class AffordanceClient:
         Raises:
             RuntimeError: a result did not arrive within ``timeout`` seconds.
         """
-        latencies, inference, last = [], [], None
-        for i in range(repeats + 1):
+        got = self.request(scene_xyz, frame_id, normals=normals, timeout=timeout)
+        if got is None:
+            raise RuntimeError(f"no result for the scene within {timeout:.0f} s")
+        latencies, inference, last = [], [], got["result"][1]
+        for _ in range(repeats):
             msg = self.cloud(scene_xyz, frame_id, normals=normals)
             sent = time.perf_counter()
             self.publish_scene(msg)
@@ -183,9 +189,8 @@ class AffordanceClient:
             if got is None:
                 raise RuntimeError(f"no result for the scene within {timeout:.0f} s")
             received, last = got["result"]
-            if i > 0:
-                latencies.append((received - sent) * 1e3)
-                inference.append(float(last.inference_ms))
+            latencies.append((received - sent) * 1e3)
+            inference.append(float(last.inference_ms))
         return np.asarray(latencies), np.asarray(inference), last
 
     def call_predict(self, scene_msg, object_msg=None, task: str = "", top_k: int = 0,

@@ -139,8 +139,7 @@ def test_3_configure_loads_the_weights_but_starts_nothing(client, weights, node)
 
 
 def _round_trip(client, rng) -> bool:
-    stamp = client.publish_scene(_scene(rng))
-    return client.wait_result(stamp, 60.0) is not None
+    return client.request(_scene(rng), timeout=60.0) is not None
 
 
 def test_4_activate_serves_topics_and_the_service(client):
