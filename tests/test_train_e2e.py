@@ -52,13 +52,19 @@ def _weights(run):
     return load_file(str(Path(run) / "checkpoint.safetensors"))
 
 
-def test_train_resume_and_eval(synthetic_data, tmp_path):
+def test_train_resume_and_eval(synthetic_data, tmp_path, capsys):
     straight, resumed = tmp_path / "straight", tmp_path / "resumed"
     _train(synthetic_data, straight, 8)
     _train(synthetic_data, resumed, 4)
     assert cli.main(["train", "--task", "placement", "--data", str(synthetic_data), "--out", str(resumed),
                      "--steps", "8", "--resume", "--seed", "1"] + TINY) == 2   # --resume must repeat the settings
     _train(synthetic_data, resumed, 8, "--resume")
+    capsys.readouterr()
+    before = (resumed / "checkpoint.safetensors").read_bytes()
+    _train(synthetic_data, resumed, 8, "--resume")          # already there: says so, trains nothing
+    said = capsys.readouterr().out
+    assert "placement/ours is already at step 8" in said and "nothing to train" in said and "nan" not in said
+    assert (resumed / "checkpoint.safetensors").read_bytes() == before
     a, b = _weights(straight), _weights(resumed)
     assert a.keys() == b.keys()
     for key in a:                                    # resuming trains on exactly the same batches

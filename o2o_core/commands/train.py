@@ -17,6 +17,7 @@ shipped o2o_core/weights/<task>.safetensors) with a fresh optimiser
 from __future__ import annotations
 
 import argparse
+import math
 
 from o2o_core.config_flags import ConfigFlags, field_values, resolve
 
@@ -103,6 +104,10 @@ def run(args) -> int:
                    progress=not args.no_progress, tensorboard=not args.no_tensorboard)
     val = result.get("val") or {}
     ap = f", val AP {val['val_ap']:.3f}" if "val_ap" in val else ""
-    print(f"trained {args.task}/{args.method} to step {result['step']} in {result['train_seconds']:.0f} s "
-          f"({result['samples_per_s']:.1f} samples/s){ap}; weights: {result['checkpoint']}")
+    if math.isnan(result["samples_per_s"]):         # resumed at or past --steps: no step ran now
+        print(f"{args.task}/{args.method} is already at step {result['step']} "
+              f"({result['train_seconds']:.0f} s of training); nothing to train; weights: {result['checkpoint']}")
+    else:
+        print(f"trained {args.task}/{args.method} to step {result['step']} in {result['train_seconds']:.0f} s "
+              f"({result['samples_per_s']:.1f} samples/s){ap}; weights: {result['checkpoint']}")
     return 0
