@@ -165,7 +165,9 @@ class AffordanceClient:
         """One untimed warm-up, then ``repeats`` timed round trips, one at a time.
 
         The warm-up (it also warms the model) goes through :meth:`request`, so a first cloud
-        lost to discovery or best effort is sent again; each timed pass publishes once.
+        lost to discovery or best effort is sent again, after ``timeout`` / 3 seconds: a cold
+        first inference is not cut short by a copy that would still be in the node's queue
+        when the timed passes start.  Each timed pass publishes once.
 
         Args:
             scene_xyz: (N, 3) float scene points in ``frame_id``; normals: (N, 3) or None.
@@ -177,7 +179,7 @@ class AffordanceClient:
         Raises:
             RuntimeError: a result did not arrive within ``timeout`` seconds.
         """
-        got = self.request(scene_xyz, frame_id, normals=normals, timeout=timeout)
+        got = self.request(scene_xyz, frame_id, normals=normals, timeout=timeout, resend_s=timeout / 3)
         if got is None:
             raise RuntimeError(f"no result for the scene within {timeout:.0f} s")
         latencies, inference, last = [], [], got["result"][1]
