@@ -185,13 +185,16 @@ stage_train_others() {  # the other methods, each to ours' step count, PARALLEL 
 }
 
 stage_eval() {  # every method at ours' final step; the shipped model's figures
-  local step runs=()
+  # A method the task's earlier report already scored (same weights, same trials) is not
+  # scored again (o2o eval --reuse), so the report can grow one method at a time.
+  local step runs=() reuse=()
   step=$(printf "%07d" "$(ours_steps "$1")")
   mkdir -p "$RUNS/eval"
   for method in ours $METHODS_OTHER; do
     [ -f "$RUNS/$1-$method/checkpoints/step-$step.safetensors" ] && runs+=("$RUNS/$1-$method/checkpoints/step-$step.safetensors")
   done
-  $O2O eval --task "$1" --data "$EVAL_DATA" --runs "${runs[@]}" --out "$RUNS/eval/$1.json" \
+  [ -f "$RUNS/eval/$1.json" ] && reuse=(--reuse "$RUNS/eval/$1.json")
+  $O2O eval --task "$1" --data "$EVAL_DATA" --runs "${runs[@]}" --out "$RUNS/eval/$1.json" "${reuse[@]}" \
     --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval/$1.md"
 }
 

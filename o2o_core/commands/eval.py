@@ -2,6 +2,7 @@
 
     o2o eval --task placement --data data --runs runs/placement-ours runs/placement-b-bbox
              [--out report.json] [--markdown table.md] [--figures DIR] [--by-category]
+             [--reuse earlier.json ...]
     o2o eval --from-reports r1.json r2.json ... --markdown table.md [--ablation] [--by-category]
 
 Evaluates every trial of DIR/<task>/train_cat_test_shape and DIR/<task>/test_cat as it
@@ -10,6 +11,8 @@ was simulated (no augmentation, no rebalancing).  A RUN is a training run direct
 Prints the paper-style table (cells "train-category test shapes / test categories");
 ``--by-category`` adds each run's AP per scene and acting-object category of every split.
 The report records each evaluated trial's categories and every run's per-trial scores.
+``--reuse`` takes a run's scores from an earlier report instead of scoring it again when
+they are the same weights (sha256) on the same trials (o2o_core/evaluation/reuse.py).
 """
 
 from __future__ import annotations
@@ -43,6 +46,9 @@ def register(subparsers) -> None:
                    help="also print each run's AP per scene and acting-object category of every split")
     p.add_argument("--figures", help="write Fig.5/Fig.6-style PNGs of each run here")
     p.add_argument("--figure-count", type=int, default=3, help="scenes per heatmap figure")
+    p.add_argument("--reuse", nargs="+", metavar="REPORT", default=(),
+                   help="earlier --out reports: a run whose weights (sha256) these already scored on the "
+                        "same trials is copied from them, not scored again (--out may name one of them)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
 
@@ -83,13 +89,18 @@ def category_text(report: dict) -> str:
 
 
 def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_size=32, device="auto",
-                  seed=0, progress=True, figures=None, figure_count=3) -> dict:
-    """Evaluate each run on both held-out splits; returns the report dict (report.py)."""
+                  seed=0, progress=True, figures=None, figure_count=3, reuse=()) -> dict:
+    """Evaluate each run on both held-out splits; returns the report dict (report.py).
+
+    ``reuse``: (path, report) pairs (o2o_core/evaluation/reuse.py) whose entries stand in
+    for scoring a run with the same weights on the same trials.
+    """
     import numpy as np
 
     from o2o_core.checkpoint import load_checkpoint
     from o2o_core.data import TrialDataset
     from o2o_core.data.splits import EVAL_SPLITS, split_path
+    from o2o_core.evaluation.reuse import find_reusable
     from o2o_core.metrics import binary_metrics
     from o2o_core.scoring import score_trials
     from o2o_core.training.distributed import resolve_device
@@ -112,7 +123,10 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
                                         "object": ds.object_categories[idx].tolist()}}
     if not datasets:
         raise FileNotFoundError(f"no evaluation split ({', '.join(EVAL_SPLITS)}) for {task} under {data}")
-    report = {"task": task, "threshold": 0.5, "seed": seed, "splits": splits, "runs": []}
+    labels = {split: dict(zip(subsets[split].tolist(), ds.labels[subsets[split]].tolist()))
+              for split, ds in datasets.items()}
+    report = {"task": task, "threshold": 0.5, "seed": seed, "batch_size": batch_size, "splits": splits,
+              "runs": []}
     for run in runs:
         checkpoint = resolve_checkpoint(run)
         model, meta = load_checkpoint(str(checkpoint), device=str(device))
@@ -121,9 +135,16 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
             raise ValueError(f"{checkpoint} is a {config.get('task')} model, not {task}")
         entry = {"run": str(run), "checkpoint": str(checkpoint), "method": config["method"],
                  "preset": config["preset"]["name"] if isinstance(config.get("preset"), dict) else config.get("preset"),
-                 "step": meta.get("step", (meta.get("extra") or {}).get("step")), "metrics": {}}
+                 "step": meta.get("step", (meta.get("extra") or {}).get("step")),
+                 "weights_sha256": meta["weights_sha256"], "metrics": {}}
         trained = (meta.get("extra") or {}).get("train_config") or {}
-        for split, ds in datasets.items():
+        earlier = find_reusable(list(reuse), task, meta["weights_sha256"], seed, batch_size, splits, labels)
+        if earlier is not None:
+            entry.update(metrics={s: earlier[1]["metrics"][s] for s in splits},
+                         per_trial={s: earlier[1]["per_trial"][s] for s in splits}, reused_from=earlier[0])
+            print(f"{config['method']} ({run}): same weights and trials as in {earlier[0]}; its scores are "
+                  "reused", file=sys.stderr)
+        for split, ds in datasets.items() if earlier is None else ():
             result = score_trials(model, ds, subsets[split], batch_size=batch_size, device=device, seed=seed,
                                   scene_points=trained.get("scene_points"), object_points=trained.get("object_points"),
                                   progress=progress, desc=f"{config['method']} {split}")
@@ -165,11 +186,17 @@ def run(args) -> int:
         if args.threads:
             import torch
             torch.set_num_threads(args.threads)
+        from o2o_core.evaluation.reuse import load_reusable
+
         report = evaluate_runs(args.task, args.data, args.runs, args.max_trials, args.batch_size,
-                               args.device, args.seed, not args.no_progress, args.figures, args.figure_count)
+                               args.device, args.seed, not args.no_progress, args.figures, args.figure_count,
+                               load_reusable(args.reuse))
         if args.out:
-            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.out).write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+            out = Path(args.out)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            partial = out.with_name(out.name + ".partial")     # an interrupted write keeps the old report
+            partial.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+            partial.replace(out)
         reports = [report]
     table = _table(reports, args.ablation)
     if args.by_category:

@@ -1,0 +1,123 @@
+"""``o2o eval --reuse``: an earlier report's scores stand in for scoring the same weights on
+the same trials, and only then."""
+
+import copy
+import json
+
+import pytest
+
+import o2o_core.scoring as scoring
+from o2o_core import cli
+from o2o_core.commands import eval as eval_cmd
+from o2o_core.evaluation.reuse import load_reusable
+from o2o_core.training.synthetic import write_synthetic_split
+
+TINY = ["--batch-size", "8", "--scene-points", "128", "--object-points", "32", "--threads", "2",
+        "--val-size", "16", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("reuse")
+    data = root / "data"
+    for seed, split in enumerate(("train_cat_train_shape", "train_cat_test_shape", "test_cat")):
+        write_synthetic_split(data, "placement", split, scans=3, trials_per_scan=8, n=256, m=48, seed=seed)
+    runs = {}
+    for method, seed in (("ours", 1), ("b-bbox", 2)):
+        runs[method] = root / method
+        assert cli.main(["train", "--task", "placement", "--method", method, "--data", str(data), "--out",
+                         str(runs[method]), "--steps", "2", "--seed", str(seed), *TINY]) == 0
+    first = root / "first.json"
+    assert cli.main(["eval", "--task", "placement", "--data", str(data), "--runs", str(runs["ours"]),
+                     "--out", str(first), "--no-progress", "--threads", "2"]) == 0
+    return {"data": data, "runs": runs, "first": first}
+
+
+def _evaluate(setup, runs, reports, **kw):
+    return eval_cmd.evaluate_runs("placement", str(setup["data"]), [str(r) for r in runs], progress=False,
+                                  reuse=reports, **kw)
+
+
+def _text(value) -> str:
+    """JSON text, so that NaN metrics (precision with no positive prediction) compare equal."""
+    return json.dumps(value, sort_keys=True)
+
+
+def _scored(monkeypatch):
+    """Counts the runs that are scored (not reused)."""
+    calls, real = [], scoring.score_trials
+
+    def counting(model, *args, **kw):
+        calls.append(model.config["method"])
+        return real(model, *args, **kw)
+
+    monkeypatch.setattr(scoring, "score_trials", counting)
+    return calls
+
+
+def test_the_same_weights_on_the_same_trials_are_reused_and_a_new_run_is_scored(setup, monkeypatch, tmp_path,
+                                                                                  capsys):
+    first = json.loads(setup["first"].read_text())
+    assert first["runs"][0]["weights_sha256"] and first["batch_size"] == 32
+    calls = _scored(monkeypatch)
+    both = tmp_path / "both.json"
+    assert cli.main(["eval", "--task", "placement", "--data", str(setup["data"]), "--runs",
+                     str(setup["runs"]["ours"]), str(setup["runs"]["b-bbox"]), "--out", str(both),
+                     "--reuse", str(setup["first"]), "--no-progress", "--threads", "2"]) == 0
+    assert "its scores are reused" in capsys.readouterr().err
+    assert calls == ["b-bbox", "b-bbox"]                        # two splits, b-bbox only
+    report = json.loads(both.read_text())
+    ours, bbox = report["runs"]
+    assert ours["reused_from"] == str(setup["first"]) and "reused_from" not in bbox
+    assert _text(ours["metrics"]) == _text(first["runs"][0]["metrics"])
+    assert ours["per_trial"] == first["runs"][0]["per_trial"]
+    # b-bbox's entry is what scoring it alone gives
+    alone = _evaluate(setup, [setup["runs"]["b-bbox"]], [])
+    assert _text(bbox["metrics"]) == _text(alone["runs"][0]["metrics"])
+
+
+def test_out_may_overwrite_the_reused_report(setup, tmp_path):
+    target = tmp_path / "report.json"
+    target.write_text(setup["first"].read_text())
+    assert cli.main(["eval", "--task", "placement", "--data", str(setup["data"]), "--runs",
+                     str(setup["runs"]["ours"]), "--out", str(target), "--reuse", str(target),
+                     "--no-progress", "--threads", "2"]) == 0
+    again = json.loads(target.read_text())
+    assert again["runs"][0]["reused_from"] == str(target) and not list(tmp_path.glob("*.partial"))
+
+
+@pytest.mark.parametrize("change", ["weights", "subset", "seed", "batch_size", "labels", "legacy", "task"])
+def test_anything_different_is_scored_again(setup, monkeypatch, change):
+    first = json.loads(setup["first"].read_text())
+    earlier = copy.deepcopy(first)
+    runs, kw = [setup["runs"]["ours"]], {}
+    if change == "weights":
+        runs = [setup["runs"]["b-bbox"]]
+    elif change == "subset":
+        kw["max_trials"] = 20                                 # other trials than the earlier full split
+    elif change == "seed":
+        kw["seed"] = 1
+    elif change == "batch_size":
+        kw["batch_size"] = 16
+    elif change == "labels":                                  # same trial ids, one label differs
+        labels = earlier["runs"][0]["per_trial"]["test_cat"]["label"]
+        labels[0] = 1 - labels[0]
+    elif change == "legacy":                                  # written before reports recorded the sha256
+        del earlier["runs"][0]["weights_sha256"]
+    elif change == "task":
+        earlier["task"] = "fitting"
+    calls = _scored(monkeypatch)
+    report = _evaluate(setup, runs, [("earlier.json", earlier)], **kw)
+    assert "reused_from" not in report["runs"][0] and len(calls) == 2
+    if change == "labels":                                     # the untouched report is reused
+        calls.clear()
+        again = _evaluate(setup, runs, [("first.json", first)])
+        assert again["runs"][0]["reused_from"] == "first.json" and calls == []
+
+
+def test_a_missing_reuse_report_is_a_clear_error(setup, tmp_path, capsys):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        load_reusable([tmp_path / "nope.json"])
+    assert cli.main(["eval", "--task", "placement", "--data", str(setup["data"]), "--runs",
+                     str(setup["runs"]["ours"]), "--reuse", str(tmp_path / "nope.json"), "--no-progress"]) == 2
+    assert "nope.json does not exist" in capsys.readouterr().err
