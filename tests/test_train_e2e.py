@@ -89,6 +89,7 @@ def test_train_resume_and_eval(synthetic_data, tmp_path, capsys):
     assert set(report["splits"]) == {"train_cat_test_shape", "test_cat"}
     test_cat = report["splits"]["test_cat"]
     categories = test_cat.pop("categories")
+    assert set(categories) == {"trial", "scene", "object"}       # stack_offset bands are stacking's only
     assert test_cat == {"path": str(synthetic_data / "placement" / "test_cat"),
                         "trials": 16, "positives": test_cat["positives"], "trials_in_split": 32}
     # each evaluated trial's categories, by the trial ids the runs' per-trial scores use

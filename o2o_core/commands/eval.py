@@ -73,14 +73,15 @@ def category_text(report: dict) -> str:
     (o2o_core/evaluation/by_category.py); a run is named by its method, or by method and run
     path where two runs share a method.  Empty for a report without categories."""
     from o2o_core.data.splits import EVAL_SPLITS
-    from o2o_core.evaluation.by_category import ROLES, category_metrics
+    from o2o_core.evaluation.by_category import ROLES, category_metrics, recorded_roles
     from o2o_core.evaluation.results_tables import category_table
 
     methods = [r["method"] for r in report["runs"]]
     runs = {(m if methods.count(m) == 1 else f"{m} ({r['run']})"): r for m, r in zip(methods, report["runs"])}
     blocks = []
     for split in (s for s in EVAL_SPLITS if s in report["splits"]):
-        by_role = {role: category_metrics(report, runs, split, role) for role in ROLES}
+        roles = recorded_roles(report["splits"][split].get("categories")) or ROLES
+        by_role = {role: category_metrics(report, runs, split, role) for role in roles}
         if any(rows is None for rows in by_role.values()):
             continue
         table = category_table({"methods": runs, "by_category": by_role})
@@ -100,6 +101,7 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     from o2o_core.checkpoint import load_checkpoint
     from o2o_core.data import TrialDataset
     from o2o_core.data.splits import EVAL_SPLITS, split_path
+    from o2o_core.evaluation.by_category import stack_offset_bands
     from o2o_core.evaluation.reuse import find_reusable
     from o2o_core.metrics import binary_metrics
     from o2o_core.scoring import score_trials
@@ -121,6 +123,8 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
                          "categories": {"trial": idx.tolist(),             # o2o_core/evaluation/by_category.py
                                         "scene": ds.scene_categories[idx].tolist(),
                                         "object": ds.object_categories[idx].tolist()}}
+        if task == "stacking":
+            splits[split]["categories"]["stack_offset"] = stack_offset_bands(ds, idx)
     if not datasets:
         raise FileNotFoundError(f"no evaluation split ({', '.join(EVAL_SPLITS)}) for {task} under {data}")
     labels = {split: dict(zip(subsets[split].tolist(), ds.labels[subsets[split]].tolist()))

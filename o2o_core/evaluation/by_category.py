@@ -5,13 +5,22 @@
     report["splits"][split]["categories"] = {
         "trial":  [T] trial indices (as in each run's ``per_trial[split]["trial"]``),
         "scene":  [T] scene (root object) category of each trial,
-        "object": [T] acting object category of each trial}
+        "object": [T] acting object category of each trial,
+        "stack_offset": [T] stacking only: the band of the query's distance to the stack}
 
 Joined with each run's per-trial scores (by trial index, never by position) this gives,
 per category, the trials, the positives and every method's AP on exactly those trials.
 An AP within a category compares methods on the same trials; across categories it also
 moves with each category's positive rate, so read rows, not columns.  Reports written
 before the categories were recorded give None.
+
+``stack_offset`` (stacking): a stacking trial puts the acting object, box centre over the
+query point, at the stack's height; its trial meta ``stack_offset`` is that point's
+horizontal distance (m) to where the acting object stood when the scene object was dropped
+on it.  Within a few centimetres success turns on the two objects' shapes; far away a trial
+succeeds only where the scene object does not need the acting object at all (it came to
+rest on the ground beside it: releasing it changes nothing, which the criterion, like the
+reference's, counts as a success).  Its bands split stacking's AP into those two questions.
 """
 
 from __future__ import annotations
@@ -20,8 +29,41 @@ import numpy as np
 
 from o2o_core.metrics import average_precision
 
-#: The category roles of a trial, in the order the tables show them.
+#: The category roles of every trial, in the order the tables show them.
 ROLES = ("scene", "object")
+#: Roles recorded only where a task's trials carry them, shown after ROLES.
+OPTIONAL_ROLES = ("stack_offset",)
+#: Upper edges (m) of the ``stack_offset`` bands; the last band is open.
+STACK_OFFSET_EDGES = (0.02, 0.05, 0.10)
+
+
+def stack_offset_band(offset_m: float) -> str:
+    """The band name of a stacking query ``offset_m`` metres from the stack, e.g. "2-5 cm"
+    (names sort in distance order)."""
+    low = 0.0
+    for edge in STACK_OFFSET_EDGES:
+        if offset_m < edge:
+            return f"{100 * low:g}-{100 * edge:g} cm"
+        low = edge
+    return f">= {100 * low:g} cm"
+
+
+def stack_offset_bands(dataset, indices) -> list[str]:
+    """[T] band of each trial ``indices`` of a stacking ``dataset`` (its trial meta
+    ``stack_offset``; KeyError naming the trial when one lacks it)."""
+    bands = []
+    for i in indices:
+        meta = dataset.trial_meta(int(i))
+        if "stack_offset" not in meta:
+            raise KeyError(f"trial {int(i)} of the stacking split has no stack_offset in its meta")
+        bands.append(stack_offset_band(float(meta["stack_offset"])))
+    return bands
+
+
+def recorded_roles(block) -> tuple[str, ...]:
+    """The roles of ROLES + OPTIONAL_ROLES that ``block`` (a split's ``categories``, or a
+    summary's ``by_category``) holds, in table order."""
+    return tuple(role for role in ROLES + OPTIONAL_ROLES if block and role in block)
 
 
 def trial_categories(report: dict, split: str, role: str) -> dict[int, str] | None:

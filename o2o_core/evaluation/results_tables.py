@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o2o_core.evaluation.by_category import ROLES
+from o2o_core.evaluation.by_category import recorded_roles
 from o2o_core.evaluation.records import Records, cpu_hours
 from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
 from o2o_core.methods import METHODS
@@ -167,16 +167,17 @@ def ablation_margin_table(summary: dict) -> str:
 
 def category_table(split_summary: dict) -> str | None:
     """Markdown: per scene and acting-object category of one evaluated split (a summary's
-    ``evaluation[split]``), its trials, positives (count and rate) and every method's AP (%)
-    on those trials, the best of the row bold (where two or more have one); None when the
-    report recorded no categories."""
+    ``evaluation[split]``), and per stacking ``stack_offset`` band where recorded, its
+    trials, positives (count and rate) and every method's AP (%) on those trials, the best
+    of the row bold (where two or more have one); None when the report recorded no
+    categories."""
     by_category = split_summary.get("by_category")
     if not by_category:
         return None
     methods = list(split_summary["methods"])
     lines = ["| role | category | trials | positives | " + " | ".join(f"{m} AP (%)" for m in methods) + " |",
              "|---|---|---|---|" + "---|" * len(methods)]
-    for role in ROLES:
+    for role in recorded_roles(by_category):
         for category, row in by_category[role].items():
             aps = [row["ap"].get(m) for m in methods]
             known = [a for a in aps if a is not None]

@@ -18,8 +18,8 @@ same bytes.  Layout (``null`` where a record is missing)::
             "ours_vs_best_other": {"method", "ours_ap", "other_ap", "margin_points",
                                    "interval_points": [lo, hi]},
             "ours_vs_ablated": {... the same with method "ablated"},
-            "by_category": {"scene" | "object": {"<category>": {"trials", "positives",
-                                                                "ap": {"<method>": ap}}}}}},
+            "by_category": {"scene" | "object" | "stack_offset": {"<category>": {"trials", "positives",
+                                                                                 "ap": {"<method>": ap}}}}}},
         "excluded_runs": [{"method", "step"}]}}}     # report runs not at the table step
 
 ``data`` counts come from the splits' manifests; ``evaluation`` from the ``o2o eval``
@@ -30,7 +30,8 @@ fractions (6 decimals); margins and their paired-bootstrap 95 % intervals are AP
 (3 decimals): ours minus the best other method (any method but ours, ablation included)
 and ours minus the ablation, resampling the evaluation trials with replacement, the same
 draw for both methods.  ``by_category`` is every method's AP on the trials of each scene
-and acting-object category (``o2o_core.evaluation.by_category``; ``ap`` null for a category
+and acting-object category, and for stacking of each band of the query's distance to the
+stack (``stack_offset``; ``o2o_core.evaluation.by_category``; ``ap`` null for a category
 without positives, ``by_category`` null for a report that does not record categories).
 """
 
@@ -44,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from o2o_core.data.splits import EVAL_SPLITS
-from o2o_core.evaluation.by_category import ROLES, category_metrics
+from o2o_core.evaluation.by_category import ROLES, category_metrics, recorded_roles
 from o2o_core.evaluation.records import Records, cpu_hours
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
@@ -135,7 +136,7 @@ def comparison(ours: dict, other: dict, split: str, draws: int, seed: int) -> di
 def _by_category(report: dict, runs: dict[str, dict], split: str) -> dict | None:
     """{role: {category: trials, positives, AP per method}} of ``split``, None without categories."""
     out = {}
-    for role in ROLES:
+    for role in recorded_roles(report.get("splits", {}).get(split, {}).get("categories")) or ROLES:
         rows = category_metrics(report, {m: runs[m] for m in _method_order(runs)}, split, role)
         if rows is None:
             return None

@@ -107,8 +107,11 @@ def write_synthetic_split(out_dir: str | Path, task: str, split: str, scans: int
                     table = np.flatnonzero(ground) if t % 2 == 0 and ground.any() else np.arange(n)
                     point = int(table[rng.integers(len(table))])
                     label = synthetic_label(xyz[point], normals[point], obj.max(0) - obj.min(0), box_list)
+                    meta = {"synthetic": True}
+                    if task == "stacking":        # as a real stacking trial: the query's distance to the "stack"
+                        meta["stack_offset"] = float(np.linalg.norm(xyz[point][:2] - np.r_[1.5, 0.0]))
                     writer.add_trial(row, point, obj, label, object_category=object_categories[t % len(object_categories)],
-                                     meta={"synthetic": True})
+                                     meta=meta)
                     trials, positives = trials + 1, positives + int(label)
             writer.summary = {"trials": trials, "positives": positives}
     write_manifest(split_dir, {"task": task, "split": split, **summarize_split(split_dir)})
