@@ -32,13 +32,17 @@ def test_band_names_sort_in_distance_order():
     assert sorted(names) == names
 
 
-def test_a_stacking_trial_without_an_offset_is_named():
-    class NoOffset:
-        def trial_meta(self, i):
-            return {"synthetic": True}
+def test_stacking_data_without_offsets_gives_no_bands():
+    class Metas:
+        def __init__(self, metas):
+            self.metas = metas
 
-    with pytest.raises(KeyError, match="trial 3 .* no stack_offset"):
-        stack_offset_bands(NoOffset(), [3])
+        def trial_meta(self, i):
+            return self.metas[i]
+
+    assert stack_offset_bands(Metas([{"stack_offset": 0.01}, {"stack_offset": 0.2}]), [0, 1]) == \
+        ["0-2 cm", ">= 10 cm"]
+    assert stack_offset_bands(Metas([{"stack_offset": 0.01}, {"synthetic": True}]), [0, 1]) is None
 
 
 @pytest.fixture(scope="module")

@@ -123,8 +123,9 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
                          "categories": {"trial": idx.tolist(),             # o2o_core/evaluation/by_category.py
                                         "scene": ds.scene_categories[idx].tolist(),
                                         "object": ds.object_categories[idx].tolist()}}
-        if task == "stacking":
-            splits[split]["categories"]["stack_offset"] = stack_offset_bands(ds, idx)
+        bands = stack_offset_bands(ds, idx) if task == "stacking" else None
+        if bands is not None:
+            splits[split]["categories"]["stack_offset"] = bands
     if not datasets:
         raise FileNotFoundError(f"no evaluation split ({', '.join(EVAL_SPLITS)}) for {task} under {data}")
     labels = {split: dict(zip(subsets[split].tolist(), ds.labels[subsets[split]].tolist()))

@@ -48,15 +48,16 @@ def stack_offset_band(offset_m: float) -> str:
     return f">= {100 * low:g} cm"
 
 
-def stack_offset_bands(dataset, indices) -> list[str]:
+def stack_offset_bands(dataset, indices) -> list[str] | None:
     """[T] band of each trial ``indices`` of a stacking ``dataset`` (its trial meta
-    ``stack_offset``; KeyError naming the trial when one lacks it)."""
+    ``stack_offset``); None when a trial's meta has none (data from elsewhere), so the
+    evaluation goes on without the bands."""
     bands = []
     for i in indices:
-        meta = dataset.trial_meta(int(i))
-        if "stack_offset" not in meta:
-            raise KeyError(f"trial {int(i)} of the stacking split has no stack_offset in its meta")
-        bands.append(stack_offset_band(float(meta["stack_offset"])))
+        offset = dataset.trial_meta(int(i)).get("stack_offset")
+        if offset is None:
+            return None
+        bands.append(stack_offset_band(float(offset)))
     return bands
 
 
