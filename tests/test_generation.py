@@ -98,6 +98,35 @@ def test_target_positives_adds_shards_until_reached(tmp_path):
     manifest = generate(cfg, show_progress=False)
     assert manifest["positives"] >= 12 and manifest["trials"] > 20 and manifest["trials"] % 20 == 0
     assert len(TrialDataset(cfg.split_dir)) == manifest["trials"]
+    assert manifest["complete"] is True and read_manifest(cfg.split_dir)["complete"] is True
+
+
+def test_the_manifest_says_incomplete_while_shards_are_still_coming(tmp_path, monkeypatch):
+    """Positives can pass the target before the wave's last shard: a reader of the manifest
+    (the results pipeline) must not take the split as finished until generate() returns."""
+    import sim_datagen.generation.driver as driver
+
+    seen, real = [], driver.run_local
+
+    def watching(todo, workers, on_done, on_progress):
+        def on_done_and_look(task, summary):
+            on_done(task, summary)
+            seen.append(read_manifest(tmp_path / "placement" / "test_cat")["complete"])
+        return real(todo, workers, on_done_and_look, on_progress)
+
+    monkeypatch.setattr(driver, "run_local", watching)
+    manifest = generate(GenerationConfig(trials=60, out=str(tmp_path), workers=1, **SMALL), show_progress=False)
+    assert seen == [False, False, False] and manifest["complete"] is True and manifest["runs"][-1]["complete"]
+
+    def dying(todo, workers, on_done, on_progress):       # one more shard, then the worker dies
+        real(todo[:1], workers, on_done, on_progress)
+        raise RuntimeError("worker died")
+
+    monkeypatch.setattr(driver, "run_local", dying)
+    with pytest.raises(RuntimeError, match="worker died"):
+        generate(GenerationConfig(trials=100, out=str(tmp_path), workers=1, **SMALL), show_progress=False)
+    interrupted = read_manifest(tmp_path / "placement" / "test_cat")
+    assert interrupted["complete"] is False and interrupted["trials"] == 80
 
 
 def test_bad_arguments_exit_2_with_one_line(tmp_path):
@@ -146,6 +175,7 @@ def test_killed_worker_resumes_without_loss_or_duplicates(tmp_path):
     assert not list(split.glob("*.partial"))
     manifest = read_manifest(split)
     assert manifest["runs"][-1]["shards_kept"] == len(kept) and manifest["trials"] == 120
+    assert manifest["complete"] is True and manifest["runs"][-2]["complete"] is False   # the killed run
     _assert_same(_contents(tmp_path / "ref" / "placement" / "test_cat"), _contents(split))
 
 

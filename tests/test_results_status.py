@@ -135,3 +135,28 @@ def test_the_pipelines_targets_are_the_python_defaults():
                                  capture_output=True, text=True, timeout=30, check=True,
                                  env={**env, f"{kind.upper()}_POSITIVES_PUSHING": "77"}).stdout
         assert task_targets(env_out)["pushing"] == 77                  # the override reaches it
+
+
+def test_a_split_still_being_generated_is_not_ready(tmp_path):
+    """`data-ready` (the pipeline's gate before training) waits for o2o datagen to finish its
+    wave, even where the positives already passed the target."""
+    from o2o_core.data.manifest import read_manifest
+
+    make_run(tmp_path)
+    env = {"DATA": str(tmp_path / "data"), "EVAL_DATA": str(tmp_path / "data-eval"), "RUNS": str(tmp_path / "runs"),
+           "PY": sys.executable, "PATH": "/usr/bin:/bin", "TRAIN_POSITIVES": "1", "EVAL_POSITIVES": "1",
+           "VAL_TRIALS": "1"}
+
+    def ready() -> int:
+        return subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), "data-ready", "placement"],
+                              capture_output=True, text=True, env=env, timeout=120).returncode
+
+    assert ready() == 0                                    # manifests without the flag: finished (older runs)
+    split = tmp_path / "data" / "placement" / "train_cat_train_shape"
+    manifest = read_manifest(split)
+    write_manifest(split, {**manifest, "complete": False})
+    assert ready() == 1
+    (train,) = [s for s in split_status(_records(tmp_path), "placement", 1, 1) if s["use"] == "training"]
+    assert train["complete"] is False
+    write_manifest(split, {**manifest, "complete": True})
+    assert ready() == 0

@@ -125,8 +125,10 @@ stage_data_train() {
 stage_data() { stage_data_val "$1"; stage_data_eval "$1"; stage_data_train "$1"; }
 
 split_done() {  # split_done root task split positives max_trials: reached its positives or its cap?
+  # Not while o2o datagen still runs on it ("complete" false): it finishes its wave of
+  # trials after the positives are reached, and a run must not train on a growing split.
   $PY -c 'import json, sys; m = json.load(open(sys.argv[1]))
-sys.exit(0 if m["positives"] >= int(sys.argv[2]) or m["trials"] >= int(sys.argv[3]) else 1)' \
+sys.exit(0 if m.get("complete", True) and (m["positives"] >= int(sys.argv[2]) or m["trials"] >= int(sys.argv[3])) else 1)' \
     "$1/$2/$3/manifest.json" "$4" "$5" 2> /dev/null
 }
 

@@ -114,7 +114,8 @@ def _split_hours_left(manifest: dict, target: int | None) -> tuple[float | None,
 def split_status(records: Records, task: str, train_positives: int, eval_positives: int) -> list[dict]:
     """One dict per split role of ``task``: use, split, trials, positives (None: not started),
     the positives it is generated to (None for the validation split, sized in trials),
-    ``trials_per_s`` and ``hours_left`` (module docstring; None where unknown or done)."""
+    ``complete`` (False while ``o2o datagen`` still writes to it), ``trials_per_s`` and
+    ``hours_left`` (module docstring; None where unknown or done)."""
     found = {(use, split): manifest for use, split, manifest in records.splits(task)}
     targets = {"training": train_positives, "evaluation": eval_positives, "validation": None}
     out = []
@@ -124,6 +125,7 @@ def split_status(records: Records, task: str, train_positives: int, eval_positiv
         out.append({"use": use, "split": split, "target_positives": targets[use],
                     "trials": None if manifest is None else int(manifest["trials"]),
                     "positives": None if manifest is None else int(manifest["positives"]),
+                    "complete": None if manifest is None else bool(manifest.get("complete", True)),
                     "trials_per_s": rate, "hours_left": hours})
     return out
 
@@ -183,11 +185,11 @@ def render(task: str, splits: list[dict], runs: list[dict]) -> str:
             continue
         rate = s["positives"] / s["trials"] if s["trials"] else 0.0
         goal = "" if s["target_positives"] is None else f" of {s['target_positives']}"
-        done = s["target_positives"] is not None and s["positives"] >= s["target_positives"]
+        reached = s["target_positives"] is not None and s["positives"] >= s["target_positives"]
         pace = (f", {s['trials_per_s']:.1f} trials/s, ~{s['hours_left']:.1f} h left"
                 if s["hours_left"] is not None else "")
-        lines.append(f"{name} {s['trials']:>7} trials, {s['positives']:>6}{goal} positives ({rate:.1%})"
-                     + ("  done" if done else pace))
+        state = ("  done" if s["complete"] else "  target reached, finishing its wave") if reached else pace
+        lines.append(f"{name} {s['trials']:>7} trials, {s['positives']:>6}{goal} positives ({rate:.1%})" + state)
     for r in runs:
         name = f"  train      {r['method']:<21}"
         if r["step"] is None:
