@@ -109,6 +109,7 @@ def test_the_manifest_says_incomplete_while_shards_are_still_coming(tmp_path, mo
     seen, real = [], driver.run_local
 
     def watching(todo, workers, on_done, on_progress):
+        seen.append(read_manifest(tmp_path / "placement" / "test_cat")["complete"])     # before any shard
         def on_done_and_look(task, summary):
             on_done(task, summary)
             seen.append(read_manifest(tmp_path / "placement" / "test_cat")["complete"])
@@ -116,7 +117,7 @@ def test_the_manifest_says_incomplete_while_shards_are_still_coming(tmp_path, mo
 
     monkeypatch.setattr(driver, "run_local", watching)
     manifest = generate(GenerationConfig(trials=60, out=str(tmp_path), workers=1, **SMALL), show_progress=False)
-    assert seen == [False, False, False] and manifest["complete"] is True and manifest["runs"][-1]["complete"]
+    assert seen == [False, False, False, False] and manifest["complete"] is True and manifest["runs"][-1]["complete"]
 
     def dying(todo, workers, on_done, on_progress):       # one more shard, then the worker dies
         real(todo[:1], workers, on_done, on_progress)

@@ -152,6 +152,7 @@ def generate(cfg: GenerationConfig, backend: str = "local", ray_address: str | N
             write_manifest(split_dir, _build_manifest(cfg, plan, summaries, runs, amortisation))
 
         base_pos = 0
+        write_manifest(split_dir, _build_manifest(cfg, plan, summaries, runs, amortisation))   # "complete": false
         try:
             while True:
                 tasks = plan_shards(cfg, target, plan["name_workers"])
