@@ -5,23 +5,21 @@ import copy
 import json
 
 import pytest
+from tiny_runs import tiny, write_splits
 
 import o2o_core.scoring as scoring
 from o2o_core import cli
 from o2o_core.commands import eval as eval_cmd
 from o2o_core.evaluation.reuse import load_reusable
-from o2o_core.training.synthetic import write_synthetic_split
 
-TINY = ["--batch-size", "8", "--scene-points", "128", "--object-points", "32", "--threads", "2",
-        "--val-size", "16", "--no-progress"]
+TINY = tiny()
 
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("reuse")
     data = root / "data"
-    for seed, split in enumerate(("train_cat_train_shape", "train_cat_test_shape", "test_cat")):
-        write_synthetic_split(data, "placement", split, scans=3, trials_per_scan=8, n=256, m=48, seed=seed)
+    write_splits(data, "placement", scans=3, trials_per_scan=8, n=256, m=48)
     runs = {}
     for method, seed in (("ours", 1), ("b-bbox", 2)):
         runs[method] = root / method

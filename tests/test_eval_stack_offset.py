@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from tiny_runs import tiny, write_splits
 
 from o2o_core import cli
 from o2o_core.data import TrialDataset
@@ -14,10 +15,8 @@ from o2o_core.evaluation.by_category import (
     stack_offset_bands,
 )
 from o2o_core.evaluation.results_tables import category_table
-from o2o_core.training.synthetic import write_synthetic_split
 
-TINY = ["--batch-size", "8", "--scene-points", "128", "--object-points", "32", "--threads", "2",
-        "--val-size", "16", "--no-progress"]
+TINY = tiny()
 
 
 @pytest.mark.parametrize("offset, band", [(0.0, "0-2 cm"), (0.0199, "0-2 cm"), (0.02, "2-5 cm"),
@@ -49,8 +48,7 @@ def test_stacking_data_without_offsets_gives_no_bands():
 def stacking_report(tmp_path_factory):
     root = tmp_path_factory.mktemp("stack")
     data = root / "data"
-    for seed, split in enumerate(("train_cat_train_shape", "train_cat_test_shape", "test_cat")):
-        write_synthetic_split(data, "stacking", split, scans=4, trials_per_scan=10, n=256, m=48, seed=seed)
+    write_splits(data, "stacking", scans=4, trials_per_scan=10, n=256, m=48)
     run = root / "run"
     assert cli.main(["train", "--task", "stacking", "--data", str(data), "--out", str(run), "--steps", "2",
                      *TINY]) == 0

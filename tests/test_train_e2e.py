@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from tiny_runs import tiny
 
 from o2o_core import cli
 from o2o_core.data import TrialDataset
@@ -21,12 +22,6 @@ from o2o_core.training.logger import read_log
 from o2o_core.training.synthetic import write_synthetic_split
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def tiny(threads: int = 2) -> list[str]:
-    """Flags that keep a run small: batch 8, 128 scene and 32 object points."""
-    return ["--batch-size", "8", "--scene-points", "128", "--object-points", "32", "--threads", str(threads),
-            "--val-size", "16", "--no-progress"]
 
 
 TINY = tiny()
