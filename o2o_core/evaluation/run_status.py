@@ -188,7 +188,7 @@ def render(task: str, splits: list[dict], runs: list[dict]) -> str:
         reached = s["target_positives"] is not None and s["positives"] >= s["target_positives"]
         pace = (f", {s['trials_per_s']:.1f} trials/s, ~{s['hours_left']:.1f} h left"
                 if s["hours_left"] is not None else "")
-        state = ("  done" if s["complete"] else "  target reached, finishing its wave") if reached else pace
+        state = ("  done" if s["complete"] else "  target reached, its generation not finished") if reached else pace
         lines.append(f"{name} {s['trials']:>7} trials, {s['positives']:>6}{goal} positives ({rate:.1%})" + state)
     for r in runs:
         name = f"  train      {r['method']:<21}"
