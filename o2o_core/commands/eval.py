@@ -73,15 +73,15 @@ def category_text(report: dict) -> str:
     (o2o_core/evaluation/by_category.py); a run is named by its method, or by method and run
     path where two runs share a method.  Empty for a report without categories."""
     from o2o_core.data.splits import EVAL_SPLITS
-    from o2o_core.evaluation.by_category import ROLES, category_metrics, recorded_roles
+    from o2o_core.evaluation.by_category import category_metrics, recorded_roles
     from o2o_core.evaluation.results_tables import category_table
 
     methods = [r["method"] for r in report["runs"]]
     runs = {(m if methods.count(m) == 1 else f"{m} ({r['run']})"): r for m, r in zip(methods, report["runs"])}
     blocks = []
     for split in (s for s in EVAL_SPLITS if s in report["splits"]):
-        roles = recorded_roles(report["splits"][split].get("categories")) or ROLES
-        by_role = {role: category_metrics(report, runs, split, role) for role in roles}
+        by_role = {role: category_metrics(report, runs, split, role)
+                   for role in recorded_roles(report["splits"][split].get("categories"))}
         if any(rows is None for rows in by_role.values()):
             continue
         table = category_table({"methods": runs, "by_category": by_role})

@@ -62,9 +62,9 @@ def stack_offset_bands(dataset, indices) -> list[str] | None:
 
 
 def recorded_roles(block) -> tuple[str, ...]:
-    """The roles of ROLES + OPTIONAL_ROLES that ``block`` (a split's ``categories``, or a
-    summary's ``by_category``) holds, in table order."""
-    return tuple(role for role in ROLES + OPTIONAL_ROLES if block and role in block)
+    """ROLES, then those of OPTIONAL_ROLES that ``block`` (a split's ``categories``, or a
+    summary's ``by_category``; may be None) holds: the roles to table, in order."""
+    return ROLES + tuple(role for role in OPTIONAL_ROLES if block and role in block)
 
 
 def trial_categories(report: dict, split: str, role: str) -> dict[int, str] | None:

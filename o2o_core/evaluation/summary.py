@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from o2o_core.data.splits import EVAL_SPLITS
-from o2o_core.evaluation.by_category import ROLES, category_metrics, recorded_roles
+from o2o_core.evaluation.by_category import category_metrics, recorded_roles
 from o2o_core.evaluation.records import Records, cpu_hours
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
@@ -136,7 +136,7 @@ def comparison(ours: dict, other: dict, split: str, draws: int, seed: int) -> di
 def _by_category(report: dict, runs: dict[str, dict], split: str) -> dict | None:
     """{role: {category: trials, positives, AP per method}} of ``split``, None without categories."""
     out = {}
-    for role in recorded_roles(report.get("splits", {}).get(split, {}).get("categories")) or ROLES:
+    for role in recorded_roles(report.get("splits", {}).get(split, {}).get("categories")):
         rows = category_metrics(report, {m: runs[m] for m in _method_order(runs)}, split, role)
         if rows is None:
             return None
