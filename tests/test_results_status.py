@@ -160,3 +160,29 @@ def test_a_split_still_being_generated_is_not_ready(tmp_path):
     assert train["complete"] is False
     write_manifest(split, {**manifest, "complete": True})
     assert ready() == 0
+
+
+def test_cap_factor_sets_where_a_split_short_of_its_positives_stops(tmp_path):
+    """A split whose positives fall short stops at CAP_FACTOR (3) times its first wave;
+    CAP_FACTOR_<TASK> raises it for one task, and data-ready waits for the raised cap."""
+    def manifest(root, split, trials, positives):
+        write_manifest(tmp_path / root / "pushing" / split, {"task": "pushing", "split": split, "trials": trials,
+                                                            "positives": positives, "complete": True})
+
+    manifest("data", "train_cat_test_shape", 1200, 90)
+    manifest("data", "train_cat_train_shape", 500, 40)
+    manifest("data-eval", "train_cat_test_shape", 700, 60)
+    # 50 positives at pushing's expected 8.5 % -> a first wave of 600 trials -> cap 1800 (x3)
+    manifest("data-eval", "test_cat", 1800, 20)
+    env = {"DATA": str(tmp_path / "data"), "EVAL_DATA": str(tmp_path / "data-eval"), "RUNS": str(tmp_path / "runs"),
+           "PY": sys.executable, "PATH": "/usr/bin:/bin", "TRAIN_POSITIVES_PUSHING": "40",
+           "EVAL_POSITIVES_PUSHING": "50", "VAL_TRIALS": "1200"}
+
+    def ready(**extra) -> int:
+        return subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), "data-ready", "pushing"],
+                              capture_output=True, text=True, env=env | extra, timeout=120).returncode
+
+    assert ready() == 0
+    assert ready(CAP_FACTOR_PUSHING="5") == 1 and ready(CAP_FACTOR="5") == 1      # cap 3000: not yet
+    manifest("data-eval", "test_cat", 3000, 30)
+    assert ready(CAP_FACTOR_PUSHING="5") == 0

@@ -29,7 +29,8 @@
 #   DATA (data), EVAL_DATA (data-eval), RUNS (runs), WORKERS (2, datagen processes),
 #   TRAIN_POSITIVES (20000, pushing 10000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
 #   (per evaluation split: 1000, pushing 500; EVAL_POSITIVES_<TASK>),
-#   VAL_TRIALS (1200),
+#   VAL_TRIALS (1200), CAP_FACTOR (3: a split whose positives fall short stops at this many
+#   times its first wave of trials; CAP_FACTOR_<TASK> per task),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command), PY (python),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures),
@@ -92,9 +93,10 @@ expected_rate() {  # positive rate of each task's training split, for the first 
 }
 
 trials_for() {  # trials_for task positives -> "--trials N --target-positives P --max-trials M"
-  local rate positives="$2"
+  local rate positives="$2" factor
   rate=$(expected_rate "$1")
-  python3 -c "import math; r=$rate; p=$positives; n=math.ceil(p/r/100)*100; print(f'--trials {n} --target-positives {p} --max-trials {3*n}')"
+  factor=$(per_task CAP_FACTOR "$1" 3)
+  python3 -c "import math; r=$rate; p=$positives; n=math.ceil(p/r/100)*100; print(f'--trials {n} --target-positives {p} --max-trials {$factor*n}')"
 }
 
 datagen() {  # datagen task split out seed per_scene extra...
