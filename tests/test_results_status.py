@@ -163,8 +163,9 @@ def test_a_split_still_being_generated_is_not_ready(tmp_path):
 
 
 def test_cap_factor_sets_where_a_split_short_of_its_positives_stops(tmp_path):
-    """A split whose positives fall short stops at CAP_FACTOR (3) times its first wave;
-    CAP_FACTOR_<TASK> raises it for one task, and data-ready waits for the raised cap."""
+    """A split whose positives fall short stops at CAP_FACTOR times its first wave (by
+    default 3, pushing's 7); CAP_FACTOR_<TASK> sets it for one task, and data-ready waits
+    for the raised cap."""
     def manifest(root, split, trials, positives):
         write_manifest(tmp_path / root / "pushing" / split, {"task": "pushing", "split": split, "trials": trials,
                                                             "positives": positives, "complete": True})
@@ -182,7 +183,10 @@ def test_cap_factor_sets_where_a_split_short_of_its_positives_stops(tmp_path):
         return subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), "data-ready", "pushing"],
                               capture_output=True, text=True, env=env | extra, timeout=120).returncode
 
-    assert ready() == 0
+    assert ready(CAP_FACTOR_PUSHING="3") == 0 and ready(CAP_FACTOR="3") == 0
+    assert ready() == 1                                    # pushing's default 7: cap 4200, not yet
     assert ready(CAP_FACTOR_PUSHING="5") == 1 and ready(CAP_FACTOR="5") == 1      # cap 3000: not yet
     manifest("data-eval", "test_cat", 3000, 30)
-    assert ready(CAP_FACTOR_PUSHING="5") == 0
+    assert ready(CAP_FACTOR_PUSHING="5") == 0 and ready() == 1
+    manifest("data-eval", "test_cat", 4200, 40)
+    assert ready() == 0

@@ -29,8 +29,8 @@
 #   DATA (data), EVAL_DATA (data-eval), RUNS (runs), WORKERS (2, datagen processes),
 #   TRAIN_POSITIVES (20000, pushing 10000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
 #   (per evaluation split: 1000, pushing 500; EVAL_POSITIVES_<TASK>),
-#   VAL_TRIALS (1200), CAP_FACTOR (3: a split whose positives fall short stops at this many
-#   times its first wave of trials; CAP_FACTOR_<TASK> per task),
+#   VAL_TRIALS (1200), CAP_FACTOR (3, pushing 7: a split whose positives fall short stops at
+#   this many times its first wave of trials; CAP_FACTOR_<TASK> per task),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command), PY (python),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures),
@@ -92,10 +92,18 @@ expected_rate() {  # positive rate of each task's training split, for the first 
   esac
 }
 
+cap_default() {  # cap_default task: a split short of its positives stops at this many first waves
+  # 3, except pushing's 7: its first wave is sized by the training split's 8.5 % positive rate,
+  # and its test_cat split (unseen categories) succeeds at only ~1.5 %, so 500 positives take
+  # ~33 000 trials, 5.7 first waves; 7 leaves room for the rate's noise.  A split that reaches
+  # its positives stops there, so a higher cap costs nothing where it is not needed.
+  case "$1" in pushing) echo 7 ;; *) echo 3 ;; esac
+}
+
 trials_for() {  # trials_for task positives -> "--trials N --target-positives P --max-trials M"
   local rate positives="$2" factor
   rate=$(expected_rate "$1")
-  factor=$(per_task CAP_FACTOR "$1" 3)
+  factor=$(per_task CAP_FACTOR "$1" "$(cap_default "$1")")
   python3 -c "import math; r=$rate; p=$positives; n=math.ceil(p/r/100)*100; print(f'--trials {n} --target-positives {p} --max-trials {$factor*n}')"
 }
 
