@@ -34,7 +34,7 @@
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command), PY (python),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures),
-#   PAGE (docs/RESULTS.md).
+#   PAGE (docs/RESULTS.md), WEIGHTS_DIR (o2o_core/weights: where `ship` puts ours).
 # The same recipes as --config files: configs/results/ (configs/README.md; a test keeps them equal).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -49,6 +49,7 @@ O2O=${O2O:-o2o}
 RECORDS=${RECORDS:-docs/results/records}
 RESULTS_DIR=${RESULTS_DIR:-docs/results}
 PAGE=${PAGE:-docs/RESULTS.md}
+WEIGHTS_DIR=${WEIGHTS_DIR:-o2o_core/weights}     # where `ship` puts ours
 ALL_TASKS="placement stacking fitting pushing"
 METHODS_OTHER=${METHODS_OTHER:-"b-posnor b-bbox b-3branch ablated"}
 POINTS="--points 1024 --object-points 256"    # the small preset's n; objects subsampled to m=128
@@ -210,9 +211,25 @@ stage_eval() {  # every method at ours' final step; the shipped model's figures
     --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval/$1.md"
 }
 
-stage_ship() {
-  $PY -m o2o_core.training.ship --run "$RUNS/$1-ours/checkpoints/step-$(printf "%07d" "$(ours_steps "$1")").safetensors" \
-    --report "$RUNS/eval/$1.json" --dest o2o_core/weights
+stage_ship() {  # ours at its final step -> $WEIGHTS_DIR, only where it beats the weights shipped now
+  # Those are copied and scored on the same evaluation splits first (once per sha256:
+  # RUNS/eval/shipped/TASK-SHA12.json); o2o_core/training/ship.py refuses a run that does
+  # not have the higher AP on both splits, and changes nothing then.
+  local run sha copy scored=()
+  run="$RUNS/$1-ours/checkpoints/step-$(printf "%07d" "$(ours_steps "$1")").safetensors"
+  sha=$($PY -m o2o_core.training.ship --run "$run" --dest "$WEIGHTS_DIR" --print-shipped-to-beat | cut -c1-12)
+  if [ -n "$sha" ]; then
+    copy="$RUNS/shipped-before/$1-$sha"
+    scored=(--shipped-report "$RUNS/eval/shipped/$1-$sha.json")
+    if [ ! -f "$RUNS/eval/shipped/$1-$sha.json" ]; then
+      mkdir -p "$RUNS/eval/shipped"
+      $PY -c 'import sys; from o2o_core.training.ship import copy_shipped; copy_shipped(*sys.argv[1:])' \
+        "$1" "$WEIGHTS_DIR" "$copy"
+      $O2O eval --task "$1" --data "$EVAL_DATA" --runs "$copy/$1.safetensors" --out "$RUNS/eval/shipped/$1-$sha.json" \
+        --threads 2 --no-progress > "$RUNS/eval/shipped/$1-$sha.md"
+    fi
+  fi
+  $PY -m o2o_core.training.ship --run "$run" --report "$RUNS/eval/$1.json" "${scored[@]}" --dest "$WEIGHTS_DIR"
 }
 
 stage_records() {  # the task's small files -> RECORDS (idempotent)

@@ -1,0 +1,56 @@
+"""``tools/results_pipeline.sh ship TASK``: the weights shipped now are copied and scored on the
+same evaluation splits as ours, and ours replaces them only where it has the higher AP on both."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from tiny_runs import tiny, write_splits
+
+from o2o_core import cli
+from o2o_core.training.ship import ship
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_ship_scores_the_shipped_weights_once_and_ships_only_a_better_run(tmp_path):
+    data, runs, weights = tmp_path / "data", tmp_path / "runs", tmp_path / "weights"
+    write_splits(data, "placement", scans=3, trials_per_scan=8, n=256, m=48)
+    for name, seed in (("old", 1), ("placement-ours", 2)):
+        assert cli.main(["train", "--task", "placement", "--method", "ours", "--data", str(data), "--out",
+                         str(runs / name), "--steps", "2", "--seed", str(seed), "--checkpoint-every", "2",
+                         "--val-every", "2", *tiny()]) == 0
+    ship(runs / "old", weights)
+    old_sha = json.loads((weights / "placement.json").read_text())["weights_sha256"]
+    run = runs / "placement-ours" / "checkpoints" / "step-0000002.safetensors"
+    (runs / "eval").mkdir()
+    assert cli.main(["eval", "--task", "placement", "--data", str(data), "--runs", str(run),
+                     "--out", str(runs / "eval" / "placement.json"), "--no-progress", "--threads", "2"]) == 0
+    env = {**os.environ, "RUNS": str(runs), "EVAL_DATA": str(data), "WEIGHTS_DIR": str(weights),
+           "PY": sys.executable, "O2O": f"{sys.executable} -m o2o_core.cli"}
+
+    def pipeline_ship():
+        return subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), "ship", "placement"],
+                              capture_output=True, text=True, env=env, timeout=600)
+
+    done = pipeline_ship()
+    scored = runs / "eval" / "shipped" / f"placement-{old_sha[:12]}.json"
+    old_entry = json.loads(scored.read_text())["runs"][0]
+    assert old_entry["weights_sha256"] == old_sha                   # the copy holds the shipped bytes
+    new_entry = json.loads((runs / "eval" / "placement.json").read_text())["runs"][0]
+    better = all(new_entry["metrics"][s]["ap"] > old_entry["metrics"][s]["ap"] for s in new_entry["metrics"])
+    shipped_sha = json.loads((weights / "placement.json").read_text())["weights_sha256"]
+    if better:
+        assert done.returncode == 0 and shipped_sha != old_sha, done.stderr
+    else:
+        assert done.returncode != 0 and "not shipped" in done.stderr and shipped_sha == old_sha
+    # a second ship scores nothing again: better, the shipped weights are now ours' own tensors
+    # (shipped again, no comparison); not better, their score is kept by their sha256
+    mtime = scored.stat().st_mtime_ns
+    again = pipeline_ship()
+    assert scored.stat().st_mtime_ns == mtime
+    assert (again.returncode == 0) == better, again.stderr
+    if not better:
+        assert json.loads((weights / "placement.json").read_text())["weights_sha256"] == old_sha
