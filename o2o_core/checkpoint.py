@@ -9,7 +9,9 @@ The JSON holds ``format`` (= :data:`FORMAT`), ``format_version``, the model ``co
 .safetensors file's bytes), ``num_parameters``, ``torch_version``, ``created_utc``,
 ``data_digest`` (from ``extra``, or None) and ``extra`` (JSON-able, caller's).  The model
 config is also written into the safetensors header metadata, so a weights file that was
-paired with the wrong JSON is detected.
+paired with the wrong JSON is detected.  That metadata is written in sorted order
+(:func:`canonical_safetensors`), so the same tensors give the same bytes and sha256 in
+every run.
 
 Every problem while loading — a missing file, bad JSON, a sha256 mismatch (tampering or
 corruption), an unreadable safetensors file, missing/unexpected/mis-shaped tensors —
@@ -58,13 +60,36 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def canonical_safetensors(data: bytes) -> bytes:
+    """``data`` (a safetensors file's bytes) with its header metadata keys in sorted order.
+
+    safetensors writes the ``__metadata__`` entries in the order of a Rust hash map, which
+    changes from process to process; sorting them makes the same tensors and metadata the
+    same bytes, hence the same ``weights_sha256``, in every run.  The header keeps its length
+    (its padding absorbs nothing: the same keys and values, reordered), so the tensors'
+    offsets are unchanged.  Bytes whose header does not re-serialise to the same length are
+    returned as they are.
+    """
+    n = int.from_bytes(data[:8], "little")
+    text = data[8:8 + n].decode("utf-8")
+    header = json.loads(text)
+    metadata = header.get("__metadata__")
+    if not isinstance(metadata, dict):
+        return data
+    header["__metadata__"] = dict(sorted(metadata.items()))
+    canonical = json.dumps(header, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+    if len(canonical) > n or json.loads(canonical) != json.loads(text):
+        return data
+    return data[:8] + canonical + b" " * (n - len(canonical)) + data[8 + n:]
+
+
 def save_checkpoint(path_stem, model: torch.nn.Module, extra: dict | None = None) -> tuple[Path, Path]:
     """Write ``<stem>.safetensors`` and ``<stem>.json``; returns both paths.
 
     ``model`` must have a ``config`` dict (an :class:`~o2o_core.models.AffordanceModel`).
     ``extra`` must be JSON-able; its ``data_digest`` key is copied to the top level.
     """
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
     if not hasattr(model, "config"):
         raise ValueError("save_checkpoint needs a model with a .config dict (build it with build_model)")
@@ -78,7 +103,8 @@ def save_checkpoint(path_stem, model: torch.nn.Module, extra: dict | None = None
     weights, meta_path = stem.with_suffix(WEIGHTS_SUFFIX), stem.with_suffix(META_SUFFIX)
     config = model.config
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    save_file(state, str(weights), metadata={"format": FORMAT, "config": json.dumps(config, sort_keys=True)})
+    weights.write_bytes(canonical_safetensors(
+        save(state, metadata={"format": FORMAT, "config": json.dumps(config, sort_keys=True)})))
     meta = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "config": config,
         "method": config.get("method"), "task": config.get("task"),

@@ -8,6 +8,7 @@ from safetensors.torch import save_file
 
 from o2o_core.checkpoint import (
     CheckpointError,
+    canonical_safetensors,
     load_checkpoint,
     read_checkpoint_meta,
     save_checkpoint,
@@ -146,3 +147,31 @@ def test_the_weights_file_gets_the_umasks_mode_like_its_sidecar(tmp_path, tiny_p
     finally:
         os.umask(old)
     assert weights.stat().st_mode & 0o777 == meta.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_the_same_weights_are_the_same_bytes_whatever_order_safetensors_wrote_the_metadata_in(tmp_path):
+    """safetensors writes header metadata in a per-process hash-map order; the canonical form
+    sorts it, keeps the header's length and leaves the tensors where they were."""
+    from safetensors.torch import load_file, save
+
+    state = {"b": torch.arange(6, dtype=torch.float32).reshape(2, 3), "a": torch.ones(5)}
+    data = save(state, metadata={"format": "f", "config": "{\"x\": 1}"})
+    n = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8:8 + n])
+    # the same header with its metadata in the other order, as another process may write it
+    flipped_meta = dict(reversed(list(header["__metadata__"].items())))
+    flipped = json.dumps({**header, "__metadata__": flipped_meta}, separators=(",", ":")).encode()
+    other = data[:8] + flipped + b" " * (n - len(flipped)) + data[8 + n:]
+    assert other != data
+    assert canonical_safetensors(other) == canonical_safetensors(data)
+    path = tmp_path / "w.safetensors"
+    path.write_bytes(canonical_safetensors(other))
+    loaded = load_file(str(path))
+    assert all(torch.equal(loaded[k], v) for k, v in state.items())
+
+
+def test_saving_the_same_model_twice_gives_the_same_sha256(tmp_path, tiny_preset):
+    model, _ = _trained_model(tiny_preset)
+    _, first = save_checkpoint(tmp_path / "one", model)
+    _, second = save_checkpoint(tmp_path / "two", model)
+    assert json.loads(first.read_text())["weights_sha256"] == json.loads(second.read_text())["weights_sha256"]
