@@ -197,25 +197,10 @@ class Predictor:
                 ``applicable`` and ``seed_index`` always refer to the caller's n points.
         """
         if max_points is not None:
-            from o2o_core.inference.dense import downsample_indices, nearest_sampled
-
-            t0 = time.perf_counter()
-            scene = as_cloud("scene_xyz", scene_xyz)
-            rows = downsample_indices(scene, int(max_points))
-            if rows is not None:
-                normals = None if scene_normals is None else as_normals("scene_normals", scene_normals,
-                                                                         scene.shape[0])[rows]
-                down_ms = 1e3 * (time.perf_counter() - t0)
-                res = self.predict(scene[rows], object_xyz, num_seeds=num_seeds, scene_normals=normals,
-                                   yaw_samples=yaw_samples, sensor_origin=sensor_origin, reference=reference)
-                t1 = time.perf_counter()
-                nearest = nearest_sampled(scene[rows], scene)
-                res.heatmap = res.heatmap[nearest]
-                res.applicable = res.applicable[nearest]
-                res.seed_index = rows[res.seed_index].astype(np.int64)
-                res.downsampled_to = int(len(rows))
-                res.timings["downsample_ms"] = down_ms + 1e3 * (time.perf_counter() - t1)
-                res.inference_ms += res.timings["downsample_ms"]
+            res = self._predict_downsampled(scene_xyz, object_xyz, int(max_points), num_seeds=num_seeds,
+                                            scene_normals=scene_normals, yaw_samples=yaw_samples,
+                                            sensor_origin=sensor_origin, reference=reference)
+            if res is not None:
                 return res
         from o2o_core.inference.normals import estimate_normals
         from o2o_core.inference.parallel import default_workers
@@ -281,6 +266,32 @@ class Predictor:
             seed_logits=logits.float().cpu().numpy(),
             yaws=yaws, applicable=applicable, inference_ms=1e3 * (time.perf_counter() - start),
             timings=timings, task=self.task)
+
+    def _predict_downsampled(self, scene_xyz, object_xyz, max_points: int, scene_normals=None,
+                             **kwargs) -> Prediction | None:
+        """:meth:`predict` on at most ``max_points`` points of the scene, every other point taking
+        the value of its nearest sampled point; None where the scene has no more points than that.
+        ``heatmap``, ``applicable`` and ``seed_index`` refer to the caller's n points."""
+        from o2o_core.inference.dense import downsample_indices, nearest_sampled
+
+        t0 = time.perf_counter()
+        scene = as_cloud("scene_xyz", scene_xyz)
+        rows = downsample_indices(scene, max_points)                    # [n'] or None
+        if rows is None:
+            return None
+        normals = None if scene_normals is None else as_normals("scene_normals", scene_normals,
+                                                                 scene.shape[0])[rows]
+        down_ms = 1e3 * (time.perf_counter() - t0)
+        res = self.predict(scene[rows], object_xyz, scene_normals=normals, **kwargs)
+        t1 = time.perf_counter()
+        nearest = nearest_sampled(scene[rows], scene)                   # [n] -> rows of the sample
+        res.heatmap = res.heatmap[nearest]
+        res.applicable = res.applicable[nearest]
+        res.seed_index = rows[res.seed_index].astype(np.int64)
+        res.downsampled_to = int(len(rows))
+        res.timings["downsample_ms"] = down_ms + 1e3 * (time.perf_counter() - t1)
+        res.inference_ms += res.timings["downsample_ms"]
+        return res
 
     def suggest_poses(self, res: Prediction, scene_xyz, object_xyz, top_k: int = 5,
                       min_distance: float = 0.05, min_score: float = 0.0):
