@@ -241,6 +241,10 @@ records_or_warn() {  # inside `all`: a failed copy must not stop the run
   stage_records "$1" || echo "warning: records of $1 not copied to $RECORDS" >&2
 }
 
+ship_or_warn() {  # inside `all`: ours not beating the shipped weights must not stop the run
+  stage_ship "$1" || echo "warning: $1's ours not shipped (see above); the weights shipped before stay" >&2
+}
+
 stage_status() {  # where the run stands: splits against their targets, runs and their verdicts
   $PY -m o2o_core.evaluation.run_status --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
     --train-positives "$(targets train)" --eval-positives "$(targets eval)" \
@@ -309,7 +313,7 @@ case "$stage" in
     # users gain even if the run is cut short: each task's data and `ours` first; the
     # records follow each step, so that what is finished can be committed at once
     for task in $tasks; do stage_data "$task"; records_or_warn "$task"; done
-    for task in $tasks; do stage_train_ours "$task"; stage_eval "$task"; records_or_warn "$task"; stage_ship "$task"; done
+    for task in $tasks; do stage_train_ours "$task"; stage_eval "$task"; records_or_warn "$task"; ship_or_warn "$task"; done
     for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
     for task in $tasks; do stage_records "$task"; done
     stage_tables ;;
