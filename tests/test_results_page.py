@@ -230,3 +230,26 @@ def test_a_report_of_ours_alone_shows_its_row_and_the_paper_gap_but_no_margins(r
     ours = next(r for r in report["runs"] if r["method"] == "ours")["metrics"]["test_cat"]["ap"]
     assert f"| placement | test_cat | {100 * ours:.1f} | 95.2 |" in parts["paper_gap"]
     assert "fitting" not in parts["paper_gap"]
+
+
+def test_the_status_names_the_finished_splits_short_of_their_positives(tmp_path):
+    """A finished split below its target is named with its counts; one still generating, or
+    one at its target, is not."""
+    def split(root, task, name, trials, positives, complete=True):
+        path = tmp_path / "records" / root / task / name
+        path.mkdir(parents=True)
+        path.joinpath("manifest.json").write_text(json.dumps(
+            {"trials": trials, "positives": positives, "scenes": trials // 10, "complete": complete}))
+
+    split("data-eval", "stacking", "test_cat", 13800, 870)                      # stopped by its cap
+    split("data-eval", "stacking", "train_cat_test_shape", 9700, 1133)          # reached 1000
+    split("data-eval", "pushing", "test_cat", 15000, 240, complete=False)       # still generating
+    split("data", "fitting", "train_cat_test_shape", 1200, 197)                 # validation: no target
+    status = _sections(Records.at(tmp_path / "records"), tmp_path)["status"]
+    assert "Finished short of their positives" in status
+    assert "stacking `test_cat` (870 of 1000 in 13800 trials)" in status
+    assert "train_cat_test_shape` (1133" not in status and "pushing `test_cat` (" not in status
+    assert "fitting `train_cat_test_shape` (" not in status
+    (tmp_path / "records" / "data-eval" / "stacking" / "test_cat" / "manifest.json").write_text(json.dumps(
+        {"trials": 20000, "positives": 1000, "scenes": 2000, "complete": True}))
+    assert "Finished short" not in _sections(Records.at(tmp_path / "records"), tmp_path)["status"]

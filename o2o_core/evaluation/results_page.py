@@ -178,10 +178,14 @@ def status(records: Records, summary: dict, train_positives: dict[str, int], eva
              "|---|---|---|"]
     evaluated = [t for t in TASK_NAMES if summary["tasks"].get(t, {}).get("evaluation")]
     complete = complete_tasks(summary)
+    short = []
     for task in TASK_NAMES:
-        splits = [f"{s['use']} `{s['split']}` {s['trials']} / {s['positives']}"
-                  for s in split_status(records, task, train_positives[task], eval_positives[task])
-                  if s["trials"] is not None]
+        on_record = [s for s in split_status(records, task, train_positives[task], eval_positives[task])
+                     if s["trials"] is not None]
+        splits = [f"{s['use']} `{s['split']}` {s['trials']} / {s['positives']}" for s in on_record]
+        short += [f"{task} `{s['split']}` ({s['positives']} of {s['target_positives']} in {s['trials']} trials)"
+                  for s in on_record if s["complete"] and s["target_positives"] is not None
+                  and s["positives"] < s["target_positives"]]
         runs = [f"{r['method']} {r['step']} ({100 * r['val_ap']:.1f}"
                 + (f", {r['verdict']})" if isinstance(r["verdict"], str) else ")")
                 for r in run_status(records, task, rule) if r["step"] is not None]
@@ -198,7 +202,9 @@ def status(records: Records, summary: dict, train_positives: dict[str, int], eva
                 + ("  Until every method is evaluated on every task, the tables of the earlier, smaller run stay at the end "
                    "of this page ([The earlier, smaller run](#the-earlier-smaller-run-step-500))." if earlier_kept else "")
                 + "  What is on record so far:")
-    return head + "\n\n" + "\n".join(lines)
+    tail = ("\n\nFinished short of their positives, stopped by their cap on trials (their positive rate "
+            "is too low to reach the target within it): " + "; ".join(short) + "." if short else "")
+    return head + "\n\n" + "\n".join(lines) + tail
 
 
 def _span(values) -> str:
