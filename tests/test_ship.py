@@ -127,3 +127,15 @@ def test_the_command_says_why_it_refused(tmp_path, shipped, capsys):
     assert exit_info.value.code == 1
     assert "not shipped: train_cat_test_shape: the new run's AP 50.0" in capsys.readouterr().err
     assert main(["--run", str(new), "--dest", str(dest), "--report", str(rep), "--force"]) == 0
+
+
+def test_the_runs_entry_is_found_by_its_weights_even_where_the_report_names_another_path(tmp_path, shipped):
+    dest, old_report, _ = shipped
+    new, sha = checkpoint(tmp_path, "new", seed=1)
+    rep = report(tmp_path / "new.json", ("/elsewhere/step-0000100.safetensors", sha,
+                                         {"train_cat_test_shape": 0.9, "test_cat": 0.9}))
+    ship(new, dest, rep, [old_report])
+    assert json.loads((dest / "placement.json").read_text())["extra"]["evaluation"]["test_cat"]["ap"] == 0.9
+    other, _ = checkpoint(tmp_path, "other", seed=2)
+    with pytest.raises(ValueError, match="has no evaluation of"):
+        ship(other, dest, rep, [old_report])

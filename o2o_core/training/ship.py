@@ -37,12 +37,8 @@ class ShipRefused(ValueError):
 
 
 def _entries(reports) -> list[dict]:
-    """Every run entry of the given report files, each with its report's path under ``_report``."""
-    out = []
-    for report in reports:
-        data = json.loads(Path(report).read_text())
-        out += [{**entry, "_report": str(report)} for entry in data.get("runs", [])]
-    return out
+    """Every run entry of the given ``o2o eval`` report files, in order."""
+    return [entry for report in reports for entry in json.loads(Path(report).read_text()).get("runs", [])]
 
 
 def _shipped_sha256(dest: Path, task: str) -> str | None:
@@ -108,7 +104,8 @@ def ship(run: str | Path, dest: str | Path, report: str | Path | None = None,
     extra["source_run"] = str(run)
     entry = None
     if report is not None:
-        matches = [r for r in _entries([report]) if Path(r["checkpoint"]).resolve() == checkpoint.resolve()]
+        matches = [r for r in _entries([report]) if r.get("weights_sha256") == meta["weights_sha256"]
+                   or Path(r["checkpoint"]).resolve() == checkpoint.resolve()]
         if not matches:
             raise ValueError(f"report {report} has no evaluation of {checkpoint}")
         entry = matches[-1]
