@@ -154,6 +154,12 @@ def spin_node(argv: list[str], lifecycle: bool = False) -> int:
     except NodeStartError as exc:
         print(f"{LIFECYCLE if lifecycle else PLAIN}: error: {exc}", file=sys.stderr)
         code = 2
+    except RuntimeError:
+        # A signal's shutdown can race the executor: it then fails to build its wait set on
+        # the shut-down context (rclpy's RCLError, a RuntimeError) instead of raising
+        # ExternalShutdownException.  That is a normal exit; anything else is an error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.shutdown()
