@@ -65,10 +65,9 @@ def canonical_safetensors(data: bytes) -> bytes:
 
     safetensors writes the ``__metadata__`` entries in the order of a Rust hash map, which
     changes from process to process; sorting them makes the same tensors and metadata the
-    same bytes, hence the same ``weights_sha256``, in every run.  The header keeps its length
-    (its padding absorbs nothing: the same keys and values, reordered), so the tensors'
-    offsets are unchanged.  Bytes whose header does not re-serialise to the same length are
-    returned as they are.
+    same bytes, hence the same ``weights_sha256``, in every run.  Only the order changes, so
+    the header keeps its length and the tensors their offsets; bytes whose header would not
+    fit its old length are returned as they are.
     """
     n = int.from_bytes(data[:8], "little")
     text = data[8:8 + n].decode("utf-8")
