@@ -1,7 +1,10 @@
-"""Which source produced a record: the git commit of the checked-out code, when there is one.
+"""Which source produced a record: the git commit of the checked-out code, when there is one,
+and the paths a record names, written so that they hold on another machine.
 
 Data manifests and training checkpoints store :func:`source_revision` so that a result
 can be traced to the code that made it (an installed copy without git reports None).
+Shipped weights and committed evaluation reports name their runs and splits through
+:func:`portable_path`.
 """
 
 from __future__ import annotations
@@ -33,3 +36,17 @@ def source_revision() -> dict:
         return {"commit": None, "dirty": None}
     status = git("status", "--porcelain", "--untracked-files=no")
     return {"commit": commit, "dirty": None if status is None else bool(status)}
+
+
+def portable_path(path: str | Path, root: str | Path | None = None) -> str:
+    """``path`` relative to ``root`` (default: the working directory) where it lies below it,
+    else ``path`` as given; POSIX form.
+
+    A committed record that names ``/home/me/o2o/runs/...`` names one machine's checkout;
+    ``runs/...`` names the run wherever the repository is cloned.
+    """
+    root = Path(root if root is not None else Path.cwd()).resolve()
+    try:
+        return Path(path).resolve().relative_to(root).as_posix()
+    except ValueError:
+        return Path(path).as_posix()

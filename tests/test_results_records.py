@@ -184,3 +184,20 @@ def test_data_ready_waits_for_every_split_to_reach_its_positives_or_its_cap(tmp_
     manifest("data", "train_cat_test_shape", 1199, 600)
     manifest("data", "train_cat_train_shape", 44500, 20000)
     assert ready() != 0                                         # the validation split is sized in trials
+
+
+def test_the_stored_report_names_its_checkpoints_and_splits_relative_to_the_checkout(tmp_path, monkeypatch):
+    make_run(tmp_path / "run")
+    run, records = tmp_path / "run", tmp_path / "records"
+    src = run / "runs" / "eval" / "placement.json"
+    report = json.loads(src.read_text())
+    report["runs"][0]["checkpoint"] = str(run / "runs" / "placement-ours" / "checkpoints" / "step-0000900.safetensors")
+    report["elsewhere"] = "/opt/other/place"              # absolute but not below the checkout: kept
+    src.write_text(json.dumps(report))
+    monkeypatch.chdir(run)
+    copy_records(run / "data", run / "data-eval", run / "runs", records, ["placement"])
+    stored = read_report(records / "eval" / "placement.json")
+    assert stored["runs"][0]["checkpoint"] == "runs/placement-ours/checkpoints/step-0000900.safetensors"
+    assert stored["elsewhere"] == "/opt/other/place"
+    assert {k: v for k, v in stored.items() if k not in ("runs", "elsewhere")} == \
+        {k: v for k, v in report.items() if k not in ("runs", "elsewhere")}

@@ -139,3 +139,13 @@ def test_the_runs_entry_is_found_by_its_weights_even_where_the_report_names_anot
     other, _ = checkpoint(tmp_path, "other", seed=2)
     with pytest.raises(ValueError, match="has no evaluation of"):
         ship(other, dest, rep, [old_report])
+
+
+def test_the_shipped_json_names_its_run_relative_to_the_checkout(tmp_path, monkeypatch):
+    weights, _ = checkpoint(tmp_path, "runs/a", seed=0)
+    monkeypatch.chdir(tmp_path)
+    ship(tmp_path / "runs" / "a" / "step-0000100.safetensors", tmp_path / "weights")
+    meta = json.loads((tmp_path / "weights" / "placement.json").read_text())
+    assert meta["extra"]["source_run"] == "runs/a/step-0000100.safetensors"
+    outside = tmp_path.parent / "elsewhere"
+    assert ship_module.portable_path(outside) == str(outside)      # not below: kept as given

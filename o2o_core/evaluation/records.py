@@ -36,6 +36,7 @@ from pathlib import Path
 from o2o_core.data.schema import MANIFEST_NAME, split_dir
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.methods import METHODS
+from o2o_core.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import validation_points
 from o2o_core.training.logger import read_log
@@ -179,11 +180,28 @@ def _copy(src: Path, dest: Path) -> bool:
     return True
 
 
+def portable_report(report, root: Path | None = None):
+    """``report`` (parsed JSON) with every absolute path below ``root`` (default: the working
+    directory) made relative to it: the checkpoints and splits it names, as they lie in a clone."""
+    if isinstance(report, dict):
+        return {k: portable_report(v, root) for k, v in report.items()}
+    if isinstance(report, list):
+        return [portable_report(v, root) for v in report]
+    if isinstance(report, str) and report.startswith("/"):
+        return portable_path(report, root)
+    return report
+
+
 def _copy_report(src: Path, eval_dir: Path, task: str, gzip_above: int) -> list[Path]:
     """Store report ``src`` as ``eval_dir/<task>.json``, or ``.json.gz`` (gzip without a name
     or time stamp, so equal reports give equal bytes) when larger than ``gzip_above`` bytes;
-    removes the other form.  Returns the paths written or removed."""
+    removes the other form.  The paths it names are made relative to the working directory
+    (:func:`portable_report`).  Returns the paths written or removed."""
     data = gzip.decompress(src.read_bytes()) if src.name.endswith(".gz") else src.read_bytes()
+    parsed = json.loads(data)
+    portable = portable_report(parsed)
+    if portable != parsed:                     # else the bytes stay as o2o eval wrote them
+        data = (json.dumps(portable, indent=2, sort_keys=True) + "\n").encode()
     plain, packed = eval_dir / f"{task}.json", eval_dir / f"{task}.json.gz"
     changed = []
     if len(data) > gzip_above:

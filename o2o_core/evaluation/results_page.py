@@ -61,6 +61,7 @@ from o2o_core.evaluation.run_status import (
 )
 from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
 from o2o_core.methods import METHODS
+from o2o_core.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import ConvergenceRule
 
@@ -240,10 +241,7 @@ def scale(records: Records) -> str:
 
 def _link(path: Path, page_dir: Path) -> str:
     """``path`` relative to the page's directory (as written in the page), POSIX form."""
-    try:
-        return Path(path).resolve().relative_to(Path(page_dir).resolve()).as_posix()
-    except ValueError:
-        return Path(path).as_posix()
+    return portable_path(path, page_dir)
 
 
 def curve_figures(results_dir: Path, page_dir: Path) -> str | None:

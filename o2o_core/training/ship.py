@@ -27,6 +27,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from o2o_core.provenance import portable_path
+
 #: o2o_core/weights (all four tasks together) may hold at most this many bytes, so the
 #: repository stays small enough to clone quickly.
 WEIGHTS_BUDGET_BYTES = 30 * 2**20
@@ -101,7 +103,7 @@ def ship(run: str | Path, dest: str | Path, report: str | Path | None = None,
     model, meta = load_checkpoint(str(checkpoint))
     task = model.config["task"]
     extra = dict(meta.get("extra") or {})
-    extra["source_run"] = str(run)
+    extra["source_run"] = portable_path(run)
     entry = None
     if report is not None:
         matches = [r for r in _entries([report]) if r.get("weights_sha256") == meta["weights_sha256"]
