@@ -149,3 +149,19 @@ def test_the_shipped_json_names_its_run_relative_to_the_checkout(tmp_path, monke
     assert meta["extra"]["source_run"] == "runs/a/step-0000100.safetensors"
     outside = tmp_path.parent / "elsewhere"
     assert ship_module.portable_path(outside) == str(outside)      # not below: kept as given
+
+
+def test_shipping_what_is_shipped_again_writes_nothing_unless_the_metrics_changed(tmp_path, shipped, capsys):
+    dest, old_report, (copy, _sha, _aps) = shipped
+    before = {f.name: f.stat().st_mtime_ns for f in dest.iterdir()}
+    assert main(["--run", str(copy), "--dest", str(dest)]) == 0
+    assert "nothing written" in capsys.readouterr().out
+    assert {f.name: f.stat().st_mtime_ns for f in dest.iterdir()} == before
+    # the same weights with a report: their metrics are new to the JSON, so it is rewritten
+    assert main(["--run", str(copy), "--dest", str(dest), "--report", str(old_report)]) == 0
+    assert capsys.readouterr().out.startswith("shipped ")
+    assert json.loads((dest / "placement.json").read_text())["extra"]["evaluation"]["test_cat"]["ap"] == 0.60
+    before = {f.name: f.stat().st_mtime_ns for f in dest.iterdir()}
+    assert main(["--run", str(copy), "--dest", str(dest), "--report", str(old_report)]) == 0   # same metrics
+    assert "nothing written" in capsys.readouterr().out
+    assert {f.name: f.stat().st_mtime_ns for f in dest.iterdir()} == before

@@ -15,7 +15,9 @@ weights for the task, the new run must beat them: some report (``--report`` or a
 ``weights_sha256``) on the same trials as the new run (the same splits, with the same
 trial and positive counts), and the new run's AP must be higher on every split.  Otherwise
 nothing is written and the error says why; ``--force`` ships anyway.  Nothing is replaced
-either when the new files would take ``dest`` over its size budget.
+either when the new files would take ``dest`` over its size budget.  Shipping the weights
+that are already shipped, with the metrics their JSON already records, writes nothing (a
+rerun of the pipeline leaves the files as they were).
 """
 
 from __future__ import annotations
@@ -66,6 +68,11 @@ def _same_weights(shipped: Path, model) -> bool:
     return a.keys() == b.keys() and all(a[k].shape == b[k].shape and torch.equal(a[k], b[k]) for k in a)
 
 
+def _shipped_evaluation(dest: Path, task: str) -> dict | None:
+    """The per-split metrics the shipped JSON of ``task`` records (None without any)."""
+    return json.loads((dest / f"{task}.json").read_text()).get("extra", {}).get("evaluation")
+
+
 def _scores(entry: dict) -> dict[str, tuple[float, int, int]]:
     """split -> (AP, trials, positives) of one report entry."""
     return {split: (m["ap"], m["count"], m["positives"]) for split, m in entry["metrics"].items()}
@@ -114,7 +121,10 @@ def ship(run: str | Path, dest: str | Path, report: str | Path | None = None,
         extra["evaluation"] = {split: {k: m[k] for k in ("ap", "f_score", "count", "positives")}
                                for split, m in entry["metrics"].items()}
     shipped = _shipped_sha256(dest, task)
-    if not force and shipped is not None and not _same_weights(dest / f"{task}.safetensors", model):
+    same = shipped is not None and _same_weights(dest / f"{task}.safetensors", model)
+    if same and not force and (entry is None or _shipped_evaluation(dest, task) == extra.get("evaluation")):
+        return dest / f"{task}.safetensors"          # already shipped, with these metrics: nothing to write
+    if not force and shipped is not None and not same:
         if entry is None:
             raise ShipRefused(f"{dest} already ships {task} weights: pass --report with this run's evaluation "
                               f"(and --shipped-report with theirs) to show it beats them, or --force")
@@ -183,11 +193,16 @@ def main(argv=None) -> int:
         if sha:
             print(sha)
         return 0
+    dest = Path(args.dest)
+    before = {f.name: f.stat().st_mtime_ns for f in dest.iterdir()} if dest.is_dir() else None
     try:
-        path = ship(args.run, args.dest, args.report, args.shipped_report, args.force)
+        path = ship(args.run, dest, args.report, args.shipped_report, args.force)
     except ShipRefused as exc:
         parser.exit(1, f"not shipped: {exc}\n")
-    print(f"shipped {path} ({path.stat().st_size / 2**20:.1f} MiB)")
+    if before == {f.name: f.stat().st_mtime_ns for f in dest.iterdir()}:
+        print(f"{path} already holds these weights and metrics: nothing written")
+    else:
+        print(f"shipped {path} ({path.stat().st_size / 2**20:.1f} MiB)")
     return 0
 
 
