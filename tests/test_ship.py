@@ -8,6 +8,7 @@ import pytest
 from o2o_core.benchmarks.inference import TINY
 from o2o_core.benchmarks.random_model import randomised_model
 from o2o_core.checkpoint import load_checkpoint, save_checkpoint
+from o2o_core.provenance import portable_path
 from o2o_core.training import ship as ship_module
 from o2o_core.training.ship import ShipRefused, copy_shipped, main, ship, shipped_to_beat
 
@@ -144,11 +145,11 @@ def test_the_runs_entry_is_found_by_its_weights_even_where_the_report_names_anot
 def test_the_shipped_json_names_its_run_relative_to_the_checkout(tmp_path, monkeypatch):
     weights, _ = checkpoint(tmp_path, "runs/a", seed=0)
     monkeypatch.chdir(tmp_path)
-    ship(tmp_path / "runs" / "a" / "step-0000100.safetensors", tmp_path / "weights")
+    ship(weights, tmp_path / "weights")
     meta = json.loads((tmp_path / "weights" / "placement.json").read_text())
     assert meta["extra"]["source_run"] == "runs/a/step-0000100.safetensors"
     outside = tmp_path.parent / "elsewhere"
-    assert ship_module.portable_path(outside) == str(outside)      # not below: kept as given
+    assert portable_path(outside) == str(outside)                  # not below: kept as given
 
 
 def test_shipping_what_is_shipped_again_writes_nothing_unless_the_metrics_changed(tmp_path, shipped, capsys):
