@@ -63,6 +63,7 @@ class AffordanceClient:
         self._srv_type = PredictAffordance
         self._target = node_under_test
         self._param_clients: dict = {}
+        self._replied: set = set()  # service clients that have received an answer
 
     # ------------------------------------------------------------------ messages
     def header(self, frame_id: str = "base_link", stamp=None):
@@ -107,6 +108,45 @@ class AffordanceClient:
             if time.monotonic() > end:
                 return False
             self.executor.spin_once(timeout_sec=step)
+
+    def call(self, client, request, timeout: float, resend_s: float = 5.0, probe=None):
+        """Send ``request`` to ``client``'s service until it is answered -> the response, or None
+        when no answer came within ``timeout`` seconds.
+
+        A service is "ready" to a client once the request path has matched, which can be before
+        the server's reply writer has matched this client's reply reader.  A reply sent in that
+        window is dropped (the server warns "failed to send response (timeout)") and its request
+        never completes.  So a request that may run twice is sent again every ``resend_s``
+        seconds and the first answer wins.  A request that must run once (a lifecycle
+        transition, a parameter change) gives a harmless ``probe`` request instead: the probe is
+        sent again until one is answered, which proves the reply path, and then the request is
+        sent once.  A client that has had an answer skips the probe.
+        """
+        end = time.monotonic() + timeout
+        if not self.spin_until(client.service_is_ready, timeout):
+            return None
+        if probe is not None and client not in self._replied:
+            if self._answer_one_of_copies(client, probe, end, resend_s) is None:
+                return None
+        return self._answer_one_of_copies(client, request, end, resend_s if probe is None else timeout)
+
+    def _answer_one_of_copies(self, client, request, end: float, resend_s: float):
+        """Send ``request`` now and every ``resend_s`` s until ``end`` (monotonic) -> the first
+        answer or None; the copies left unanswered are dropped from the client."""
+        futures = []
+        try:
+            while True:
+                futures.append(client.call_async(request))
+                left = end - time.monotonic()
+                if self.spin_until(lambda: any(f.done() for f in futures), min(resend_s, max(left, 0.0))):
+                    self._replied.add(client)
+                    return next(f for f in futures if f.done()).result()
+                if time.monotonic() >= end:
+                    return None
+        finally:
+            for f in futures:
+                if not f.done():
+                    client.remove_pending_request(f)
 
     def wait_for_node(self, timeout: float = 60.0) -> bool:
         """Wait until the node's service and topics are matched with this client."""
@@ -202,9 +242,9 @@ class AffordanceClient:
 
         request = self._srv_type.Request(scene=scene_msg, acting_object=object_msg or PointCloud2(),
                                          task=task, top_k=top_k)
-        future = self.predict_client.call_async(request)
-        self.spin_until(future.done, timeout)
-        return future.result() if future.done() else None
+        # a lost copy is sent again after a third of the timeout: a cold first inference on a
+        # slow CPU is not cut short by copies queueing behind it
+        return self.call(self.predict_client, request, timeout, resend_s=max(5.0, timeout / 3))
 
     # ------------------------------------------------------------------ parameters
     def _param_client(self, kind: str):
@@ -226,21 +266,25 @@ class AffordanceClient:
             return False, "parameter service not available"
         request = SetParametersAtomically.Request(
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
-        future = client.call_async(request)
-        if not self.spin_until(future.done, timeout):
+        # probe: an empty change, which sets nothing
+        response = self.call(client, request, timeout, probe=SetParametersAtomically.Request())
+        if response is None:
             return False, "timeout"
-        result = future.result().result
-        return bool(result.successful), result.reason
+        return bool(response.result.successful), response.result.reason
 
     def get_parameters(self, names: list[str], timeout: float = 10.0) -> dict:
+        """Values of the node's parameters ``names`` -> {name: value}.
+
+        Raises:
+            TimeoutError: the parameter service did not answer within ``timeout`` seconds.
+        """
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
 
-        client = self._param_client("get")
-        self.spin_until(client.service_is_ready, timeout)
-        future = client.call_async(GetParameters.Request(names=names))
-        self.spin_until(future.done, timeout)
-        return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
+        response = self.call(self._param_client("get"), GetParameters.Request(names=names), timeout)
+        if response is None:
+            raise TimeoutError(f"{self._target}/get_parameters did not answer within {timeout:.0f} s")
+        return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
 
     # ------------------------------------------------------------------ lifecycle
     def _lifecycle_client(self, kind: str):
@@ -258,25 +302,19 @@ class AffordanceClient:
         from lifecycle_msgs.msg import Transition
         from lifecycle_msgs.srv import ChangeState
 
-        client = self._lifecycle_client("change_state")
-        if not self.spin_until(client.service_is_ready, timeout):
-            return None
-        future = client.call_async(ChangeState.Request(transition=Transition(label=transition)))
-        if not self.spin_until(future.done, timeout):
-            return None
-        return bool(future.result().success)
+        # probe: a transition label no state machine has, which is refused and changes nothing
+        probe = ChangeState.Request(transition=Transition(label="o2o_client_probe"))
+        response = self.call(self._lifecycle_client("change_state"),
+                             ChangeState.Request(transition=Transition(label=transition)), timeout,
+                             probe=probe)
+        return None if response is None else bool(response.success)
 
     def lifecycle_state(self, timeout: float = 10.0) -> str | None:
         """Label of the managed node's current state (``~/get_state``), None on timeout."""
         from lifecycle_msgs.srv import GetState
 
-        client = self._lifecycle_client("get_state")
-        if not self.spin_until(client.service_is_ready, timeout):
-            return None
-        future = client.call_async(GetState.Request())
-        if not self.spin_until(future.done, timeout):
-            return None
-        return str(future.result().current_state.label)
+        response = self.call(self._lifecycle_client("get_state"), GetState.Request(), timeout)
+        return None if response is None else str(response.current_state.label)
 
     def diagnostics_values(self) -> dict:
         """Key/values of the latest /diagnostics status from the node (empty when none yet)."""
