@@ -162,10 +162,16 @@ def test_predict_service_call_crosses_processes(tmp_path):
             scene=peer.make_cloud(peer.cloud_values(1, 2_000), frame_id="base_link"),
             acting_object=peer.make_cloud(peer.cloud_values(2, 500), frame_id="base_link"),
             task="fitting", top_k=3)
-        future = client.call_async(request)
-        executor.spin_until_future_complete(future, timeout_sec=20)
-        assert future.done(), "no response within 20 s"
-        response = future.result()
+        # a reply sent before the server's reply writer matched this client is dropped: the
+        # request is sent again every 5 s until one copy is answered
+        futures = []
+        for _ in range(4):
+            futures.append(client.call_async(request))
+            executor.spin_until_future_complete(futures[-1], timeout_sec=5)
+            if any(f.done() for f in futures):
+                break
+        assert any(f.done() for f in futures), "no response within 20 s"
+        response = next(f for f in futures if f.done()).result()
         node.destroy_node()
         _finish(server)
     finally:

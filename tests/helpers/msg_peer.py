@@ -179,7 +179,10 @@ def serve(node, service: str) -> int:
     print("ready", flush=True)
     if not _spin_until(node, lambda: calls):
         return _fail(f"no call of {service} within {DEADLINE_S} s")
-    _spin_until(node, lambda: False, deadline_s=0.5)  # let the response go out
+    # A reply sent before this server's reply writer matched the client is dropped, and the
+    # client calls again: serve until the client has left.
+    if not _spin_until(node, lambda: node.count_clients(service) == 0):
+        return _fail(f"the client of {service} did not leave within {DEADLINE_S} s")
     return 0
 
 
