@@ -135,18 +135,27 @@ class AffordanceClient:
         answer or None; the copies left unanswered are dropped from the client."""
         futures = []
         try:
-            while True:
-                futures.append(client.call_async(request))
-                left = end - time.monotonic()
-                if self.spin_until(lambda: any(f.done() for f in futures), min(resend_s, max(left, 0.0))):
-                    self._replied.add(client)
-                    return next(f for f in futures if f.done()).result()
-                if time.monotonic() >= end:
-                    return None
+            future = self.resend_until(lambda: futures.append(client.call_async(request)),
+                                       lambda: next((f for f in futures if f.done()), None), end, resend_s)
         finally:
             for f in futures:
                 if not f.done():
                     client.remove_pending_request(f)
+        if future is None:
+            return None
+        self._replied.add(client)
+        return future.result()
+
+    def resend_until(self, send, answer, end: float, resend_s: float):
+        """Call ``send()`` now and every ``resend_s`` seconds, spinning in between, until
+        ``answer()`` is not None or ``end`` (time.monotonic) passes -> that answer, or None."""
+        while True:
+            send()
+            left = end - time.monotonic()
+            if self.spin_until(lambda: answer() is not None, min(resend_s, max(left, 0.0))):
+                return answer()
+            if time.monotonic() >= end:
+                return None
 
     def wait_for_node(self, timeout: float = 60.0) -> bool:
         """Wait until the node's service and topics are matched with this client."""
@@ -191,14 +200,10 @@ class AffordanceClient:
         def answered():
             return next((s for s in stamps if all(self.find(t, s) for t in topics)), None)
 
-        while True:
-            stamps.append(self.publish_scene(self.cloud(scene_xyz, frame_id, normals=normals)))
-            left = end - time.monotonic()
-            if self.spin_until(lambda: answered() is not None, min(resend_s, max(left, 0.0))):
-                stamp = answered()
-                return {t: self.find(t, stamp) for t in topics}
-            if time.monotonic() >= end:
-                return None
+        stamp = self.resend_until(
+            lambda: stamps.append(self.publish_scene(self.cloud(scene_xyz, frame_id, normals=normals))),
+            answered, end, resend_s)
+        return None if stamp is None else {t: self.find(t, stamp) for t in topics}
 
     def timed_round_trips(self, scene_xyz: np.ndarray, frame_id: str, repeats: int, timeout: float,
                           normals=None):
