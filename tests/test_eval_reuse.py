@@ -119,3 +119,54 @@ def test_a_missing_reuse_report_is_a_clear_error(setup, tmp_path, capsys):
     assert cli.main(["eval", "--task", "placement", "--data", str(setup["data"]), "--runs",
                      str(setup["runs"]["ours"]), "--reuse", str(tmp_path / "nope.json"), "--no-progress"]) == 2
     assert "nope.json does not exist" in capsys.readouterr().err
+
+
+def _both(setup, tmp_path) -> tuple[dict, str]:
+    """A report of ours and b-bbox (b-bbox scored, ours reused from the first report)."""
+    both = tmp_path / "both.json"
+    assert cli.main(["eval", "--task", "placement", "--data", str(setup["data"]), "--runs",
+                     str(setup["runs"]["ours"]), str(setup["runs"]["b-bbox"]), "--out", str(both),
+                     "--reuse", str(setup["first"]), "--no-progress", "--threads", "2"]) == 0
+    return json.loads(both.read_text()), str(both)
+
+
+def test_carry_over_keeps_a_method_whose_checkpoint_is_gone(setup, monkeypatch, tmp_path, capsys):
+    earlier, path = _both(setup, tmp_path)
+    step = earlier["runs"][0]["step"]
+    calls = _scored(monkeypatch)
+    # only b-bbox is evaluated now: ours' checkpoint is "gone"
+    report = _evaluate(setup, [setup["runs"]["b-bbox"]], [(path, earlier)], carry_over=step)
+    assert calls == []                                          # b-bbox reused, ours carried
+    assert [r["method"] for r in report["runs"]] == ["ours", "b-bbox"]   # METHODS order
+    ours = report["runs"][0]
+    assert ours["carried_over"] is True and ours["reused_from"] == path
+    assert _text(ours["metrics"]) == _text(earlier["runs"][0]["metrics"])
+    assert ours["per_trial"] == earlier["runs"][0]["per_trial"]
+    assert "carried over" in capsys.readouterr().err
+    # without the flag the report holds what was evaluated now only
+    alone = _evaluate(setup, [setup["runs"]["b-bbox"]], [(path, earlier)])
+    assert [r["method"] for r in alone["runs"]] == ["b-bbox"]
+
+
+@pytest.mark.parametrize("change", ["label", "subset", "step", "seed"])
+def test_carry_over_refuses_other_trials_labels_or_steps(setup, tmp_path, change):
+    earlier, path = _both(setup, tmp_path)
+    earlier = copy.deepcopy(earlier)
+    step, kw = earlier["runs"][0]["step"], {}
+    if change == "label":                                       # one label of ours' entry differs
+        labels = earlier["runs"][0]["per_trial"]["train_cat_test_shape"]["label"]
+        labels[-1] = 1 - labels[-1]
+    elif change == "subset":
+        kw["max_trials"] = 20
+    elif change == "step":                                      # ours' entry is of another step
+        step += 1
+    elif change == "seed":
+        kw["seed"] = 3
+    report = _evaluate(setup, [setup["runs"]["b-bbox"]], [(path, earlier)], carry_over=step, **kw)
+    assert [r["method"] for r in report["runs"]] == ["b-bbox"]
+
+
+def test_carry_over_needs_a_reuse_report(setup, capsys):
+    assert cli.main(["eval", "--task", "placement", "--data", str(setup["data"]), "--runs",
+                     str(setup["runs"]["ours"]), "--carry-over", "2", "--no-progress"]) == 2
+    assert "--carry-over needs --reuse" in capsys.readouterr().err

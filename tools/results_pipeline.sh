@@ -8,11 +8,14 @@
 #
 # STAGE: data (val + eval + train splits) | data-val | data-eval | data-train | data-ready |
 #        train-ours | train-others | eval | ship | records | status | tables | summary |
-#        figures | page | run | all (default).  `status` prints where the run stands and
+#        figures | page | run | restore | all (default).  `status` prints where the run stands and
 #        changes nothing (o2o_core/evaluation/run_status.py).  `data-ready TASK` exits 0 when
 #        every split of TASK is finished.  `all` does everything one stage after the other;
 #        `run` generates data and trains at once (each task's `ours` starts once its data is
-#        ready) and leaves shipping to `ship TASK`.
+#        ready) and leaves shipping to `ship TASK`.  `restore TASK` picks a run up again after
+#        its data/ and runs/ were lost: it puts the task's evaluation report and ours' log.csv
+#        back from RECORDS and compares the splits generated since with their records
+#        (o2o_core/evaluation/restore.py; docs/RESULTS.md, "Commands").
 # TASKs default to all four, in the order the run does them.
 #
 # `records` copies the run's small files of each TASK (split manifests, log.csv and
@@ -199,14 +202,20 @@ stage_train_others() {  # the other methods, each to ours' step count, PARALLEL 
 
 stage_eval() {  # every method at ours' final step; the shipped model's figures
   # A method the task's earlier report already scored (same weights, same trials) is not
-  # scored again (o2o eval --reuse), so the report can grow one method at a time.
+  # scored again (o2o eval --reuse), so the report can grow one method at a time; with
+  # --carry-over the report's methods at the table step without a checkpoint now (lost
+  # with runs/, see `restore`) keep their scores where the trials are the same.
   local step runs=() reuse=()
   step=$(printf "%07d" "$(ours_steps "$1")")
   mkdir -p "$RUNS/eval"
   for method in ours $METHODS_OTHER; do
     [ -f "$RUNS/$1-$method/checkpoints/step-$step.safetensors" ] && runs+=("$RUNS/$1-$method/checkpoints/step-$step.safetensors")
   done
-  [ -f "$RUNS/eval/$1.json" ] && reuse=(--reuse "$RUNS/eval/$1.json")
+  [ -f "$RUNS/eval/$1.json" ] && reuse=(--reuse "$RUNS/eval/$1.json" --carry-over "$((10#$step))")
+  if [ "${#runs[@]}" -eq 0 ]; then
+    echo "no checkpoint of $1 at step $((10#$step)) under $RUNS: nothing to evaluate" >&2
+    return 0
+  fi
   $O2O eval --task "$1" --data "$EVAL_DATA" --runs "${runs[@]}" --out "$RUNS/eval/$1.json" "${reuse[@]}" \
     --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval/$1.md"
 }
@@ -230,6 +239,12 @@ stage_ship() {  # ours at its final step -> $WEIGHTS_DIR, only where it beats th
     fi
   fi
   $PY -m o2o_core.training.ship --run "$run" --report "$RUNS/eval/$1.json" "${scored[@]}" --dest "$WEIGHTS_DIR"
+}
+
+stage_restore() {  # after data/ and runs/ were lost: RECORDS' report and ours' log.csv back into RUNS
+  # (nothing that exists is overwritten); then every split generated since against its record
+  $PY -m o2o_core.evaluation.restore --records "$RECORDS" --runs "$RUNS" --data "$DATA" \
+    --eval-data "$EVAL_DATA" --check-data "$1"
 }
 
 stage_records() {  # the task's small files -> RECORDS (idempotent)
@@ -305,7 +320,7 @@ stage="${1:-all}"
 shift || true
 tasks="${*:-$ALL_TASKS}"
 case "$stage" in
-  data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|ship|records|status)
+  data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|ship|records|status|restore)
     fn="stage_${stage//-/_}"
     for task in $tasks; do "$fn" "$task"; done ;;
   tables|summary|figures|page|run) "stage_$stage" ;;
@@ -317,5 +332,5 @@ case "$stage" in
     for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
     for task in $tasks; do stage_records "$task"; done
     stage_tables ;;
-  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|data-ready|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
+  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|data-ready|restore|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
 esac

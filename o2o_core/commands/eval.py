@@ -2,7 +2,7 @@
 
     o2o eval --task placement --data data --runs runs/placement-ours runs/placement-b-bbox
              [--out report.json] [--markdown table.md] [--figures DIR] [--by-category]
-             [--reuse earlier.json ...]
+             [--reuse earlier.json ... [--carry-over STEP]]
     o2o eval --from-reports r1.json r2.json ... --markdown table.md [--ablation] [--by-category]
 
 Evaluates every trial of DIR/<task>/train_cat_test_shape and DIR/<task>/test_cat as it
@@ -12,7 +12,10 @@ Prints the paper-style table (cells "train-category test shapes / test categorie
 ``--by-category`` adds each run's AP per scene and acting-object category of every split.
 The report records each evaluated trial's categories and every run's per-trial scores.
 ``--reuse`` takes a run's scores from an earlier report instead of scoring it again when
-they are the same weights (sha256) on the same trials (o2o_core/evaluation/reuse.py).
+they are the same weights (sha256) on the same trials (o2o_core/evaluation/reuse.py);
+``--carry-over STEP`` also keeps the reused reports' entries of the other methods at training
+step STEP, scored on the same trials, whose checkpoints may be gone (a report completed after
+its run directories were lost).
 """
 
 from __future__ import annotations
@@ -49,6 +52,10 @@ def register(subparsers) -> None:
     p.add_argument("--reuse", nargs="+", metavar="REPORT", default=(),
                    help="earlier --out reports: a run whose weights (sha256) these already scored on the "
                         "same trials is copied from them, not scored again (--out may name one of them)")
+    p.add_argument("--carry-over", type=int, metavar="STEP", default=None,
+                   help="with --reuse: also keep their entries of methods not among --runs that were "
+                        "trained STEP steps and scored the same trials (their checkpoints need not exist; "
+                        "marked carried_over)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
 
@@ -90,11 +97,14 @@ def category_text(report: dict) -> str:
 
 
 def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_size=32, device="auto",
-                  seed=0, progress=True, figures=None, figure_count=3, reuse=()) -> dict:
+                  seed=0, progress=True, figures=None, figure_count=3, reuse=(), carry_over=None) -> dict:
     """Evaluate each run on both held-out splits; returns the report dict (report.py).
 
     ``reuse``: (path, report) pairs (o2o_core/evaluation/reuse.py) whose entries stand in
-    for scoring a run with the same weights on the same trials.
+    for scoring a run with the same weights on the same trials.  ``carry_over`` (a step):
+    also add their entries of the methods not among ``runs``, trained that many steps, that
+    scored the same trials (``reuse.carried_over``); the report's runs are then in the order
+    of ``o2o_core.methods.METHODS``.
     """
     import numpy as np
 
@@ -102,7 +112,7 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     from o2o_core.data import TrialDataset
     from o2o_core.data.splits import EVAL_SPLITS, split_path
     from o2o_core.evaluation.by_category import stack_offset_bands
-    from o2o_core.evaluation.reuse import find_reusable
+    from o2o_core.evaluation.reuse import carried_over, find_reusable
     from o2o_core.metrics import binary_metrics
     from o2o_core.scoring import score_trials
     from o2o_core.training.distributed import resolve_device
@@ -160,7 +170,28 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
         report["runs"].append(entry)
         if figures:
             _figures(model, task, datasets, Path(figures) / f"{task}-{config['method']}", device, figure_count, seed)
+    if carry_over is not None:
+        _add_carried(report, carried_over(list(reuse), task, seed, batch_size, splits, labels,
+                                          {entry["method"] for entry in report["runs"]}, carry_over))
     return report
+
+
+def _add_carried(report: dict, carried: list[tuple[str, dict]]) -> None:
+    """Append the carried-over entries (marked ``carried_over``, ``reused_from``) and order the
+    report's runs as o2o_core.methods.METHODS (unknown methods last)."""
+    from o2o_core.methods import METHODS
+
+    splits = report["splits"]
+    for path, entry in carried:
+        kept = {k: v for k, v in entry.items() if k not in ("metrics", "per_trial")}
+        kept.update(metrics={s: entry["metrics"][s] for s in splits},
+                    per_trial={s: entry["per_trial"][s] for s in splits},
+                    reused_from=path, carried_over=True)
+        report["runs"].append(kept)
+        print(f"{entry.get('method')} ({entry.get('run')}): not evaluated now; its scores on the same trials are "
+              f"carried over from {path}", file=sys.stderr)
+    rank = {method: i for i, method in enumerate(METHODS)}
+    report["runs"].sort(key=lambda entry: rank.get(entry.get("method"), len(rank)))
 
 
 def _figures(model, task, datasets, out_dir, device, count, seed) -> None:
@@ -188,6 +219,8 @@ def run(args) -> int:
             raise ValueError(f"needs {', '.join(missing)} (or --from-reports)")
         if args.max_trials is not None and args.max_trials < 1:
             raise ValueError("--max-trials must be >= 1")
+        if args.carry_over is not None and not args.reuse:
+            raise ValueError("--carry-over needs --reuse REPORT (the report whose entries it keeps)")
         if args.threads:
             import torch
             torch.set_num_threads(args.threads)
@@ -195,7 +228,7 @@ def run(args) -> int:
 
         report = evaluate_runs(args.task, args.data, args.runs, args.max_trials, args.batch_size,
                                args.device, args.seed, not args.no_progress, args.figures, args.figure_count,
-                               load_reusable(args.reuse))
+                               load_reusable(args.reuse), args.carry_over)
         if args.out:
             out = Path(args.out)
             out.parent.mkdir(parents=True, exist_ok=True)

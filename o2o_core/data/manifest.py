@@ -68,3 +68,18 @@ def summarize_split(split_dir) -> dict:
     for summary in shard_summaries(split_dir).values():
         merge_counts(total, summary)
     return total
+
+
+#: Manifest keys that describe a split's trials themselves; the rest (``runs``,
+#: ``seconds``, ``cost_per_trial_s``, rates, ``name_workers``) describe how long making them took.
+DATA_KEYS: tuple[str, ...] = (
+    "task", "split", "format_version", "generator_version", "config", "complete", "trials", "positives",
+    "negatives", "scenes", "scans", "scene_attempts", "steps", "discards", "scene_discards",
+    "object_categories", "scene_categories", "num_shards", "shards", "seeds")
+
+
+def data_differences(recorded: dict, now: dict) -> list[str]:
+    """The :data:`DATA_KEYS` where two manifests of a split disagree, [] when they describe
+    the same trials (a split regenerated with the same command and seed: generation is
+    deterministic, so only the timings may differ)."""
+    return [key for key in DATA_KEYS if recorded.get(key) != now.get(key)]

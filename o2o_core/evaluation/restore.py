@@ -1,0 +1,105 @@
+"""Picking a results run up again from its committed records after ``data/`` and ``runs/`` are lost.
+
+    python -m o2o_core.evaluation.restore [--records docs/results/records] [--runs runs]
+        [--data data] [--eval-data data-eval] [--check-data] TASK...
+
+The records (o2o_core/evaluation/records.py) hold no shards and no weights.  Generation and
+training are deterministic, so the same commands make the same splits and runs again
+(docs/RESULTS.md, "Commands"); two things need not be made again, and this puts them back:
+
+- the task's evaluation report, as ``RUNS/eval/<task>.json``: ``o2o eval --reuse`` it with
+  ``--carry-over`` and the methods whose checkpoints are gone keep their scores, once the
+  regenerated evaluation splits are found to hold the same trials with the same labels;
+- ours' ``log.csv``, as ``RUNS/<task>-ours/log.csv``: it fixes the step budget of the other
+  methods (ours' last validated step) without training ours again.
+
+Nothing that exists is overwritten.  ``--check-data`` compares every split of the task that
+exists under DATA / EVAL_DATA with its record (``o2o_core.data.manifest.data_differences``:
+the trials, labels' counts, categories, shards and seeds; not the timings) and exits 1 when
+one differs: a split that does not match its record cannot stand in for it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from o2o_core.data.manifest import data_differences, read_manifest
+from o2o_core.data.schema import split_dir
+from o2o_core.evaluation.records import Records, read_report, report_path
+from o2o_core.tasks import TASK_NAMES
+
+
+def restore_run_files(records: Path, runs: Path, task: str) -> list[Path]:
+    """Copy ``task``'s evaluation report and ours' log.csv from ``records`` into ``runs``
+    where they are missing there; returns the paths written."""
+    records, runs = Path(records), Path(runs)
+    written = []
+    report = report_path(records / "eval", task)
+    dest = runs / "eval" / f"{task}.json"
+    if report is not None and report_path(runs / "eval", task) is None:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(json.dumps(read_report(report), indent=2, sort_keys=True) + "\n")
+        written.append(dest)
+    log = records / "runs" / f"{task}-ours" / "log.csv"
+    dest = runs / f"{task}-ours" / "log.csv"
+    if log.is_file() and not dest.exists():
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_bytes(log.read_bytes())
+        written.append(dest)
+    return written
+
+
+def check_splits(records: Path, data: Path, eval_data: Path, task: str) -> list[tuple[str, str, str, bool]]:
+    """``(use, split, verdict, ok)`` of every recorded split of ``task``.
+
+    ``use``: training / validation / evaluation.  Verdicts: ``same trials as the record``;
+    ``not generated``; ``unfinished: N of M trials`` (a split still growing towards its
+    record; ok); ``differs from the record in KEYS`` (not ok).
+    """
+    roots = {"training": Path(data), "validation": Path(data), "evaluation": Path(eval_data)}
+    out = []
+    for use, split, recorded in Records.at(records).splits(task):
+        now = read_manifest(split_dir(roots[use], task, split), missing_ok=True)
+        if now is None:
+            out.append((use, split, "not generated", True))
+            continue
+        differences = data_differences(recorded, now)
+        growing = not now.get("complete", True) or now.get("trials", 0) < recorded.get("trials", 0)
+        if not differences:
+            out.append((use, split, "same trials as the record", True))
+        elif growing and now.get("trials", 0) <= recorded.get("trials", 0):
+            out.append((use, split, f"unfinished: {now.get('trials', 0)} of {recorded.get('trials')} trials", True))
+        else:
+            out.append((use, split, f"differs from the record in {', '.join(differences)}", False))
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m o2o_core.evaluation.restore", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("tasks", nargs="+", metavar="TASK", choices=TASK_NAMES)
+    parser.add_argument("--records", type=Path, default=Path("docs/results/records"))
+    parser.add_argument("--runs", type=Path, default=Path("runs"))
+    parser.add_argument("--data", type=Path, default=Path("data"), help="training + validation splits")
+    parser.add_argument("--eval-data", type=Path, default=Path("data-eval"), help="evaluation splits")
+    parser.add_argument("--check-data", action="store_true",
+                        help="compare the splits that exist with their records; exit 1 if one differs")
+    args = parser.parse_args(argv)
+    if not args.records.is_dir():
+        parser.error(f"no records directory at {args.records}")
+    ok = True
+    for task in args.tasks:
+        for path in restore_run_files(args.records, args.runs, task):
+            print(f"restored {path}")
+        if args.check_data:
+            for use, split, verdict, fine in check_splits(args.records, args.data, args.eval_data, task):
+                root = args.eval_data if use == "evaluation" else args.data
+                print(f"{task} {use} split {split_dir(root, task, split)}: {verdict}")
+                ok = ok and fine
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

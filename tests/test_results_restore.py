@@ -1,0 +1,116 @@
+"""Picking a results run up again from its records after data/ and runs/ are lost
+(o2o_core/evaluation/restore.py, ``tools/results_pipeline.sh restore``), and the records
+keeping a regenerated split's first record."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from results_fixtures import make_run
+
+from o2o_core.data.manifest import data_differences, read_manifest, write_manifest
+from o2o_core.evaluation.records import copy_records, read_report
+from o2o_core.evaluation.restore import check_splits, main, restore_run_files
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _recorded_then_lost(tmp_path: Path) -> tuple[Path, Path, dict]:
+    """A fabricated run, its records, and the run's directories removed; returns (run, records, truth)."""
+    truth = make_run(tmp_path / "run")
+    run, records = tmp_path / "run", tmp_path / "records"
+    copy_records(run / "data", run / "data-eval", run / "runs", records, gzip_above=10_000)
+    assert (records / "eval" / "fitting.json.gz").is_file()     # the gzip'd form is restored too
+    shutil.rmtree(run)
+    return run, records, truth
+
+
+def _regenerate(records: Path, run: Path, task: str, split_root: str, split: str, **change) -> Path:
+    """Write the recorded manifest of a split under ``run`` again, with other timings (and ``change``)."""
+    manifest = read_manifest(records / split_root / task / split)
+    manifest.update(runs=[{"wall_s": 999.0, "trials": manifest["trials"], "source": {"commit": "later"}}],
+                    seconds={"total": 1.0}, **change)
+    write_manifest(run / split_root / task / split, manifest)
+    return run / split_root / task / split
+
+
+def test_the_report_and_ours_log_come_back_and_nothing_is_overwritten(tmp_path):
+    run, records, truth = _recorded_then_lost(tmp_path)
+    written = restore_run_files(records, run / "runs", "fitting")
+    assert written == [run / "runs" / "eval" / "fitting.json", run / "runs" / "fitting-ours" / "log.csv"]
+    assert read_report(written[0]) == truth["reports"]["fitting"]
+    assert written[1].read_bytes() == (records / "runs" / "fitting-ours" / "log.csv").read_bytes()
+    assert not (run / "runs" / "fitting-b-bbox").exists()      # only ours' log: the others train again
+    written[1].write_text("step\n")                            # a newer log is kept
+    assert restore_run_files(records, run / "runs", "fitting") == []
+    assert written[1].read_text() == "step\n"
+
+
+def test_each_regenerated_split_is_compared_with_its_record(tmp_path):
+    run, records, _ = _recorded_then_lost(tmp_path)
+    _regenerate(records, run, "fitting", "data", "train_cat_train_shape")
+    _regenerate(records, run, "fitting", "data", "train_cat_test_shape", trials=100, complete=False)
+    recorded = read_manifest(records / "data-eval" / "fitting" / "test_cat")
+    _regenerate(records, run, "fitting", "data-eval", "test_cat", positives=recorded["positives"] - 1)
+    verdicts = {(use, split): (verdict, ok) for use, split, verdict, ok in
+                check_splits(records, run / "data", run / "data-eval", "fitting")}
+    assert verdicts == {
+        ("training", "train_cat_train_shape"): ("same trials as the record", True),
+        ("validation", "train_cat_test_shape"): ("unfinished: 100 of 300 trials", True),
+        ("evaluation", "train_cat_test_shape"): ("not generated", True),
+        ("evaluation", "test_cat"): ("differs from the record in positives", False)}
+
+
+def test_a_finished_split_with_more_trials_than_its_record_differs(tmp_path):
+    run, records, _ = _recorded_then_lost(tmp_path)
+    recorded = read_manifest(records / "data" / "placement" / "train_cat_train_shape")
+    _regenerate(records, run, "placement", "data", "train_cat_train_shape", trials=recorded["trials"] + 100)
+    (verdict, ok), = [(v, ok) for use, split, v, ok in check_splits(records, run / "data", run / "data-eval",
+                                                                   "placement") if use == "training"]
+    assert not ok and verdict == "differs from the record in trials"
+
+
+def test_records_keep_the_first_record_of_a_regenerated_split(tmp_path):
+    run, records, _ = _recorded_then_lost(tmp_path)
+    record = records / "data" / "fitting" / "train_cat_train_shape" / "manifest.json"
+    before = record.read_bytes()
+    _regenerate(records, run, "fitting", "data", "train_cat_train_shape")
+    assert data_differences(json.loads(before), read_manifest(run / "data" / "fitting" / "train_cat_train_shape")) == []
+    assert copy_records(run / "data", run / "data-eval", run / "runs", records, ["fitting"]) == []
+    assert record.read_bytes() == before                       # the timings of the run that made the results
+    _regenerate(records, run, "fitting", "data", "train_cat_train_shape", positives=1)
+    assert copy_records(run / "data", run / "data-eval", run / "runs", records, ["fitting"]) == [record]
+    assert json.loads(record.read_text())["positives"] == 1
+
+
+def test_the_command_exits_1_when_a_split_differs(tmp_path, capsys):
+    run, records, _ = _recorded_then_lost(tmp_path)
+    args = ["--records", str(records), "--runs", str(run / "runs"), "--data", str(run / "data"),
+            "--eval-data", str(run / "data-eval"), "--check-data", "fitting"]
+    _regenerate(records, run, "fitting", "data", "train_cat_train_shape")
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "restored" in out and "train_cat_train_shape: same trials as the record" in out
+    _regenerate(records, run, "fitting", "data-eval", "test_cat", scenes=1)
+    assert main(args) == 1
+    assert "differs from the record in scenes" in capsys.readouterr().out
+
+
+def test_the_pipeline_stage_restores_and_checks(tmp_path):
+    run, records, _ = _recorded_then_lost(tmp_path)
+    _regenerate(records, run, "fitting", "data", "train_cat_train_shape")
+    env = {**os.environ, "DATA": str(run / "data"), "EVAL_DATA": str(run / "data-eval"), "RUNS": str(run / "runs"),
+           "RECORDS": str(records), "PY": sys.executable}
+    done = subprocess.run(["bash", str(REPO / "tools" / "results_pipeline.sh"), "restore", "fitting"], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (run / "runs" / "eval" / "fitting.json").is_file() and "same trials as the record" in done.stdout
+    _regenerate(records, run, "fitting", "data", "train_cat_train_shape", positives=0)
+    again = subprocess.run(["bash", str(REPO / "tools" / "results_pipeline.sh"), "restore", "fitting"], env=env,
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 1 and "differs from the record in positives" in again.stdout
