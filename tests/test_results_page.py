@@ -1,6 +1,7 @@
 """o2o_core.evaluation.results_page renders docs/RESULTS.md whole from records, weights and a template."""
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -70,7 +71,7 @@ def test_verdict_counts_the_cells_from_the_margins(records, tmp_path):
     page = render(_template(), _sections(records, tmp_path))
     assert f"`ours` has the best AP in **{best} of {len(margins)}** evaluated cells" in page
     assert f"excludes 0 in {resolved} of them" in page
-    assert f"**not met** ({len(margins)} of 8 cells evaluated)" in page
+    assert f"**not met** ({len(margins)} of 8 cells compared)" in page
     for task in STOPS:                                       # the paper-gap rows use the paper's AP
         m = summary["tasks"][task]["evaluation"]["test_cat"]["ours_vs_best_other"]
         ours, paper = 100 * m["ours_ap"], PAPER_AP[task][1]
@@ -253,3 +254,23 @@ def test_the_status_names_the_finished_splits_short_of_their_positives(tmp_path)
     (tmp_path / "records" / "data-eval" / "stacking" / "test_cat" / "manifest.json").write_text(json.dumps(
         {"trials": 20000, "positives": 1000, "scenes": 2000, "complete": True}))
     assert "Finished short" not in _sections(Records.at(tmp_path / "records"), tmp_path)["status"]
+
+
+def test_methods_the_budget_cut_do_not_keep_a_task_incomplete(records, tmp_path):
+    """Placement's report holds b-3branch at another step only: incomplete, unless the run's
+    budget cut b-3branch for placement; the status and the verdict then name the cut."""
+    from o2o_core.evaluation.results_page import complete_tasks, verdict
+
+    summary = build_summary(records, 200, 0)
+    assert complete_tasks(summary) == ["fitting"]
+    cut = {t: () for t in TASK_NAMES} | {"placement": ("b-3branch",)}
+    assert complete_tasks(summary, cut) == ["placement", "fitting"]
+    parts = sections(records, tmp_path / "no-weights", tmp_path, tmp_path, None, task_targets("20000"),
+                     task_targets("1000"), ConvergenceRule(min_steps=500), cut=cut)
+    assert "with all its methods: placement, fitting" in parts["status"]
+    assert "Cut by the budget: placement's b-3branch." in parts["status"]
+    assert re.search(r"b-3branch 600 \(\d+\.\d, cut\)", parts["status"])
+    lone = {t: () for t in TASK_NAMES} | {"fitting": ("b-posnor", "b-bbox", "b-3branch", "ablated")}
+    assert ("fitting has no other method: the budget cut fitting's b-posnor, b-bbox, b-3branch and ablated"
+            in verdict(summary, lone))
+    assert "no other method" not in verdict(summary, cut)

@@ -190,3 +190,49 @@ def test_cap_factor_sets_where_a_split_short_of_its_positives_stops(tmp_path):
     assert ready(CAP_FACTOR_PUSHING="5") == 0 and ready() == 1
     manifest("data-eval", "test_cat", 4200, 40)
     assert ready() == 0
+
+
+def test_the_pipelines_cut_is_the_python_default_and_reaches_train_and_eval():
+    """METHODS_CUT of tools/results_pipeline.sh is run_status' CUT_METHODS, and its
+    methods_other leaves the cut methods out of train-others and eval (METHODS_CUT="" none)."""
+    from o2o_core.evaluation.run_status import CUT_METHODS, cut_methods
+
+    script = (ROOT / "tools" / "results_pipeline.sh").read_text()
+    default = re.search(r'^METHODS_CUT=\$\{METHODS_CUT-"([^"]*)"\}', script, re.M).group(1)
+    assert cut_methods(default) == cut_methods(CUT_METHODS)
+    function = re.search(r"^methods_other\(\) \{.*?^}", script, re.S | re.M).group(0)
+
+    def others(task, cut):
+        return subprocess.run(["bash", "-c", f'set -euo pipefail\n{function}\nmethods_other {task}'],
+                              capture_output=True, text=True, timeout=30, check=True,
+                              env={"PATH": "/usr/bin:/bin", "METHODS_CUT": cut,
+                                   "METHODS_OTHER": "b-posnor b-bbox b-3branch ablated"}).stdout.split()
+    cut = cut_methods(default)
+    for task in ("placement", "fitting", "pushing", "stacking"):
+        assert others(task, default) == [m for m in ("b-posnor", "b-bbox", "b-3branch", "ablated")
+                                         if m not in cut[task]]
+    assert others("pushing", "") == ["b-posnor", "b-bbox", "b-3branch", "ablated"]
+    assert others("fitting", "pushing=b-bbox,fitting=b-posnor+ablated") == ["b-bbox", "b-3branch"]
+
+
+def test_cut_methods_parses_and_refuses_what_it_cannot_mean():
+    from o2o_core.evaluation.run_status import cut_methods
+
+    assert cut_methods("") == {t: () for t in ("placement", "fitting", "pushing", "stacking")}
+    assert cut_methods("pushing=ablated+b-bbox")["pushing"] == ("b-bbox", "ablated")     # METHODS order
+    for bad, message in (("pushing=ours", "never cut"), ("pushing=b-box", "unknown method"),
+                         ("pushing", "bad cut"), ("shelving=b-bbox", "unknown task"), ("pushing=", "none named")):
+        with pytest.raises(ValueError, match=message):
+            cut_methods(bad)
+
+
+def test_a_cut_method_is_listed_as_cut(tmp_path):
+    make_run(tmp_path)
+    runs = {r["method"]: r for r in run_status(_records(tmp_path), "fitting", ConvergenceRule(min_steps=500),
+                                               ("b-bbox",))}
+    assert runs["b-bbox"]["verdict"] == "cut" and runs["b-posnor"]["verdict"] == "after ours"
+    (tmp_path / "runs" / "fitting-b-bbox" / "log.csv").unlink()                  # cut before it trained
+    runs = run_status(_records(tmp_path), "fitting", ConvergenceRule(min_steps=500), ("b-bbox",))
+    assert [r["verdict"] for r in runs if r["method"] == "b-bbox"] == ["cut"]
+    assert main(["fitting", "--data", str(tmp_path / "data"), "--eval-data", str(tmp_path / "data-eval"),
+                 "--runs", str(tmp_path / "runs"), "--min-steps", "500", "--cut", "fitting=b-bbox"]) == 0

@@ -35,7 +35,9 @@
 #   VAL_TRIALS (1200), CAP_FACTOR (3, pushing 7: a split whose positives fall short stops at
 #   this many times its first wave of trials; CAP_FACTOR_<TASK> per task),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
-#   PARALLEL (2 trainings at a time, one thread each), O2O (the o2o command), PY (python),
+#   PARALLEL (2 trainings at a time, one thread each), METHODS_CUT (the methods the budget
+#   cut: "pushing=b-posnor+b-bbox+b-3branch+ablated"; "" for none; neither trained by
+#   train-others nor evaluated), O2O (the o2o command), PY (python),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures),
 #   PAGE (docs/RESULTS.md), WEIGHTS_DIR (o2o_core/weights: where `ship` puts ours).
 # The same recipes as --config files: configs/results/ (configs/README.md; a test keeps them equal).
@@ -55,6 +57,10 @@ PAGE=${PAGE:-docs/RESULTS.md}
 WEIGHTS_DIR=${WEIGHTS_DIR:-o2o_core/weights}     # where `ship` puts ours
 ALL_TASKS="placement stacking fitting pushing"
 METHODS_OTHER=${METHODS_OTHER:-"b-posnor b-bbox b-3branch ablated"}
+# The budget's last cut (o2o_core/evaluation/run_status.py CUT_METHODS; a test keeps them
+# equal): the baselines of fewer tasks.  Pushing's trials are the slowest to simulate and
+# the rarest to succeed, so pushing keeps ours only.
+METHODS_CUT=${METHODS_CUT-"pushing=b-posnor+b-bbox+b-3branch+ablated"}
 POINTS="--points 1024 --object-points 256"    # the small preset's n; objects subsampled to m=128
 VAL_TRIALS=${VAL_TRIALS:-1200}
 MIN_STEPS=${MIN_STEPS:-5000}
@@ -189,10 +195,21 @@ ours_steps() {  # the step ours stopped at
   $PY -m o2o_core.training.convergence "$RUNS/$1-ours/log.csv" --last-step
 }
 
+methods_other() {  # methods_other task: METHODS_OTHER less the methods METHODS_CUT cuts for the task
+  local cut="" entry method out=""
+  for entry in ${METHODS_CUT//,/ }; do
+    if [ "${entry%%=*}" = "$1" ]; then cut="+${entry#*=}+"; fi
+  done
+  for method in $METHODS_OTHER; do
+    case "$cut" in *"+$method+"*) ;; *) out="${out:+$out }$method" ;; esac
+  done
+  echo "$out"
+}
+
 stage_train_others() {  # the other methods, each to ours' step count, PARALLEL at a time
   local steps running=0
   steps=$(ours_steps "$1")
-  for method in $METHODS_OTHER; do
+  for method in $(methods_other "$1"); do
     train_to "$1" "$method" "$steps" 1 &
     running=$((running + 1))
     if [ "$running" -ge "$PARALLEL" ]; then wait -n || echo "a training job failed (see $RUNS/logs)" >&2; running=$((running - 1)); fi
@@ -208,7 +225,7 @@ stage_eval() {  # every method at ours' final step; the shipped model's figures
   local step runs=() reuse=()
   step=$(printf "%07d" "$(ours_steps "$1")")
   mkdir -p "$RUNS/eval"
-  for method in ours $METHODS_OTHER; do
+  for method in ours $(methods_other "$1"); do
     [ -f "$RUNS/$1-$method/checkpoints/step-$step.safetensors" ] && runs+=("$RUNS/$1-$method/checkpoints/step-$step.safetensors")
   done
   [ -f "$RUNS/eval/$1.json" ] && reuse=(--reuse "$RUNS/eval/$1.json" --carry-over "$((10#$step))")
@@ -263,7 +280,7 @@ ship_or_warn() {  # inside `all`: ours not beating the shipped weights must not 
 stage_status() {  # where the run stands: splits against their targets, runs and their verdicts
   $PY -m o2o_core.evaluation.run_status --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
     --train-positives "$(targets train)" --eval-positives "$(targets eval)" \
-    --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS" "$1"
+    --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS" --cut "$METHODS_CUT" "$1"
 }
 
 stage_summary() {
@@ -277,7 +294,7 @@ stage_figures() {
 stage_page() {  # docs/RESULTS.md from docs/RESULTS.template.md, RECORDS and the shipped weights' JSON
   $PY -m o2o_core.evaluation.results_page --records "$RECORDS" --results-dir "$RESULTS_DIR" --out "$PAGE" \
     --train-positives "$(targets train)" --eval-positives "$(targets eval)" \
-    --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS"
+    --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS" --cut "$METHODS_CUT"
 }
 
 stage_tables() {

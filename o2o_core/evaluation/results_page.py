@@ -26,6 +26,9 @@ section built from files, none typed in:
 - ``earlier``: the ``--earlier`` file, kept verbatim until every method is evaluated on
   every task (the earlier run's tables, until this run replaces them all).
 
+"Every method" leaves out the methods the run's budget cut (``--cut``,
+``o2o_core.evaluation.run_status.CUT_METHODS``); the status and the verdict name them.
+
 A section with nothing to show yet (no evaluated task, no logged run, no figure) removes
 its whole heading block, from the heading above the placeholder to the next heading of the
 same or a higher level.  An unknown name is an error.  ``--check`` renders and compares with ``--out`` instead of
@@ -90,8 +93,16 @@ def _cells(summary: dict, key: str):
                 yield task, split, result[key]
 
 
-def verdict(summary: dict) -> str | None:
-    """The margin table and the counts that answer 'does ours have the best AP'."""
+def _describe_cut(cut: dict[str, tuple[str, ...]]) -> str:
+    """``"pushing's b-posnor, b-bbox, b-3branch and ablated"`` (tasks joined by "; ")."""
+    def listed(names):
+        return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+    return "; ".join(f"{task}'s {listed(list(methods))}" for task, methods in cut.items() if methods)
+
+
+def verdict(summary: dict, cut: dict[str, tuple[str, ...]] | None = None) -> str | None:
+    """The margin table and the counts that answer 'does ours have the best AP' (``cut``:
+    methods the budget cut, per task; a task without any other method has no margin)."""
     cells = list(_cells(summary, "ours_vs_best_other"))
     if not cells:
         return None
@@ -105,8 +116,11 @@ def verdict(summary: dict) -> str | None:
     if behind:
         text.append("Another method is ahead with an interval that excludes 0 in: "
                     + ", ".join(f"{t} `{s}` ({m})" for t, s, m in behind) + ".")
+    lone = [t for t in TASK_NAMES if cut and set(METHODS) - set(cut.get(t, ())) == {"ours"}]
     text.append("The goal (the best AP in all 8 cells, every interval excluding 0) is "
-                + ("**met**." if goal else f"**not met** ({len(cells)} of 8 cells evaluated)."))
+                + ("**met**." if goal else f"**not met** ({len(cells)} of 8 cells compared"
+                   + (f"; {' and '.join(lone)} has no other method: the budget cut {_describe_cut(cut)}"
+                      if lone else "") + ")."))
     return "\n".join(text)
 
 
@@ -163,22 +177,25 @@ def shipped(records: Records, weights: Path) -> str:
     return "\n".join(lines) + f"\n\nSize: {size / 2**20:.1f} MiB in all; {count} float32 parameters per task."
 
 
-def complete_tasks(summary: dict) -> list[str]:
-    """Tasks whose evaluation holds every method at the table step on both splits."""
+def complete_tasks(summary: dict, cut: dict[str, tuple[str, ...]] | None = None) -> list[str]:
+    """Tasks whose evaluation holds every method at the table step on both splits (but the
+    methods ``cut`` names for the task)."""
+    cut = cut or {}
     return [t for t in TASK_NAMES
             if len(entry := summary["tasks"].get(t, {}).get("evaluation", {})) == len(EVAL_SPLITS)
-            and all(set(METHODS) <= set(result["methods"]) for result in entry.values())]
+            and all(set(METHODS) - set(cut.get(t, ())) <= set(result["methods"]) for result in entry.values())]
 
 
 def status(records: Records, summary: dict, train_positives: dict[str, int], eval_positives: dict[str, int],
-           rule: ConvergenceRule, earlier_kept: bool = False) -> str:
+           rule: ConvergenceRule, earlier_kept: bool = False, cut: dict[str, tuple[str, ...]] | None = None) -> str:
     """Whether the run is complete, and a table of what is on record per task (targets:
     {task: positives}; ``earlier_kept``: the page ends with the earlier run's tables, and
-    says so)."""
+    says so; ``cut``: methods the budget cut, per task)."""
+    cut = cut or {}
     lines = ["| task | splits on record (trials / positives) | runs on record (step, validation AP %) |",
              "|---|---|---|"]
     evaluated = [t for t in TASK_NAMES if summary["tasks"].get(t, {}).get("evaluation")]
-    complete = complete_tasks(summary)
+    complete = complete_tasks(summary, cut)
     short = []
     for task in TASK_NAMES:
         on_record = [s for s in split_status(records, task, train_positives[task], eval_positives[task])
@@ -189,17 +206,21 @@ def status(records: Records, summary: dict, train_positives: dict[str, int], eva
                   and s["positives"] < s["target_positives"]]
         runs = [f"{r['method']} {r['step']} ({100 * r['val_ap']:.1f}"
                 + (f", {r['verdict']})" if isinstance(r["verdict"], str) else ")")
-                for r in run_status(records, task, rule) if r["step"] is not None]
+                for r in run_status(records, task, rule, cut.get(task, ())) if r["step"] is not None]
         lines.append(f"| {task} | {'; '.join(splits) or 'none yet'} | {'; '.join(runs) or 'none yet'} |")
+    cut_text = _describe_cut(cut)
     if len(complete) == len(TASK_NAMES):
-        head = "**The paper-scale run is complete**: every method is evaluated on every task."
+        head = ("**The paper-scale run is complete**: every method is evaluated on every task"
+                + (f", but those the budget cut: {cut_text} (see [Data](#data))." if cut_text else "."))
     else:
         head = (f"**The paper-scale run is under way**: {len(evaluated)} of {len(TASK_NAMES)} tasks evaluated"
-                + (f" ({', '.join(evaluated)}; with all five methods: {', '.join(complete) or 'none yet'})"
+                + (f" ({', '.join(evaluated)}; with all "
+                   + ("its methods" if cut_text else "five methods") + f": {', '.join(complete) or 'none yet'})"
                    if evaluated else "")
                 + f".  Its targets: {describe_targets(train_positives)} training positives per task, "
                 f"{describe_targets(eval_positives)} per evaluation split, `ours` to convergence ("
                 + rule.describe() + ")."
+                + (f"  Cut by the budget: {cut_text}." if cut_text else "")
                 + ("  Until every method is evaluated on every task, the tables of the earlier, smaller run stay at the end "
                    "of this page ([The earlier, smaller run](#the-earlier-smaller-run-step-500))." if earlier_kept else "")
                 + "  What is on record so far:")
@@ -272,19 +293,20 @@ def evaluation_figures(records: Records, page_dir: Path) -> str | None:
 
 def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path, earlier: Path | None,
              train_positives: dict[str, int], eval_positives: dict[str, int], rule: ConvergenceRule,
-             draws: int = DRAWS, seed: int = SEED) -> dict[str, str | None]:
+             draws: int = DRAWS, seed: int = SEED,
+             cut: dict[str, tuple[str, ...]] | None = None) -> dict[str, str | None]:
     """Every placeholder's Markdown (module docstring); None where there is nothing to show
     yet, which drops the placeholder's heading block from the page."""
     summary = build_summary(records, draws, seed)
     reports = [r for t in TASK_NAMES if (r := records.report(t)) is not None]
     logged = any(records.log(t, m) for t in TASK_NAMES for m in METHODS)
-    keep_earlier = earlier is not None and len(complete_tasks(summary)) < len(TASK_NAMES)
+    keep_earlier = earlier is not None and len(complete_tasks(summary, cut)) < len(TASK_NAMES)
     return {
-        "status": status(records, summary, train_positives, eval_positives, rule, keep_earlier),
+        "status": status(records, summary, train_positives, eval_positives, rule, keep_earlier, cut),
         "comparison": markdown_table(reports, COMPARISON_METHODS).rstrip() if reports else None,
         "ablation": (markdown_table(reports, ABLATION_METHODS).rstrip()
                      if any(r["method"] == "ablated" for report in reports for r in report["runs"]) else None),
-        "verdict": verdict(summary),
+        "verdict": verdict(summary, cut),
         "ablation_margins": (results_tables.ablation_margin_table(summary)
                              if any(_cells(summary, "ours_vs_ablated")) else None),
         "categories": results_tables.category_tables(summary),
@@ -361,11 +383,11 @@ def main(argv=None) -> int:
         if not path.exists():
             p.error(f"no {what} {path}")
     try:
-        train, evaluation, rule = run_arguments(args)
+        train, evaluation, rule, cut = run_arguments(args)
     except ValueError as exc:
         p.error(str(exc))
     parts = sections(Records.at(args.records), args.weights, args.results_dir, args.out.parent,
-                     args.earlier if args.earlier.is_file() else None, train, evaluation, rule)
+                     args.earlier if args.earlier.is_file() else None, train, evaluation, rule, cut=cut)
     try:
         text = render(args.template.read_text(), parts)
     except ValueError as exc:

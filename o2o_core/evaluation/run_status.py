@@ -2,7 +2,7 @@
 
     python -m o2o_core.evaluation.run_status --data data --eval-data data-eval --runs runs \\
         [--train-positives 20000,pushing=10000] [--eval-positives 1000,pushing=500] \\
-        [--min-steps 5000] [--max-steps 40000] TASK...
+        [--min-steps 5000] [--max-steps 40000] [--cut pushing=b-posnor+b-bbox+...] TASK...
 
 ``tools/results_pipeline.sh status [TASK...]`` calls it with the run's own targets.  For each
 task it prints one line per split (trials and positives so far, against the positives the
@@ -15,7 +15,8 @@ run and the trials its positive rate so far needs to reach the target (the trial
 ``tools/results_pipeline.sh`` can stop it earlier); a run's training seconds per step over
 its last logged rows (``wall_s``: validation and checkpoints excluded) and the steps to the
 step it trains to next.  It reads the split manifests and ``log.csv`` files only, so it is
-safe to run beside the run; a split or run not started yet is listed as such.
+safe to run beside the run; a split or run not started yet is listed as such.  A method the
+run's budget cut for a task (``--cut``, default :data:`CUT_METHODS`) is listed as ``cut``.
 """
 
 from __future__ import annotations
@@ -43,6 +44,31 @@ SPLIT_ROLES = (("validation", "train_cat_test_shape"),
 #: budget (its trials are the slowest to simulate and the rarest to succeed).
 TRAIN_TARGETS = "20000,pushing=10000"
 EVAL_TARGETS = "1000,pushing=500"
+#: The methods the results run neither trains to the table step nor evaluates, per task
+#: (``tools/results_pipeline.sh`` METHODS_CUT): the budget's last cut, the baselines of fewer
+#: tasks.  Placement, fitting and stacking keep all five methods; pushing, whose trials are
+#: the slowest to simulate and the rarest to succeed, keeps ours.
+CUT_METHODS = "pushing=b-posnor+b-bbox+b-3branch+ablated"
+
+
+def cut_methods(spec: str) -> dict[str, tuple[str, ...]]:
+    """``"task=m1+m2,task=m3"`` (``""``: none) -> {task: cut methods} for every task (``()``
+    where none is cut); ValueError on an unknown task or method, or on ``ours``, which is never cut."""
+    cut = {t: () for t in TASK_NAMES}
+    for entry in (e.strip() for e in str(spec).split(",") if e.strip()):
+        name, sep, methods = entry.partition("=")
+        if not sep:
+            raise ValueError(f"bad cut {entry!r} (task=method+method...)")
+        task = get_task(name.strip()).name
+        named = tuple(m.strip() for m in methods.split("+") if m.strip())
+        unknown = [m for m in named if m not in METHODS]
+        if unknown or not named:
+            raise ValueError(f"cut {entry!r}: unknown method(s) {', '.join(unknown) or '(none named)'}; "
+                             f"expected some of {', '.join(METHODS[1:])}")
+        if "ours" in named:
+            raise ValueError(f"cut {entry!r}: ours is never cut")
+        cut[task] = tuple(m for m in METHODS if m in named or m in cut[task])
+    return cut
 
 
 def task_targets(spec: str) -> dict[str, int]:
@@ -85,13 +111,15 @@ def add_run_arguments(parser) -> None:
     d = ConvergenceRule()
     parser.add_argument("--min-steps", type=int, default=d.min_steps)
     parser.add_argument("--max-steps", type=int, default=d.max_steps)
+    parser.add_argument("--cut", default=CUT_METHODS, metavar="TASK=M+M[,...]",
+                        help=f"methods the run's budget cut, per task ('' for none; default {CUT_METHODS})")
 
 
-def run_arguments(args) -> tuple[dict[str, int], dict[str, int], ConvergenceRule]:
-    """(training targets, evaluation targets, convergence rule) from :func:`add_run_arguments`'
-    flags; ValueError on a bad target."""
+def run_arguments(args) -> tuple[dict[str, int], dict[str, int], ConvergenceRule, dict[str, tuple[str, ...]]]:
+    """(training targets, evaluation targets, convergence rule, cut methods) from
+    :func:`add_run_arguments`' flags; ValueError on a bad target or cut."""
     return (task_targets(args.train_positives), task_targets(args.eval_positives),
-            ConvergenceRule(min_steps=args.min_steps, max_steps=args.max_steps))
+            ConvergenceRule(min_steps=args.min_steps, max_steps=args.max_steps), cut_methods(args.cut))
 
 
 #: Logged rows (the last ones) whose training wall time gives a run's seconds per step.
@@ -139,7 +167,7 @@ def seconds_per_step(rows: list[dict], recent: int = RECENT_ROWS) -> float | Non
     return (rows[-1]["wall_s"] - rows[0]["wall_s"]) / (rows[-1]["step"] - rows[0]["step"])
 
 
-def run_status(records: Records, task: str, rule: ConvergenceRule) -> list[dict]:
+def run_status(records: Records, task: str, rule: ConvergenceRule, cut=()) -> list[dict]:
     """One dict per method: last validated step, its validation AP and its verdict (all
     None while the run has no validation AP yet), its last logged step, its recent
     ``seconds_per_step`` and the ``hours_left`` to the step it trains to next (None when
@@ -147,7 +175,8 @@ def run_status(records: Records, task: str, rule: ConvergenceRule) -> list[dict]
 
     ``ours``' verdict is the convergence rule's (``converged``, ``max-steps`` or the step it
     trains to next); every other method trains to the step ours stopped at: ``done`` once
-    there, that step while below it, ``"after ours"`` while ours is still training."""
+    there, that step while below it, ``"after ours"`` while ours is still training; a method
+    in ``cut`` (the budget's cut for this task) is ``"cut"``, with or without a log."""
     out = []
     ours_stop = None
     for method in METHODS:                         # ours first: the others' target is its stop
@@ -157,11 +186,13 @@ def run_status(records: Records, task: str, rule: ConvergenceRule) -> list[dict]
         try:
             steps, aps = validation_points(log)
         except (FileNotFoundError, ValueError):
-            out.append(row)
+            out.append({**row, "verdict": "cut"} if method in cut else row)
             continue
         verdict = next_target(steps, aps, rule)
         if method == "ours":
             ours_stop = int(steps[-1]) if isinstance(verdict, str) else None
+        elif method in cut:
+            verdict = "cut"
         else:
             verdict = "after ours" if ours_stop is None else ("done" if steps[-1] >= ours_stop else ours_stop)
         rows = records.log(task, method)
@@ -193,7 +224,7 @@ def render(task: str, splits: list[dict], runs: list[dict]) -> str:
     for r in runs:
         name = f"  train      {r['method']:<21}"
         if r["step"] is None:
-            lines.append(f"{name} not started")
+            lines.append(f"{name} {'cut by the budget' if r['verdict'] == 'cut' else 'not started'}")
             continue
         verdict = r["verdict"] if isinstance(r["verdict"], str) else f"next: step {r['verdict']}"
         pace = (f" (at step {r['logged_step']}, {r['seconds_per_step']:.2f} s/step, ~{r['hours_left']:.1f} h)"
@@ -213,14 +244,14 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     try:
         tasks = [get_task(t).name for t in args.tasks]
-        train, evaluation, rule = run_arguments(args)
+        train, evaluation, rule, cut = run_arguments(args)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     records = Records(Path(args.data), Path(args.eval_data), Path(args.runs), Path(args.runs) / "eval")
     for task in tasks:
         print(render(task, split_status(records, task, train[task], evaluation[task]),
-                     run_status(records, task, rule)))
+                     run_status(records, task, rule, cut[task])))
     return 0
 
 
