@@ -114,3 +114,39 @@ def test_the_pipeline_stage_restores_and_checks(tmp_path):
     again = subprocess.run(["bash", str(REPO / "tools" / "results_pipeline.sh"), "restore", "fitting"], env=env,
                            capture_output=True, text=True, timeout=300)
     assert again.returncode == 1 and "differs from the record in positives" in again.stdout
+
+
+def test_the_eval_stage_keeps_a_method_whose_checkpoint_is_gone(tmp_path):
+    """The user's path after a loss: `eval` scores the runs it finds and carries the report's
+    other methods at the table step over; with no checkpoint left it changes nothing."""
+    from tiny_runs import tiny, write_splits
+
+    from o2o_core import cli
+
+    data, runs = tmp_path / "data", tmp_path / "runs"
+    write_splits(data, "placement", scans=3, trials_per_scan=8, n=256, m=48)
+    for method, seed in (("ours", 1), ("b-bbox", 2)):
+        assert cli.main(["train", "--task", "placement", "--method", method, "--data", str(data), "--out",
+                         str(runs / f"placement-{method}"), "--steps", "2", "--seed", str(seed),
+                         "--checkpoint-every", "2", "--val-every", "2", *tiny()]) == 0
+    env = {**os.environ, "RUNS": str(runs), "DATA": str(data), "EVAL_DATA": str(data), "PY": sys.executable,
+           "O2O": f"{sys.executable} -m o2o_core.cli", "METHODS_OTHER": "b-bbox", "METHODS_CUT": ""}
+
+    def pipeline_eval():
+        done = subprocess.run(["bash", str(REPO / "tools" / "results_pipeline.sh"), "eval", "placement"],
+                              capture_output=True, text=True, env=env, timeout=600)
+        assert done.returncode == 0, done.stderr
+        return done, json.loads((runs / "eval" / "placement.json").read_text())
+
+    _, first = pipeline_eval()
+    assert [r["method"] for r in first["runs"]] == ["ours", "b-bbox"]
+    shutil.rmtree(runs / "placement-b-bbox" / "checkpoints")
+    done, second = pipeline_eval()
+    ours, bbox = second["runs"]
+    assert "carried over" in done.stderr and bbox["carried_over"] is True and "carried_over" not in ours
+    assert bbox["per_trial"] == first["runs"][1]["per_trial"]
+    assert json.dumps(bbox["metrics"]) == json.dumps(first["runs"][1]["metrics"])
+    shutil.rmtree(runs / "placement-ours" / "checkpoints")
+    before = (runs / "eval" / "placement.json").read_bytes()
+    done, _ = pipeline_eval()
+    assert "nothing to evaluate" in done.stderr and (runs / "eval" / "placement.json").read_bytes() == before
