@@ -211,7 +211,7 @@ def status(records: Records, summary: dict, train_positives: dict[str, int], eva
     cut_text = _describe_cut(cut)
     if len(complete) == len(TASK_NAMES):
         head = ("**The paper-scale run is complete**: every method is evaluated on every task"
-                + (f", but those the budget cut: {cut_text} (see [Data](#data))." if cut_text else "."))
+                + (f", but those the budget cut: {cut_text}." if cut_text else "."))
     else:
         head = (f"**The paper-scale run is under way**: {len(evaluated)} of {len(TASK_NAMES)} tasks evaluated"
                 + (f" ({', '.join(evaluated)}; with all "
