@@ -150,3 +150,45 @@ def test_the_eval_stage_keeps_a_method_whose_checkpoint_is_gone(tmp_path):
     before = (runs / "eval" / "placement.json").read_bytes()
     done, _ = pipeline_eval()
     assert "nothing to evaluate" in done.stderr and (runs / "eval" / "placement.json").read_bytes() == before
+
+
+def _retrained(records: Path, run: Path, task: str, method: str, rows: int | None = None, **change) -> Path:
+    """The recorded log.csv of a run written under ``run`` again, with other timings, its first
+    ``rows`` rows, and ``change`` = {column: (step, value)}."""
+    import csv
+
+    with open(records / "runs" / f"{task}-{method}" / "log.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    table = table[:rows]
+    for row in table:
+        row["wall_s"], row["samples_per_s"] = "1.5", "99"
+        for column, (step, value) in change.items():
+            if int(row["step"]) == step:
+                row[column] = value
+    path = run / "runs" / f"{task}-{method}" / "log.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(table[0]))
+        writer.writeheader()
+        writer.writerows(table)
+    return path
+
+
+def test_runs_trained_again_are_compared_with_their_records_but_for_timings(tmp_path, capsys):
+    run, records, _ = _recorded_then_lost(tmp_path)
+    restore_run_files(records, run / "runs", "fitting")           # ours' log comes back as it was
+    _retrained(records, run, "fitting", "b-bbox")
+    _retrained(records, run, "fitting", "b-3branch", rows=6)
+    _retrained(records, run, "fitting", "ablated", loss=(150, "0.123"))
+    from o2o_core.evaluation.restore import check_runs
+
+    verdicts = {m: (v, ok) for m, v, ok in check_runs(records, run / "runs", "fitting")}
+    assert verdicts == {"ours": ("same as the record to step 950", True),
+                        "b-bbox": ("same as the record to step 900", True),
+                        "b-3branch": ("unfinished: same as the record to step 300 of 900", True),
+                        "ablated": ("differs from the record at step 150 in loss", False)}
+    args = ["--records", str(records), "--runs", str(run / "runs"), "--check-runs", "fitting"]
+    assert main(args) == 1
+    assert "differs from the record at step 150 in loss" in capsys.readouterr().out
+    _retrained(records, run, "fitting", "ablated")
+    assert main(args) == 0

@@ -14,7 +14,7 @@
 #        `run` generates data and trains at once (each task's `ours` starts once its data is
 #        ready) and leaves shipping to `ship TASK`.  `restore TASK` picks a run up again after
 #        its data/ and runs/ were lost: it puts the task's evaluation report and ours' log.csv
-#        back from RECORDS and compares the splits generated since with their records
+#        back from RECORDS and compares the splits generated and runs trained since with their records
 #        (o2o_core/evaluation/restore.py; docs/RESULTS.md, "Commands").
 # TASKs default to all four, in the order the run does them.
 #
@@ -259,9 +259,10 @@ stage_ship() {  # ours at its final step -> $WEIGHTS_DIR, only where it beats th
 }
 
 stage_restore() {  # after data/ and runs/ were lost: RECORDS' report and ours' log.csv back into RUNS
-  # (nothing that exists is overwritten); then every split generated since against its record
+  # (nothing that exists is overwritten); then every split generated and every run trained
+  # since against its record (rerun it after train-others to check the runs trained again)
   $PY -m o2o_core.evaluation.restore --records "$RECORDS" --runs "$RUNS" --data "$DATA" \
-    --eval-data "$EVAL_DATA" --check-data "$1"
+    --eval-data "$EVAL_DATA" --check-data --check-runs "$1"
 }
 
 stage_records() {  # the task's small files -> RECORDS (idempotent)

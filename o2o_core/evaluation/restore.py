@@ -1,7 +1,7 @@
 """Picking a results run up again from its committed records after ``data/`` and ``runs/`` are lost.
 
     python -m o2o_core.evaluation.restore [--records docs/results/records] [--runs runs]
-        [--data data] [--eval-data data-eval] [--check-data] TASK...
+        [--data data] [--eval-data data-eval] [--check-data] [--check-runs] TASK...
 
 The records (o2o_core/evaluation/records.py) hold no shards and no weights.  Generation and
 training are deterministic, so the same commands make the same splits and runs again
@@ -17,6 +17,10 @@ Nothing that exists is overwritten.  ``--check-data`` compares every split of th
 exists under DATA / EVAL_DATA with its record (``o2o_core.data.manifest.data_differences``:
 the trials, labels' counts, categories, shards and seeds; not the timings) and exits 1 when
 one differs: a split that does not match its record cannot stand in for it.
+``--check-runs`` does the same for the runs trained again: every logged row of a run's
+``log.csv`` (loss, accuracy, learning rate, validation metrics; not ``wall_s`` or
+``samples_per_s``) must equal its record's row of the same step, which holds when training
+is bit-reproducible (same data, seed, threads, torch and CPU kind).
 """
 
 from __future__ import annotations
@@ -28,7 +32,12 @@ from pathlib import Path
 from o2o_core.data.manifest import data_differences, read_manifest
 from o2o_core.data.schema import split_dir
 from o2o_core.evaluation.records import Records, read_report, report_path
+from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
+from o2o_core.training.logger import read_log
+
+#: log.csv columns that time a run rather than describe what it learned.
+TIMING_COLUMNS = ("wall_s", "samples_per_s")
 
 
 def restore_run_files(records: Path, runs: Path, task: str) -> list[Path]:
@@ -76,6 +85,35 @@ def check_splits(records: Path, data: Path, eval_data: Path, task: str) -> list[
     return out
 
 
+def check_runs(records: Path, runs: Path, task: str) -> list[tuple[str, str, bool]]:
+    """``(method, verdict, ok)`` of every method of ``task`` with a log.csv both on record and
+    under ``runs``.  Verdicts: ``same as the record to step N``; ``unfinished: same as the
+    record to step N of M`` (ok); ``differs from the record at step S in COLUMNS`` (not ok);
+    a run logged past its record is compared on the steps they share."""
+    out = []
+    for method in METHODS:
+        recorded_path = Path(records) / "runs" / f"{task}-{method}" / "log.csv"
+        now_path = Path(runs) / f"{task}-{method}" / "log.csv"
+        if not (recorded_path.is_file() and now_path.is_file()):
+            continue
+        recorded = {int(r["step"]): r for r in read_log(recorded_path)}
+        now = {int(r["step"]): r for r in read_log(now_path)}
+        differ = None
+        for step in sorted(set(recorded) & set(now)):
+            columns = [c for c in recorded[step] if c not in TIMING_COLUMNS and recorded[step][c] != now[step].get(c)]
+            if columns:
+                differ = (step, columns)
+                break
+        last_recorded, last_now = max(recorded, default=0), max(now, default=0)
+        if differ:
+            out.append((method, f"differs from the record at step {differ[0]} in {', '.join(differ[1])}", False))
+        elif last_now < last_recorded:
+            out.append((method, f"unfinished: same as the record to step {last_now} of {last_recorded}", True))
+        else:
+            out.append((method, f"same as the record to step {last_recorded}", True))
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m o2o_core.evaluation.restore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -86,6 +124,8 @@ def main(argv=None) -> int:
     parser.add_argument("--eval-data", type=Path, default=Path("data-eval"), help="evaluation splits")
     parser.add_argument("--check-data", action="store_true",
                         help="compare the splits that exist with their records; exit 1 if one differs")
+    parser.add_argument("--check-runs", action="store_true",
+                        help="compare the runs' log.csv with their records; exit 1 if one differs")
     args = parser.parse_args(argv)
     if not args.records.is_dir():
         parser.error(f"no records directory at {args.records}")
@@ -97,6 +137,10 @@ def main(argv=None) -> int:
             for use, split, verdict, fine in check_splits(args.records, args.data, args.eval_data, task):
                 root = args.eval_data if use == "evaluation" else args.data
                 print(f"{task} {use} split {split_dir(root, task, split)}: {verdict}")
+                ok = ok and fine
+        if args.check_runs:
+            for method, verdict, fine in check_runs(args.records, args.runs, task):
+                print(f"{task} run {args.runs / f'{task}-{method}'}: {verdict}")
                 ok = ok and fine
     return 0 if ok else 1
 
