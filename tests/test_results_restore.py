@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from results_fixtures import make_run
 
 from o2o_core.data.manifest import data_differences, read_manifest, write_manifest
@@ -192,3 +193,26 @@ def test_runs_trained_again_are_compared_with_their_records_but_for_timings(tmp_
     assert "differs from the record at step 150 in loss" in capsys.readouterr().out
     _retrained(records, run, "fitting", "ablated")
     assert main(args) == 0
+
+
+def test_the_methods_to_train_again_are_those_the_report_lacks_at_the_table_step(tmp_path, capsys):
+    from o2o_core.evaluation.restore import methods_to_train
+
+    run, records, truth = _recorded_then_lost(tmp_path)
+    others = ["b-posnor", "b-bbox", "b-3branch", "ablated"]
+    with pytest.raises(ValueError, match="table step is unknown"):      # no ours log yet
+        methods_to_train(run / "runs", "placement", others)
+    restore_run_files(records, run / "runs", "placement")
+    restore_run_files(records, run / "runs", "fitting")
+    # placement's report holds b-3branch at another step only; fitting's holds all five at 900
+    assert methods_to_train(run / "runs", "placement", others) == ["b-3branch"]
+    assert methods_to_train(run / "runs", "fitting", others) == []
+    report = run / "runs" / "eval" / "fitting.json"
+    kept = json.loads(report.read_text())
+    kept["runs"] = [r for r in kept["runs"] if r["method"] not in ("b-bbox", "ablated")]
+    report.write_text(json.dumps(kept))
+    assert methods_to_train(run / "runs", "fitting", others) == ["b-bbox", "ablated"]
+    assert main(["--runs", str(run / "runs"), "--to-train", "b-posnor b-bbox", "fitting"]) == 0
+    assert capsys.readouterr().out == "b-bbox\n"
+    report.unlink()                                              # no report: everything trains
+    assert methods_to_train(run / "runs", "fitting", others) == others

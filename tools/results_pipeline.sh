@@ -8,14 +8,17 @@
 #
 # STAGE: data (val + eval + train splits) | data-val | data-eval | data-train | data-ready |
 #        train-ours | train-others | eval | ship | records | status | tables | summary |
-#        figures | page | run | restore | all (default).  `status` prints where the run stands and
+#        figures | page | run | restore | rebuild | all (default).  `status` prints where the run stands and
 #        changes nothing (o2o_core/evaluation/run_status.py).  `data-ready TASK` exits 0 when
 #        every split of TASK is finished.  `all` does everything one stage after the other;
 #        `run` generates data and trains at once (each task's `ours` starts once its data is
 #        ready) and leaves shipping to `ship TASK`.  `restore TASK` picks a run up again after
 #        its data/ and runs/ were lost: it puts the task's evaluation report and ours' log.csv
 #        back from RECORDS and compares the splits generated and runs trained since with their records
-#        (o2o_core/evaluation/restore.py; docs/RESULTS.md, "Commands").
+#        (o2o_core/evaluation/restore.py; docs/RESULTS.md, "Commands").  `rebuild TASK` does
+#        the whole way back: the splits again, `restore`, the other methods the restored
+#        report lacks at the table step trained again, `restore` once more (the runs against
+#        their records), `eval` and `records`.
 # TASKs default to all four, in the order the run does them.
 #
 # `records` copies the run's small files of each TASK (split manifests, log.csv and
@@ -265,6 +268,18 @@ stage_restore() {  # after data/ and runs/ were lost: RECORDS' report and ours' 
     --eval-data "$EVAL_DATA" --check-data --check-runs "$1"
 }
 
+stage_rebuild() {  # after data/ and runs/ were lost: back to where RECORDS stand, then on
+  local missing
+  stage_data "$1"
+  stage_restore "$1" || { echo "a split of $1 differs from its record: not training on it" >&2; return 1; }
+  missing=$($PY -m o2o_core.evaluation.restore --runs "$RUNS" --to-train "$(methods_other "$1")" "$1")
+  echo "[$(date -u +%H:%M:%S)] $1: to train again: ${missing:-none}"
+  METHODS_OTHER="$missing" stage_train_others "$1"
+  stage_restore "$1" || echo "warning: a run of $1 trained again differs from its record (above)" >&2
+  stage_eval "$1"
+  stage_records "$1"
+}
+
 stage_records() {  # the task's small files -> RECORDS (idempotent)
   $PY -m o2o_core.evaluation.records --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
     --out "$RECORDS" "$1"
@@ -338,7 +353,7 @@ stage="${1:-all}"
 shift || true
 tasks="${*:-$ALL_TASKS}"
 case "$stage" in
-  data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|ship|records|status|restore)
+  data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|ship|records|status|restore|rebuild)
     fn="stage_${stage//-/_}"
     for task in $tasks; do "$fn" "$task"; done ;;
   tables|summary|figures|page|run) "stage_$stage" ;;
@@ -350,5 +365,5 @@ case "$stage" in
     for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
     for task in $tasks; do stage_records "$task"; done
     stage_tables ;;
-  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|data-ready|restore|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
+  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|data-ready|restore|rebuild|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
 esac

@@ -1,7 +1,8 @@
 """Picking a results run up again from its committed records after ``data/`` and ``runs/`` are lost.
 
     python -m o2o_core.evaluation.restore [--records docs/results/records] [--runs runs]
-        [--data data] [--eval-data data-eval] [--check-data] [--check-runs] TASK...
+        [--data data] [--eval-data data-eval] [--check-data] [--check-runs]
+        [--to-train "b-posnor b-bbox ..."] TASK...
 
 The records (o2o_core/evaluation/records.py) hold no shards and no weights.  Generation and
 training are deterministic, so the same commands make the same splits and runs again
@@ -20,7 +21,9 @@ one differs: a split that does not match its record cannot stand in for it.
 ``--check-runs`` does the same for the runs trained again: every logged row of a run's
 ``log.csv`` (loss, accuracy, learning rate, validation metrics; not ``wall_s`` or
 ``samples_per_s``) must equal its record's row of the same step, which holds when training
-is bit-reproducible (same data, seed, threads, torch and CPU kind).
+is bit-reproducible (same data, seed, threads, torch and CPU kind).  ``--to-train METHODS``
+prints which of METHODS the task's report (under RUNS) does not hold at the table step:
+the ones to train again (``tools/results_pipeline.sh rebuild``).
 """
 
 from __future__ import annotations
@@ -114,6 +117,20 @@ def check_runs(records: Path, runs: Path, task: str) -> list[tuple[str, str, boo
     return out
 
 
+def methods_to_train(runs: Path, task: str, methods) -> list[str]:
+    """The ``methods`` that ``RUNS/eval/<task>.json`` holds no entry of at the table step
+    (ours' last validated step in ``RUNS/<task>-ours/log.csv``); all of them without a report.
+    ValueError without ours' log: the table step is unknown."""
+    runs = Path(runs)
+    records = Records(runs, None, runs, runs / "eval")
+    step = records.table_step(task)
+    if step is None:
+        raise ValueError(f"no validated step in {runs / f'{task}-ours' / 'log.csv'}: the table step is unknown")
+    report = records.report(task) or {"runs": []}
+    held = {entry.get("method") for entry in report["runs"] if entry.get("step") == step}
+    return [m for m in methods if m not in held]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m o2o_core.evaluation.restore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -126,7 +143,16 @@ def main(argv=None) -> int:
                         help="compare the splits that exist with their records; exit 1 if one differs")
     parser.add_argument("--check-runs", action="store_true",
                         help="compare the runs' log.csv with their records; exit 1 if one differs")
+    parser.add_argument("--to-train", metavar="METHODS",
+                        help="print (only) which of these space-separated methods the report lacks at the table step")
     args = parser.parse_args(argv)
+    if args.to_train is not None:
+        try:
+            for task in args.tasks:
+                print(" ".join(methods_to_train(args.runs, task, args.to_train.split())))
+        except ValueError as exc:
+            parser.error(str(exc))
+        return 0
     if not args.records.is_dir():
         parser.error(f"no records directory at {args.records}")
     ok = True
