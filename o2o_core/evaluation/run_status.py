@@ -2,7 +2,7 @@
 
     python -m o2o_core.evaluation.run_status --data data --eval-data data-eval --runs runs \\
         [--train-positives 20000,pushing=10000] [--eval-positives 1000,pushing=500] \\
-        [--min-steps 5000] [--max-steps 40000] [--cut pushing=b-posnor+b-bbox+...] TASK...
+        [--min-steps 5000] [--max-steps 40000] [--cut TASK=METHOD+METHOD...] TASK...
 
 ``tools/results_pipeline.sh status [TASK...]`` calls it with the run's own targets.  For each
 task it prints one line per split (trials and positives so far, against the positives the
@@ -46,9 +46,8 @@ TRAIN_TARGETS = "20000,pushing=10000"
 EVAL_TARGETS = "1000,pushing=500"
 #: The methods the results run neither trains to the table step nor evaluates, per task
 #: (``tools/results_pipeline.sh`` METHODS_CUT): the budget's last cut, the baselines of fewer
-#: tasks.  Placement, fitting and stacking keep all five methods; pushing, whose trials are
-#: the slowest to simulate and the rarest to succeed, keeps ours.
-CUT_METHODS = "pushing=b-posnor+b-bbox+b-3branch+ablated"
+#: tasks (e.g. ``"pushing=b-posnor+b-bbox+b-3branch+ablated"``).  None so far.
+CUT_METHODS = ""
 
 
 def cut_methods(spec: str) -> dict[str, tuple[str, ...]]:
@@ -112,7 +111,7 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--min-steps", type=int, default=d.min_steps)
     parser.add_argument("--max-steps", type=int, default=d.max_steps)
     parser.add_argument("--cut", default=CUT_METHODS, metavar="TASK=M+M[,...]",
-                        help=f"methods the run's budget cut, per task ('' for none; default {CUT_METHODS})")
+                        help=f"methods the run's budget cut, per task ('' for none; default {CUT_METHODS!r})")
 
 
 def run_arguments(args) -> tuple[dict[str, int], dict[str, int], ConvergenceRule, dict[str, tuple[str, ...]]]:
