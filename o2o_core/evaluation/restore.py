@@ -9,7 +9,7 @@ training are deterministic, so the same commands make the same splits and runs a
 (docs/RESULTS.md, "Commands"); two things need not be made again, and this puts them back:
 
 - the task's evaluation report, as ``RUNS/eval/<task>.json``: ``o2o eval --reuse`` it with
-  ``--carry-over`` and the methods whose checkpoints are gone keep their scores, once the
+  ``--carry-over STEP`` and the methods whose checkpoints are gone keep their scores, once the
   regenerated evaluation splits are found to hold the same trials with the same labels;
 - ours' ``log.csv``, as ``RUNS/<task>-ours/log.csv``: it fixes the step budget of the other
   methods (ours' last validated step) without training ours again.
