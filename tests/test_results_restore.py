@@ -67,6 +67,19 @@ def test_each_regenerated_split_is_compared_with_its_record(tmp_path):
         ("evaluation", "test_cat"): ("differs from the record in positives", False)}
 
 
+def test_a_part_is_a_part_only_with_the_records_shards_seeds_and_config():
+    from o2o_core.data.manifest import part_of
+
+    record = {"trials": 300, "config": {"seed": 0}, "shards": ["a.h5", "b.h5"],
+              "seeds": {"seed": 0, "shards": {"a.h5": 1, "b.h5": 2}}}
+    part = {"trials": 100, "config": {"seed": 0}, "shards": ["a.h5"], "seeds": {"seed": 0, "shards": {"a.h5": 1}}}
+    assert part_of(record, part)
+    assert not part_of(record, {**part, "trials": 300})                          # not fewer trials
+    assert not part_of(record, {**part, "config": {"seed": 1}})
+    assert not part_of(record, {**part, "shards": ["c.h5"], "seeds": {"shards": {"c.h5": 1}}})
+    assert not part_of(record, {**part, "seeds": {"seed": 0, "shards": {"a.h5": 7}}})
+
+
 def test_a_finished_split_with_more_trials_than_its_record_differs(tmp_path):
     run, records, _ = _recorded_then_lost(tmp_path)
     recorded = read_manifest(records / "data" / "placement" / "train_cat_train_shape")
@@ -84,6 +97,9 @@ def test_records_keep_the_first_record_of_a_regenerated_split(tmp_path):
     assert data_differences(json.loads(before), read_manifest(run / "data" / "fitting" / "train_cat_train_shape")) == []
     assert copy_records(run / "data", run / "data-eval", run / "runs", records, ["fitting"]) == []
     assert record.read_bytes() == before                       # the timings of the run that made the results
+    # while the split is being made again (fewer trials, its shards among the record's): kept
+    _regenerate(records, run, "fitting", "data", "train_cat_train_shape", trials=10, complete=False)
+    assert copy_records(run / "data", run / "data-eval", run / "runs", records, ["fitting"]) == []
     _regenerate(records, run, "fitting", "data", "train_cat_train_shape", positives=1)
     assert copy_records(run / "data", run / "data-eval", run / "runs", records, ["fitting"]) == [record]
     assert json.loads(record.read_text())["positives"] == 1

@@ -83,3 +83,15 @@ def data_differences(recorded: dict, now: dict) -> list[str]:
     the same trials (a split regenerated with the same command and seed: generation is
     deterministic, so only the timings may differ)."""
     return [key for key in DATA_KEYS if recorded.get(key) != now.get(key)]
+
+
+def part_of(recorded: dict, now: dict) -> bool:
+    """``now`` holds a part of ``recorded``'s trials: the same generation config, fewer
+    trials, and every shard of ``now`` is one of ``recorded``'s with the same seed (a split
+    being made again, shard by shard, from the same command)."""
+    shards = set(now.get("shards") or ())
+    seeds_then = (recorded.get("seeds") or {}).get("shards") or {}
+    seeds_now = (now.get("seeds") or {}).get("shards") or {}
+    return (now.get("config") == recorded.get("config") and now.get("trials", 0) < recorded.get("trials", 0)
+            and shards <= set(recorded.get("shards") or ())
+            and all(seeds_now.get(s) == seeds_then.get(s) for s in shards))

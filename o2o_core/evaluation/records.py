@@ -22,8 +22,9 @@ everything large (shards, weights, optimiser state, TensorBoard files)::
 The copy is idempotent: a file is written only when its content changed, and a report
 that switches between plain and gzip'd form leaves no stale twin behind.  A split's record
 stays as it is when the split on disk holds the same trials
-(``o2o_core.data.manifest.data_differences``): a split regenerated after its data were lost
-differs only in its timings, and the record keeps those of the run that made the results.  :class:`Records`
+(``o2o_core.data.manifest.data_differences``) or a part of them (``part_of``): a split
+regenerated after its data were lost differs only in its timings, and the record keeps
+those of the run that made the results, also while the split is being made again.  :class:`Records`
 reads either such a directory or the run's directories themselves.
 """
 
@@ -36,7 +37,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from o2o_core.data.manifest import data_differences
+from o2o_core.data.manifest import data_differences, part_of
 from o2o_core.data.schema import MANIFEST_NAME, split_dir
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.methods import METHODS
@@ -184,10 +185,13 @@ def _copy(src: Path, dest: Path) -> bool:
     return True
 
 
-def _same_split_on_record(manifest: Path, record: Path) -> bool:
-    """``record`` exists and describes the same trials as ``manifest`` (timings aside)."""
-    return record.is_file() and not data_differences(json.loads(record.read_text()),
-                                                     json.loads(manifest.read_text()))
+def _record_stands(manifest: Path, record: Path) -> bool:
+    """``record`` exists and ``manifest`` describes its trials again (timings aside) or a part
+    of them being made again: the record is kept."""
+    if not record.is_file():
+        return False
+    recorded, now = json.loads(record.read_text()), json.loads(manifest.read_text())
+    return not data_differences(recorded, now) or part_of(recorded, now)
 
 
 def portable_report(report, root: Path | None = None):
@@ -248,7 +252,7 @@ def copy_records(data: Path, eval_data: Path, runs: Path, out: Path, tasks=TASK_
             for split in splits:
                 src = split_dir(src_root, task, split) / MANIFEST_NAME
                 dest = split_dir(dest_root, task, split) / MANIFEST_NAME
-                if src.is_file() and not _same_split_on_record(src, dest) and _copy(src, dest):
+                if src.is_file() and not _record_stands(src, dest) and _copy(src, dest):
                     changed.append(dest)
         for method in METHODS:
             for name in RUN_FILES:

@@ -32,7 +32,7 @@ import argparse
 import json
 from pathlib import Path
 
-from o2o_core.data.manifest import data_differences, read_manifest
+from o2o_core.data.manifest import data_differences, part_of, read_manifest
 from o2o_core.data.schema import split_dir
 from o2o_core.evaluation.records import Records, read_report, report_path
 from o2o_core.methods import METHODS
@@ -67,8 +67,8 @@ def check_splits(records: Path, data: Path, eval_data: Path, task: str) -> list[
     """``(use, split, verdict, ok)`` of every recorded split of ``task``.
 
     ``use``: training / validation / evaluation.  Verdicts: ``same trials as the record``;
-    ``not generated``; ``unfinished: N of M trials`` (a split still growing towards its
-    record; ok); ``differs from the record in KEYS`` (not ok).
+    ``not generated``; ``unfinished: N of M trials`` (a part of the record made again:
+    ``o2o_core.data.manifest.part_of``; ok); ``differs from the record in KEYS`` (not ok).
     """
     roots = {"training": Path(data), "validation": Path(data), "evaluation": Path(eval_data)}
     out = []
@@ -78,10 +78,9 @@ def check_splits(records: Path, data: Path, eval_data: Path, task: str) -> list[
             out.append((use, split, "not generated", True))
             continue
         differences = data_differences(recorded, now)
-        growing = not now.get("complete", True) or now.get("trials", 0) < recorded.get("trials", 0)
         if not differences:
             out.append((use, split, "same trials as the record", True))
-        elif growing and now.get("trials", 0) <= recorded.get("trials", 0):
+        elif part_of(recorded, now):
             out.append((use, split, f"unfinished: {now.get('trials', 0)} of {recorded.get('trials')} trials", True))
         else:
             out.append((use, split, f"differs from the record in {', '.join(differences)}", False))
