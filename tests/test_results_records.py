@@ -201,3 +201,24 @@ def test_the_stored_report_names_its_checkpoints_and_splits_relative_to_the_chec
     assert stored["elsewhere"] == "/opt/other/place"
     assert {k: v for k, v in stored.items() if k not in ("runs", "elsewhere")} == \
         {k: v for k, v in report.items() if k not in ("runs", "elsewhere")}
+
+
+def test_editing_the_pipeline_while_a_stage_runs_does_not_change_what_it_runs_next(tmp_path):
+    """bash reads a script as it goes: a line added while a long stage runs would run after
+    it, unless the whole dispatch was read before the stage started."""
+    import time
+
+    (tmp_path / "tools").mkdir()
+    script = tmp_path / "tools" / "results_pipeline.sh"
+    script.write_text(PIPELINE.read_text())
+    slow = tmp_path / "slow-python"
+    slow.write_text("#!/bin/sh\nsleep 3\n")
+    slow.chmod(0o755)
+    job = subprocess.Popen(["bash", str(script), "status", "placement"], env={**os.environ, "PY": str(slow)},
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1)
+    with open(script, "a") as fh:                     # an edit while `status` runs
+        fh.write("echo INJECTED-LINE\n")
+    out, err = job.communicate(timeout=60)
+    assert job.returncode == 0, err
+    assert "INJECTED-LINE" not in out + err

@@ -348,21 +348,27 @@ stage_run() {  # data and training at once (tasks in order): the data of every t
   stage_tables
 }
 
-stage="${1:-all}"
-shift || true
-tasks="${*:-$ALL_TASKS}"
-case "$stage" in
-  data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|ship|records|status|restore|rebuild)
-    fn="stage_${stage//-/_}"
-    for task in $tasks; do "$fn" "$task"; done ;;
-  tables|summary|figures|page|run) "stage_$stage" ;;
-  all)
-    # users gain even if the run is cut short: each task's data and `ours` first; the
-    # records follow each step, so that what is finished can be committed at once
-    for task in $tasks; do stage_data "$task"; records_or_warn "$task"; done
-    for task in $tasks; do stage_train_ours "$task"; stage_eval "$task"; records_or_warn "$task"; ship_or_warn "$task"; done
-    for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
-    for task in $tasks; do stage_records "$task"; done
-    stage_tables ;;
-  *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|data-ready|restore|rebuild|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
-esac
+main() {  # the whole dispatch in one function, called on the script's last line: bash has
+  # then read every line before a stage starts, so editing this file while a long stage runs
+  # cannot change what the running one does next
+  local stage="${1:-all}" fn
+  shift || true
+  tasks="${*:-$ALL_TASKS}"
+  case "$stage" in
+    data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|ship|records|status|restore|rebuild)
+      fn="stage_${stage//-/_}"
+      for task in $tasks; do "$fn" "$task"; done ;;
+    tables|summary|figures|page|run) "stage_$stage" ;;
+    all)
+      # users gain even if the run is cut short: each task's data and `ours` first; the
+      # records follow each step, so that what is finished can be committed at once
+      for task in $tasks; do stage_data "$task"; records_or_warn "$task"; done
+      for task in $tasks; do stage_train_ours "$task"; stage_eval "$task"; records_or_warn "$task"; ship_or_warn "$task"; done
+      for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
+      for task in $tasks; do stage_records "$task"; done
+      stage_tables ;;
+    *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|data-ready|restore|rebuild|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
+  esac
+}
+
+main "$@"; exit $?
