@@ -112,7 +112,7 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     from o2o_core.data import TrialDataset
     from o2o_core.data.splits import EVAL_SPLITS, split_path
     from o2o_core.evaluation.by_category import stack_offset_bands
-    from o2o_core.evaluation.reuse import carried_over, find_reusable
+    from o2o_core.evaluation.reuse import carried_over, find_reusable, split_scores
     from o2o_core.metrics import binary_metrics
     from o2o_core.scoring import score_trials
     from o2o_core.training.distributed import resolve_device
@@ -155,8 +155,7 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
         trained = (meta.get("extra") or {}).get("train_config") or {}
         earlier = find_reusable(list(reuse), task, meta["weights_sha256"], seed, batch_size, splits, labels)
         if earlier is not None:
-            entry.update(metrics={s: earlier[1]["metrics"][s] for s in splits},
-                         per_trial={s: earlier[1]["per_trial"][s] for s in splits}, reused_from=earlier[0])
+            entry.update(split_scores(earlier[1], splits), reused_from=earlier[0])
             print(f"{config['method']} ({run}): same weights and trials as in {earlier[0]}; its scores are "
                   "reused", file=sys.stderr)
         for split, ds in datasets.items() if earlier is None else ():
@@ -179,14 +178,12 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
 def _add_carried(report: dict, carried: list[tuple[str, dict]]) -> None:
     """Append the carried-over entries (marked ``carried_over``, ``reused_from``) and order the
     report's runs as o2o_core.methods.METHODS (unknown methods last)."""
+    from o2o_core.evaluation.reuse import split_scores
     from o2o_core.methods import METHODS
 
-    splits = report["splits"]
     for path, entry in carried:
         kept = {k: v for k, v in entry.items() if k not in ("metrics", "per_trial")}
-        kept.update(metrics={s: entry["metrics"][s] for s in splits},
-                    per_trial={s: entry["per_trial"][s] for s in splits},
-                    reused_from=path, carried_over=True)
+        kept.update(split_scores(entry, report["splits"]), reused_from=path, carried_over=True)
         report["runs"].append(kept)
         print(f"{entry.get('method')} ({entry.get('run')}): not evaluated now; its scores on the same trials are "
               f"carried over from {path}", file=sys.stderr)

@@ -75,6 +75,12 @@ def find_reusable(reports: list[tuple[str, dict]], task: str, sha256: str, seed:
     return None
 
 
+def split_scores(entry: dict, splits) -> dict:
+    """``{"metrics": ..., "per_trial": ...}`` of a run entry, for ``splits`` only."""
+    return {"metrics": {s: entry["metrics"][s] for s in splits},
+            "per_trial": {s: entry["per_trial"][s] for s in splits}}
+
+
 def carried_over(reports: list[tuple[str, dict]], task: str, seed: int, batch_size: int, splits: dict,
                  labels: dict, methods_now, step: int) -> list[tuple[str, dict]]:
     """(report path, run entry) of each method of the earlier reports that is not in
