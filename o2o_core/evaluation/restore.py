@@ -121,7 +121,7 @@ def methods_to_train(runs: Path, task: str, methods) -> list[str]:
     (ours' last validated step in ``RUNS/<task>-ours/log.csv``); all of them without a report.
     ValueError without ours' log: the table step is unknown."""
     runs = Path(runs)
-    records = Records(runs, None, runs, runs / "eval")
+    records = Records(data=Path(), eval_data=None, runs=runs, reports=runs / "eval")   # ours' log + the report only
     step = records.table_step(task)
     if step is None:
         raise ValueError(f"no validated step in {runs / f'{task}-ours' / 'log.csv'}: the table step is unknown")
