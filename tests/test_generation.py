@@ -93,12 +93,24 @@ def test_local_generation_manifest_matches_shards_and_resume_keeps_them(tmp_path
                  show_progress=False)
 
 
-def test_target_positives_adds_shards_until_reached(tmp_path):
+def test_target_positives_adds_shards_until_reached(tmp_path, monkeypatch):
+    import sim_datagen.generation.driver as driver
+
+    waves, real = [], driver.run_local
+
+    def watching(todo, workers, on_done, on_progress):   # the manifest names each wave's end as it starts
+        waves.append(read_manifest(tmp_path / "placement" / "test_cat")["runs"][-1]["wave_trials"])
+        return real(todo, workers, on_done, on_progress)
+
+    monkeypatch.setattr(driver, "run_local", watching)
     cfg = GenerationConfig(trials=20, out=str(tmp_path), target_positives=12, **SMALL)
     manifest = generate(cfg, show_progress=False)
     assert manifest["positives"] >= 12 and manifest["trials"] > 20 and manifest["trials"] % 20 == 0
     assert len(TrialDataset(cfg.split_dir)) == manifest["trials"]
     assert manifest["complete"] is True and read_manifest(cfg.split_dir)["complete"] is True
+    assert len(waves) >= 2 and waves[0] == 20 and waves == sorted(waves) and waves[-1] == manifest["trials"]
+    assert manifest["runs"][-1]["wave_trials"] == manifest["trials"]
+    assert manifest["runs"][-1]["max_trials"] == 20 * 20         # the default cap: 20 first waves
 
 
 def test_the_manifest_says_incomplete_while_shards_are_still_coming(tmp_path, monkeypatch):

@@ -17,6 +17,7 @@ from o2o_core.evaluation.run_status import (
     TRAIN_TARGETS,
     describe_targets,
     main,
+    render,
     run_status,
     split_status,
     task_targets,
@@ -79,6 +80,29 @@ def test_a_split_in_progress_has_its_latest_rate_and_the_hours_to_its_target(tmp
     assert train["trials_per_s"] == 5.0 and train["hours_left"] == pytest.approx(600 / 3600)
     (done,) = [s for s in split_status(_records(tmp_path), "fitting", 100, 50) if s["use"] == "training"]
     assert done["hours_left"] is None
+
+
+def test_a_split_past_its_target_still_has_the_rest_of_its_wave_and_never_more_than_its_cap(tmp_path):
+    split = tmp_path / "data" / "fitting" / "train_cat_train_shape"
+
+    def training(**manifest):
+        write_manifest(split, {"task": "fitting", "split": "train_cat_train_shape", **manifest})
+        (row,) = [s for s in split_status(_records(tmp_path), "fitting", 100, 50) if s["use"] == "training"]
+        return row
+
+    wave = {"trials_per_s": 5.0, "wave_trials": 4000, "max_trials": 9000}
+    # 150 positives of 100: the target is reached, but datagen runs its wave to 4000 trials
+    row = training(trials=1000, positives=150, complete=False, runs=[wave])
+    assert row["hours_left"] == pytest.approx(3000 / 5.0 / 3600)
+    assert "target reached, the rest of its wave, 5.0 trials/s, ~0.2 h left" in render("fitting", [row], [])
+    # finished (complete): nothing left, whatever the wave said
+    assert training(trials=1000, positives=150, complete=True, runs=[wave])["hours_left"] is None
+    # short of the target at 1 %: 10 000 trials needed, but the cap stops it at 9 000
+    row = training(trials=1000, positives=10, complete=False, runs=[wave])
+    assert row["hours_left"] == pytest.approx(8000 / 5.0 / 3600)
+    # a manifest from before waves were recorded: the positives alone, as before
+    row = training(trials=1000, positives=50, complete=False, runs=[{"trials_per_s": 5.0}])
+    assert row["hours_left"] == pytest.approx(1000 / 5.0 / 3600)
 
 
 def test_the_other_methods_train_to_ours_stop_and_say_how_long_they_have_left(tmp_path):

@@ -11,10 +11,10 @@ AP, its verdict: for ``ours`` the convergence rule's, ``converged``, ``max-steps
 step it trains to next (o2o_core/training/convergence.py); for the other methods ``done``
 or the step ours stopped at, which they train to).  Where a split or run is not finished yet, it
 adds its rate and the hours left at that rate: a split's trials/s of its latest generation
-run and the trials its positive rate so far needs to reach the target (the trial cap of
-``tools/results_pipeline.sh`` can stop it earlier); a run's training seconds per step over
-its last logged rows (``wall_s``: validation and checkpoints excluded) and the steps to the
-step it trains to next.  It reads the split manifests and ``log.csv`` files only, so it is
+run and the trials its positive rate so far needs to reach the target, or the end of the
+wave it generates if that is further (a wave runs whole), never past its trial cap; a run's
+training seconds per step over its last logged rows (``wall_s``: validation and checkpoints
+excluded) and the steps to the step it trains to next.  It reads the split manifests and ``log.csv`` files only, so it is
 safe to run beside the run; a split or run not started yet is listed as such.  A method the
 run's budget cut for a task (``--cut``, default :data:`CUT_METHODS`) is listed as ``cut``.
 """
@@ -126,16 +126,31 @@ RECENT_ROWS = 10
 
 
 def _split_hours_left(manifest: dict, target: int | None) -> tuple[float | None, float | None]:
-    """(trials/s of the split's latest generation run, hours to ``target`` positives at that
-    rate and the positive rate so far); None where unknown or nothing is left."""
+    """(trials/s of the split's latest generation run, hours left at that rate); None where
+    unknown or nothing is left.
+
+    The split grows to the trials its positive rate so far needs for ``target`` positives;
+    while ``o2o datagen`` still writes to it, at least to the end of the wave it is
+    generating (a wave runs whole, past the target); never past the run's trial cap.  The
+    wave's end and the cap are in the latest run's entry (``wave_trials``, ``max_trials``;
+    manifests written before they were recorded have neither).
+    """
     runs = manifest.get("runs") or []
-    rate = float(runs[-1].get("trials_per_s") or 0.0) if runs else 0.0
+    last = runs[-1] if runs else {}
+    rate = float(last.get("trials_per_s") or 0.0)
     trials, positives = int(manifest["trials"]), int(manifest["positives"])
-    if target is None or positives >= target or rate <= 0.0:
+    goal = trials
+    if target is not None and positives < target:
+        if positives == 0:
+            return (rate or None), None          # no positive rate yet: no estimate
+        goal = target * trials / positives
+    if not manifest.get("complete", True) and last.get("wave_trials"):
+        goal = max(goal, int(last["wave_trials"]))
+    if last.get("max_trials"):
+        goal = min(goal, int(last["max_trials"]))
+    if goal <= trials or rate <= 0.0:
         return (rate or None), None
-    if positives == 0:
-        return rate, None
-    return rate, (target - positives) * trials / positives / rate / 3600.0
+    return rate, (goal - trials) / rate / 3600.0
 
 
 def split_status(records: Records, task: str, train_positives: int, eval_positives: int) -> list[dict]:
@@ -218,7 +233,12 @@ def render(task: str, splits: list[dict], runs: list[dict]) -> str:
         reached = s["target_positives"] is not None and s["positives"] >= s["target_positives"]
         pace = (f", {s['trials_per_s']:.1f} trials/s, ~{s['hours_left']:.1f} h left"
                 if s["hours_left"] is not None else "")
-        state = ("  done" if s["complete"] else "  target reached, its generation not finished") if reached else pace
+        if reached and s["complete"]:
+            state = "  done"
+        elif reached:
+            state = "  target reached, the rest of its wave" + pace
+        else:
+            state = pace
         lines.append(f"{name} {s['trials']:>7} trials, {s['positives']:>6}{goal} positives ({rate:.1%})" + state)
     for r in runs:
         name = f"  train      {r['method']:<21}"

@@ -132,6 +132,9 @@ def generate(cfg: GenerationConfig, backend: str = "local", ray_address: str | N
         t0 = time.perf_counter()
         target = cfg.trials
         max_trials = cfg.max_trials or (20 * cfg.trials if cfg.target_positives else cfg.trials)
+        # where this run goes: the current wave's end and the cap (o2o_core.evaluation.run_status
+        # gives the hours left from them while the split is generated)
+        run["max_trials"] = max_trials
         bar = tqdm(total=target, unit="trial", desc=f"{cfg.task}/{cfg.split}", disable=not show_progress,
                    dynamic_ncols=True, smoothing=0.1)
         stats = {"labelled": 0, "positive": 0}
@@ -152,9 +155,10 @@ def generate(cfg: GenerationConfig, backend: str = "local", ray_address: str | N
             write_manifest(split_dir, _build_manifest(cfg, plan, summaries, runs, amortisation))
 
         base_pos = 0
-        write_manifest(split_dir, _build_manifest(cfg, plan, summaries, runs, amortisation))   # "complete": false
         try:
             while True:
+                run["wave_trials"] = target         # on disk before the wave's first shard, "complete": false
+                write_manifest(split_dir, _build_manifest(cfg, plan, summaries, runs, amortisation))
                 tasks = plan_shards(cfg, target, plan["name_workers"])
                 todo = [t for t in tasks if not _is_finished(t)]
                 kept = [t for t in tasks if t not in todo]
