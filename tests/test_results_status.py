@@ -97,6 +97,10 @@ def test_a_split_past_its_target_still_has_the_rest_of_its_wave_and_never_more_t
     assert "target reached, the rest of its wave, 5.0 trials/s, ~0.2 h left" in render("fitting", [row], [])
     # finished (complete): nothing left, whatever the wave said
     assert training(trials=1000, positives=150, complete=True, runs=[wave])["hours_left"] is None
+    # finished short of the target: the cap stopped it, and the line says so
+    row = training(trials=9000, positives=90, complete=True, runs=[wave])
+    assert row["hours_left"] is None and "done, short of its target: stopped by its trial cap" in render(
+        "fitting", [row], [])
     # short of the target at 1 %: 10 000 trials needed, but the cap stops it at 9 000
     row = training(trials=1000, positives=10, complete=False, runs=[wave])
     assert row["hours_left"] == pytest.approx(8000 / 5.0 / 3600)

@@ -237,6 +237,8 @@ def render(task: str, splits: list[dict], runs: list[dict]) -> str:
             state = "  done"
         elif reached:
             state = "  target reached, the rest of its wave" + pace
+        elif s["complete"] and s["target_positives"] is not None:
+            state = "  done, short of its target: stopped by its trial cap"
         else:
             state = pace
         lines.append(f"{name} {s['trials']:>7} trials, {s['positives']:>6}{goal} positives ({rate:.1%})" + state)
