@@ -14,9 +14,10 @@ adds its rate and the hours left at that rate: a split's trials/s of its latest 
 run and the trials its positive rate so far needs to reach the target, or the end of the
 wave it generates if that is further (a wave runs whole), never past its trial cap; a run's
 training seconds per step over its last logged rows (``wall_s``: validation and checkpoints
-excluded) and the steps to the step it trains to next.  It reads the split manifests and ``log.csv`` files only, so it is
-safe to run beside the run; a split or run not started yet is listed as such.  A method the
-run's budget cut for a task (``--cut``, default :data:`CUT_METHODS`) is listed as ``cut``.
+excluded) and the steps to the step it trains to next.  It reads the split manifests and
+``log.csv`` files only, so it is safe to run beside the run; a split or run not started yet
+is listed as such.  A method the run's budget cut for a task (``--cut``, default
+:data:`CUT_METHODS`) is listed as ``cut``.
 """
 
 from __future__ import annotations
