@@ -232,3 +232,11 @@ def test_the_methods_to_train_again_are_those_the_report_lacks_at_the_table_step
     assert capsys.readouterr().out == "b-bbox\n"
     report.unlink()                                              # no report: everything trains
     assert methods_to_train(run / "runs", "fitting", others) == others
+
+
+def test_a_record_written_before_complete_existed_reads_as_finished():
+    """Older manifests have no ``complete``: they were written once, finished.  A finished
+    regeneration of such a split is the same; one still being made is not."""
+    old = {"task": "stacking", "trials": 100, "positives": 10, "shards": ["a"]}
+    assert data_differences(old, {**old, "complete": True}) == []
+    assert data_differences(old, {**old, "complete": False}) == ["complete"]

@@ -82,7 +82,13 @@ def data_differences(recorded: dict, now: dict) -> list[str]:
     """The :data:`DATA_KEYS` where two manifests of a split disagree, [] when they describe
     the same trials (a split regenerated with the same command and seed: generation is
     deterministic, so only the timings may differ)."""
-    return [key for key in DATA_KEYS if recorded.get(key) != now.get(key)]
+    return [key for key in DATA_KEYS if _data_value(recorded, key) != _data_value(now, key)]
+
+
+def _data_value(manifest: dict, key: str):
+    """``manifest[key]``; a manifest written before ``complete`` existed was written once,
+    finished, so its missing ``complete`` reads as True (as every reader takes it)."""
+    return manifest.get(key, True) if key == "complete" else manifest.get(key)
 
 
 def part_of(recorded: dict, now: dict) -> bool:
