@@ -169,6 +169,34 @@ def test_shipped_weights_say_whether_they_are_this_runs(records, tmp_path):
     assert "stacking" not in table
 
 
+def test_shipped_weights_scored_on_this_runs_splits_stand_next_to_ours(records, tmp_path):
+    """Where the records hold the shipped weights scored on this run's evaluation splits
+    (eval/shipped/<task>-<sha12>.json), the section shows those scores and ours' AP beside them;
+    a scoring of other weights (another sha256) is not theirs and shows nothing."""
+    weights = tmp_path / "weights"
+    weights.mkdir()
+    sha = "ab" * 32
+    (weights / "fitting.json").write_text(json.dumps({
+        "weights_sha256": sha, "num_parameters": 1787137, "weights_file": "fitting.safetensors",
+        "extra": {"step": 500, "data": {"trials": 3000, "positives": 365}, "evaluation": {}}}))
+    (weights / "fitting.safetensors").write_bytes(b"\0" * 1024)
+    summary = build_summary(records)
+    assert "score-shipped" not in shipped(records, weights, summary)
+    metrics = {"train_cat_test_shape": {"ap": 0.543, "f_score": 0.503}, "test_cat": {"ap": 0.084, "f_score": 0.109}}
+    scored = tmp_path / "records" / "eval" / "shipped" / f"fitting-{sha[:12]}.json"
+    scored.parent.mkdir(parents=True)
+    scored.write_text(json.dumps({"task": "fitting", "runs": [{"weights_sha256": sha, "step": 500, "metrics": metrics}]}))
+    ours = [summary["tasks"]["fitting"]["evaluation"][s]["methods"]["ours"]["ap"]
+            for s in ("train_cat_test_shape", "test_cat")]
+    table = shipped(records, weights, summary)
+    assert "`tools/results_pipeline.sh score-shipped`" in table
+    assert (f"| fitting | `{sha[:12]}` | 500 | 50.3 / 10.9 | 54.3 / 8.4 | "
+            f"{100 * ours[0]:.1f} / {100 * ours[1]:.1f} |") in table
+    scored.write_text(json.dumps({"task": "fitting", "runs": [{"weights_sha256": "cd" * 32, "step": 500,
+                                                                "metrics": metrics}]}))
+    assert "score-shipped" not in shipped(records, weights, summary)
+
+
 def test_the_templates_datagen_commands_are_what_the_pipeline_runs(tmp_path):
     """The Commands section shows placement's datagen lines; the pipeline, with `o2o` replaced
     by echo, must print the same lines (sizes, seeds and flags cannot drift apart)."""

@@ -15,6 +15,14 @@ from o2o_core.training.ship import ship
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _pipeline(stage: str, runs: Path, eval_data: Path, weights: Path) -> subprocess.CompletedProcess:
+    """``tools/results_pipeline.sh STAGE placement`` on these directories, with this python."""
+    env = {**os.environ, "RUNS": str(runs), "EVAL_DATA": str(eval_data), "WEIGHTS_DIR": str(weights),
+           "PY": sys.executable, "O2O": f"{sys.executable} -m o2o_core.cli"}
+    return subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), stage, "placement"],
+                          capture_output=True, text=True, env=env, timeout=600)
+
+
 def test_ship_scores_the_shipped_weights_once_and_ships_only_a_better_run(tmp_path):
     data, runs, weights = tmp_path / "data", tmp_path / "runs", tmp_path / "weights"
     write_splits(data, "placement", scans=3, trials_per_scan=8, n=256, m=48)
@@ -28,12 +36,9 @@ def test_ship_scores_the_shipped_weights_once_and_ships_only_a_better_run(tmp_pa
     (runs / "eval").mkdir()
     assert cli.main(["eval", "--task", "placement", "--data", str(data), "--runs", str(run),
                      "--out", str(runs / "eval" / "placement.json"), "--no-progress", "--threads", "2"]) == 0
-    env = {**os.environ, "RUNS": str(runs), "EVAL_DATA": str(data), "WEIGHTS_DIR": str(weights),
-           "PY": sys.executable, "O2O": f"{sys.executable} -m o2o_core.cli"}
 
     def pipeline_ship():
-        return subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), "ship", "placement"],
-                              capture_output=True, text=True, env=env, timeout=600)
+        return _pipeline("ship", runs, data, weights)
 
     done = pipeline_ship()
     scored = runs / "eval" / "shipped" / f"placement-{old_sha[:12]}.json"
@@ -54,3 +59,34 @@ def test_ship_scores_the_shipped_weights_once_and_ships_only_a_better_run(tmp_pa
     assert (again.returncode == 0) == better, again.stderr
     if not better:
         assert json.loads((weights / "placement.json").read_text())["weights_sha256"] == old_sha
+
+
+def test_score_shipped_scores_the_shipped_weights_without_a_run_and_the_records_keep_it(tmp_path):
+    """After runs/ was lost there is no run of ours to ship, but the weights shipped now can still
+    be scored on the regenerated evaluation splits; the records keep that report by sha256."""
+    from o2o_core.evaluation.records import Records, copy_records
+
+    data, runs, weights, records = (tmp_path / n for n in ("data", "runs", "weights", "records"))
+    write_splits(data, "placement", scans=3, trials_per_scan=8, n=256, m=48)
+
+    def score_shipped():
+        return _pipeline("score-shipped", runs, data, weights)
+
+    missing = score_shipped()
+    assert missing.returncode != 0 and "no weights shipped" in missing.stderr
+    assert cli.main(["train", "--task", "placement", "--method", "ours", "--data", str(data), "--out",
+                     str(runs / "old"), "--steps", "2", "--checkpoint-every", "2", "--val-every", "2", *tiny()]) == 0
+    ship(runs / "old", weights)
+    sha = json.loads((weights / "placement.json").read_text())["weights_sha256"]
+    done = score_shipped()
+    assert done.returncode == 0, done.stderr
+    scored = runs / "eval" / "shipped" / f"placement-{sha[:12]}.json"
+    entry = json.loads(scored.read_text())["runs"][0]
+    assert entry["weights_sha256"] == sha and set(entry["metrics"]) >= {"train_cat_test_shape"}
+    mtime = scored.stat().st_mtime_ns
+    assert score_shipped().returncode == 0 and scored.stat().st_mtime_ns == mtime    # scored once per sha256
+
+    copy_records(data, data, runs, records, ["placement"])
+    kept = Records.at(records).shipped_report("placement", sha)
+    assert kept is not None and kept["runs"][0]["metrics"] == entry["metrics"]
+    assert Records.at(records).shipped_report("placement", "0" * 64) is None

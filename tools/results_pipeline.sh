@@ -7,7 +7,7 @@
 #   tools/results_pipeline.sh STAGE [TASK...]      (repository root, venv active)
 #
 # STAGE: data (val + eval + train splits) | data-val | data-eval | data-train | data-ready |
-#        train-ours | train-others | eval | ship | records | status | tables | summary |
+#        train-ours | train-others | eval | score-shipped | ship | records | status | tables | summary |
 #        figures | page | run | restore | rebuild | all (default).  `status` prints where the run stands and
 #        changes nothing (o2o_core/evaluation/run_status.py).  `data-ready TASK` exits 0 when
 #        every split of TASK is finished.  `all` does everything one stage after the other;
@@ -18,11 +18,12 @@
 #        (o2o_core/evaluation/restore.py; docs/RESULTS.md, "Commands").  `rebuild TASK` does
 #        the whole way back: the splits again, `restore`, the other methods the restored
 #        report lacks at the table step trained again, `restore` once more (the runs against
-#        their records), `eval` and `records`.
+#        their records), `eval` and `records`.  `score-shipped TASK` scores the weights shipped now
+#        on TASK's evaluation splits (what `ship` compares ours with; also without ours' run).
 # TASKs default to all four, in the order the run does them.
 #
 # `records` copies the run's small files of each TASK (split manifests, log.csv and
-# checkpoint.json of every run, the evaluation report; never shards or weights) into
+# checkpoint.json of every run, the evaluation reports; never shards or weights) into
 # RECORDS (docs/results/records, committed; o2o_core/evaluation/records.py).  `tables`
 # builds everything docs/RESULTS.md shows from RECORDS alone: the Markdown tables
 # (docs/results/tables.md), `summary` (docs/results/summary.json), `figures`
@@ -239,23 +240,35 @@ stage_eval() {  # every method at ours' final step; the shipped model's figures
     --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval/$1.md"
 }
 
+score_shipped() {  # score_shipped task sha12: a copy of the weights shipped now, scored on the
+  # task's evaluation splits once per sha256 (RUNS/eval/shipped/TASK-SHA12.json; `records` keeps it)
+  local copy="$RUNS/shipped-before/$1-$2" out="$RUNS/eval/shipped/$1-$2.json"
+  [ -f "$out" ] && return 0
+  mkdir -p "$RUNS/eval/shipped"
+  $PY -c 'import sys; from o2o_core.training.ship import copy_shipped; copy_shipped(*sys.argv[1:])' \
+    "$1" "$WEIGHTS_DIR" "$copy"
+  $O2O eval --task "$1" --data "$EVAL_DATA" --runs "$copy/$1.safetensors" --out "$out" \
+    --threads 2 --no-progress > "$RUNS/eval/shipped/$1-$2.md"
+}
+
+stage_score_shipped() {  # the weights WEIGHTS_DIR ships for the task, scored on this run's evaluation
+  # splits (needs no run of ours: after runs/ was lost, this shows what `ship` compared against)
+  local sha
+  sha=$($PY -m o2o_core.training.ship --print-shipped "$1" --dest "$WEIGHTS_DIR" | cut -c1-12)
+  if [ -z "$sha" ]; then echo "$1: no weights shipped in $WEIGHTS_DIR" >&2; return 1; fi
+  score_shipped "$1" "$sha"
+}
+
 stage_ship() {  # ours at its final step -> $WEIGHTS_DIR, only where it beats the weights shipped now
-  # Those are copied and scored on the same evaluation splits first (once per sha256:
-  # RUNS/eval/shipped/TASK-SHA12.json); o2o_core/training/ship.py refuses a run that does
-  # not have the higher AP on both splits, and changes nothing then.
-  local run sha copy scored=()
+  # Those are copied and scored on the same evaluation splits first (score_shipped);
+  # o2o_core/training/ship.py refuses a run that does not have the higher AP on both
+  # splits, and changes nothing then.
+  local run sha scored=()
   run="$RUNS/$1-ours/checkpoints/step-$(printf "%07d" "$(ours_steps "$1")").safetensors"
   sha=$($PY -m o2o_core.training.ship --run "$run" --dest "$WEIGHTS_DIR" --print-shipped-to-beat | cut -c1-12)
   if [ -n "$sha" ]; then
-    copy="$RUNS/shipped-before/$1-$sha"
+    score_shipped "$1" "$sha"
     scored=(--shipped-report "$RUNS/eval/shipped/$1-$sha.json")
-    if [ ! -f "$RUNS/eval/shipped/$1-$sha.json" ]; then
-      mkdir -p "$RUNS/eval/shipped"
-      $PY -c 'import sys; from o2o_core.training.ship import copy_shipped; copy_shipped(*sys.argv[1:])' \
-        "$1" "$WEIGHTS_DIR" "$copy"
-      $O2O eval --task "$1" --data "$EVAL_DATA" --runs "$copy/$1.safetensors" --out "$RUNS/eval/shipped/$1-$sha.json" \
-        --threads 2 --no-progress > "$RUNS/eval/shipped/$1-$sha.md"
-    fi
   fi
   $PY -m o2o_core.training.ship --run "$run" --report "$RUNS/eval/$1.json" "${scored[@]}" --dest "$WEIGHTS_DIR"
 }
@@ -355,7 +368,7 @@ main() {  # the whole dispatch in one function, called on the script's last line
   shift || true
   tasks="${*:-$ALL_TASKS}"
   case "$stage" in
-    data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|ship|records|status|restore|rebuild)
+    data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|score-shipped|ship|records|status|restore|rebuild)
       fn="stage_${stage//-/_}"
       for task in $tasks; do "$fn" "$task"; done ;;
     tables|summary|figures|page|run) "stage_$stage" ;;
@@ -367,7 +380,7 @@ main() {  # the whole dispatch in one function, called on the script's last line
       for task in $tasks; do stage_train_others "$task"; stage_eval "$task"; done
       for task in $tasks; do stage_records "$task"; done
       stage_tables ;;
-    *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|ship|records|status|data-ready|restore|rebuild|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
+    *) echo "usage: $0 data|data-val|data-eval|data-train|train-ours|train-others|eval|score-shipped|ship|records|status|data-ready|restore|rebuild|tables|summary|figures|page|run|all [TASK...]" >&2; exit 2 ;;
   esac
 }
 

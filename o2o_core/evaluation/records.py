@@ -16,6 +16,9 @@ everything large (shards, weights, optimiser state, TensorBoard files)::
     eval/<task>.json  or  eval/<task>.json.gz
                                              o2o eval --out report (o2o_core.evaluation.report) with
                                              per-trial scores; gzip'd when larger than 2 MiB
+    eval/shipped/<task>-<sha12>.json[.gz]    the same of the weights shipped before this run's,
+                                             scored on this run's evaluation splits (sha12: the
+                                             first 12 hex digits of their sha256)
     figures/<task>-ours/<kind>-<split>.png   o2o eval --figures of ours (kind: heatmaps,
                                              sensitivity), drawn by the evaluation of the report
 
@@ -62,9 +65,9 @@ def read_report(path: str | Path) -> dict:
         return json.load(fh)
 
 
-def report_path(eval_dir: Path, task: str) -> Path | None:
-    """``eval_dir/<task>.json`` or ``.json.gz``, whichever exists (ValueError if both do)."""
-    found = [p for p in (eval_dir / f"{task}.json", eval_dir / f"{task}.json.gz") if p.is_file()]
+def report_path(eval_dir: Path, name: str) -> Path | None:
+    """``eval_dir/<name>.json`` or ``.json.gz``, whichever exists (ValueError if both do)."""
+    found = [p for p in (eval_dir / f"{name}.json", eval_dir / f"{name}.json.gz") if p.is_file()]
     if len(found) > 1:
         raise ValueError(f"both {found[0]} and {found[1]} exist; keep one")
     return found[0] if found else None
@@ -149,6 +152,15 @@ class Records:
             return None
         return int(steps[-1])
 
+    def shipped_report(self, task: str, sha256: str) -> dict | None:
+        """The report that scored the shipped weights of ``task`` whose sha256 is ``sha256`` on
+        this run's evaluation splits (``eval/shipped/<task>-<sha12>.json[.gz]``), None when
+        there is none or the reports are explicit files."""
+        if not isinstance(self.reports, Path):
+            return None
+        path = report_path(self.reports / "shipped", f"{task}-{sha256[:12]}")
+        return None if path is None else read_report(path)
+
     def report(self, task: str) -> dict | None:
         """The evaluation report of ``task``, None when there is none."""
         if isinstance(self.reports, Path):
@@ -206,8 +218,8 @@ def portable_report(report, root: Path | None = None):
     return report
 
 
-def _copy_report(src: Path, eval_dir: Path, task: str, gzip_above: int) -> list[Path]:
-    """Store report ``src`` as ``eval_dir/<task>.json``, or ``.json.gz`` (gzip without a name
+def _copy_report(src: Path, eval_dir: Path, name: str, gzip_above: int) -> list[Path]:
+    """Store report ``src`` as ``eval_dir/<name>.json``, or ``.json.gz`` (gzip without a name
     or time stamp, so equal reports give equal bytes) when larger than ``gzip_above`` bytes;
     removes the other form.  The paths it names are made relative to the working directory
     (:func:`portable_report`).  Returns the paths written or removed."""
@@ -216,7 +228,7 @@ def _copy_report(src: Path, eval_dir: Path, task: str, gzip_above: int) -> list[
     portable = portable_report(parsed)
     if portable != parsed:                     # else the bytes stay as o2o eval wrote them
         data = (json.dumps(portable, indent=2, sort_keys=True) + "\n").encode()
-    plain, packed = eval_dir / f"{task}.json", eval_dir / f"{task}.json.gz"
+    plain, packed = eval_dir / f"{name}.json", eval_dir / f"{name}.json.gz"
     changed = []
     if len(data) > gzip_above:
         if not (packed.is_file() and gzip.decompress(packed.read_bytes()) == data):
@@ -239,7 +251,8 @@ def copy_records(data: Path, eval_data: Path, runs: Path, out: Path, tasks=TASK_
     """Copy the records of ``tasks`` that exist under the run's directories into ``out``.
 
     ``data``, ``eval_data``: o2o datagen ``--out`` directories (training + validation,
-    evaluation); ``runs``: the runs directory (``<task>-<method>/`` and ``eval/<task>.json``).
+    evaluation); ``runs``: the runs directory (``<task>-<method>/``, ``eval/<task>.json`` and
+    ``eval/shipped/<task>-<sha12>.json``, written by ``tools/results_pipeline.sh score-shipped``).
     Only manifests, log.csv, checkpoint.json, reports and ours' evaluation figures
     (``runs/figures/<task>-ours/<kind>-<split>.png``) are read; nothing else is copied.
     Returns the paths in ``out`` that were written or removed (empty on a rerun).
@@ -262,6 +275,8 @@ def copy_records(data: Path, eval_data: Path, runs: Path, out: Path, tasks=TASK_
         src = report_path(runs / "eval", task)
         if src is not None:
             changed += _copy_report(src, out / "eval", task, gzip_above)
+        for src in sorted((runs / "eval" / "shipped").glob(f"{task}-*.json")):
+            changed += _copy_report(src, out / "eval" / "shipped", src.name[:-len(".json")], gzip_above)
         for kind in FIGURE_KINDS:
             for split in EVAL_SPLITS:
                 name = Path(f"{task}-ours") / f"{kind}-{split}.png"

@@ -18,7 +18,9 @@ section built from files, none typed in:
 - ``paper`` / ``paper_gap``: the paper's tables (``report.PAPER_TABLE``) and ours against its
   AP per evaluated cell;
 - ``shipped``: what ``o2o_core/weights/<task>.json`` says of each shipped checkpoint (step,
-  training data, evaluation metrics) and whether it is this run's;
+  training data, evaluation metrics) and whether it is this run's; and, where the records
+  hold their scoring on this run's evaluation splits (``eval/shipped/``), those scores next
+  to ours' at the table step;
 - ``data`` / ``training`` / ``curves``: ``o2o_core.evaluation.results_tables``;
   ``curve_figures``: the learning-curve PNGs that exist next to the page's results;
   ``figures``: ours' evaluation figures on record (heatmaps, sensitivity); ``scale``: the
@@ -149,12 +151,36 @@ def _shipped_from_this_run(records: Records, task: str, meta: dict) -> bool:
             and extra.get("step") == records.table_step(task))
 
 
-def shipped(records: Records, weights: Path) -> str:
+def _percent_pair(values) -> str:
+    """``a / b``: two fractions in percent (train-category test shapes / test categories)."""
+    return " / ".join(results_tables.percent(v) for v in values)
+
+
+def _shipped_on_this_runs_splits(records: Records, task: str, meta: dict, summary: dict) -> str | None:
+    """A table row: the shipped weights of ``task`` (``meta``: their JSON) scored on this run's
+    evaluation splits, next to ours' AP at the table step; None without that scoring on record."""
+    sha = meta.get("weights_sha256") or ""
+    report = records.shipped_report(task, sha) if sha else None
+    entry = next((e for e in (report or {}).get("runs", []) if e.get("weights_sha256") == sha), None)
+    if entry is None:
+        return None
+    metrics = entry.get("metrics") or {}
+    evaluation = ((summary.get("tasks") or {}).get(task) or {}).get("evaluation") or {}
+    ours = [((evaluation.get(s) or {}).get("methods") or {}).get("ours") or {} for s in EVAL_SPLITS]
+    return (f"| {task} | `{sha[:12]}` | {entry.get('step', '')} | "
+            f"{_percent_pair((metrics.get(s) or {}).get('f_score') for s in EVAL_SPLITS)} | "
+            f"{_percent_pair((metrics.get(s) or {}).get('ap') for s in EVAL_SPLITS)} | "
+            f"{_percent_pair(o.get('ap') for o in ours)} |")
+
+
+def shipped(records: Records, weights: Path, summary: dict | None = None) -> str:
     """Markdown: per shipped checkpoint (``weights/<task>.json``) its step, training data,
-    evaluation F-score / AP (train-category test shapes / test categories) and origin."""
+    evaluation F-score / AP (train-category test shapes / test categories) and origin; then,
+    for those the records hold scored on this run's evaluation splits, those scores against
+    ours' AP at the table step (``summary``: :func:`o2o_core.evaluation.summary.build_summary`)."""
     lines = ["| task | step | training trials | training positives | F-score (%) | AP (%) | paper AP (%) | from |",
              "|---|---|---|---|---|---|---|---|"]
-    size, params = 0, set()
+    size, params, rescored = 0, set(), []
     for task in TASK_NAMES:
         path = weights / f"{task}.json"
         if not path.is_file():
@@ -162,8 +188,8 @@ def shipped(records: Records, weights: Path) -> str:
         meta = json.loads(path.read_text())
         extra = meta.get("extra") or {}
         data, ev = extra.get("data") or {}, extra.get("evaluation") or {}
-        f = " / ".join(results_tables.percent((ev.get(s) or {}).get("f_score")) for s in EVAL_SPLITS)
-        ap = " / ".join(results_tables.percent((ev.get(s) or {}).get("ap")) for s in EVAL_SPLITS)
+        f = _percent_pair((ev.get(s) or {}).get("f_score") for s in EVAL_SPLITS)
+        ap = _percent_pair((ev.get(s) or {}).get("ap") for s in EVAL_SPLITS)
         anchor = " / ".join(f"{x:.1f}" for x in PAPER_TABLE[task]["ours"][1])
         origin = "this run" if _shipped_from_this_run(records, task, meta) else "the earlier run"
         lines.append(f"| {task} | {extra.get('step', '')} | {data.get('trials', '')} | {data.get('positives', '')} | "
@@ -171,10 +197,19 @@ def shipped(records: Records, weights: Path) -> str:
         weights_file = weights / meta.get("weights_file", f"{task}.safetensors")
         size += path.stat().st_size + (weights_file.stat().st_size if weights_file.is_file() else 0)
         params.add(meta.get("num_parameters"))
+        row = _shipped_on_this_runs_splits(records, task, meta, summary or {})
+        if row is not None:
+            rescored.append(row)
     if len(lines) == 2:
         return f"No weights are shipped in {weights}."
     count = ", ".join(f"{p / 1e6:.2f} M" for p in sorted(p for p in params if p))
-    return "\n".join(lines) + f"\n\nSize: {size / 2**20:.1f} MiB in all; {count} float32 parameters per task."
+    text = "\n".join(lines) + f"\n\nSize: {size / 2**20:.1f} MiB in all; {count} float32 parameters per task."
+    if rescored:
+        text += ("\n\nScored on this run's evaluation splits (`tools/results_pipeline.sh score-shipped`, "
+                 "records `eval/shipped/`), next to this run's `ours` at the table step:\n\n"
+                 "| task | weights (sha256) | step | F-score (%) | AP (%) | ours AP (%) |\n|---|---|---|---|---|---|\n"
+                 + "\n".join(rescored))
+    return text
 
 
 def complete_tasks(summary: dict, cut: dict[str, tuple[str, ...]] | None = None) -> list[str]:
@@ -312,7 +347,7 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
         "categories": results_tables.category_tables(summary),
         "paper": paper_table(),
         "paper_gap": paper_gap(summary),
-        "shipped": shipped(records, weights),
+        "shipped": shipped(records, weights, summary),
         "data": results_tables.data_table(records),
         "training": results_tables.training_table(records) if logged else None,
         "curves": (results_tables.curves_table(records) or None) if logged else None,

@@ -3,6 +3,7 @@
     python -m o2o_core.training.ship --run runs/placement-ours --report runs/eval/placement.json \
         [--shipped-report runs/eval/placement-shipped.json] [--force] --dest o2o_core/weights
     python -m o2o_core.training.ship --run RUN --print-shipped-to-beat   # their sha256, if any
+    python -m o2o_core.training.ship --print-shipped TASK    # the sha256 of TASK's shipped weights
 
 The checkpoint is loaded (sha256-verified, no unpickling) and saved again under the task's
 name, so its JSON names the right weights file; the JSON keeps the run's training facts
@@ -30,6 +31,7 @@ import tempfile
 from pathlib import Path
 
 from o2o_core.provenance import portable_path
+from o2o_core.tasks import TASK_NAMES
 
 #: o2o_core/weights (all four tasks together) may hold at most this many bytes, so the
 #: repository stays small enough to clone quickly.
@@ -177,7 +179,8 @@ def main(argv=None) -> int:
     from o2o_core.checkpoint import SHIPPED_WEIGHTS_DIR
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--run", required=True, help="training run directory or checkpoint .safetensors")
+    parser.add_argument("--run", help="training run directory or checkpoint .safetensors (required but with "
+                        "--print-shipped)")
     parser.add_argument("--dest", default=str(SHIPPED_WEIGHTS_DIR))
     parser.add_argument("--report", help="o2o eval --out report with this run's metrics")
     parser.add_argument("--shipped-report", action="append", default=[], metavar="REPORT",
@@ -187,7 +190,16 @@ def main(argv=None) -> int:
     parser.add_argument("--print-shipped-to-beat", action="store_true", help="print the sha256 of the weights "
                         "now shipped for the run's task if shipping the run would replace them (nothing if not), "
                         "and ship nothing")
+    parser.add_argument("--print-shipped", metavar="TASK", choices=TASK_NAMES,
+                        help="print the sha256 of the weights --dest ships for TASK (nothing if none), and ship nothing")
     args = parser.parse_args(argv)
+    if args.print_shipped:
+        sha = _shipped_sha256(Path(args.dest), args.print_shipped)
+        if sha:
+            print(sha)
+        return 0
+    if not args.run:
+        parser.error("--run is required (but with --print-shipped)")
     if args.print_shipped_to_beat:
         sha = shipped_to_beat(args.run, args.dest)
         if sha:
