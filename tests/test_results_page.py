@@ -182,16 +182,29 @@ def test_shipped_weights_scored_on_this_runs_splits_stand_next_to_ours(records, 
     (weights / "fitting.safetensors").write_bytes(b"\0" * 1024)
     summary = build_summary(records)
     assert "score-shipped" not in shipped(records, weights, summary)
-    metrics = {"train_cat_test_shape": {"ap": 0.543, "f_score": 0.503}, "test_cat": {"ap": 0.084, "f_score": 0.109}}
+    evaluation = summary["tasks"]["fitting"]["evaluation"]
+    ours = {s: evaluation[s]["methods"]["ours"] for s in ("train_cat_test_shape", "test_cat")}
+    trials = {s: {"count": o["trials"], "positives": o["positives"]} for s, o in ours.items()}
+    # above ours on the held-out shapes, below it on the held-out categories: `ship` keeps them
+    metrics = {"train_cat_test_shape": {"ap": ours["train_cat_test_shape"]["ap"] + 0.001, "f_score": 0.503},
+               "test_cat": {"ap": ours["test_cat"]["ap"] - 0.001, "f_score": 0.109}}
     scored = tmp_path / "records" / "eval" / "shipped" / f"fitting-{sha[:12]}.json"
     scored.parent.mkdir(parents=True)
-    scored.write_text(json.dumps({"task": "fitting", "runs": [{"weights_sha256": sha, "step": 500, "metrics": metrics}]}))
-    ours = [summary["tasks"]["fitting"]["evaluation"][s]["methods"]["ours"]["ap"]
-            for s in ("train_cat_test_shape", "test_cat")]
-    table = shipped(records, weights, summary)
+
+    def score(metrics):
+        metrics = {s: {**m, **trials[s]} for s, m in metrics.items()}
+        scored.write_text(json.dumps({"task": "fitting", "runs": [{"weights_sha256": sha, "step": 500,
+                                                                    "metrics": metrics}]}))
+        return shipped(records, weights, summary)
+
+    table = score(metrics)
+    pair = " / ".join(f"{100 * ours[s]['ap']:.1f}" for s in ("train_cat_test_shape", "test_cat"))
     assert "`tools/results_pipeline.sh score-shipped`" in table
-    assert (f"| fitting | `{sha[:12]}` | 500 | 50.3 / 10.9 | 54.3 / 8.4 | "
-            f"{100 * ours[0]:.1f} / {100 * ours[1]:.1f} |") in table
+    assert f"| fitting | `{sha[:12]}` | 500 | 50.3 / 10.9 | " in table
+    assert f" | {pair} | these stay: ours' AP is not higher on both |" in table
+    # below ours on both splits: `ship` would put ours in their place
+    table = score({s: {**m, "ap": ours[s]["ap"] - 0.001} for s, m in metrics.items()})
+    assert f" | {pair} | ours replaces them: its AP is higher on both |" in table
     scored.write_text(json.dumps({"task": "fitting", "runs": [{"weights_sha256": "cd" * 32, "step": 500,
                                                                 "metrics": metrics}]}))
     assert "score-shipped" not in shipped(records, weights, summary)
