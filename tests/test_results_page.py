@@ -315,3 +315,39 @@ def test_methods_the_budget_cut_do_not_keep_a_task_incomplete(records, tmp_path)
     assert ("fitting has no other method: the budget cut fitting's b-posnor, b-bbox, b-3branch and ablated"
             in verdict(summary, lone))
     assert "no other method" not in verdict(summary, cut)
+
+
+def _write_val_log(run: Path, points: dict[int, float | None]) -> None:
+    """A log.csv of ``{step: val_ap or None}`` (None: a row without validation)."""
+    run.mkdir(parents=True, exist_ok=True)
+    rows = ["step,wall_s,loss,samples_per_s,val_ap"] + [f"{s},{s / 10},0.5,20.0,{'' if ap is None else ap}"
+                                                        for s, ap in points.items()]
+    (run / "log.csv").write_text("\n".join(rows) + "\n")
+
+
+def test_cut_methods_validation_ap_at_the_table_step_follows_the_verdict(records, tmp_path):
+    """A cut method that trained to the table step shows its validation AP there and its mean
+    over the last 3 evaluations, next to ours'; one that stopped short of the table step, or
+    has no log, is left out, and a task without a cut shows nothing.  The counts compare each
+    column on its own: a method above ours at the step can be below it smoothed."""
+    from o2o_core.evaluation.results_page import cut_validation
+
+    root = tmp_path / "records"
+    runs = {"ours": {300: 0.5, 600: 0.5, 900: 0.2, 950: None},      # table step 900
+            "b-posnor": {300: 0.1, 600: 0.1, 900: 0.19},          # below ours both ways
+            "b-bbox": {300: 0.3, 600: 0.3, 900: 0.3},             # above at the step, below smoothed
+            "b-3branch": {300: 0.9, 600: 0.9}}                    # short of the table step
+    for method, points in runs.items():
+        _write_val_log(root / "runs" / f"fitting-{method}", points)
+    (root / "runs" / "fitting-ablated" / "log.csv").unlink()
+    cut = {t: () for t in TASK_NAMES} | {"fitting": ("b-posnor", "b-bbox", "b-3branch", "ablated")}
+    text = cut_validation(Records.at(root), cut)
+    assert "Fitting's cut methods trained to its table step (900)" in text
+    assert "ours 20.0 (40.0); b-posnor 19.0 (13.0), b-bbox 30.0 (30.0)." in text
+    assert "1 of the 2 are above ours at the table step, 0 over the last 3 evaluations" in text
+    assert "b-3branch" not in text and "ablated" not in text
+    assert cut_validation(Records.at(root), {t: () for t in TASK_NAMES}) is None
+    assert cut_validation(Records.at(root), None) is None
+    parts = sections(Records.at(root), tmp_path / "no-weights", tmp_path, tmp_path, None, task_targets("20000"),
+                     task_targets("1000"), ConvergenceRule(min_steps=500), cut=cut)
+    assert parts["verdict"].endswith(text)

@@ -129,7 +129,8 @@ def test_records_and_the_runs_own_directories_give_the_same_tables(records, tmp_
     main(["--data", str(run / "data"), "--eval-data", str(run / "data-eval"), "--runs", str(run / "runs"),
           "--draws", "30"])
     assert capsys.readouterr().out == from_records
-    for heading in ("Does ours have the best AP?", "Ours against the ablation", "Data", "Training",
+    for heading in ("Comparison (paper Table 1 format)", "Ablation (paper's ablation table format)",
+                    "Does ours have the best AP?", "Ours against the ablation", "Data", "Training",
                     "Learning curves"):
         assert f"### {heading}" in from_records
     assert "- placement: b-3branch (step 300) is not at the table step 600; left out" in from_records
@@ -145,3 +146,35 @@ def test_bootstrap_interval_brackets_the_observed_difference():
     lo, hi = bootstrap_ap_difference(good, good, labels, draws=50)
     assert lo == hi == 0
     assert not math.isnan(lo)
+
+
+def _table_blocks(markdown: str) -> list[str]:
+    """Each run of consecutive Markdown table lines, as one string."""
+    blocks, current = [], []
+    for line in markdown.splitlines() + [""]:
+        if line.startswith("|"):
+            current.append(line)
+        elif current:
+            blocks.append("\n".join(current))
+            current = []
+    return blocks
+
+
+def test_every_table_of_the_run_renders_from_the_committed_records(capsys):
+    """`python -m o2o_core.evaluation.results_tables --records docs/results/records` prints
+    the page's comparison and ablation tables (paper formats) and every other table it
+    prints is on docs/RESULTS.md as it stands: the tables come from the records alone."""
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    assert main(["--records", str(repo / "docs/results/records")]) == 0
+    printed = capsys.readouterr().out
+    page = (repo / "docs/RESULTS.md").read_text()
+    printed_blocks = _table_blocks(printed)
+    for heading in ("## Comparison (paper Table 1 format)", "## Ablation (paper's ablation table format)"):
+        section = page.split(heading, 1)[1].split("\n## ", 1)[0].split("\n### ", 1)[0]
+        assert _table_blocks(section)[0] in printed_blocks, heading
+    page_blocks = _table_blocks(page)
+    missing = [b.splitlines()[0] for b in printed_blocks if b not in page_blocks]
+    assert not missing, f"tables printed but not on docs/RESULTS.md: {missing}"
+

@@ -40,8 +40,8 @@
 #   this many times its first wave of trials; CAP_FACTOR_<TASK> per task),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), METHODS_CUT (the methods the budget
-#   cut, neither trained by train-others nor evaluated, e.g.
-#   "pushing=b-posnor+b-bbox+b-3branch+ablated"; default none), O2O (the o2o command), PY (python),
+#   cut, neither trained by train-others nor evaluated; default
+#   "pushing=b-posnor+b-bbox+b-3branch+ablated", "" for none), O2O (the o2o command), PY (python),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures),
 #   PAGE (docs/RESULTS.md), WEIGHTS_DIR (o2o_core/weights: where `ship` puts ours).
 # The same recipes as --config files: configs/results/ (configs/README.md; a test keeps them equal).
@@ -62,8 +62,12 @@ WEIGHTS_DIR=${WEIGHTS_DIR:-o2o_core/weights}     # where `ship` puts ours
 ALL_TASKS="placement stacking fitting pushing"
 METHODS_OTHER=${METHODS_OTHER:-"b-posnor b-bbox b-3branch ablated"}
 # The budget's last cut, the baselines of fewer tasks (o2o_core/evaluation/run_status.py
-# CUT_METHODS; a test keeps them equal): none so far.
-METHODS_CUT=${METHODS_CUT-""}
+# CUT_METHODS; a test keeps them equal): pushing's four other methods.  They trained to the
+# table step (their log.csv are on record), but their checkpoints were lost with the work
+# tree before their evaluation, and making pushing's splits and the four runs again would
+# have taken the run past its ~40 machine-hours; so pushing's tables hold ours alone.
+# METHODS_CUT="" trains and evaluates them too.
+METHODS_CUT=${METHODS_CUT-"pushing=b-posnor+b-bbox+b-3branch+ablated"}
 POINTS="--points 1024 --object-points 256"    # the small preset's n; objects subsampled to m=128
 VAL_TRIALS=${VAL_TRIALS:-1200}
 MIN_STEPS=${MIN_STEPS:-5000}

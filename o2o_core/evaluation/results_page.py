@@ -29,7 +29,9 @@ section built from files, none typed in:
   every task (the earlier run's tables, until this run replaces them all).
 
 "Every method" leaves out the methods the run's budget cut (``--cut``,
-``o2o_core.evaluation.run_status.CUT_METHODS``); the status and the verdict name them.
+``o2o_core.evaluation.run_status.CUT_METHODS``); the status and the verdict name them, and
+where a cut method trained to the table step before it was cut, the verdict gives its
+validation AP there next to ours' (the only comparison such a task has).
 
 A section with nothing to show yet (no evaluated task, no logged run, no figure) removes
 its whole heading block, from the heading above the placeholder to the next heading of the
@@ -46,17 +48,12 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from o2o_core.data.splits import EVAL_SPLITS
 from o2o_core.evaluation import results_tables
 from o2o_core.evaluation.records import Records
-from o2o_core.evaluation.report import (
-    ABLATION_METHODS,
-    COMPARISON_METHODS,
-    METHOD_NAMES,
-    PAPER_TABLE,
-    TASK_ORDER,
-    markdown_table,
-)
+from o2o_core.evaluation.report import METHOD_NAMES, PAPER_TABLE, TASK_ORDER
 from o2o_core.evaluation.run_status import (
     add_run_arguments,
     describe_targets,
@@ -68,7 +65,7 @@ from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
 from o2o_core.methods import METHODS
 from o2o_core.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
-from o2o_core.training.convergence import ConvergenceRule
+from o2o_core.training.convergence import ConvergenceRule, smoothed, validation_points
 from o2o_core.training.ship import ShipRefused, check_improves
 
 PLACEHOLDER = re.compile(r"^\{\{(\w+)\}\}$")
@@ -125,6 +122,43 @@ def verdict(summary: dict, cut: dict[str, tuple[str, ...]] | None = None) -> str
                    + (f"; {' and '.join(lone)} has no other method: the budget cut {_describe_cut(cut)}"
                       if lone else "") + ")."))
     return "\n".join(text)
+
+
+def cut_validation(records: Records, cut: dict[str, tuple[str, ...]] | None,
+                   smooth: int = ConvergenceRule.smooth) -> str | None:
+    """Markdown: for each task whose cut methods trained to its table step (their log.csv on
+    record), every such method's validation AP there next to ours', the single evaluation
+    and its trailing mean over ``smooth`` evaluations (the convergence rule's smoothing);
+    None where no cut method has a validation AP at the table step."""
+    sentences = []
+    for task in TASK_NAMES:
+        step = records.table_step(task)
+        if not (cut or {}).get(task) or step is None:
+            continue
+        found = {}
+        for method in ("ours", *cut[task]):
+            try:
+                steps, aps = validation_points(records.run_dir(task, method) / "log.csv")
+            except (FileNotFoundError, ValueError):
+                continue
+            at = np.flatnonzero(steps == step)
+            if at.size:
+                found[method] = (100 * aps[at[0]], 100 * smoothed(aps, smooth)[at[0]])
+        others = [m for m in cut[task] if m in found]
+        if "ours" not in found or not others:
+            continue
+        ours_ap, ours_mean = found["ours"]
+        listed = ", ".join(f"{m} {found[m][0]:.1f} ({found[m][1]:.1f})" for m in others)
+        above = sum(found[m][0] > ours_ap for m in others)
+        above_mean = sum(found[m][1] > ours_mean for m in others)
+        sentences.append(
+            f"{task.capitalize()}'s cut methods trained to its table step ({step}) before they were cut; their "
+            f"validation AP there is the only comparison on record for {task} (validation AP %, in brackets its "
+            f"mean over the last {smooth} evaluations): ours {ours_ap:.1f} ({ours_mean:.1f}); {listed}.  "
+            f"{above} of the {len(others)} are above ours at the table step, {above_mean} over the last "
+            f"{smooth} evaluations; the validation split has few positives (the Data table), so these "
+            "are a hint, not a result.")
+    return "\n\n".join(sentences) or None
 
 
 def paper_gap(summary: dict) -> str | None:
@@ -351,15 +385,13 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
     """Every placeholder's Markdown (module docstring); None where there is nothing to show
     yet, which drops the placeholder's heading block from the page."""
     summary = build_summary(records, draws, seed)
-    reports = [r for t in TASK_NAMES if (r := records.report(t)) is not None]
     logged = any(records.log(t, m) for t in TASK_NAMES for m in METHODS)
     keep_earlier = earlier is not None and len(complete_tasks(summary, cut)) < len(TASK_NAMES)
     return {
         "status": status(records, summary, train_positives, eval_positives, rule, keep_earlier, cut),
-        "comparison": markdown_table(reports, COMPARISON_METHODS).rstrip() if reports else None,
-        "ablation": (markdown_table(reports, ABLATION_METHODS).rstrip()
-                     if any(r["method"] == "ablated" for report in reports for r in report["runs"]) else None),
-        "verdict": verdict(summary, cut),
+        "comparison": results_tables.comparison_table(records),
+        "ablation": results_tables.ablation_table(records),
+        "verdict": "\n\n".join(t for t in (verdict(summary, cut), cut_validation(records, cut)) if t) or None,
         "ablation_margins": (results_tables.ablation_margin_table(summary)
                              if any(_cells(summary, "ours_vs_ablated")) else None),
         "categories": results_tables.category_tables(summary),

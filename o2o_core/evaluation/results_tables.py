@@ -11,6 +11,9 @@ task's *table step* is ours' last validated step (the step the other methods tra
 and the evaluation compared); training stops differ per task.  Prints, all read from
 files, none typed in:
 
+- the comparison and the ablation in the paper's table formats (F-score / AP of each
+  method at the table step, per task, from the evaluation reports;
+  ``o2o_core.evaluation.report``);
 - does ours have the best AP: per task and evaluation split, ours' AP, the best other
   method at the table step, the margin with its paired-bootstrap 95 % interval (computed
   by ``o2o_core.evaluation.summary``, the numbers of ``docs/results/summary.json``);
@@ -36,6 +39,7 @@ import numpy as np
 
 from o2o_core.evaluation.by_category import recorded_roles
 from o2o_core.evaluation.records import Records, cpu_hours
+from o2o_core.evaluation.report import ABLATION_METHODS, COMPARISON_METHODS, markdown_table
 from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
@@ -205,11 +209,33 @@ def excluded_note(summary: dict) -> str:
                      for run in entry["excluded_runs"])
 
 
+def _reports(records: Records) -> list[dict]:
+    return [r for t in TASK_NAMES if (r := records.report(t)) is not None]
+
+
+def comparison_table(records: Records) -> str | None:
+    """The paper's Table 1 format (the four compared methods, every evaluated task); None
+    before any task is evaluated."""
+    reports = _reports(records)
+    return markdown_table(reports, COMPARISON_METHODS).rstrip() if reports else None
+
+
+def ablation_table(records: Records) -> str | None:
+    """The paper's ablation table format (ablated against ours); None before any report
+    holds the ablation."""
+    reports = _reports(records)
+    if not any(r["method"] == "ablated" for report in reports for r in report["runs"]):
+        return None
+    return markdown_table(reports, ABLATION_METHODS).rstrip()
+
+
 def render(records: Records, curve_every: int | None = None, curve_points: int = 10,
            draws: int = DRAWS, seed: int = SEED) -> str:
     """Every section (module docstring) as one Markdown text."""
     summary = build_summary(records, draws, seed)
-    parts = []
+    parts = [f"### {title}\n\n{table}" for title, table in
+             (("Comparison (paper Table 1 format)", comparison_table(records)),
+              ("Ablation (paper's ablation table format)", ablation_table(records))) if table]
     if any(entry["evaluation"] for entry in summary["tasks"].values()):
         note = excluded_note(summary)
         parts.append("### Does ours have the best AP?\n\n" + verdict_table(summary) + ("\n\n" + note if note else ""))

@@ -47,8 +47,9 @@ TRAIN_TARGETS = "20000,pushing=10000"
 EVAL_TARGETS = "1000,pushing=500"
 #: The methods the results run neither trains to the table step nor evaluates, per task
 #: (``tools/results_pipeline.sh`` METHODS_CUT): the budget's last cut, the baselines of fewer
-#: tasks (e.g. ``"pushing=b-posnor+b-bbox+b-3branch+ablated"``).  None so far.
-CUT_METHODS = ""
+#: tasks: pushing's four other methods (trained, but their checkpoints were lost before
+#: their evaluation, and making them again would have passed the run's budget).
+CUT_METHODS = "pushing=b-posnor+b-bbox+b-3branch+ablated"
 
 
 def cut_methods(spec: str) -> dict[str, tuple[str, ...]]:
