@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,8 +165,6 @@ def test_every_table_of_the_run_renders_from_the_committed_records(capsys):
     """`python -m o2o_core.evaluation.results_tables --records docs/results/records` prints
     the page's comparison and ablation tables (paper formats) and every other table it
     prints is on docs/RESULTS.md as it stands: the tables come from the records alone."""
-    from pathlib import Path
-
     repo = Path(__file__).resolve().parents[1]
     assert main(["--records", str(repo / "docs/results/records")]) == 0
     printed = capsys.readouterr().out
@@ -177,4 +176,3 @@ def test_every_table_of_the_run_renders_from_the_committed_records(capsys):
     page_blocks = _table_blocks(page)
     missing = [b.splitlines()[0] for b in printed_blocks if b not in page_blocks]
     assert not missing, f"tables printed but not on docs/RESULTS.md: {missing}"
-
