@@ -129,14 +129,17 @@ def test_the_earlier_runs_tables_stay_until_every_method_is_evaluated_on_every_t
             for name in ("log.csv", "checkpoint.json"):
                 (run / name).write_text((records.run_dir("fitting", method) / name).read_text())
         if i < len(todo) - 1:                               # a task still incomplete: kept
-            assert _sections(records, tmp_path, earlier)["earlier"] is not None
+            assert _sections(records, tmp_path, earlier)["earlier"]
     parts = _sections(records, tmp_path, earlier)
-    assert parts["earlier"] is None
+    assert parts["earlier"] == ""
     assert parts["status"].startswith("**The paper-scale run is complete**")
     short = {**fitting, "task": "stacking", "runs": [r for r in fitting["runs"] if r["method"] != "ablated"]}
     (records.reports / "stacking.json").write_text(json.dumps(short))   # every task reported, one method short
-    assert _sections(records, tmp_path, earlier)["earlier"] is not None
+    assert _sections(records, tmp_path, earlier)["earlier"]
     assert "#the-earlier" not in parts["status"]
+    commands = "## Commands\n\n```bash\no2o datagen --task placement\n```\n\n{{earlier}}\n"
+    page = render(commands, parts)                          # the section the placeholder ends stays
+    assert "## Commands" in page and "o2o datagen --task placement" in page and "{{earlier}}" not in page
 
 
 def test_nothing_evaluated_drops_the_result_sections(tmp_path):

@@ -39,7 +39,8 @@
 #   VAL_TRIALS (1200), CAP_FACTOR (3, pushing 7: a split whose positives fall short stops at
 #   this many times its first wave of trials; CAP_FACTOR_<TASK> per task),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
-#   PARALLEL (2 trainings at a time, one thread each), METHODS_CUT (the methods the budget
+#   PARALLEL (2 trainings at a time, one thread each), THREADS (1, ours' torch threads: the
+#   run's setting, which every checkpoint.json records), METHODS_CUT (the methods the budget
 #   cut, neither trained by train-others nor evaluated; default
 #   "pushing=b-posnor+b-bbox+b-3branch+ablated", "" for none), O2O (the o2o command), PY (python),
 #   RECORDS (docs/results/records), RESULTS_DIR (docs/results: tables, summary, figures),
@@ -74,6 +75,7 @@ MIN_STEPS=${MIN_STEPS:-5000}
 MAX_STEPS=${MAX_STEPS:-40000}
 GROUPS_Q=${GROUPS_Q:-4}
 EVERY=${EVERY:-250}                            # checkpoint + validation interval (steps)
+THREADS=${THREADS:-1}                          # ours' torch threads (every other method trains with 1)
 
 per_task() {  # per_task VAR task default: $VAR_<TASK> if set, else $VAR, else default
   local name="$1_$(echo "$2" | tr '[:lower:]' '[:upper:]')"
@@ -190,7 +192,7 @@ stage_train_ours() {  # ours, to convergence (python -m o2o_core.training.conver
   local steps next
   steps=$MIN_STEPS
   while true; do
-    train_to "$1" ours "$steps" "${THREADS:-2}"
+    train_to "$1" ours "$steps" "$THREADS"
     next=$($PY -m o2o_core.training.convergence "$RUNS/$1-ours/log.csv" --min-steps "$MIN_STEPS" \
            --max-steps "$MAX_STEPS" --next)
     case "$next" in converged|max-steps) break ;; esac

@@ -26,7 +26,8 @@ section built from files, none typed in:
   ``figures``: ours' evaluation figures on record (heatmaps, sensitivity); ``scale``: the
   paper's data, network and training against this run's;
 - ``earlier``: the ``--earlier`` file, kept verbatim until every method is evaluated on
-  every task (the earlier run's tables, until this run replaces them all).
+  every task (the earlier run's tables, until this run replaces them all); it brings its
+  own heading, so once gone only its line goes, never the section around it.
 
 "Every method" leaves out the methods the run's budget cut (``--cut``,
 ``o2o_core.evaluation.run_status.CUT_METHODS``); the status and the verdict name them, and
@@ -404,7 +405,9 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
         "curve_figures": curve_figures(results_dir, page_dir),
         "figures": evaluation_figures(records, page_dir),
         "scale": scale(records),
-        "earlier": earlier.read_text().rstrip() if keep_earlier else None,
+        # "" rather than None once dropped: the earlier tables bring their own heading, so
+        # the section the placeholder ends (the template's Commands) must stay.
+        "earlier": earlier.read_text().rstrip() if keep_earlier else "",
     }
 
 
