@@ -386,12 +386,13 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
     """Every placeholder's Markdown (module docstring); None where there is nothing to show
     yet, which drops the placeholder's heading block from the page."""
     summary = build_summary(records, draws, seed)
+    reports = results_tables.evaluation_reports(records)
     logged = any(records.log(t, m) for t in TASK_NAMES for m in METHODS)
     keep_earlier = earlier is not None and len(complete_tasks(summary, cut)) < len(TASK_NAMES)
     return {
         "status": status(records, summary, train_positives, eval_positives, rule, keep_earlier, cut),
-        "comparison": results_tables.comparison_table(records),
-        "ablation": results_tables.ablation_table(records),
+        "comparison": results_tables.comparison_table(reports),
+        "ablation": results_tables.ablation_table(reports),
         "verdict": "\n\n".join(t for t in (verdict(summary, cut), cut_validation(records, cut)) if t) or None,
         "ablation_margins": (results_tables.ablation_margin_table(summary)
                              if any(_cells(summary, "ours_vs_ablated")) else None),

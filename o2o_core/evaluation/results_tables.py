@@ -209,21 +209,20 @@ def excluded_note(summary: dict) -> str:
                      for run in entry["excluded_runs"])
 
 
-def _reports(records: Records) -> list[dict]:
+def evaluation_reports(records: Records) -> list[dict]:
+    """Every task's evaluation report on record, in task order (read once per caller)."""
     return [r for t in TASK_NAMES if (r := records.report(t)) is not None]
 
 
-def comparison_table(records: Records) -> str | None:
-    """The paper's Table 1 format (the four compared methods, every evaluated task); None
-    before any task is evaluated."""
-    reports = _reports(records)
+def comparison_table(reports: list[dict]) -> str | None:
+    """The paper's Table 1 format (the four compared methods) over ``reports``
+    (:func:`evaluation_reports`); None before any task is evaluated."""
     return markdown_table(reports, COMPARISON_METHODS).rstrip() if reports else None
 
 
-def ablation_table(records: Records) -> str | None:
-    """The paper's ablation table format (ablated against ours); None before any report
-    holds the ablation."""
-    reports = _reports(records)
+def ablation_table(reports: list[dict]) -> str | None:
+    """The paper's ablation table format (ablated against ours) over ``reports``; None
+    before any report holds the ablation."""
     if not any(r["method"] == "ablated" for report in reports for r in report["runs"]):
         return None
     return markdown_table(reports, ABLATION_METHODS).rstrip()
@@ -233,9 +232,10 @@ def render(records: Records, curve_every: int | None = None, curve_points: int =
            draws: int = DRAWS, seed: int = SEED) -> str:
     """Every section (module docstring) as one Markdown text."""
     summary = build_summary(records, draws, seed)
+    reports = evaluation_reports(records)
     parts = [f"### {title}\n\n{table}" for title, table in
-             (("Comparison (paper Table 1 format)", comparison_table(records)),
-              ("Ablation (paper's ablation table format)", ablation_table(records))) if table]
+             (("Comparison (paper Table 1 format)", comparison_table(reports)),
+              ("Ablation (paper's ablation table format)", ablation_table(reports))) if table]
     if any(entry["evaluation"] for entry in summary["tasks"].values()):
         note = excluded_note(summary)
         parts.append("### Does ours have the best AP?\n\n" + verdict_table(summary) + ("\n\n" + note if note else ""))
