@@ -84,3 +84,20 @@ def binary_metrics(scores, labels, threshold: float = 0.5) -> dict:
         "accuracy": (c["tp"] + c["tn"]) / count if count else math.nan,
         **c, "count": count, "positives": true_pos, "threshold": float(threshold),
     }
+
+
+def bootstrap_ap_se(scores, labels, draws: int = 200, seed: int = 0) -> float:
+    """Bootstrap standard error of the AP of ``scores`` [T] against 0/1 ``labels`` [T].
+
+    The standard deviation (ddof 1) of :func:`average_precision` over ``draws`` resamples
+    of the T trials with replacement; draw d picks ``rng.integers(0, T, T)`` of
+    ``numpy.random.default_rng(seed)`` (the draw rule of the results summary's intervals).
+    A draw without a positive is left out; NaN when fewer than two draws remain.
+    """
+    scores, labels = _check(scores, labels)
+    rng = np.random.default_rng(seed)
+    count = len(labels)
+    aps = np.array([average_precision(scores[rows], labels[rows])
+                    for rows in (rng.integers(0, count, count) for _ in range(int(draws)))] if count else [])
+    aps = aps[np.isfinite(aps)]
+    return float(np.std(aps, ddof=1)) if len(aps) > 1 else math.nan
