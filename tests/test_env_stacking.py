@@ -141,7 +141,7 @@ def test_random_scenes_build_or_give_a_reason(env):
     for r in results:
         if not r:
             assert r.reason in {"acting_never_settled", "acting_not_upright", "scene_start_collision",
-                                "scene_never_settled", "acting_tipped", "no_contact"}
+                                "scene_never_settled", "acting_tipped", "no_contact", "scene_stands_alone"}
 
 
 def test_small_run_yields_positives_and_negatives(env):

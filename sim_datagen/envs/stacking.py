@@ -12,6 +12,15 @@ Scene (built in reverse, as the reference code does):
 3. the scene is rebuilt with the ground and the scene object **held** (kinematic) at its
    settled ("stacked") pose, the acting object removed; that is what the camera scans.
 
+The scene counts only when the scene object needs the acting object (``require_support``):
+in the support check (:meth:`StackingEnv.support_check`), a trial without an acting
+object (the fresh trial scene: ground and the scene object released at its stacked pose),
+the scene object must leave the trial's scene-object tolerances (``scene_max_move``,
+``scene_max_rot_deg``) within ``support_steps`` steps.  A scene object that stays within
+them stands by itself (it slid off and rests on the ground beside the acting object,
+merely touching it): every trial that does not disturb it would succeed wherever the
+acting object stands, so the scene is discarded as ``scene_stands_alone``.
+
 Applicable and possible: ground points.  Trials (the paper's protocol): the query point
 p is a scanned ground point drawn from a mixture of uniform-on-ground (weight
 ``1 - near_fraction``) and a Gaussian of standard deviation ``near_sigma`` around the
@@ -71,11 +80,18 @@ class StackingEnv(TaskEnv):
         "ground_half_size": 0.75,        # half side (m) of the ground square the camera sees
         "drop_region": 0.5,              # scene object dropped over this central fraction of the acting top
         "drop_attempts": 3,              # drops of the scene object (from the resting acting object)
+        # a stack counts only when the scene object leaves the scene tolerances above with the
+        # acting object removed (the support check), within this many steps
+        "require_support": True,
+        "support_steps": 2000,
     }
 
     def _build(self, rng, split, acting=None, item=None, acting_yaw=None, acting_scale=None,
-               item_yaw=None, item_scale=None):
-        from sim_datagen.physics import add_ground, entity_world_meshes, make_scene
+               item_yaw=None, item_scale=None, item_pose=None):
+        """Hand-built cases fix the assets, yaws and scales; ``item_pose`` ((position [3],
+        wxyz [4]) world) spawns the scene object there, once, instead of dropping it over
+        the acting object (``item_yaw`` is then ignored); every check below still applies."""
+        from sim_datagen.physics import entity_world_meshes, make_scene
 
         cfg = self.config
         t0 = time.perf_counter()
@@ -105,28 +121,36 @@ class StackingEnv(TaskEnv):
             xy = (lo[:2] + hi[:2]) / 2 + rng.uniform(-0.5, 0.5, size=2) * cfg["drop_region"] * (hi[:2] - lo[:2])
             top = np.array([xy[0], xy[1], hi[2]])     # dropped from just above the acting object's top
             pos, quat = start_root_pose(get_task("placement"), item, i_yaw, i_scale, top, np.eye(4))
+            if item_pose is not None:
+                pos, quat = item_pose
             obj = spawn_item(scene, item, pos, quat, i_scale, "scene-object")
             reason, steps = self._drop_scene_object(scene, act, obj)
             if reason is None:
                 break
             reasons.append(reason)
+            if item_pose is not None:
+                return Discard(reason)
         else:
             return Discard(reasons[-1])
         obj_pose, act_pose = obj.pose, act.pose
         settle_s = time.perf_counter() - t0
+        support = None
+        if cfg["require_support"]:
+            t_support = time.perf_counter()
+            support = self.support_check(item, obj_pose, i_scale)
+            support["seconds"] = time.perf_counter() - t_support
+            if not support["supported"]:
+                return Discard("scene_stands_alone")
 
         # rebuild: ground + scene object held at its settled pose, acting object removed
         t1 = time.perf_counter()
-        scene = make_scene(ground=False)
-        add_ground(scene, 0.0).set_name("ground")
-        obj = spawn_item(scene, item, obj_pose.p, obj_pose.q, i_scale, "scene-object", kinematic=True)
+        scene, obj, comp = self._held_scene(item, obj_pose, i_scale)
         side = 2 * float(cfg["ground_half_size"])
         ground_mesh = trimesh.creation.box(extents=[side, side, 0.02])
         ground_mesh.apply_translation([float(obj_pose.p[0]), float(obj_pose.p[1]), -0.01])
         meshes = [m for m, _ in entity_world_meshes(obj)]
         lo = np.min([m.bounds[0] for m in meshes], axis=0)
         hi = np.max([m.bounds[1] for m in meshes], axis=0)
-        comp = next(c for c in obj.components if hasattr(c, "set_kinematic"))
         extras = {"scene_entity": obj, "scene_body": comp, "acting": acting, "acting_scale": a_scale,
                   "acting_pose": act_pose, "hold_pose": obj.pose, "item": item, "item_scale": i_scale}
 
@@ -142,10 +166,39 @@ class StackingEnv(TaskEnv):
                 "acting_scale": a_scale,
                 "acting_pose": {"p": [float(v) for v in act_pose.p], "q": [float(v) for v in act_pose.q]},
                 "settle_steps": steps, "drop_attempts": attempt + 1}
+        timings = {"settle": settle_s, "rebuild": time.perf_counter() - t1}
+        if support is not None:
+            meta["support"] = {"reason": support["reason"], "steps": support["steps"]}
+            timings["support"] = support["seconds"]
         return SceneInstance(scene, [((ground_mesh,), LABEL_GROUND, "ground"), (obj, LABEL_ITEM, item.name)],
                              (lo + hi) / 2, scene.physx_system.pack(), seed=0, split=split, meta=meta,
-                             timings={"settle": settle_s, "rebuild": time.perf_counter() - t1},
-                             extras=extras)
+                             timings=timings, extras=extras)
+
+    def support_check(self, item, pose, scale: float) -> dict:
+        """Does the scene object need the acting object?  ``item`` (asset) at world ``pose``
+        (its stacked pose, a ``sapien.Pose``) with uniform ``scale``.
+
+        A trial without an acting object: in a fresh trial scene (:meth:`_held_scene`) the
+        scene object is released at ``pose`` and watched by the trial's own scene-object
+        rule (:meth:`_watch`: ``scene_max_move``, ``scene_max_rot_deg``) for up to
+        ``support_steps`` steps; with ``use_sleep`` it ends early once the object sleeps
+        (a sleeping body keeps its pose), ``reference_mode`` keeps it awake.  Returns
+        ``{"supported": bool, "reason": "scene_moved" | "scene_rotated" | "stable",
+        "steps": int}``: supported when the object left the tolerances (it fell or tipped
+        without the acting object).
+        """
+        cfg = self.config
+        reference = bool(cfg["reference_mode"])
+        sim, obj, body = self._held_scene(item, pose, scale)
+        body.set_kinematic(False)
+        if reference:
+            from sim_datagen.physics.sleeping import never_sleep
+
+            never_sleep(body)
+        body.wake_up()
+        label, reason, steps = self._watch(sim, None, obj, 0, early_sleep=cfg["use_sleep"] and not reference,
+                                           max_steps=int(cfg["support_steps"]))
+        return {"supported": label is False, "reason": reason, "steps": steps}
 
     def _drop_scene_object(self, scene, act, obj):
         """Drop ``obj`` on ``act`` -> (None, steps) when they rest in contact, else (reason, steps)."""
@@ -234,13 +287,17 @@ class StackingEnv(TaskEnv):
         rebuilt one (seen: a stack judged stable after a rebuild, "acting_moved" after 17
         earlier trials).  A fresh scene makes every trial independent of the others.
         """
+        return self._held_scene(scene.extras["item"], scene.extras["hold_pose"], scene.extras["item_scale"])
+
+    @staticmethod
+    def _held_scene(item, pose, scale: float):
+        """(new sapien scene, scene-object entity, its body): the visible ground and ``item``
+        (uniform ``scale``) held kinematic at world ``pose``, nothing else."""
         from sim_datagen.physics import add_ground, make_scene
 
         fresh = make_scene(ground=False)
         add_ground(fresh, 0.0).set_name("ground")
-        hold = scene.extras["hold_pose"]
-        obj = spawn_item(fresh, scene.extras["item"], hold.p, hold.q, scene.extras["item_scale"], "scene-object",
-                         kinematic=True)
+        obj = spawn_item(fresh, item, pose.p, pose.q, scale, "scene-object", kinematic=True)
         return fresh, obj, next(c for c in obj.components if hasattr(c, "set_kinematic"))
 
     def _cleanup(self, scene) -> None:
@@ -277,19 +334,20 @@ class StackingEnv(TaskEnv):
         meta.update({"steps": steps, "final_pose": pose_dict(act), "scene_final_pose": pose_dict(obj)})
         return label, reason, meta, {"spawn": t1 - t0, "simulate": time.perf_counter() - t1, "steps": steps}
 
-    def _watch(self, sim, act, obj, steps: int, early_sleep: bool):
+    def _watch(self, sim, act, obj, steps: int, early_sleep: bool, max_steps: int | None = None):
         """Step and check every step -> (label, reason, steps): the acting object within
         (``max_rot_deg``, ``max_move``) and the scene object within (``scene_max_rot_deg``,
-        ``scene_max_move``) of their start poses for ``max_steps`` steps."""
+        ``scene_max_move``) of their start poses for ``max_steps`` (default the config's)
+        steps.  ``act`` None: the scene object alone (the support check)."""
         cfg = self.config
-        act_watch, obj_watch = PoseWatch(act), PoseWatch(obj)
+        act_watch, obj_watch = (PoseWatch(act) if act is not None else None), PoseWatch(obj)
         rot, move = cfg["max_rot_deg"], cfg["max_move"]
         scene_rot, scene_move = cfg["scene_max_rot_deg"], cfg["scene_max_move"]
         step = sim.physx_system.step                  # what sim.step() calls, without its lookup
-        for i in range(int(cfg["max_steps"])):
+        for i in range(int(cfg["max_steps"] if max_steps is None else max_steps)):
             step()
             steps += 1
-            why = act_watch.exceeded(rot, max_xyz=move)
+            why = act_watch.exceeded(rot, max_xyz=move) if act_watch is not None else None
             if why:
                 return False, f"acting_{why}", steps
             why = obj_watch.exceeded(scene_rot, max_xyz=scene_move)
