@@ -21,14 +21,18 @@ class NodeStats:
 
     Attributes (read through :meth:`snapshot`): received scene/object clouds, processed,
     dropped (replaced by a newer cloud before processing: latest wins), rejected (bad
-    input), service calls, recent latencies (ms, receive -> published), input times.
+    input), service calls, recent latencies (ms, receive -> published), input and answer
+    times, and the *input age* of each answer: its cloud's header stamp -> the answer's
+    publication, on the node's clock (how stale the scene is that a planner gets).
     """
 
     def __init__(self, window: int = 100):
         self._lock = threading.Lock()
         self._arrivals: deque[float] = deque(maxlen=window)
+        self._answers: deque[float] = deque(maxlen=window)
         self._latency_ms: deque[float] = deque(maxlen=window)
         self._inference_ms: deque[float] = deque(maxlen=window)
+        self._input_age_ms: deque[float] = deque(maxlen=window)
         self.counts = dict(scene_received=0, object_received=0, processed=0, dropped=0,
                            rejected=0, service_calls=0, service_failures=0, notes=0)
         self.last_error = ""
@@ -44,11 +48,16 @@ class NodeStats:
             self.counts["scene_received"] += 1
             self._arrivals.append(time.monotonic())
 
-    def processed(self, latency_ms: float, inference_ms: float) -> None:
+    def processed(self, latency_ms: float, inference_ms: float, input_age_ms: float | None = None) -> None:
+        """One answer published: ``latency_ms`` receive -> published, the prediction's
+        ``inference_ms``, and ``input_age_ms`` header stamp -> published (None: unstamped cloud)."""
         with self._lock:
             self.counts["processed"] += 1
+            self._answers.append(time.monotonic())
             self._latency_ms.append(latency_ms)
             self._inference_ms.append(inference_ms)
+            if input_age_ms is not None:
+                self._input_age_ms.append(input_age_ms)
 
     def error(self, kind: str, message: str, rejected: bool = True) -> None:
         with self._lock:
@@ -58,19 +67,29 @@ class NodeStats:
             self._last_error_time = time.monotonic()
 
     def snapshot(self) -> dict:
-        """A consistent copy: counts, input_rate_hz, latency/inference medians, last error."""
+        """A consistent copy: counts, input_rate_hz, answer_rate_hz, latency/inference
+        medians, input_age_ms_{last,median} (-1 before the first stamped answer),
+        since_answer_s (-1 before the first answer), last error."""
         with self._lock:
-            arrivals = list(self._arrivals)
-            rate = ((len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
-                    if len(arrivals) > 1 and arrivals[-1] > arrivals[0] else 0.0)
-            if arrivals and time.monotonic() - arrivals[-1] > 5.0:
-                rate = 0.0  # input stopped
-            return dict(**self.counts, input_rate_hz=rate,
+            now = time.monotonic()
+            ages = self._input_age_ms
+            return dict(**self.counts, input_rate_hz=_rate(self._arrivals, now),
+                        answer_rate_hz=_rate(self._answers, now),
+                        input_age_ms_last=ages[-1] if ages else -1.0,
+                        input_age_ms_median=float(np.median(ages)) if ages else -1.0,
+                        since_answer_s=now - self._answers[-1] if self._answers else -1.0,
                         latency_ms_median=float(np.median(self._latency_ms)) if self._latency_ms else 0.0,
                         latency_ms_last=self._latency_ms[-1] if self._latency_ms else 0.0,
                         inference_ms_median=float(np.median(self._inference_ms)) if self._inference_ms else 0.0,
                         last_error=self.last_error, last_error_kind=self.last_error_kind,
                         error_age_s=time.monotonic() - self._last_error_time)
+
+
+def _rate(times: deque, now: float, stale_s: float = 5.0) -> float:
+    """Events per second over the window of monotonic ``times``; 0 once none came for ``stale_s``."""
+    if len(times) < 2 or times[-1] <= times[0] or now - times[-1] > stale_s:
+        return 0.0
+    return (len(times) - 1) / (times[-1] - times[0])
 
 
 def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
@@ -106,6 +125,10 @@ def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
         "latency_ms_last": f"{stats['latency_ms_last']:.1f}",
         "inference_ms_median": f"{stats['inference_ms_median']:.1f}",
         "input_rate_hz": f"{stats['input_rate_hz']:.2f}",
+        "answer_rate_hz": f"{stats['answer_rate_hz']:.2f}",
+        "input_age_ms_last": f"{stats['input_age_ms_last']:.1f}",
+        "input_age_ms_median": f"{stats['input_age_ms_median']:.1f}",
+        "since_answer_s": f"{stats['since_answer_s']:.2f}",
         "scene_received": str(stats["scene_received"]), "object_received": str(stats["object_received"]),
         "processed": str(stats["processed"]), "dropped": str(stats["dropped"]),
         "rejected": str(stats["rejected"]), "service_calls": str(stats["service_calls"]),

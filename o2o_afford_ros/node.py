@@ -11,8 +11,9 @@ after the parameter was set), the surface samples of the ``object_mesh`` paramet
 
 Threads: the executor's callbacks never run the network for topics.  A scene cloud goes
 into a :class:`LatestSlot` (a newer cloud replaces a waiting one; replaced ones are counted
-as dropped) and one worker thread predicts and publishes.  The ``predict`` service runs in
-its own callback group and shares the model with the worker under a lock.
+as dropped) and one worker thread predicts and publishes.  The node is spun by one
+single-threaded executor (node_main.spin_node says why); the ``predict`` service runs
+there and shares the model with the worker under a lock.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -151,8 +151,7 @@ class AffordanceBase:
                              history=HistoryPolicy.KEEP_LAST)
         self._object_subs = [self.create_subscription(PointCloud2, "object_cloud",
                                                       self._on_object, qos) for qos in (latched, any_pub)]
-        self._srv = self.create_service(PredictAffordance, "predict", self._on_service,
-                                        callback_group=MutuallyExclusiveCallbackGroup())
+        self._srv = self.create_service(PredictAffordance, "predict", self._on_service)
         self._io = [self._pub_cloud, self._pub_poses, self._pub_result, self._pub_markers,
                     *self._object_subs, self._srv]
         self._slot = LatestSlot()
@@ -319,13 +318,21 @@ class AffordanceBase:
             try:
                 result, outcome = self._predict(msg, None, task=None, top_k=None)
                 self._publish(msg.header, result, outcome)
-                self._stats.processed((time.perf_counter() - received) * 1e3, outcome.inference_ms)
+                self._stats.processed((time.perf_counter() - received) * 1e3, outcome.inference_ms,
+                                      self._input_age_ms(msg.header.stamp))
             except InputError as exc:
                 self._warn(exc.kind, str(exc))
             except Exception as exc:  # the node must never die on one input
                 if slot.closed:
                     return
                 self._warn("internal", f"prediction failed: {type(exc).__name__}: {exc}")
+
+    def _input_age_ms(self, stamp) -> float | None:
+        """Now minus ``stamp`` on the node's clock, in ms; None for an unstamped (zero) cloud."""
+        stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        if stamp_ns == 0:
+            return None
+        return (self.get_clock().now().nanoseconds - stamp_ns) / 1e6
 
     def _on_service(self, request, response):
         self._stats.count("service_calls")

@@ -130,9 +130,18 @@ def main(args: list[str] | None = None, lifecycle: bool = False) -> int:
 
 
 def spin_node(argv: list[str], lifecycle: bool = False) -> int:
-    """Create the node and spin it until Ctrl-C / external shutdown (ros2/demos style)."""
+    """Create the node and spin it until Ctrl-C / external shutdown (ros2/demos style).
+
+    One single-threaded executor: the node's callbacks are short (a scene cloud is only
+    handed to the worker thread, which predicts), and rclpy's MultiThreadedExecutor
+    re-polls its wait set in Python while any callback runs, holding the interpreter
+    lock against the worker: measured with ``o2o bench-node`` (docs/PERFORMANCE.md), it
+    cut the answers at a 30 Hz input to a third and tripled the latency even at 2 Hz.
+    A ``predict`` service call runs on this executor thread (scene clouds arriving
+    meanwhile wait in the subscription's queue, newest kept).
+    """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from o2o_afford_ros.node import AffordanceNode, NodeStartError
 
@@ -146,7 +155,7 @@ def spin_node(argv: list[str], lifecycle: bool = False) -> int:
             node = AffordanceLifecycleNode()
         else:
             node = AffordanceNode()
-        executor = MultiThreadedExecutor(num_threads=2)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

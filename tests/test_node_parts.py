@@ -217,3 +217,31 @@ def test_predictor_store_caches_and_clear_frees_the_model(tmp_path):
     store.clear()
     gc.collect()
     assert alive() is None
+
+
+def test_stats_report_answer_rate_and_the_answered_clouds_age(monkeypatch):
+    from o2o_afford_ros import diagnostics
+    from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array
+
+    clock = [100.0]
+    monkeypatch.setattr(diagnostics.time, "monotonic", lambda: clock[0])
+    stats = NodeStats()
+    empty = stats.snapshot()
+    assert empty["answer_rate_hz"] == 0.0 and empty["input_age_ms_last"] == -1.0 and empty["since_answer_s"] == -1.0
+    for i in range(5):                                   # 10 clouds/s in, 4 answers/s out
+        stats.scene_arrived()
+        if i % 2 == 0:
+            stats.processed(latency_ms=50.0, inference_ms=40.0, input_age_ms=60.0 + i)
+        clock[0] += 0.125
+    stats.processed(latency_ms=50.0, inference_ms=40.0, input_age_ms=None)   # an unstamped cloud
+    snap = stats.snapshot()
+    assert snap["input_rate_hz"] == pytest.approx(4 / 0.5)
+    assert snap["answer_rate_hz"] == pytest.approx(3 / 0.625)
+    assert snap["input_age_ms_last"] == 64.0 and snap["input_age_ms_median"] == 62.0
+    assert snap["since_answer_s"] == 0.0
+    clock[0] += 6.0                                       # the stream stopped: rates fall to 0
+    later = stats.snapshot()
+    assert later["answer_rate_hz"] == 0.0 and later["input_rate_hz"] == 0.0
+    assert later["since_answer_s"] == pytest.approx(6.0)
+    values = {kv.key: kv.value for kv in diagnostic_array(None, "/n", snap, {}).status[0].values}
+    assert values["answer_rate_hz"] == "4.80" and values["input_age_ms_last"] == "64.0"

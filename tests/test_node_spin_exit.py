@@ -31,7 +31,7 @@ def fake_ros(monkeypatch):
         return state["nodes"][-1]
 
     class FakeExecutor:
-        def __init__(self, num_threads=None):
+        def __init__(self):
             pass
 
         def add_node(self, node):
@@ -43,7 +43,7 @@ def fake_ros(monkeypatch):
     monkeypatch.setattr(rclpy, "init", lambda args=None: None)
     monkeypatch.setattr(rclpy, "ok", lambda context=None: state["ok"])
     monkeypatch.setattr(rclpy, "try_shutdown", lambda context=None: None)
-    monkeypatch.setattr(rclpy.executors, "MultiThreadedExecutor", FakeExecutor)
+    monkeypatch.setattr(rclpy.executors, "SingleThreadedExecutor", FakeExecutor)
     monkeypatch.setattr(node_module, "AffordanceNode", make_node)
     return state
 
