@@ -6,7 +6,9 @@
 #      `apt-get update` runs only when something is missing.
 #   2. .venv (Python 3.11: the ROS 2 Jazzy wheels are cp311) with requirements.txt installed
 #      under constraints.txt (every version pinned; torch==2.13.0 is the CPU wheel here).
-#   3. msg_schemas/ (the o2o_afford_msgs interface package) built with CMake into the venv.
+#   3. msg_schemas/ (the o2o_afford_msgs interface package) built with CMake into the venv,
+#      and the interface packages the wheels lack (msg_schemas/fallback/: tf2_msgs) where
+#      Python cannot import them already.
 #   4. This project: `pip install -e .` plus the ament index files that an editable install
 #      leaves out (tools/install_ament_files.py), so `ros2 run o2o_afford_ros affordance_node`
 #      resolves, and AMENT_PREFIX_PATH covers the venv without sourcing anything.
@@ -123,19 +125,21 @@ python_packages() {
   logged pip "$PY" -m pip install --progress-bar off -r requirements.txt -c constraints.txt
 }
 
-# ---------------------------------------------------------------- 3. o2o_afford_msgs
-BUILD=$ROOT/msg_schemas/build
-message_package() {
-  say "building o2o_afford_msgs (msg_schemas/) with CMake into $VENV"
+# ---------------------------------------------------------------- 3. interface packages
+# build_interfaces SRC BUILD NAME: an ament_cmake interface package built with plain CMake
+# into the venv (the wheels' prefix).
+build_interfaces() {
+  local src=$1 build=$2 name=$3
+  say "building $name ($src) with CMake into $VENV"
   local old_manifest
-  old_manifest=$(cat "$BUILD/install_manifest.txt" 2>/dev/null || true)
-  rm -rf "$BUILD"
-  AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV logged msgs-configure \
-    cmake -S msg_schemas -B "$BUILD" -DCMAKE_BUILD_TYPE=Release \
+  old_manifest=$(cat "$build/install_manifest.txt" 2>/dev/null || true)
+  rm -rf "$build"
+  AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV logged "$name-configure" \
+    cmake -S "$src" -B "$build" -DCMAKE_BUILD_TYPE=Release \
     -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$PY"
-  AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV logged msgs-build \
-    cmake --build "$BUILD" -j "$(nproc)"
-  DESTDIR=$BUILD/stage logged msgs-install cmake --install "$BUILD"
+  AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV logged "$name-build" \
+    cmake --build "$build" -j "$(nproc)"
+  DESTDIR=$build/stage logged "$name-install" cmake --install "$build"
   # Into place by rename (a new inode per file): a process of the shared venv that has the
   # old library loaded keeps it, instead of seeing it rewritten under it (cmake --install
   # overwrites in place).
@@ -143,12 +147,27 @@ message_package() {
   while IFS= read -r f; do
     [ -n "$f" ] || continue
     mkdir -p "$(dirname "$f")"
-    cp -P --preserve=mode,timestamps "$BUILD/stage$f" "$f.o2o-new"
+    cp -P --preserve=mode,timestamps "$build/stage$f" "$f.o2o-new"
     mv -f "$f.o2o-new" "$f"
-  done < <(sort -u "$BUILD/install_manifest.txt")
+  done < <(sort -u "$build/install_manifest.txt")
   # Files the previous build installed and this one did not (a renamed message) go.
-  comm -23 <(sort -u <<<"$old_manifest") <(sort -u "$BUILD/install_manifest.txt") \
+  comm -23 <(sort -u <<<"$old_manifest") <(sort -u "$build/install_manifest.txt") \
     | while IFS= read -r f; do if [ -n "$f" ]; then rm -f -- "$f"; fi; done
+}
+message_package() { build_interfaces msg_schemas "$ROOT/msg_schemas/build" msgs; }
+# Interface packages the wheels lack (msg_schemas/fallback/README.md): built only where
+# Python cannot import them from outside this venv (a full ROS install's real one wins).
+FALLBACK_PACKAGES=(tf2_msgs)
+fallback_packages() {
+  local pkg where
+  for pkg in "${FALLBACK_PACKAGES[@]}"; do
+    where=$("$PY" -c "import importlib.util as u; s = u.find_spec('$pkg'); print(s.origin if s else '')" 2>/dev/null || true)
+    if [ -n "$where" ] && [[ "$where" != "$VENV"/* ]]; then
+      say "$pkg: the installed one ($where)"
+      continue
+    fi
+    build_interfaces "msg_schemas/fallback/$pkg" "$STAMPS/build/$pkg" "$pkg"
+  done
 }
 
 # ---------------------------------------------------------------- 4. this project
@@ -162,11 +181,13 @@ ament_index_files() {
 }
 
 files_of() { find "$@" -type f ! -path 'msg_schemas/build/*' | LC_ALL=C sort; }
-mapfile -t msg_files < <(files_of msg_schemas)
+mapfile -t msg_files < <(files_of msg_schemas/msg msg_schemas/srv msg_schemas/cmake msg_schemas/CMakeLists.txt msg_schemas/package.xml)
+mapfile -t fallback_files < <(files_of msg_schemas/fallback msg_schemas/cmake)
 mapfile -t ament_files < <(files_of setup.py package.xml tools/install_ament_files.py resource scripts config)
 
 run_step python_packages "Python packages" requirements.txt constraints.txt
 run_step message_package "o2o_afford_msgs" constraints.txt "${msg_files[@]}"
+run_step fallback_packages "fallback interface packages" constraints.txt "${fallback_files[@]}"
 run_step editable_install "o2o_afford_ros (editable install)" setup.py
 run_step ament_index_files "ament index files" "${ament_files[@]}"
 
@@ -186,6 +207,7 @@ import rclpy  # noqa: F401
 from ament_index_python.packages import get_package_prefix
 from o2o_afford_msgs.msg import AffordanceResult, PoseSuggestion  # noqa: F401
 from o2o_afford_msgs.srv import PredictAffordance  # noqa: F401
+from tf2_msgs.msg import TFMessage  # noqa: F401
 
 for name in ("affordance_node", "affordance_lifecycle_node"):
     exe = os.path.join(get_package_prefix("o2o_afford_ros"), "lib", "o2o_afford_ros", name)
