@@ -6,8 +6,9 @@
 
 Writes RUN/checkpoint.safetensors + .json (latest weights), RUN/checkpoints/step-*.*,
 RUN/train_state.pt (for --resume), RUN/log.csv and RUN/tb/ (TensorBoard).
-Validation (loss, accuracy, AP, F-score in the log) uses DIR/<task>/train_cat_test_shape
-when it exists, as the reference trainer does; no checkpoint is selected by it (the last
+Validation (loss, accuracy, AP, its bootstrap error, F-score in the log) scores all of
+DIR/<task>/train_cat_test_shape when it exists, as the reference trainer does (``--val-size
+N``: a seeded subset of N trials, for quick runs); no checkpoint is selected by it (the last
 one is the result), so evaluation on that split stays fair.
 ``--init WEIGHTS`` starts from trained weights of the same method, preset and task (e.g. the
 shipped o2o_core/weights/<task>.safetensors) with a fresh optimiser
@@ -98,7 +99,7 @@ def run(args) -> int:
 
         config.init_sha256 = check_init_weights(config.init, config.method, config.preset, config.task)["sha256"]
     train_data = TrialDataset(split_path(args.data, args.task, TRAIN_SPLIT))
-    val_path = split_path(args.data, args.task, EVAL_SPLITS[0], required=False) if config.val_size else None
+    val_path = split_path(args.data, args.task, EVAL_SPLITS[0], required=False) if config.val_size != 0 else None
     val_data = TrialDataset(val_path) if val_path is not None else None
     result = train(config, train_data, run_dir, val_data=val_data, resume=args.resume,
                    progress=not args.no_progress, tensorboard=not args.no_tensorboard)

@@ -83,7 +83,9 @@ class TrainConfig:
         augment: :class:`AugmentConfig`.
         seed: decides initial weights, every batch and every augmentation.
         checkpoint_every, val_every, log_every: in steps (0 disables periodic ones).
-        val_size: at most this many validation trials (fixed, seeded subset).
+        val_size: None (default) scores the whole validation split at every validation;
+            N > 0 a fixed, seeded subset of N trials (quick runs only: a subset's AP is
+            noisier, and the recorded runs never use one); 0 no validation.
         num_workers: DataLoader worker processes (0 = load in the training process).
         threads: torch intra-op threads (None = leave torch's default).
         device: ``auto`` | ``cpu`` | ``cuda`` | ``cuda:N``.
@@ -119,7 +121,8 @@ class TrainConfig:
     checkpoint_every: int = option(500, help="steps (0: only at the end)")
     val_every: int = option(250, help="steps (0: only at the end)")
     log_every: int = option(10, help="steps between log.csv rows")
-    val_size: int = option(512, help="validation trials (0: no validation)")
+    val_size: int | None = option(None, help="validation trials: default the whole validation split; N a fixed, "
+                                             "seeded subset of N (quick runs); 0 no validation")
     num_workers: int = option(0, flag="--workers", help="DataLoader worker processes (default %(default)s)")
     threads: int | None = option(None, help="torch CPU threads")
     device: str = option("auto", help="auto | cpu | cuda[:N] (default %(default)s)")
@@ -160,7 +163,7 @@ class TrainConfig:
         if self.weight_decay < 0:
             raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
         for name in ("checkpoint_every", "val_every", "log_every", "val_size", "num_workers"):
-            if getattr(self, name) < 0:
+            if getattr(self, name) is not None and getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         for name in ("scene_points", "object_points", "threads"):
             value = getattr(self, name)

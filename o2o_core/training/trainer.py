@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from o2o_core.metrics import binary_metrics
+from o2o_core.metrics import binary_metrics, bootstrap_ap_se
 from o2o_core.provenance import source_revision
 from o2o_core.scoring import forward_batch, grouped_logits, model_input_sizes, score_trials
 from o2o_core.training import distributed as dist_utils
@@ -97,6 +97,24 @@ def batch_pipeline(config: TrainConfig, train_data, scene_points, object_points,
     return sampler, samples, None, forward_batch
 
 
+#: Bootstrap resamples of the validation trials behind each logged ``val_ap_se``.
+VAL_BOOTSTRAP_DRAWS = 200
+
+
+def validation_indices(val_size: int | None, count: int, seed: int) -> np.ndarray | None:
+    """The validation trials scored at every validation [k] (sorted), None for no validation.
+
+    ``val_size`` None: all ``count`` trials; N > 0: a fixed subset of min(N, count), drawn
+    once from ``default_rng([seed, 7])``; 0 (or an empty split): None.
+    """
+    if not count or val_size == 0:
+        return None
+    if val_size is None or val_size >= count:
+        return np.arange(count)
+    rng = np.random.default_rng([seed, 7])
+    return np.sort(rng.permutation(count)[:val_size])
+
+
 def _validate(model, val_data, indices, config, device, scene_points, object_points) -> dict:
     result = score_trials(model, val_data, indices, batch_size=config.batch_size, device=device,
                           scene_points=scene_points, object_points=object_points, seed=config.seed)
@@ -105,8 +123,9 @@ def _validate(model, val_data, indices, config, device, scene_points, object_poi
     metrics = binary_metrics(result["scores"], result["labels"])
     logits, labels = torch.from_numpy(result["logits"]), torch.from_numpy(result["labels"]).double()
     loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels).item()
+    se = bootstrap_ap_se(result["scores"], result["labels"], draws=VAL_BOOTSTRAP_DRAWS, seed=config.seed)
     return {"val_loss": loss, "val_accuracy": metrics["accuracy"], "val_ap": metrics["ap"],
-            "val_f_score": metrics["f_score"]}
+            "val_f_score": metrics["f_score"], "val_ap_se": se}
 
 
 def train(config: TrainConfig, train_data, run_dir: str | Path, val_data=None,
@@ -118,7 +137,9 @@ def train(config: TrainConfig, train_data, run_dir: str | Path, val_data=None,
         train_data: :class:`o2o_core.data.TrialDataset` of the training split (``labels``,
             ``scene_categories``, ``ds[i]``).
         run_dir: output directory (created).
-        val_data: optional reader for validation (loss, accuracy, AP, F-score in the log).
+        val_data: optional reader for validation (loss, accuracy, AP, its bootstrap standard
+            error ``val_ap_se`` and F-score in the log): all its trials, or the seeded subset
+            of ``config.val_size``.
         resume: continue from ``run_dir``'s last checkpoint up to ``config.steps``.
         progress: show a tqdm bar (main process only).
         tensorboard: also write TensorBoard scalars.
@@ -170,10 +191,7 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
     loader = torch.utils.data.DataLoader(samples, batch_sampler=sampler, num_workers=config.num_workers,
                                          pin_memory=device.type == "cuda", collate_fn=collate)
     net = dist_utils.wrap_model(model, info)
-    val_indices = None
-    if val_data is not None and len(val_data) and config.val_size:
-        rng = np.random.default_rng([config.seed, 7])
-        val_indices = np.sort(rng.permutation(len(val_data))[:config.val_size])
+    val_indices = None if val_data is None else validation_indices(config.val_size, len(val_data), config.seed)
 
     summary = data_summary(train_data)
     extra_base = {"train_config": config.to_dict(), "data": summary, "data_digest": summary["digest"],
@@ -234,7 +252,8 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
                     row.update(last_val)
                     if bar is not None and last_val:
                         bar.write(f"step {done}: val loss {last_val['val_loss']:.4f} "
-                                  f"acc {last_val['val_accuracy']:.3f} AP {last_val['val_ap']:.3f}")
+                                  f"acc {last_val['val_accuracy']:.3f} AP {last_val['val_ap']:.3f} "
+                                  f"+- {last_val['val_ap_se']:.3f}")
                 dist_utils.barrier(info)
             if row:
                 logger.log(done, **row)
