@@ -15,6 +15,7 @@ from o2o_core.evaluation.run_status import (
     EVAL_TARGETS,
     RECENT_ROWS,
     TRAIN_TARGETS,
+    VAL_TARGETS,
     describe_targets,
     main,
     render,
@@ -120,14 +121,14 @@ def test_the_other_methods_train_to_ours_stop_and_say_how_long_they_have_left(tm
     assert runs["ours"]["seconds_per_step"] == pytest.approx(want)
     assert runs["ours"]["logged_step"] == 650                          # one row past its last validation
     assert runs["ours"]["hours_left"] == pytest.approx((5000 - 650) * want / 3600)
-    # ours converged at 600 (any gain passes); b-bbox restarted and logged up to step 300 only
+    # ours converged at 600 (any slope passes); b-bbox restarted and logged up to step 300 only
     b_bbox = tmp_path / "runs" / "placement-b-bbox"
     (b_bbox / "log.csv").unlink()
     logger = TrainLogger(b_bbox, tensorboard=False)
     for step in range(50, 301, 50):
         logger.log(step, wall_s=2.0 * step, loss=0.5, **({"val_ap": 0.6} if step % 100 == 0 else {}))
     logger.close()
-    rule = ConvergenceRule(min_steps=100, min_gain=math.inf)
+    rule = ConvergenceRule(min_steps=100, max_slope=math.inf)
     runs = {r["method"]: r for r in run_status(records, "placement", rule)}
     assert runs["ours"]["verdict"] == "converged" and runs["ours"]["hours_left"] is None
     assert runs["b-posnor"]["verdict"] == "done"                        # at 600 already
@@ -155,7 +156,7 @@ def test_the_pipelines_targets_are_the_python_defaults():
                           for name in ("per_task", "budget_default", "targets"))
     all_tasks = re.search(r'^ALL_TASKS="([^"]+)"', script, re.M).group(1)
     env = {"PATH": "/usr/bin:/bin"}
-    for kind, python in (("train", TRAIN_TARGETS), ("eval", EVAL_TARGETS)):
+    for kind, python in (("train", TRAIN_TARGETS), ("eval", EVAL_TARGETS), ("val", VAL_TARGETS)):
         out = subprocess.run(["bash", "-c", f'ALL_TASKS="{all_tasks}"\n{functions}\ntargets {kind}'],
                              capture_output=True, text=True, env=env, timeout=30, check=True).stdout.strip()
         assert task_targets(out) == task_targets(python), kind
@@ -173,7 +174,7 @@ def test_a_split_still_being_generated_is_not_ready(tmp_path):
     make_run(tmp_path)
     env = {"DATA": str(tmp_path / "data"), "EVAL_DATA": str(tmp_path / "data-eval"), "RUNS": str(tmp_path / "runs"),
            "PY": sys.executable, "PATH": "/usr/bin:/bin", "TRAIN_POSITIVES": "1", "EVAL_POSITIVES": "1",
-           "VAL_TRIALS": "1"}
+           "VAL_POSITIVES": "1"}
 
     def ready() -> int:
         return subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), "data-ready", "placement"],
@@ -205,7 +206,7 @@ def test_cap_factor_sets_where_a_split_short_of_its_positives_stops(tmp_path):
     manifest("data-eval", "test_cat", 1800, 20)
     env = {"DATA": str(tmp_path / "data"), "EVAL_DATA": str(tmp_path / "data-eval"), "RUNS": str(tmp_path / "runs"),
            "PY": sys.executable, "PATH": "/usr/bin:/bin", "TRAIN_POSITIVES_PUSHING": "40",
-           "EVAL_POSITIVES_PUSHING": "50", "VAL_TRIALS": "1200"}
+           "EVAL_POSITIVES_PUSHING": "50", "VAL_POSITIVES_PUSHING": "90"}
 
     def ready(**extra) -> int:
         return subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), "data-ready", "pushing"],

@@ -2,7 +2,7 @@
 
     python -m o2o_core.evaluation.run_status --data data --eval-data data-eval --runs runs \\
         [--train-positives 20000,pushing=10000] [--eval-positives 1000,pushing=500] \\
-        [--min-steps 5000] [--max-steps 40000] [--cut TASK=METHOD+METHOD...] TASK...
+        [--val-positives 500] [--min-steps 5000] [--max-steps 40000] [--cut TASK=METHOD+METHOD...] TASK...
 
 ``tools/results_pipeline.sh status [TASK...]`` calls it with the run's own targets.  For each
 task it prints one line per split (trials and positives so far, against the positives the
@@ -31,7 +31,7 @@ from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.evaluation.records import Records
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES, get_task
-from o2o_core.training.convergence import ConvergenceRule, next_target, validation_points
+from o2o_core.training.convergence import ConvergenceRule, next_target, validation_series
 
 #: The split roles of a results run, in the order it generates them.
 SPLIT_ROLES = (("validation", "train_cat_test_shape"),
@@ -45,6 +45,9 @@ SPLIT_ROLES = (("validation", "train_cat_test_shape"),
 #: budget (its trials are the slowest to simulate and the rarest to succeed).
 TRAIN_TARGETS = "20000,pushing=10000"
 EVAL_TARGETS = "1000,pushing=500"
+#: The validation split's positives (every task): scored whole at every validation, its
+#: bootstrap AP error in log.csv, for the stopping rule (o2o_core/training/convergence.py).
+VAL_TARGETS = "500"
 #: The methods the results run neither trains to the table step nor evaluates, per task
 #: (``tools/results_pipeline.sh`` METHODS_CUT): the budget's last cut, the baselines of fewer
 #: tasks: pushing's four other methods (trained, but their checkpoints were lost before
@@ -155,13 +158,15 @@ def _split_hours_left(manifest: dict, target: int | None) -> tuple[float | None,
     return rate, (goal - trials) / rate / 3600.0
 
 
-def split_status(records: Records, task: str, train_positives: int, eval_positives: int) -> list[dict]:
+def split_status(records: Records, task: str, train_positives: int, eval_positives: int,
+                 val_positives: int | None = None) -> list[dict]:
     """One dict per split role of ``task``: use, split, trials, positives (None: not started),
-    the positives it is generated to (None for the validation split, sized in trials),
+    the positives it is generated to (``val_positives`` for the validation split; None: no
+    target, as for the recorded validation splits of 1200 trials),
     ``complete`` (False while ``o2o datagen`` still writes to it), ``trials_per_s`` and
     ``hours_left`` (module docstring; None where unknown or done)."""
     found = {(use, split): manifest for use, split, manifest in records.splits(task)}
-    targets = {"training": train_positives, "evaluation": eval_positives, "validation": None}
+    targets = {"training": train_positives, "evaluation": eval_positives, "validation": val_positives}
     out = []
     for use, split in SPLIT_ROLES:
         manifest = found.get((use, split))
@@ -200,11 +205,11 @@ def run_status(records: Records, task: str, rule: ConvergenceRule, cut=()) -> li
         row = {"method": method, "step": None, "val_ap": None, "verdict": None,
                "logged_step": None, "seconds_per_step": None, "hours_left": None}
         try:
-            steps, aps = validation_points(log)
+            steps, aps, ses = validation_series(log)
         except (FileNotFoundError, ValueError):
             out.append({**row, "verdict": "cut"} if method in cut else row)
             continue
-        verdict = next_target(steps, aps, rule)
+        verdict = next_target(steps, aps, rule, ses=ses)
         if method == "ours":
             ours_stop = int(steps[-1]) if isinstance(verdict, str) else None
         elif method in cut:
@@ -264,16 +269,19 @@ def main(argv=None) -> int:
     p.add_argument("--eval-data", default="data-eval", help="evaluation splits (default data-eval)")
     p.add_argument("--runs", default="runs", help="run directories <task>-<method> (default runs)")
     add_run_arguments(p)
+    p.add_argument("--val-positives", default=VAL_TARGETS, metavar="N[,TASK=N...]",
+                   help=f"the run's validation split targets (default {VAL_TARGETS})")
     args = p.parse_args(argv)
     try:
         tasks = [get_task(t).name for t in args.tasks]
         train, evaluation, rule, cut = run_arguments(args)
+        validation = task_targets(args.val_positives)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     records = Records(Path(args.data), Path(args.eval_data), Path(args.runs), Path(args.runs) / "eval")
     for task in tasks:
-        print(render(task, split_status(records, task, train[task], evaluation[task]),
+        print(render(task, split_status(records, task, train[task], evaluation[task], validation[task]),
                      run_status(records, task, rule, cut[task])))
     return 0
 
