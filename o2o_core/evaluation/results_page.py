@@ -125,11 +125,15 @@ def verdict(summary: dict, cut: dict[str, tuple[str, ...]] | None = None) -> str
     return "\n".join(text)
 
 
+#: Evaluations in the trailing mean :func:`cut_validation` shows beside a single one.
+CUT_SMOOTH = 3
+
+
 def cut_validation(records: Records, cut: dict[str, tuple[str, ...]] | None,
-                   smooth: int = ConvergenceRule.smooth) -> str | None:
+                   smooth: int = CUT_SMOOTH) -> str | None:
     """Markdown: for each task whose cut methods trained to its table step (their log.csv on
     record), every such method's validation AP there next to ours', the single evaluation
-    and its trailing mean over ``smooth`` evaluations (the convergence rule's smoothing);
+    and its trailing mean over ``smooth`` evaluations (one evaluation scatters by points);
     None where no cut method has a validation AP at the table step."""
     sentences = []
     for task in TASK_NAMES:
