@@ -220,7 +220,7 @@ def test_the_templates_datagen_commands_are_what_the_pipeline_runs(tmp_path):
     import subprocess
 
     env = {**os.environ, "O2O": "echo o2o", "DATA": "data", "EVAL_DATA": "data-eval", "RUNS": str(tmp_path)}
-    for name in ("WORKERS", "TRAIN_POSITIVES", "EVAL_POSITIVES", "VAL_TRIALS"):
+    for name in ("WORKERS", "TRAIN_POSITIVES", "EVAL_POSITIVES", "VAL_POSITIVES"):
         env.pop(name, None)
     done = subprocess.run(["bash", str(REPO / "tools" / "results_pipeline.sh"), "data", "placement"], env=env,
                           capture_output=True, text=True, timeout=60, check=True)

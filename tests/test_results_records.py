@@ -157,8 +157,8 @@ def test_records_of_a_real_tiny_train_and_eval_give_the_summary(tmp_path):
 
 
 def test_data_ready_waits_for_every_split_to_reach_its_positives_or_its_cap(tmp_path):
-    """placement's sizes at the defaults: validation 1200 trials; evaluation 1000 positives,
-    cap 6900 trials; training 20000 positives, cap 133500 trials."""
+    """placement's sizes at the defaults: validation 500 positives, cap 3600 trials;
+    evaluation 1000 positives, cap 6900 trials; training 20000 positives, cap 133500 trials."""
     def manifest(root, split, trials, positives):
         path = tmp_path / root / "placement" / split / "manifest.json"
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -167,7 +167,7 @@ def test_data_ready_waits_for_every_split_to_reach_its_positives_or_its_cap(tmp_
     def ready() -> int:
         env = {**os.environ, "DATA": str(tmp_path / "data"), "EVAL_DATA": str(tmp_path / "data-eval"),
                "PY": sys.executable}
-        for name in ("VAL_TRIALS", "TRAIN_POSITIVES", "EVAL_POSITIVES"):
+        for name in ("VAL_POSITIVES", "TRAIN_POSITIVES", "EVAL_POSITIVES"):
             env.pop(name, None)
         return subprocess.run(["bash", str(PIPELINE), "data-ready", "placement"], env=env, timeout=60).returncode
 
@@ -181,9 +181,11 @@ def test_data_ready_waits_for_every_split_to_reach_its_positives_or_its_cap(tmp_
     assert ready() == 0
     manifest("data", "train_cat_train_shape", 44500, 19999)
     assert ready() != 0
-    manifest("data", "train_cat_test_shape", 1199, 600)
+    manifest("data", "train_cat_test_shape", 3599, 499)
     manifest("data", "train_cat_train_shape", 44500, 20000)
-    assert ready() != 0                                         # the validation split is sized in trials
+    assert ready() != 0                                         # the validation split: by its positives
+    manifest("data", "train_cat_test_shape", 3600, 499)
+    assert ready() == 0                                         # ... or its cap
 
 
 def test_the_stored_report_names_its_checkpoints_and_splits_relative_to_the_checkout(tmp_path, monkeypatch):

@@ -35,8 +35,9 @@
 # machine; override with the environment:
 #   DATA (data), EVAL_DATA (data-eval), RUNS (runs), WORKERS (2, datagen processes),
 #   TRAIN_POSITIVES (20000, pushing 10000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
-#   (per evaluation split: 1000, pushing 500; EVAL_POSITIVES_<TASK>),
-#   VAL_TRIALS (1200), CAP_FACTOR (3, pushing 7: a split whose positives fall short stops at
+#   (per evaluation split: 1000, pushing 500; EVAL_POSITIVES_<TASK>), VAL_POSITIVES (the
+#   validation split, scored whole at every validation: 500; VAL_POSITIVES_<TASK>),
+#   CAP_FACTOR (3, pushing 7: a split whose positives fall short stops at
 #   this many times its first wave of trials; CAP_FACTOR_<TASK> per task),
 #   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
 #   PARALLEL (2 trainings at a time, one thread each), THREADS (1, ours' torch threads: the
@@ -70,7 +71,6 @@ METHODS_OTHER=${METHODS_OTHER:-"b-posnor b-bbox b-3branch ablated"}
 # METHODS_CUT="" trains and evaluates them too.
 METHODS_CUT=${METHODS_CUT-"pushing=b-posnor+b-bbox+b-3branch+ablated"}
 POINTS="--points 1024 --object-points 256"    # the small preset's n; objects subsampled to m=128
-VAL_TRIALS=${VAL_TRIALS:-1200}
 MIN_STEPS=${MIN_STEPS:-5000}
 MAX_STEPS=${MAX_STEPS:-40000}
 GROUPS_Q=${GROUPS_Q:-4}
@@ -83,24 +83,30 @@ per_task() {  # per_task VAR task default: $VAR_<TASK> if set, else $VAR, else d
   echo "${!name:-${!generic:-$3}}"
 }
 
-budget_default() {  # budget_default train|eval task: the positives of a split
-  # 20000 for every training split and 1000 for every evaluation split, except pushing's:
+budget_default() {  # budget_default train|eval|val task: the positives of a split
+  # 500 for every validation split, scored whole at every validation, so that one
+  # evaluation's bootstrap AP error (log.csv val_ap_se) is small enough for the stopping
+  # rule's slope test to resolve the learning curve (docs/convergence.md; the validation
+  # splits of 1200 trials before held 93-629 positives).  20000 for every training split
+  # and 1000 for every evaluation split, except pushing's:
   # at the generation and training rates measured on 2 cores (docs/PERFORMANCE.md, "Data
   # generation at the defaults"; the run's own logs) the whole run was estimated above the
   # ~40-hour budget, so it is shrunk in the agreed order: first the evaluation splits, of
   # the task whose trials are slowest and rarest (pushing) to 500 positives each, then the
   # training positives of that task to 10000.  The same targets:
-  # o2o_core/evaluation/run_status.py (TRAIN_TARGETS, EVAL_TARGETS; a test keeps them equal).
+  # o2o_core/evaluation/run_status.py (TRAIN_TARGETS, EVAL_TARGETS, VAL_TARGETS; a test keeps them equal).
   # A rerun with more (TRAIN_POSITIVES_PUSHING, EVAL_POSITIVES_PUSHING) extends a split.
   case "$1:$2" in
+    val:*) echo 500 ;;
     eval:pushing) echo 500 ;; eval:*) echo 1000 ;;
     train:pushing) echo 10000 ;; train:*) echo 20000 ;;
   esac
 }
 
-targets() {  # targets train|eval: "task=N,..." of every task, as run_status and results_page take them
+targets() {  # targets train|eval|val: "task=N,..." of every task, as run_status and results_page take them
   local var=EVAL_POSITIVES out="" task
   [ "$1" = train ] && var=TRAIN_POSITIVES
+  [ "$1" = val ] && var=VAL_POSITIVES
   for task in $ALL_TASKS; do out="${out:+$out,}$task=$(per_task "$var" "$task" "$(budget_default "$1" "$task")")"; done
   echo "$out"
 }
@@ -134,8 +140,9 @@ datagen() {  # datagen task split out seed per_scene extra...
     --trials-per-scene "$per_scene" --trials-per-shard 100 $POINTS --no-progress "$@"
 }
 
-stage_data_val() {  # the validation split training logs AP on (seed 1)
-  datagen "$1" train_cat_test_shape "$DATA" 1 10 --trials "$VAL_TRIALS"
+stage_data_val() {  # the validation split training logs AP on (seed 1), sized by its positives
+  datagen "$1" train_cat_test_shape "$DATA" 1 10 \
+    $(trials_for "$1" "$(per_task VAL_POSITIVES "$1" "$(budget_default val "$1")")")
 }
 
 stage_data_eval() {  # the evaluation splits (seed 2, independent of validation)
@@ -168,8 +175,8 @@ flag_of() {  # flag_of --flag "args...": the value after --flag
 
 stage_data_ready() {  # exit 0 when every split of the task is finished (positives or trial cap reached)
   local sizes split
-  # the validation split is sized in trials: a positives target above its trials never counts
-  split_done "$DATA" "$1" train_cat_test_shape "$((VAL_TRIALS + 1))" "$VAL_TRIALS" || return 1
+  sizes=$(trials_for "$1" "$(per_task VAL_POSITIVES "$1" "$(budget_default val "$1")")")
+  split_done "$DATA" "$1" train_cat_test_shape "$(flag_of --target-positives "$sizes")" "$(flag_of --max-trials "$sizes")" || return 1
   sizes=$(trials_for "$1" "$(per_task EVAL_POSITIVES "$1" "$(budget_default eval "$1")")")
   for split in train_cat_test_shape test_cat; do
     split_done "$EVAL_DATA" "$1" "$split" "$(flag_of --target-positives "$sizes")" "$(flag_of --max-trials "$sizes")" || return 1
@@ -184,11 +191,11 @@ train_to() {  # train_to task method steps threads
   [ -f "$out/train_state.pt" ] && resume="--resume"
   echo "[$(date -u +%H:%M:%S)] train $1/$2 to step $3"
   $O2O train --task "$1" --method "$2" --data "$DATA" --out "$out" --steps "$3" --threads "$4" \
-    --queries "$GROUPS_Q" --checkpoint-every "$EVERY" --val-every "$EVERY" --val-size 1000 \
+    --queries "$GROUPS_Q" --checkpoint-every "$EVERY" --val-every "$EVERY" \
     --log-every 50 --no-progress --no-tensorboard $resume >> "$RUNS/logs/train-$1-$2.log" 2>&1
 }
 
-stage_train_ours() {  # ours, to convergence (python -m o2o_core.training.convergence)
+stage_train_ours() {  # ours, to convergence: the slope test of python -m o2o_core.training.convergence
   local steps next
   steps=$MIN_STEPS
   while true; do
@@ -313,7 +320,7 @@ ship_or_warn() {  # inside `all`: ours not beating the shipped weights must not 
 
 stage_status() {  # where the run stands: splits against their targets, runs and their verdicts
   $PY -m o2o_core.evaluation.run_status --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
-    --train-positives "$(targets train)" --eval-positives "$(targets eval)" \
+    --train-positives "$(targets train)" --eval-positives "$(targets eval)" --val-positives "$(targets val)" \
     --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS" --cut "$METHODS_CUT" "$1"
 }
 
