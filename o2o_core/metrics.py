@@ -9,6 +9,32 @@ distinct score (the definition of scikit-learn's ``average_precision_score``):
 ``AP = sum_k (R_k - R_{k-1}) P_k`` with thresholds at the distinct scores in decreasing
 order; tied scores form one step.
 
+AP moves with the split's positive rate pi: a random ranking scores AP = pi, and the same
+ranking quality reads lower on a split with fewer positives.  Two rate-independent measures
+sit beside it:
+
+- **ROC-AUC** (:func:`roc_auc`): the probability that a random positive is scored above a
+  random negative, ties counted as half (the Mann-Whitney form)::
+
+      AUC = (1 / (P N)) sum_{i positive} sum_{j negative} ([s_i > s_j] + 1/2 [s_i = s_j])
+
+  It does not depend on pi at all (0.5 for a random ranking, 1 for a perfect one).
+- **rate-matched AP** (:func:`rate_matched_average_precision`): the AP the same ranking
+  would reach on a split whose positive rate were ``pi_ref`` (e.g. the training split's),
+  keeping its true- and false-positive rates at every threshold.  Each negative counts
+  ``w`` times::
+
+      w = (pi / (1 - pi)) * ((1 - pi_ref) / pi_ref),    precision_k = TP_k / (TP_k + w FP_k)
+
+  i.e. precision_k = pi_ref TPR_k / (pi_ref TPR_k + (1 - pi_ref) FPR_k); recall and the
+  steps are AP's.  At pi_ref = pi, w = 1 and it is AP; a random ranking scores pi_ref.
+  Splits of different base rates then read on one scale.
+
+The ``resampled_*`` forms evaluate many bootstrap draws at once: ``counts`` [D, T] says how
+often draw d picked trial t (a trial picked k times counts k times; its copies tie, so they
+fall into one step), for the paired bootstrap intervals of
+``o2o_core.evaluation.summary``.
+
 Used by training-time validation, ``o2o eval`` and the bf16 check (numpy only).
 """
 
@@ -101,3 +127,149 @@ def bootstrap_ap_se(scores, labels, draws: int = 200, seed: int = 0) -> float:
                     for rows in (rng.integers(0, count, count) for _ in range(int(draws)))] if count else [])
     aps = aps[np.isfinite(aps)]
     return float(np.std(aps, ddof=1)) if len(aps) > 1 else math.nan
+
+
+def _check_rate(reference_rate: float) -> float:
+    rate = float(reference_rate)
+    if not 0.0 < rate < 1.0:
+        raise ValueError(f"a reference positive rate must be in (0, 1), not {reference_rate}")
+    return rate
+
+
+def negative_weight(positive_rate, reference_rate: float):
+    """``w = (pi / (1 - pi)) * ((1 - pi_ref) / pi_ref)``: the weight of one negative that
+    turns a split of positive rate ``pi`` (a float or an array) into one of ``pi_ref``."""
+    rate = _check_rate(reference_rate)
+    pi = np.asarray(positive_rate, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        return (pi / (1.0 - pi)) * ((1.0 - rate) / rate)
+
+
+class Ranking:
+    """The trials of one method in score order, ready to count any bootstrap draw of them.
+
+    ``Ranking(scores, labels).cumulative(counts)`` gives, for draws ``counts`` [D, T], the
+    weighted positives ``tp`` and negatives ``fp`` [D, K] scored at or above each of the K
+    distinct scores (decreasing order): the precision-recall and ROC curves of every draw,
+    from which :func:`ap_from_cumulative` and :func:`auc_from_cumulative` read AP,
+    rate-matched AP and ROC-AUC.  Sorting happens once, here.
+    """
+
+    def __init__(self, scores, labels):
+        scores, labels = _check(scores, labels)
+        order = np.argsort(-scores, kind="mergesort")
+        sorted_labels = labels[order]
+        last_of_each_score = np.r_[np.flatnonzero(np.diff(scores[order])), len(scores) - 1]
+        self.size = len(scores)
+        self.positive_columns = order[sorted_labels == 1]
+        self.negative_columns = order[sorted_labels == 0]
+        # how many positive / negative trials rank at or above each distinct score
+        self.positives_upto = np.cumsum(sorted_labels)[last_of_each_score] if len(scores) else np.empty(0, int)
+        self.negatives_upto = last_of_each_score + 1 - self.positives_upto
+
+    @staticmethod
+    def _gather(counts: np.ndarray, columns: np.ndarray, upto: np.ndarray) -> np.ndarray:
+        if not len(columns):
+            return np.zeros((len(counts), len(upto)))
+        running = np.cumsum(counts[:, columns], axis=1)
+        return np.where(upto > 0, running[:, np.maximum(upto - 1, 0)], 0).astype(np.float64)
+
+    def cumulative(self, counts) -> tuple[np.ndarray, np.ndarray]:
+        """(tp, fp) [D, K] of draws ``counts`` [D, T] (class docstring)."""
+        counts = np.asarray(counts)
+        if counts.ndim != 2 or counts.shape[1] != self.size:
+            raise ValueError(f"counts {counts.shape} do not match {self.size} trials")
+        return (self._gather(counts, self.positive_columns, self.positives_upto),
+                self._gather(counts, self.negative_columns, self.negatives_upto))
+
+
+def ap_from_cumulative(tp: np.ndarray, fp: np.ndarray, reference_rate: float | None = None) -> np.ndarray:
+    """AP [D] of each row of :meth:`Ranking.cumulative`; with ``reference_rate`` the
+    rate-matched AP (each row's negatives weighted by w of its own positive rate).  NaN for
+    a row without a positive."""
+    positives, negatives = tp[:, -1:], fp[:, -1:]
+    if reference_rate is not None:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = np.where(negatives > 0, negative_weight(positives / (positives + negatives), reference_rate), 0.0)
+        fp = w * fp
+    predicted = tp + fp
+    with np.errstate(invalid="ignore", divide="ignore"):
+        precision = np.divide(tp, predicted, out=np.zeros_like(tp), where=predicted > 0)
+        recall = tp / positives
+    steps = np.diff(recall, axis=1, prepend=0.0)
+    ap = np.sum(steps * precision, axis=1)
+    ap[positives[:, 0] == 0] = math.nan
+    return ap
+
+
+def auc_from_cumulative(tp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """ROC-AUC [D] of each row of :meth:`Ranking.cumulative` (Mann-Whitney, ties as half):
+    sum over distinct scores of (positives there) x (negatives below + half the negatives
+    there), over P N.  NaN for a row without a positive or without a negative."""
+    positives, negatives = tp[:, -1], fp[:, -1]
+    pos_here = np.diff(tp, axis=1, prepend=0.0)           # positives at each distinct score
+    neg_here = np.diff(fp, axis=1, prepend=0.0)
+    neg_below = fp[:, -1:] - fp                            # negatives scored lower
+    with np.errstate(invalid="ignore", divide="ignore"):
+        auc = np.sum(pos_here * (neg_below + 0.5 * neg_here), axis=1) / (positives * negatives)
+    auc[(positives == 0) | (negatives == 0)] = math.nan
+    return auc
+
+
+def resampled_average_precision(scores, labels, counts, reference_rate: float | None = None) -> np.ndarray:
+    """AP of every draw at once (module docstring): ``scores`` [T], ``labels`` [T] in {0, 1},
+    ``counts`` [D, T]; returns [D] (NaN for a draw without a positive).
+
+    ``reference_rate`` None: plain AP, equal to :func:`average_precision` of the resampled
+    trials (``scores[rows]``, ``labels[rows]``; tested).  A rate in (0, 1): the rate-matched
+    AP at that reference rate, each draw's negatives weighted by its own positive rate.
+    A score no draw picked adds a zero step.
+    """
+    if reference_rate is not None:
+        _check_rate(reference_rate)
+    ranking = Ranking(scores, labels)
+    if ranking.size == 0:
+        return np.full(len(counts), math.nan)
+    return ap_from_cumulative(*ranking.cumulative(counts), reference_rate)
+
+
+def resampled_roc_auc(scores, labels, counts) -> np.ndarray:
+    """ROC-AUC of every draw at once (module docstring; ties as half): ``scores`` [T],
+    ``labels`` [T], ``counts`` [D, T]; returns [D], NaN for a draw without a positive or
+    without a negative."""
+    ranking = Ranking(scores, labels)
+    if ranking.size == 0:
+        return np.full(len(counts), math.nan)
+    return auc_from_cumulative(*ranking.cumulative(counts))
+
+
+def roc_auc(scores, labels) -> float:
+    """ROC-AUC of ``scores`` [T] against 0/1 ``labels`` [T] (ties as half); NaN when either
+    class is absent."""
+    scores, labels = _check(scores, labels)
+    return float(resampled_roc_auc(scores, labels, np.ones((1, len(scores))))[0])
+
+
+def rate_matched_average_precision(scores, labels, reference_rate: float) -> float:
+    """The AP of ``scores`` [T] against 0/1 ``labels`` [T] at the reference positive rate
+    ``reference_rate`` (module docstring); NaN without a positive, 1 for a perfect ranking
+    (and for a split without negatives, where no weight can add a false positive)."""
+    scores, labels = _check(scores, labels)
+    _check_rate(reference_rate)
+    return float(resampled_average_precision(scores, labels, np.ones((1, len(scores))), reference_rate)[0])
+
+
+def ranking_metrics(scores, labels, reference_rate: float | None) -> dict:
+    """The rate-independent metrics the reports carry beside :func:`binary_metrics`.
+
+    Returns:
+        dict(auc, rate_matched_ap, positive_rate, reference_rate) as floats (NaN where
+        undefined; ``rate_matched_ap`` NaN when ``reference_rate`` is None).
+    """
+    scores, labels = _check(scores, labels)
+    count = len(labels)
+    return {"auc": roc_auc(scores, labels),
+            "rate_matched_ap": (math.nan if reference_rate is None
+                                else rate_matched_average_precision(scores, labels, reference_rate)),
+            "positive_rate": float(labels.sum() / count) if count else math.nan,
+            "reference_rate": math.nan if reference_rate is None else float(reference_rate)}

@@ -19,7 +19,7 @@ from o2o_core.evaluation.summary import (
     resampled_average_precision,
     summary_json,
 )
-from o2o_core.metrics import average_precision, f_score
+from o2o_core.metrics import average_precision, f_score, rate_matched_average_precision, roc_auc
 
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED = REPO / "docs" / "results" / "records"
@@ -39,7 +39,43 @@ def _versus(per: dict, other: str, split: str) -> dict:
             "interval_points": list(bootstrap_ap_difference(a, b, labels, DRAWS, SEED))}
 
 
-def _by_category(report: dict, per: dict, split: str):
+def _point(metric: str, scores, labels, rate: float) -> float:
+    if metric == "ap":
+        return average_precision(scores, labels)
+    if metric == "auc":
+        return roc_auc(scores, labels)
+    return rate_matched_average_precision(scores, labels, rate)
+
+
+def _bootstrap(per: dict, split: str, rate: float) -> dict:
+    """{method: {metric: [DRAWS]}}: each method's metric on every bootstrap draw, the draws
+    written out (``rng.integers(0, T, T)`` of ``default_rng(SEED)`` over ours' trial order)."""
+    ours = per["ours"][split]
+    labels = np.asarray(ours["label"])
+    aligned = {m: np.asarray([dict(zip(t[split]["trial"], t[split]["score"]))[i] for i in ours["trial"]])
+               for m, t in per.items()}
+    rng = np.random.default_rng(SEED)
+    rows = [rng.integers(0, len(labels), len(labels)) for _ in range(DRAWS)]
+    return {m: {k: np.asarray([_point(k, a[r], labels[r], rate) for r in rows]) for k in ("ap", "auc",
+                                                                                          "rate_matched_ap")}
+            for m, a in aligned.items()}
+
+
+def _values(per: dict, method: str, split: str, rate: float) -> dict:
+    p = per[method][split]
+    return {k: _point(k, p["score"], p["label"], rate) for k in ("auc", "rate_matched_ap")}
+
+
+def _versus_by(metric: str, per: dict, other: str, split: str, rate: float, draws: dict) -> dict:
+    """Ours' ``metric`` (auc, rate_matched_ap) against ``other``'s, the interval from the
+    written-out draws."""
+    a, b = _values(per, "ours", split, rate)[metric], _values(per, other, split, rate)[metric]
+    interval = np.percentile(100 * (draws["ours"][metric] - draws[other][metric]), [2.5, 97.5])
+    return {"method": other, f"ours_{metric}": a, f"other_{metric}": b, "margin_points": 100 * (a - b),
+            "interval_points": list(interval)}
+
+
+def _by_category(report: dict, per: dict, split: str, rate: float):
     """Every method's AP per category of ``split``, from the fabricated report (None without
     categories)."""
     block = report["splits"][split].get("categories")
@@ -55,11 +91,16 @@ def _by_category(report: dict, per: dict, split: str):
                 p = trials[split]
                 keep = [i for i, t in enumerate(p["trial"]) if category_of[t] == category]
                 labels = [p["label"][i] for i in keep]
-                ap = average_precision([p["score"][i] for i in keep], labels) if sum(labels) else None
-                rows[method] = (len(keep), int(sum(labels)), ap)
+                scores = [p["score"][i] for i in keep]
+                both = 0 < sum(labels) < len(labels)
+                rows[method] = (len(keep), int(sum(labels)), {
+                    "ap": average_precision(scores, labels) if sum(labels) else None,
+                    "auc": roc_auc(scores, labels) if both else None,
+                    "rate_matched_ap": rate_matched_average_precision(scores, labels, rate) if sum(labels) else None})
             trials_n, positives, _ = rows["ours"]
             out[role][category] = {"trials": trials_n, "positives": positives,
-                                   "ap": {m: ap for m, (_, _, ap) in rows.items()}}
+                                   **{k: {m: v[k] for m, (_, _, v) in rows.items()}
+                                      for k in ("ap", "auc", "rate_matched_ap")}}
     return out
 
 
@@ -76,15 +117,21 @@ def expected_summary(truth: dict) -> dict:
         report = truth["reports"][task]
         at_stop = [r for r in report["runs"] if r["step"] == stop]
         per = {r["method"]: r["per_trial"] for r in at_stop}
+        training = truth["manifests"][("data", task, "train_cat_train_shape")]
+        rate = training["positives"] / training["trials"]        # the reference: the training split's
         evaluation = {}
         for split in EVAL_SPLITS:
             methods = {}
+            draws = _bootstrap(per, split, rate)
             for method, trials in per.items():
                 p = trials[split]
                 threads = truth["threads"][(task, method)]
                 wall = [r["wall_s"] for r in truth["logs"][(task, method)] if r["step"] == stop][-1]
                 methods[method] = {"step": stop, "trials": len(p["label"]), "positives": int(sum(p["label"])),
                                    "ap": average_precision(p["score"], p["label"]),
+                                   **_values(per, method, split, rate),
+                                   "intervals": {k: list(np.percentile(v, [2.5, 97.5]))
+                                                 for k, v in draws[method].items()},
                                    "f_score": f_score(p["score"], p["label"]), "threads": threads,
                                    "train_cpu_hours": wall * threads / 3600}
             best = max((m for m in methods if m != "ours"), key=lambda m: methods[m]["ap"])
@@ -92,11 +139,18 @@ def expected_summary(truth: dict) -> dict:
                                  "positives": report["splits"][split]["positives"], "methods": methods,
                                  "ours_vs_best_other": _versus(per, best, split),
                                  "ours_vs_ablated": _versus(per, "ablated", split),
-                                 "by_category": _by_category(report, per, split)}
+                                 "by_category": _by_category(report, per, split, rate)}
+            for metric in ("auc", "rate_matched_ap"):
+                best = max((m for m in methods if m != "ours"), key=lambda m: methods[m][metric])
+                evaluation[split][f"ours_vs_best_other_{metric}"] = _versus_by(metric, per, best, split, rate, draws)
+                evaluation[split][f"ours_vs_ablated_{metric}"] = _versus_by(metric, per, "ablated", split, rate, draws)
         tasks[task] = {"table_step": stop, "data": data, "evaluation": evaluation,
                        "excluded_runs": [{"method": r["method"], "step": r["step"]}
-                                         for r in report["runs"] if r["step"] != stop]}
-    return {"format": "o2o-afford-results-summary", "format_version": 1,
+                                         for r in report["runs"] if r["step"] != stop],
+                       "reference_rate": {"value": rate, "source": (
+                           f"training split train_cat_train_shape, its manifest: {training['positives']} of "
+                           f"{training['trials']} trials positive")}}
+    return {"format": "o2o-afford-results-summary", "format_version": 2,
             "bootstrap": {"draws": DRAWS, "seed": SEED, "level": 0.95}, "tasks": tasks}
 
 
@@ -134,7 +188,7 @@ def test_every_number_of_the_summary_comes_from_the_records(run):
                  "--seed", str(SEED)]) == 0
     summary = json.loads(out.read_text())
     compared = assert_matches(summary, expected_summary(truth))
-    assert compared > 150                                  # every number, not a few
+    assert compared > 500                                  # every number, not a few
     placement = summary["tasks"]["placement"]
     assert placement["table_step"] == 600 and summary["tasks"]["fitting"]["table_step"] == 900
     # the b-3branch run of another step has the best AP of all, yet is not compared
@@ -157,7 +211,17 @@ def test_the_check_catches_a_number_not_taken_from_a_record(run):
                      interval_points=[0.0, 1.0]),
                  lambda s: s["tasks"]["fitting"]["evaluation"]["test_cat"]["methods"]["ours"].update(extra=0.5),
                  lambda s: s["tasks"]["placement"]["evaluation"]["test_cat"]["by_category"]["scene"]["table"][
-                     "ap"].update(ours=0.5)):
+                     "ap"].update(ours=0.5),
+                 # a rate-independent number or column gone or wrong
+                 lambda s: s["tasks"]["fitting"]["evaluation"]["test_cat"]["methods"]["b-bbox"].pop("auc"),
+                 lambda s: s["tasks"]["placement"]["evaluation"]["train_cat_test_shape"]["methods"]["ours"][
+                     "intervals"].pop("rate_matched_ap"),
+                 lambda s: s["tasks"]["fitting"]["evaluation"]["train_cat_test_shape"].pop("ours_vs_ablated_auc"),
+                 lambda s: s["tasks"]["placement"]["evaluation"]["test_cat"]["ours_vs_best_other_rate_matched_ap"]
+                 .update(interval_points=[-9.0, 9.0]),
+                 lambda s: s["tasks"]["placement"]["evaluation"]["test_cat"]["by_category"]["object"]["mug"][
+                     "auc"].update(ablated=0.5),
+                 lambda s: s["tasks"]["fitting"]["reference_rate"].update(value=0.5)):
         bad = copy.deepcopy(summary)
         edit(bad)
         with pytest.raises(AssertionError):

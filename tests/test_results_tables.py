@@ -11,16 +11,24 @@ from results_fixtures import make_run
 from o2o_core.evaluation.records import Records, copy_records
 from o2o_core.evaluation.results_tables import (
     ablation_margin_table,
+    ablation_rate_table,
+    base_rate_table,
+    category_rate_table,
     category_table,
     category_tables,
+    comparison_rate_table,
     curve_steps,
     curves_table,
     data_table,
+    evaluation_reports,
     main,
+    rate_ablation_margin_table,
+    rate_verdict_table,
     training_table,
     verdict_table,
 )
 from o2o_core.evaluation.summary import bootstrap_ap_difference, build_summary
+from o2o_core.metrics import rate_matched_average_precision, roc_auc
 
 
 @pytest.fixture
@@ -176,3 +184,95 @@ def test_every_table_of_the_run_renders_from_the_committed_records(capsys):
     page_blocks = _table_blocks(page)
     missing = [b.splitlines()[0] for b in printed_blocks if b not in page_blocks]
     assert not missing, f"tables printed but not on docs/RESULTS.md: {missing}"
+
+
+def _rows(table: str) -> dict[tuple, list[str]]:
+    """{(first cells...): the other cells} of a Markdown table, keyed by its first ``key`` cells."""
+    out = {}
+    for line in table.splitlines()[2:]:
+        cells = [c.strip() for c in line.split("|")[1:-1]]
+        out[tuple(cells[:3])] = cells[3:]
+    return out
+
+
+def _task_rows(table: str) -> dict[tuple[str, str], list[str]]:
+    """{(task, method name): cells} of a paper-format table (the task is named on its first row)."""
+    rows, task = {}, None
+    for line in table.splitlines()[2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.split("|")[1:-1]]
+        task = cells[0] or task
+        rows[(task, cells[1])] = [c.replace("**", "") for c in cells[2:]]
+    return rows
+
+
+def test_rate_independent_comparison_and_ablation_tables_show_every_cell(records):
+    records, truth = records
+    table = comparison_rate_table(evaluation_reports(records))
+    assert table.splitlines()[0] == "| task | method | AP at π_ref (%) | ROC-AUC (%) |"
+    rows = _task_rows(table)
+    assert set(rows) == {(t, m) for t in ("placement", "fitting") for m in ("B-PosNor", "B-Bbox", "B-3Branch", "Ours")}
+    for task in ("placement", "fitting"):
+        training = truth["manifests"][("data", task, "train_cat_train_shape")]
+        rate = training["positives"] / training["trials"]
+        assert f"{task} {100 * rate:.1f} % (training split train_cat_train_shape, its manifest" in table
+        ours = next(r for r in truth["reports"][task]["runs"] if r["method"] == "ours")["per_trial"]
+        splits = ("train_cat_test_shape", "test_cat")
+        matched = [rate_matched_average_precision(ours[s]["score"], ours[s]["label"], rate) for s in splits]
+        auc = [roc_auc(ours[s]["score"], ours[s]["label"]) for s in splits]
+        assert rows[(task, "Ours")] == [" / ".join(f"{100 * v:.1f}" for v in matched),
+                                        " / ".join(f"{100 * v:.1f}" for v in auc)]
+    ablation = _task_rows(ablation_rate_table(evaluation_reports(records)))
+    assert set(ablation) == {(t, m) for t in ("placement", "fitting") for m in ("Ablated", "Ours")}
+    assert all("n/a" not in cell for cells in ablation.values() for cell in cells)
+
+
+def test_rate_margin_and_base_rate_tables_show_every_cell(records):
+    records, _ = records
+    summary = build_summary(records, draws=50)
+    verdict = _rows(rate_verdict_table(summary))
+    margins = _rows(rate_ablation_margin_table(summary))
+    base = {tuple(c.strip() for c in line.split("|")[1:3]): [c.strip() for c in line.split("|")[3:-1]]
+            for line in base_rate_table(summary).splitlines()[2:]}
+    for task in ("placement", "fitting"):
+        entry = summary["tasks"][task]
+        for split, result in entry["evaluation"].items():
+            for metric, label in (("rate_matched_ap", "AP at π_ref"), ("auc", "ROC-AUC")):
+                m = result[f"ours_vs_best_other_{metric}"]
+                lo, hi = m["interval_points"]
+                assert verdict[(task, split, label)] == [
+                    f"{100 * m[f'ours_{metric}']:.1f}", m["method"], f"{100 * m[f'other_{metric}']:.1f}",
+                    f"{m['margin_points']:+.1f}", f"{lo:+.1f} .. {hi:+.1f}", "yes" if m["margin_points"] > 0 else "no"]
+                a = result[f"ours_vs_ablated_{metric}"]
+                assert margins[(task, split, label)][:3] == [
+                    f"{100 * a[f'ours_{metric}']:.1f}", f"{100 * a[f'other_{metric}']:.1f}", f"{a['margin_points']:+.1f}"]
+            ours = result["methods"]["ours"]
+            assert base[(task, split)] == [f"{100 * result['positives'] / result['trials']:.1f}",
+                                           f"{100 * entry['reference_rate']['value']:.1f}", f"{100 * ours['ap']:.1f}",
+                                           f"{100 * ours['rate_matched_ap']:.1f}", f"{100 * ours['auc']:.1f}"]
+
+
+def test_category_rate_tables_show_every_methods_rate_matched_ap_and_auc(records):
+    summary = build_summary(records[0], 50, 0)
+    result = summary["tasks"]["placement"]["evaluation"]["test_cat"]
+    methods = list(result["methods"])
+    table = category_rate_table(result)
+    assert table.splitlines()[0] == ("| role | category | trials | positives | "
+                                     + " | ".join(f"{m} AP at π_ref / ROC-AUC (%)" for m in methods) + " |")
+    rows = {tuple(c.strip() for c in line.split("|")[1:3]): [c.strip() for c in line.split("|")[5:-1]]
+            for line in table.splitlines()[2:]}
+    assert set(rows) == {("scene", "cabinet"), ("scene", "safe"), ("scene", "table"),
+                         ("object", "bowl"), ("object", "mug")}
+    for (role, category), cells in rows.items():
+        entry = result["by_category"][role][category]
+        assert len(cells) == len(methods)
+        for key, part in (("rate_matched_ap", 0), ("auc", 1)):
+            values = [entry[key][m] for m in methods]
+            best = max((v for v in values if v is not None), default=None)
+            for cell, value in zip(cells, values):
+                text = "n/a" if value is None else f"{100 * value:.1f}"
+                assert cell.split(" / ")[part] == (f"**{text}**" if value is not None and value == best else text)
+    assert rows[("scene", "safe")] == ["n/a / n/a"] * len(methods)       # no positive: neither is defined
+    text = category_tables(summary)
+    assert text.count("AP at π_ref / ROC-AUC (%)") > 0 and text.count("The same trials, AP at π_ref") == 2

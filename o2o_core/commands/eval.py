@@ -1,15 +1,21 @@
-"""``o2o eval``: F-score and AP (threshold 0.5) of trained runs on the held-out splits.
+"""``o2o eval``: F-score and AP (threshold 0.5), ROC-AUC and rate-matched AP of trained runs
+on the held-out splits.
 
     o2o eval --task placement --data data --runs runs/placement-ours runs/placement-b-bbox
              [--out report.json] [--markdown table.md] [--figures DIR] [--by-category]
-             [--reuse earlier.json ... [--carry-over STEP]]
+             [--reuse earlier.json ... [--carry-over STEP]] [--train-data DIR | --reference-rate R]
     o2o eval --from-reports r1.json r2.json ... --markdown table.md [--ablation] [--by-category]
 
 Evaluates every trial of DIR/<task>/train_cat_test_shape and DIR/<task>/test_cat as it
 was simulated (no augmentation, no rebalancing).  A RUN is a training run directory
 (its checkpoint.safetensors) or a .safetensors file (e.g. o2o_core/weights/<task>.safetensors).
-Prints the paper-style table (cells "train-category test shapes / test categories");
-``--by-category`` adds each run's AP per scene and acting-object category of every split.
+Prints the paper-style table (cells "train-category test shapes / test categories"), the
+same table of the rate-independent metrics (ROC-AUC, and the AP at a reference positive
+rate pi_ref: the training split's, from its manifest under ``--train-data`` or ``--data``,
+else from the training data the checkpoints record; o2o_core/evaluation/rate_metrics.py),
+the reference rate and where it comes from, and every run's AP, rate-matched AP and AUC
+with 95 % bootstrap intervals; ``--by-category`` adds each run's AP, rate-matched AP and
+AUC per scene and acting-object category of every split.
 The report records each evaluated trial's categories and every run's per-trial scores.
 ``--reuse`` takes a run's scores from an earlier report instead of scoring it again when
 they are the same weights (sha256) on the same trials (o2o_core/evaluation/reuse.py);
@@ -56,6 +62,12 @@ def register(subparsers) -> None:
                    help="with --reuse: also keep their entries of methods not among --runs that were "
                         "trained STEP steps and scored the same trials (their checkpoints need not exist; "
                         "marked carried_over)")
+    p.add_argument("--train-data", metavar="DIR",
+                   help="where the training split is (DIR/<task>/train_cat_train_shape/manifest.json): its "
+                        "positive rate is the rate-matched AP's reference (default: --data, then the training "
+                        "data the checkpoints record)")
+    p.add_argument("--reference-rate", type=float, default=None, metavar="R",
+                   help="the rate-matched AP's reference positive rate in (0, 1), instead of the training split's")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
 
@@ -71,8 +83,15 @@ def resolve_checkpoint(run: str) -> Path:
 
 
 def _table(reports, ablation: bool) -> str:
+    """The paper-style table, the same of the rate-independent metrics, the reference rates
+    and every run's metrics with their intervals (Markdown)."""
+    from o2o_core.evaluation.rate_metrics import interval_table, rate_table, reference_note
     from o2o_core.evaluation.report import ABLATION_METHODS, COMPARISON_METHODS, markdown_table
-    return markdown_table(reports, ABLATION_METHODS if ablation else COMPARISON_METHODS)
+
+    methods = ABLATION_METHODS if ablation else COMPARISON_METHODS
+    return (markdown_table(reports, methods) + "\nRate-independent, the same runs and trials:\n\n"
+            + rate_table(reports, methods) + "\n" + reference_note(reports) + "\n\nEvery run, with 95 % bootstrap "
+            "intervals over the split's trials:\n\n" + interval_table(reports))
 
 
 def category_text(report: dict) -> str:
@@ -81,24 +100,31 @@ def category_text(report: dict) -> str:
     path where two runs share a method.  Empty for a report without categories."""
     from o2o_core.data.splits import EVAL_SPLITS
     from o2o_core.evaluation.by_category import category_metrics, recorded_roles
-    from o2o_core.evaluation.results_tables import category_table
+    from o2o_core.evaluation.results_tables import category_rate_table, category_table
 
     methods = [r["method"] for r in report["runs"]]
     runs = {(m if methods.count(m) == 1 else f"{m} ({r['run']})"): r for m, r in zip(methods, report["runs"])}
+    rate = (report.get("reference_rate") or {}).get("value")
     blocks = []
     for split in (s for s in EVAL_SPLITS if s in report["splits"]):
-        by_role = {role: category_metrics(report, runs, split, role)
+        by_role = {role: category_metrics(report, runs, split, role, rate)
                    for role in recorded_roles(report["splits"][split].get("categories"))}
         if any(rows is None for rows in by_role.values()):
             continue
         table = category_table({"methods": runs, "by_category": by_role})
-        blocks.append(f"AP by category, {report['task']} `{split}`:\n\n{table}\n")
+        rates = category_rate_table({"methods": runs, "by_category": by_role})
+        blocks.append(f"AP by category, {report['task']} `{split}`:\n\n{table}\n\n"
+                      f"AP at π_ref and ROC-AUC by category, the same trials:\n\n{rates}\n")
     return "\n".join(blocks)
 
 
 def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_size=32, device="auto",
-                  seed=0, progress=True, figures=None, figure_count=3, reuse=(), carry_over=None) -> dict:
-    """Evaluate each run on both held-out splits; returns the report dict (report.py).
+                  seed=0, progress=True, figures=None, figure_count=3, reuse=(), carry_over=None,
+                  train_data=None, reference_rate=None) -> dict:
+    """Evaluate each run on both held-out splits; returns the report dict (report.py), with
+    ROC-AUC, rate-matched AP and bootstrap intervals (rate_metrics.py; the reference rate
+    ``reference_rate``, else the training split's manifest under ``train_data`` or ``data``,
+    else the training data the checkpoints record).
 
     ``reuse``: (path, report) pairs (o2o_core/evaluation/reuse.py) whose entries stand in
     for scoring a run with the same weights on the same trials.  ``carry_over`` (a step):
@@ -112,6 +138,7 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     from o2o_core.data import TrialDataset
     from o2o_core.data.splits import EVAL_SPLITS, split_path
     from o2o_core.evaluation.by_category import stack_offset_bands
+    from o2o_core.evaluation.rate_metrics import add_rate_metrics, resolve_reference_rate
     from o2o_core.evaluation.reuse import carried_over, find_reusable, split_scores
     from o2o_core.metrics import binary_metrics
     from o2o_core.scoring import score_trials
@@ -142,9 +169,11 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
               for split, ds in datasets.items()}
     report = {"task": task, "threshold": 0.5, "seed": seed, "batch_size": batch_size, "splits": splits,
               "runs": []}
+    metas = []                     # (run, checkpoint sidecar): the training data they record
     for run in runs:
         checkpoint = resolve_checkpoint(run)
         model, meta = load_checkpoint(str(checkpoint), device=str(device))
+        metas.append((str(run), meta))
         config = model.config
         if config.get("task") != task:
             raise ValueError(f"{checkpoint} is a {config.get('task')} model, not {task}")
@@ -172,6 +201,7 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     if carry_over is not None:
         _add_carried(report, carried_over(list(reuse), task, seed, batch_size, splits, labels,
                                           {entry["method"] for entry in report["runs"]}, carry_over))
+    add_rate_metrics(report, resolve_reference_rate(task, report, reference_rate, (train_data, data), metas))
     return report
 
 
@@ -208,7 +238,13 @@ def run(args) -> int:
     from o2o_core.evaluation.report import load_reports
 
     if args.from_reports:
+        from o2o_core.evaluation.rate_metrics import add_rate_metrics, resolve_reference_rate
+
         reports = load_reports(args.from_reports)
+        for report in reports:              # reports of any age: the metrics from their per-trial scores
+            recorded = None if args.reference_rate is not None or args.train_data else report.get("reference_rate")
+            add_rate_metrics(report, recorded or resolve_reference_rate(
+                report["task"], report, args.reference_rate, (args.train_data,)))
     else:
         missing = [flag for flag, value in (("--task", args.task), ("--data", args.data), ("--runs", args.runs))
                    if not value]
@@ -225,7 +261,8 @@ def run(args) -> int:
 
         report = evaluate_runs(args.task, args.data, args.runs, args.max_trials, args.batch_size,
                                args.device, args.seed, not args.no_progress, args.figures, args.figure_count,
-                               load_reusable(args.reuse), args.carry_over)
+                               load_reusable(args.reuse), args.carry_over, args.train_data,
+                               args.reference_rate)
         if args.out:
             out = Path(args.out)
             out.parent.mkdir(parents=True, exist_ok=True)

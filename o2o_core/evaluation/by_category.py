@@ -9,10 +9,12 @@
         "stack_offset": [T] stacking only: the band of the query's distance to the stack}
 
 Joined with each run's per-trial scores (by trial index, never by position) this gives,
-per category, the trials, the positives and every method's AP on exactly those trials.
-An AP within a category compares methods on the same trials; across categories it also
-moves with each category's positive rate, so read rows, not columns.  Reports written
-before the categories were recorded give None.
+per category, the trials, the positives and every method's AP, ROC-AUC and rate-matched AP
+(``o2o_core.metrics``) on exactly those trials.  An AP within a category compares methods on
+the same trials; across categories it also moves with each category's positive rate, so
+read rows, not columns.  ROC-AUC does not depend on that rate, and the rate-matched AP
+puts every category at one reference rate (the training split's), so those two read down
+a column too.  Reports written before the categories were recorded give None.
 
 ``stack_offset`` (stacking): a stacking trial puts the acting object, box centre over the
 query point, at the stack's height; its trial meta ``stack_offset`` is that point's
@@ -27,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from o2o_core.metrics import average_precision
+from o2o_core.metrics import average_precision, rate_matched_average_precision, roc_auc
 
 #: The category roles of every trial, in the order the tables show them.
 ROLES = ("scene", "object")
@@ -86,16 +88,25 @@ def _per_category(run: dict, split: str, category_of: dict[int, str]) -> dict[st
     return {c: (np.asarray(s, np.float64), np.asarray(lab, np.int64)) for c, (s, lab) in grouped.items()}
 
 
-def category_metrics(report: dict, runs: dict[str, dict], split: str, role: str) -> dict[str, dict] | None:
-    """Per ``role`` category of ``split``: trials, positives and each run's AP.
+def _or_none(value: float) -> float | None:
+    return None if np.isnan(value) else float(value)
+
+
+def category_metrics(report: dict, runs: dict[str, dict], split: str, role: str,
+                     reference_rate: float | None = None) -> dict[str, dict] | None:
+    """Per ``role`` category of ``split``: trials, positives and each run's AP, ROC-AUC and
+    rate-matched AP.
 
     Args:
         report: an ``o2o eval`` report (its ``splits`` block names each trial's categories).
         runs: {method: report run} to compare, each with ``per_trial[split]``.
+        reference_rate: the positive rate the rate-matched AP is taken at (None: none).
     Returns:
         {category: {"trials": int, "positives": int, "ap": {method: AP fraction, or None
-        for a category without positives}}}, categories sorted by name; None when the
-        report records no categories for ``split`` or a run has no per-trial scores.
+        for a category without positives}, "auc": {method: ROC-AUC, None without positives
+        or without negatives}, "rate_matched_ap": {method: fraction, None without positives
+        or without ``reference_rate``}}}, categories sorted by name; None when the report
+        records no categories for ``split`` or a run has no per-trial scores.
     """
     category_of = trial_categories(report, split, role)
     if category_of is None or not runs or any(split not in r.get("per_trial", {}) for r in runs.values()):
@@ -105,12 +116,16 @@ def category_metrics(report: dict, runs: dict[str, dict], split: str, role: str)
     out = {}
     for category in sorted(first):
         labels = first[category][1]
-        aps = {}
+        aps, aucs, matched = {}, {}, {}
         for method, groups in grouped.items():
             scores, method_labels = groups.get(category, (np.empty(0), np.empty(0, np.int64)))
             if len(method_labels) != len(labels) or int(method_labels.sum()) != int(labels.sum()):
                 raise ValueError(f"{method} scored other {category} trials of {split} than {next(iter(grouped))}")
-            ap = average_precision(scores, method_labels) if len(method_labels) else float("nan")
-            aps[method] = None if np.isnan(ap) else ap
-        out[category] = {"trials": int(len(labels)), "positives": int(labels.sum()), "ap": aps}
+            some = len(method_labels) > 0
+            aps[method] = _or_none(average_precision(scores, method_labels) if some else np.nan)
+            aucs[method] = _or_none(roc_auc(scores, method_labels) if some else np.nan)
+            matched[method] = _or_none(rate_matched_average_precision(scores, method_labels, reference_rate)
+                                       if some and reference_rate is not None else np.nan)
+        out[category] = {"trials": int(len(labels)), "positives": int(labels.sum()), "ap": aps, "auc": aucs,
+                         "rate_matched_ap": matched}
     return out

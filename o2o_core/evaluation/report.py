@@ -12,7 +12,9 @@ A report is the JSON that ``o2o eval --out`` writes for one task::
 
 (``categories``: each evaluated trial's scene and acting-object category,
 o2o_core/evaluation/by_category.py; ``per_trial``: each run's score of every trial, for the
-paired bootstrap and the per-category APs.)
+paired bootstrap and the per-category APs.)  Each run's metrics of a split also hold ROC-AUC,
+the rate-matched AP at the report's ``reference_rate`` and bootstrap intervals
+(o2o_core/evaluation/rate_metrics.py).
 
 Tables follow the paper's Table 1 (main comparison) and its ablation table: one block
 per task, one row per method, cells "a / b" = train-category test shapes / test
@@ -117,12 +119,20 @@ def _block(report: dict, methods: tuple[str, ...], metrics=("f_score", "ap")) ->
     return lines
 
 
-def markdown_table(reports: list[dict], methods: tuple[str, ...] = COMPARISON_METHODS) -> str:
-    """The paper-style table of ``methods`` over the tasks of ``reports`` (Markdown)."""
+#: Column headings of the report's metrics (``metrics`` keys of a run and split).
+METRIC_HEADINGS: dict[str, str] = {"f_score": "F-score (%)", "ap": "AP (%)", "rate_matched_ap": "AP at π_ref (%)",
+                                   "auc": "ROC-AUC (%)"}
+
+
+def markdown_table(reports: list[dict], methods: tuple[str, ...] = COMPARISON_METHODS,
+                   metrics: tuple[str, ...] = ("f_score", "ap")) -> str:
+    """The paper-style table of ``methods`` over the tasks of ``reports`` (Markdown), one
+    column per metric (default the paper's F-score and AP; METRIC_HEADINGS)."""
     ordered = sorted(reports, key=lambda r: TASK_ORDER.index(r["task"]) if r["task"] in TASK_ORDER else 99)
-    lines = ["| task | method | F-score (%) | AP (%) |", "|---|---|---|---|"]
+    lines = ["| task | method | " + " | ".join(METRIC_HEADINGS[m] for m in metrics) + " |",
+             "|---|---|" + "---|" * len(metrics)]
     for report in ordered:
-        lines.extend(_block(report, methods))
+        lines.extend(_block(report, methods, metrics))
     return "\n".join(lines) + "\n"
 
 

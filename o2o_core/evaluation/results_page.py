@@ -11,10 +11,15 @@ section built from files, none typed in:
 - ``status``: whether the run is complete, and per task what is on record (splits, the
   step and validation AP of every run; ``o2o_core.evaluation.run_status``);
 - ``comparison`` / ``ablation``: the paper-format tables of every evaluated task
-  (``o2o_core.evaluation.report``), ``verdict`` / ``ablation_margins``: ours' AP margins
-  with their paired-bootstrap intervals (``o2o_core.evaluation.summary``) and a verdict
-  counted from them; ``categories``: every method's AP per scene and acting-object category
-  of each evaluated split (``o2o_core.evaluation.by_category``);
+  (``o2o_core.evaluation.report``), ``comparison_rates`` / ``ablation_rates``: the same
+  tables of the rate-independent metrics (AP at the training split's positive rate, ROC-AUC;
+  ``o2o_core.evaluation.rate_metrics``), ``base_rates``: each split's positive rate against
+  ours' AP, rate-matched AP and ROC-AUC; ``verdict`` / ``ablation_margins``: ours' AP
+  margins with their paired-bootstrap intervals (``o2o_core.evaluation.summary``) and a
+  verdict counted from them, ``rate_verdict`` / ``rate_ablation_margins``: the same margins
+  of the rate-matched AP and ROC-AUC; ``categories``: every method's AP, and its
+  rate-matched AP and ROC-AUC, per scene and acting-object category of each evaluated split
+  (``o2o_core.evaluation.by_category``);
 - ``paper`` / ``paper_gap``: the paper's tables (``report.PAPER_TABLE``) and ours against its
   AP per evaluated cell;
 - ``shipped``: what ``o2o_core/weights/<task>.json`` says of each shipped checkpoint (step,
@@ -396,10 +401,17 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
     return {
         "status": status(records, summary, train_positives, eval_positives, rule, keep_earlier, cut),
         "comparison": results_tables.comparison_table(reports),
+        "comparison_rates": results_tables.comparison_rate_table(reports),
+        "base_rates": results_tables.base_rate_table(summary),
         "ablation": results_tables.ablation_table(reports),
+        "ablation_rates": results_tables.ablation_rate_table(reports),
         "verdict": "\n\n".join(t for t in (verdict(summary, cut), cut_validation(records, cut)) if t) or None,
+        "rate_verdict": (results_tables.rate_verdict_table(summary)
+                         if any(_cells(summary, "ours_vs_best_other_auc")) else None),
         "ablation_margins": (results_tables.ablation_margin_table(summary)
                              if any(_cells(summary, "ours_vs_ablated")) else None),
+        "rate_ablation_margins": (results_tables.rate_ablation_margin_table(summary)
+                                  if any(_cells(summary, "ours_vs_ablated_auc")) else None),
         "categories": results_tables.category_tables(summary),
         "paper": paper_table(),
         "paper_gap": paper_gap(summary),

@@ -13,18 +13,24 @@ files, none typed in:
 
 - the comparison and the ablation in the paper's table formats (F-score / AP of each
   method at the table step, per task, from the evaluation reports;
-  ``o2o_core.evaluation.report``);
+  ``o2o_core.evaluation.report``), each followed by the same table of the rate-independent
+  metrics (the AP at the reference positive rate pi_ref, the training split's, and ROC-AUC,
+  from the reports' per-trial scores; ``o2o_core.evaluation.rate_metrics``) and the
+  reference rates;
+- base rates: per task and evaluation split, its positive rate, pi_ref and ours' AP,
+  rate-matched AP and ROC-AUC (why AP falls with the positive rate and the others do not);
 - does ours have the best AP: per task and evaluation split, ours' AP, the best other
   method at the table step, the margin with its paired-bootstrap 95 % interval (computed
-  by ``o2o_core.evaluation.summary``, the numbers of ``docs/results/summary.json``);
-- ours against the ablation: the same margin over ``ablated``;
+  by ``o2o_core.evaluation.summary``, the numbers of ``docs/results/summary.json``); then
+  the same for the rate-matched AP and ROC-AUC (the best other method by each);
+- ours against the ablation: the same margins over ``ablated``;
 - data: trials, positives, positive rate, scenes and generation wall time (summed over the
   generation runs that wrote it) of every split, from each split's ``manifest.json``;
 - training: per run the task's table step, the training wall time and CPU-hours to it
   (log.csv ``wall_s`` x the run's threads), its last step and its median samples/s;
 - AP by category: per task and evaluation split, every method's AP on the trials of each
   scene and acting-object category (``o2o_core.evaluation.by_category``), when the
-  report recorded them;
+  report recorded them, and a second table of their rate-matched AP and ROC-AUC;
 - learning curves: per task, validation AP (%) of every run at about ``--curve-points``
   steps up to the table step (multiples of ours' validation interval, or ``--curve-every``).
 """
@@ -38,9 +44,15 @@ from pathlib import Path
 import numpy as np
 
 from o2o_core.evaluation.by_category import recorded_roles
+from o2o_core.evaluation.rate_metrics import (
+    METRIC_LABELS,
+    add_rate_metrics,
+    rate_table,
+    reference_note,
+)
 from o2o_core.evaluation.records import Records, cpu_hours
 from o2o_core.evaluation.report import ABLATION_METHODS, COMPARISON_METHODS, markdown_table
-from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
+from o2o_core.evaluation.summary import DRAWS, SEED, build_summary, reference_rate
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
 
@@ -157,6 +169,63 @@ def verdict_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+#: The rate-independent metrics of the margin tables, as summary keys.
+RATE_METRICS: tuple[str, ...] = ("rate_matched_ap", "auc")
+
+
+def rate_verdict_table(summary: dict) -> str:
+    """Markdown: per task, split and rate-independent metric (AP at pi_ref, ROC-AUC), ours'
+    value minus the best other method's by that metric at the table step (points), who that
+    is, and the paired-bootstrap 95 % interval of the difference."""
+    lines = ["| task | split | metric | ours (%) | best other method | its (%) | ours - best (points) "
+             "| 95 % interval (bootstrap) | ours best? |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for task, entry in summary["tasks"].items():
+        for split, result in entry["evaluation"].items():
+            for metric in RATE_METRICS:
+                m = result.get(f"ours_vs_best_other_{metric}")
+                if m is None:
+                    continue
+                best = m["margin_points"] is not None and m["margin_points"] > 0
+                lines.append(f"| {task} | {split} | {METRIC_LABELS[metric]} | {percent(m[f'ours_{metric}'])} | "
+                             f"{m['method']} | {percent(m[f'other_{metric}'])} | {_points(m['margin_points'])} | "
+                             f"{_interval(m)} | {'yes' if best else 'no'} |")
+    return "\n".join(lines)
+
+
+def rate_ablation_margin_table(summary: dict) -> str:
+    """Markdown: ours' rate-matched AP and ROC-AUC minus the ablation's at the table step,
+    with the paired-bootstrap 95 % intervals."""
+    lines = ["| task | split | metric | ours (%) | ablated (%) | ours - ablated (points) | 95 % interval (bootstrap) |",
+             "|---|---|---|---|---|---|---|"]
+    for task, entry in summary["tasks"].items():
+        for split, result in entry["evaluation"].items():
+            for metric in RATE_METRICS:
+                m = result.get(f"ours_vs_ablated_{metric}")
+                if m is not None:
+                    lines.append(f"| {task} | {split} | {METRIC_LABELS[metric]} | {percent(m[f'ours_{metric}'])} | "
+                                 f"{percent(m[f'other_{metric}'])} | {_points(m['margin_points'])} | {_interval(m)} |")
+    return "\n".join(lines)
+
+
+def base_rate_table(summary: dict) -> str | None:
+    """Markdown: per task and evaluation split, the split's positive rate, the task's
+    reference rate pi_ref and ours' AP, AP at pi_ref and ROC-AUC at the table step; None
+    without an evaluated ours."""
+    lines = ["| task | split | positive rate (%) | π_ref (%) | ours AP (%) | ours AP at π_ref (%) | ours ROC-AUC (%) |",
+             "|---|---|---|---|---|---|---|"]
+    for task, entry in summary["tasks"].items():
+        rate = (entry.get("reference_rate") or {}).get("value")
+        for split, result in entry["evaluation"].items():
+            ours = result["methods"].get("ours")
+            if ours is None:
+                continue
+            positive = result["positives"] / result["trials"] if result.get("trials") else None
+            lines.append(f"| {task} | {split} | {percent(positive)} | {percent(rate)} | {percent(ours['ap'])} | "
+                         f"{percent(ours['rate_matched_ap'])} | {percent(ours['auc'])} |")
+    return "\n".join(lines) if len(lines) > 2 else None
+
+
 def ablation_margin_table(summary: dict) -> str:
     """Markdown: ours' AP minus the ablation's at the table step, with the paired-bootstrap
     95 % interval."""
@@ -193,10 +262,40 @@ def category_table(split_summary: dict) -> str | None:
     return "\n".join(lines)
 
 
+def _bold_best(values: list) -> list[str]:
+    """Each fraction in percent, the largest bold where two or more are known."""
+    known = [v for v in values if v is not None]
+    best = max(known) if len(known) > 1 else None
+    return [f"**{percent(v)}**" if v is not None and v == best else percent(v) for v in values]
+
+
+def category_rate_table(split_summary: dict) -> str | None:
+    """Markdown: :func:`category_table`'s rows with every method's AP at pi_ref and ROC-AUC
+    (cells "AP at pi_ref / ROC-AUC", %, the best of each half of a row bold); None when the
+    report recorded no categories."""
+    by_category = split_summary.get("by_category")
+    if not by_category:
+        return None
+    methods = list(split_summary["methods"])
+    lines = ["| role | category | trials | positives | "
+             + " | ".join(f"{m} AP at π_ref / ROC-AUC (%)" for m in methods) + " |",
+             "|---|---|---|---|" + "---|" * len(methods)]
+    for role in recorded_roles(by_category):
+        for category, row in by_category[role].items():
+            halves = [_bold_best([(row.get(key) or {}).get(m) for m in methods]) for key in RATE_METRICS]
+            rate = row["positives"] / row["trials"] if row["trials"] else None
+            lines.append(f"| {role} | {category} | {row['trials']} | {row['positives']} ({percent(rate)} %) | "
+                         + " | ".join(" / ".join(parts) for parts in zip(*halves)) + " |")
+    return "\n".join(lines)
+
+
 def category_tables(summary: dict) -> str | None:
     """Markdown: :func:`category_table` of every evaluated task and split that recorded its
-    trials' categories, each under a bold ``task, split`` line; None when none did."""
-    blocks = [f"**{task}, `{split}`**\n\n{table}"
+    trials' categories, each under a bold ``task, split`` line and followed by its
+    :func:`category_rate_table`; None when none did."""
+    blocks = [f"**{task}, `{split}`**\n\n{table}\n\nThe same trials, AP at π_ref "
+              f"({percent((entry.get('reference_rate') or {}).get('value'))} %) and ROC-AUC:\n\n"
+              f"{category_rate_table(result)}"
               for task, entry in summary["tasks"].items() for split, result in entry["evaluation"].items()
               if (table := category_table(result)) is not None]
     return "\n\n".join(blocks) if blocks else None
@@ -210,8 +309,11 @@ def excluded_note(summary: dict) -> str:
 
 
 def evaluation_reports(records: Records) -> list[dict]:
-    """Every task's evaluation report on record, in task order (read once per caller)."""
-    return [r for t in TASK_NAMES if (r := records.report(t)) is not None]
+    """Every task's evaluation report on record, in task order (read once per caller), each
+    run's metrics with its ROC-AUC and rate-matched AP at the task's reference rate
+    (``o2o_core.evaluation.summary.reference_rate``) from its per-trial scores."""
+    return [add_rate_metrics(r, reference_rate(records, t, r), intervals=False)
+            for t in TASK_NAMES if (r := records.report(t)) is not None]
 
 
 def comparison_table(reports: list[dict]) -> str | None:
@@ -220,12 +322,26 @@ def comparison_table(reports: list[dict]) -> str | None:
     return markdown_table(reports, COMPARISON_METHODS).rstrip() if reports else None
 
 
+def comparison_rate_table(reports: list[dict]) -> str | None:
+    """:func:`comparison_table`'s cells in AP at pi_ref and ROC-AUC, then each task's pi_ref;
+    None before any task is evaluated."""
+    return (rate_table(reports, COMPARISON_METHODS) + "\n" + reference_note(reports)) if reports else None
+
+
+def _has_ablation(reports: list[dict]) -> bool:
+    return any(r["method"] == "ablated" for report in reports for r in report["runs"])
+
+
 def ablation_table(reports: list[dict]) -> str | None:
     """The paper's ablation table format (ablated against ours) over ``reports``; None
     before any report holds the ablation."""
-    if not any(r["method"] == "ablated" for report in reports for r in report["runs"]):
-        return None
-    return markdown_table(reports, ABLATION_METHODS).rstrip()
+    return markdown_table(reports, ABLATION_METHODS).rstrip() if _has_ablation(reports) else None
+
+
+def ablation_rate_table(reports: list[dict]) -> str | None:
+    """:func:`ablation_table`'s cells in AP at pi_ref and ROC-AUC; None before any report
+    holds the ablation."""
+    return rate_table(reports, ABLATION_METHODS).rstrip() if _has_ablation(reports) else None
 
 
 def render(records: Records, curve_every: int | None = None, curve_points: int = 10,
@@ -235,11 +351,16 @@ def render(records: Records, curve_every: int | None = None, curve_points: int =
     reports = evaluation_reports(records)
     parts = [f"### {title}\n\n{table}" for title, table in
              (("Comparison (paper Table 1 format)", comparison_table(reports)),
-              ("Ablation (paper's ablation table format)", ablation_table(reports))) if table]
+              ("Comparison, rate-independent", comparison_rate_table(reports)),
+              ("Ablation (paper's ablation table format)", ablation_table(reports)),
+              ("Ablation, rate-independent", ablation_rate_table(reports)),
+              ("Base rates", base_rate_table(summary))) if table]
     if any(entry["evaluation"] for entry in summary["tasks"].values()):
         note = excluded_note(summary)
         parts.append("### Does ours have the best AP?\n\n" + verdict_table(summary) + ("\n\n" + note if note else ""))
-        parts.append("### Ours against the ablation\n\n" + ablation_margin_table(summary))
+        parts.append("### Does ours have the best rate-matched AP and ROC-AUC?\n\n" + rate_verdict_table(summary))
+        parts.append("### Ours against the ablation\n\n" + ablation_margin_table(summary)
+                     + "\n\n" + rate_ablation_margin_table(summary))
         if (categories := category_tables(summary)) is not None:
             parts.append("### AP by category\n\n" + categories)
     parts.append("### Data\n\n" + data_table(records))

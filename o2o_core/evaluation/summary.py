@@ -6,20 +6,28 @@ Everything is read from the records (``o2o_core.evaluation.records``): nothing t
 The bootstrap is seeded (``--seed``, default 0), so a rerun on the same records writes the
 same bytes.  Layout (``null`` where a record is missing)::
 
-    {"format": "o2o-afford-results-summary", "format_version": 1,
+    {"format": "o2o-afford-results-summary", "format_version": 2,
      "bootstrap": {"draws": 1000, "seed": 0, "level": 0.95},
      "tasks": {"<task>": {
         "table_step": ours' last validated step (every method is compared there),
+        "reference_rate": {"value", "source"},        # pi_ref of the rate-matched AP
         "data": {"training" | "validation" | "evaluation": {"<split>": {"trials", "positives"}}},
         "evaluation": {"<split>": {
             "trials", "positives",                       # the report's evaluated trials
             "methods": {"<method>": {"step", "trials", "positives", "ap", "f_score",
+                                     "auc", "rate_matched_ap",
+                                     "intervals": {"ap" | "rate_matched_ap" | "auc": [lo, hi]},
                                      "threads", "train_cpu_hours"}},
             "ours_vs_best_other": {"method", "ours_ap", "other_ap", "margin_points",
                                    "interval_points": [lo, hi]},
             "ours_vs_ablated": {... the same with method "ablated"},
+            "ours_vs_best_other_auc" | "ours_vs_ablated_auc":
+                {"method", "ours_auc", "other_auc", "margin_points", "interval_points"},
+            "ours_vs_best_other_rate_matched_ap" | "ours_vs_ablated_rate_matched_ap":
+                {"method", "ours_rate_matched_ap", "other_rate_matched_ap", "margin_points",
+                 "interval_points"},
             "by_category": {"scene" | "object" | "stack_offset": {"<category>": {"trials", "positives",
-                                                                                 "ap": {"<method>": ap}}}}}},
+                            "ap" | "auc" | "rate_matched_ap": {"<method>": value}}}}}},
         "excluded_runs": [{"method", "step"}]}}}     # report runs not at the table step
 
 ``data`` counts come from the splits' manifests; ``evaluation`` from the ``o2o eval``
@@ -33,6 +41,14 @@ draw for both methods.  ``by_category`` is every method's AP on the trials of ea
 and acting-object category, and for stacking of each band of the query's distance to the
 stack (``stack_offset``; ``o2o_core.evaluation.by_category``; ``ap`` null for a category
 without positives, ``by_category`` null for a report that does not record categories).
+
+Rate-independent metrics (``o2o_core.metrics``), from each run's per-trial scores (null
+without them): ``auc`` is ROC-AUC and ``rate_matched_ap`` the AP at the task's reference
+positive rate pi_ref (:func:`reference_rate`: the training split's, from its manifest).
+``intervals`` are each method's own 95 % bootstrap intervals (fractions); the ``_auc`` and
+``_rate_matched_ap`` margins compare ours with the best other method *by that metric* and
+with the ablation, in points, with the same paired bootstrap (every metric and method of a
+split resampled on the same draws, :func:`resample`).  Format version 2 added these.
 """
 
 from __future__ import annotations
@@ -48,56 +64,107 @@ from o2o_core.data.splits import EVAL_SPLITS
 from o2o_core.evaluation.by_category import category_metrics, recorded_roles
 from o2o_core.evaluation.records import Records, cpu_hours
 from o2o_core.methods import METHODS
+from o2o_core.metrics import (  # noqa: F401  (resampled_average_precision: importable from here, as before)
+    Ranking,
+    ap_from_cumulative,
+    auc_from_cumulative,
+    rate_matched_average_precision,
+    resampled_average_precision,
+    roc_auc,
+)
 from o2o_core.tasks import TASK_NAMES
 
 FORMAT = "o2o-afford-results-summary"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 DRAWS = 1000
 SEED = 0
 
 
-def resampled_average_precision(scores: np.ndarray, labels: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """AP of every bootstrap draw at once: ``scores`` [T], ``labels`` [T] in {0, 1}, ``counts``
-    [D, T] how often draw d picked trial t; returns [D] (NaN for a draw without a positive).
+#: The metrics a bootstrap resamples, as the report's ``metrics`` keys: AP, the rate-matched
+#: AP at the task's reference rate and ROC-AUC (o2o_core.metrics).
+RESAMPLED_METRICS: tuple[str, ...] = ("ap", "rate_matched_ap", "auc")
 
-    Equals :func:`o2o_core.metrics.average_precision` of the resampled trials
-    (``scores[rows]``, ``labels[rows]``; tested): copies of a trial tie, so they fall into
-    one step of the precision-recall curve, and a score no draw picked adds a zero step.
+
+def bootstrap_counts(count: int, draws: int = DRAWS, seed: int = SEED):
+    """The bootstrap draws over ``count`` trials, in chunks: yields ``counts`` [chunk, T]
+    (how often each draw picked each trial; at most ~2e6 numbers per chunk).
+
+    Draw d picks ``rng.integers(0, T, T)`` of ``numpy.random.default_rng(seed)``, so every
+    metric and every method resampled with the same seed on the same trials sees the same
+    draws (the pairing of the paired intervals).
     """
-    scores = np.asarray(scores, dtype=np.float64)
-    order = np.argsort(-scores, kind="mergesort")
-    weights = np.asarray(counts, dtype=np.float64)[:, order]
-    last_of_each_score = np.r_[np.flatnonzero(np.diff(scores[order])), len(scores) - 1]
-    true_pos = np.cumsum(weights * np.asarray(labels, dtype=np.float64)[order], axis=1)[:, last_of_each_score]
-    predicted = np.cumsum(weights, axis=1)[:, last_of_each_score]
-    positives = true_pos[:, -1:]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        precision = np.where(predicted > 0, true_pos / np.maximum(predicted, 1), 0.0)
-        recall = true_pos / positives
-    steps = np.diff(recall, axis=1, prepend=0.0)
-    ap = np.sum(steps * precision, axis=1)
-    ap[positives[:, 0] == 0] = math.nan
-    return ap
+    rng = np.random.default_rng(seed)
+    chunk = max(1, 2_000_000 // max(1, count))          # draws per batch: [chunk, T] float64 arrays
+    for start in range(0, draws, chunk):
+        yield np.stack([np.bincount(rng.integers(0, count, count), minlength=count)
+                        for _ in range(min(chunk, draws - start))])
+
+
+def _from_cumulative(metric: str, tp: np.ndarray, fp: np.ndarray, reference_rate: float | None) -> np.ndarray:
+    if metric == "ap":
+        return ap_from_cumulative(tp, fp)
+    if metric == "rate_matched_ap":
+        return np.full(len(tp), math.nan) if reference_rate is None else ap_from_cumulative(tp, fp, reference_rate)
+    if metric == "auc":
+        return auc_from_cumulative(tp, fp)
+    raise ValueError(f"no resampled form of metric {metric!r} (known: {', '.join(RESAMPLED_METRICS)})")
+
+
+def resample(scores: dict, labels: np.ndarray, metrics=RESAMPLED_METRICS, reference_rate: float | None = None,
+             draws: int = DRAWS, seed: int = SEED) -> dict:
+    """Every metric of every entry of ``scores`` on the same bootstrap draws
+    (:func:`bootstrap_counts`; ``o2o_core.metrics.Ranking`` counts each draw once for all
+    metrics).
+
+    Args:
+        scores: {name: scores [T]} of methods that scored the same trials, in one order.
+        labels: [T] in {0, 1}.
+        metrics: names of RESAMPLED_METRICS.
+        reference_rate: the rate-matched AP's reference rate (None: that metric is NaN).
+    Returns:
+        {name: {metric: [draws] values}} (NaN for a draw where the metric is undefined).
+    """
+    labels = np.asarray(labels)
+    if not len(labels):
+        return {name: {metric: np.full(draws, math.nan) for metric in metrics} for name in scores}
+    rankings = {name: Ranking(values, labels) for name, values in scores.items()}
+    out = {name: {metric: [] for metric in metrics} for name in scores}
+    for counts in bootstrap_counts(len(labels), draws, seed):
+        for name, ranking in rankings.items():
+            tp, fp = ranking.cumulative(counts)
+            for metric in metrics:
+                out[name][metric].append(_from_cumulative(metric, tp, fp, reference_rate))
+    return {name: {metric: np.concatenate(parts) for metric, parts in by_metric.items()}
+            for name, by_metric in out.items()}
+
+
+def percentile_interval(values: np.ndarray) -> tuple[float, float]:
+    """The 95 % percentile interval of bootstrap ``values`` [D] (NaN draws left out; NaN, NaN
+    when every draw is NaN)."""
+    values = np.asarray(values, dtype=np.float64)
+    if not np.isfinite(values).any():
+        return math.nan, math.nan
+    lo, hi = np.nanpercentile(values, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def bootstrap_difference(a: np.ndarray, b: np.ndarray, labels: np.ndarray, metric: str = "ap",
+                         reference_rate: float | None = None, draws: int = DRAWS,
+                         seed: int = SEED) -> tuple[float, float]:
+    """95 % interval of metric(a) - metric(b) in points (x100), resampling trials with
+    replacement (paired: both methods see the same draw; :func:`bootstrap_counts`).
+
+    ``a``, ``b``: scores [T] of two methods on the same trials; ``labels`` [T] in {0, 1};
+    ``metric``: one of RESAMPLED_METRICS.
+    """
+    both = resample({"a": a, "b": b}, labels, (metric,), reference_rate, draws, seed)
+    return percentile_interval((both["a"][metric] - both["b"][metric]) * 100)
 
 
 def bootstrap_ap_difference(a: np.ndarray, b: np.ndarray, labels: np.ndarray, draws: int = DRAWS,
                             seed: int = SEED) -> tuple[float, float]:
-    """95 % interval of AP(a) - AP(b) in points, resampling trials with replacement (paired:
-    both methods see the same draw).
-
-    ``a``, ``b``: scores [T] of two methods on the same trials; ``labels`` [T] in {0, 1}.
-    Draw d picks ``rng.integers(0, T, T)`` of ``numpy.random.default_rng(seed)``.
-    """
-    rng = np.random.default_rng(seed)
-    count = len(labels)
-    chunk = max(1, 2_000_000 // max(1, count))          # draws per batch: [chunk, T] float64 arrays
-    diffs = []
-    for start in range(0, draws, chunk):
-        counts = np.stack([np.bincount(rng.integers(0, count, count), minlength=count)
-                           for _ in range(min(chunk, draws - start))])
-        diffs.append(resampled_average_precision(a, labels, counts) - resampled_average_precision(b, labels, counts))
-    lo, hi = np.nanpercentile(np.concatenate(diffs) * 100, [2.5, 97.5])
-    return float(lo), float(hi)
+    """95 % interval of AP(a) - AP(b) in points (:func:`bootstrap_difference` of AP)."""
+    return bootstrap_difference(a, b, labels, "ap", None, draws, seed)
 
 
 def paired_scores(run_a: dict, run_b: dict, split: str):
@@ -124,49 +191,140 @@ def _method_order(methods) -> list[str]:
     return [m for m in METHODS if m in methods] + sorted(m for m in methods if m not in METHODS)
 
 
-def comparison(ours: dict, other: dict, split: str, draws: int, seed: int) -> dict:
-    """Ours' AP margin over ``other`` on ``split`` (report runs) with its bootstrap interval."""
-    a, b = ours["metrics"][split]["ap"], other["metrics"][split]["ap"]
-    paired = paired_scores(ours, other, split)
-    interval = None if paired is None else [_number(x, 3) for x in bootstrap_ap_difference(*paired, draws, seed)]
-    return {"method": other["method"], "ours_ap": _number(a, 6), "other_ap": _number(b, 6),
-            "margin_points": _number(100 * (a - b), 3), "interval_points": interval}
+def reference_rate(records: Records, task: str, report: dict | None = None) -> dict | None:
+    """The positive rate ``task``'s rate-matched AP is taken at, and where it comes from:
+    ``{"value": fraction, "source": text}``.
+
+    The training split's positive rate from its manifest on record; without that manifest,
+    the rate the evaluation report recorded (``report["reference_rate"]``, ``o2o eval``);
+    None when neither is known (the rate-matched AP is then null).
+    """
+    for use, split, manifest in records.splits(task):
+        trials, positives = manifest.get("trials") or 0, manifest.get("positives") or 0
+        if use == "training" and 0 < positives < trials:
+            return {"value": positives / trials,
+                    "source": f"training split {split}, its manifest: {positives} of {trials} trials positive"}
+    recorded = (report or {}).get("reference_rate") or {}
+    if recorded.get("value") is not None:
+        return {"value": float(recorded["value"]), "source": f"the evaluation report's ({recorded.get('source')})"}
+    return None
 
 
-def _by_category(report: dict, runs: dict[str, dict], split: str) -> dict | None:
-    """{role: {category: trials, positives, AP per method}} of ``split``, None without categories."""
+def aligned_scores(runs: dict[str, dict], split: str, first: str | None = None):
+    """(labels [T], {method: scores [T]}) of ``split`` in the trial order of run ``first``
+    (default: the first run), when every run scored exactly the same trials with the same
+    labels; None otherwise (or when a run has no per-trial scores)."""
+    names = list(runs)
+    if not names:
+        return None
+    lead = runs[first if first in runs else names[0]].get("per_trial", {}).get(split)
+    if not lead:
+        return None
+    order = {t: i for i, t in enumerate(lead["trial"])}
+    labels = np.asarray(lead["label"])
+    scores = {}
+    for name in names:
+        per = runs[name].get("per_trial", {}).get(split)
+        if not per or len(per["trial"]) != len(order) or set(per["trial"]) != order.keys():
+            return None
+        at = np.fromiter((order[t] for t in per["trial"]), dtype=np.int64, count=len(order))
+        values, method_labels = np.empty(len(order)), np.empty(len(order), dtype=labels.dtype)
+        values[at], method_labels[at] = per["score"], per["label"]
+        if not np.array_equal(method_labels, labels):
+            return None
+        scores[name] = values
+    return labels, scores
+
+
+def _ranking_values(run: dict, split: str, reference: float | None) -> dict:
+    """{"auc", "rate_matched_ap"} of a report run on ``split`` from its per-trial scores (None
+    each without them, without a class, or, for the rate-matched AP, without a reference)."""
+    per = run.get("per_trial", {}).get(split)
+    if not per:
+        return {"auc": None, "rate_matched_ap": None}
+    scores, labels = per["score"], per["label"]
+    matched = math.nan if reference is None else rate_matched_average_precision(scores, labels, reference)
+    return {"auc": _finite(roc_auc(scores, labels)), "rate_matched_ap": _finite(matched)}
+
+
+def _finite(value) -> float | None:
+    """``value`` as a float, None for a missing or non-finite one (unrounded)."""
+    return None if value is None or not math.isfinite(float(value)) else float(value)
+
+
+def _interval(values: np.ndarray, scale: float, digits: int) -> list:
+    return [_number(x, digits) for x in percentile_interval(np.asarray(values) * scale)]
+
+
+def _margin(metric: str, other: str, values: dict[str, dict], interval) -> dict:
+    """Ours' ``metric`` minus ``other``'s (points) with its interval (points or None)."""
+    a, b = values["ours"][metric], values[other][metric]
+    return {"method": other, f"ours_{metric}": _number(a, 6), f"other_{metric}": _number(b, 6),
+            "margin_points": None if a is None or b is None else _number(100 * (a - b), 3),
+            "interval_points": interval}
+
+
+def _by_category(report: dict, runs: dict[str, dict], split: str, reference: float | None) -> dict | None:
+    """{role: {category: trials, positives, AP / ROC-AUC / rate-matched AP per method}} of
+    ``split``, None without categories."""
     out = {}
     for role in recorded_roles(report.get("splits", {}).get(split, {}).get("categories")):
-        rows = category_metrics(report, {m: runs[m] for m in _method_order(runs)}, split, role)
+        rows = category_metrics(report, {m: runs[m] for m in _method_order(runs)}, split, role, reference)
         if rows is None:
             return None
         out[role] = {c: {"trials": r["trials"], "positives": r["positives"],
-                         "ap": {m: _number(ap, 6) for m, ap in r["ap"].items()}} for c, r in rows.items()}
+                         **{key: {m: _number(v, 6) for m, v in r[key].items()} for key in RESAMPLED_METRICS}}
+                     for c, r in rows.items()}
     return out
 
 
 def _split_summary(records: Records, task: str, split: str, report: dict, runs: dict[str, dict],
-                   draws: int, seed: int) -> dict:
+                   reference: float | None, draws: int, seed: int) -> dict:
     info = report.get("splits", {}).get(split, {})
-    methods = {}
-    for method in _method_order(runs):
+    order = _method_order(runs)
+    aligned = aligned_scores({m: runs[m] for m in order}, split, first="ours")
+    shared = None if aligned is None else resample(aligned[1], aligned[0], RESAMPLED_METRICS, reference, draws, seed)
+    methods, values = {}, {}
+    for method in order:
         metrics = runs[method]["metrics"][split]
         step = runs[method].get("step")
         threads = records.threads(task, method)
         hours = cpu_hours(records.log(task, method), step, threads) if step is not None else math.nan
+        values[method] = {"ap": _finite(metrics.get("ap")), **_ranking_values(runs[method], split, reference)}
+        if shared is not None:
+            own = shared[method]
+        else:
+            alone = aligned_scores({method: runs[method]}, split)
+            own = None if alone is None else resample(alone[1], alone[0], RESAMPLED_METRICS, reference,
+                                                      draws, seed)[method]
         methods[method] = {"step": step, "trials": metrics.get("count"), "positives": metrics.get("positives"),
-                           "ap": _number(metrics.get("ap"), 6), "f_score": _number(metrics.get("f_score"), 6),
+                           "f_score": _number(metrics.get("f_score"), 6),
+                           **{k: _number(v, 6) for k, v in values[method].items()},
+                           "intervals": None if own is None else {k: _interval(own[k], 1, 6) for k in RESAMPLED_METRICS},
                            "threads": threads, "train_cpu_hours": _number(hours, 4)}
+
+    def versus(other: str, metric: str) -> dict:
+        if shared is not None:
+            interval = _interval(shared["ours"][metric] - shared[other][metric], 100, 3)
+        else:
+            paired = paired_scores(runs["ours"], runs[other], split)
+            interval = None if paired is None else [
+                _number(x, 3) for x in bootstrap_difference(*paired, metric, reference, draws, seed)]
+        return _margin(metric, other, values, interval)
+
     out = {"trials": info.get("trials"), "positives": info.get("positives"), "methods": methods,
-           "ours_vs_best_other": None, "ours_vs_ablated": None, "by_category": _by_category(report, runs, split)}
-    if "ours" in runs:
-        others = [m for m in _method_order(runs)
-                  if m != "ours" and _number(runs[m]["metrics"][split].get("ap"), 6) is not None]
+           "by_category": _by_category(report, runs, split, reference)}
+    for metric in RESAMPLED_METRICS:
+        suffix = "" if metric == "ap" else f"_{metric}"
+        out[f"ours_vs_best_other{suffix}"] = out[f"ours_vs_ablated{suffix}"] = None
+        if "ours" not in runs:
+            continue
+        others = [m for m in order if m != "ours" and values[m][metric] is not None]
         if others:
-            best = max(others, key=lambda m: runs[m]["metrics"][split]["ap"])   # first of equals
-            out["ours_vs_best_other"] = comparison(runs["ours"], runs[best], split, draws, seed)
+            best = max(others, key=lambda m: values[m][metric])      # first of equals
+            out[f"ours_vs_best_other{suffix}"] = versus(best, metric)
         if "ablated" in runs:
-            out["ours_vs_ablated"] = comparison(runs["ours"], runs["ablated"], split, draws, seed)
+            out[f"ours_vs_ablated{suffix}"] = versus("ablated", metric)
     return out
 
 
@@ -180,6 +338,8 @@ def task_summary(records: Records, task: str, draws: int = DRAWS, seed: int = SE
     if not data and table_step is None and report is None:
         return None
     evaluation, excluded = {}, []
+    reference = reference_rate(records, task, report)
+    rate = None if reference is None else reference["value"]
     if report is not None:
         by_method = {}
         for run in report["runs"]:
@@ -190,8 +350,10 @@ def task_summary(records: Records, task: str, draws: int = DRAWS, seed: int = SE
                     if m not in runs]
         for split in EVAL_SPLITS:
             if all(split in r.get("metrics", {}) for r in runs.values()) and runs:
-                evaluation[split] = _split_summary(records, task, split, report, runs, draws, seed)
-    return {"table_step": table_step, "data": data, "evaluation": evaluation, "excluded_runs": excluded}
+                evaluation[split] = _split_summary(records, task, split, report, runs, rate, draws, seed)
+    return {"table_step": table_step, "data": data, "evaluation": evaluation, "excluded_runs": excluded,
+            "reference_rate": None if reference is None else {"value": _number(rate, 6),
+                                                              "source": reference["source"]}}
 
 
 def build_summary(records: Records, draws: int = DRAWS, seed: int = SEED) -> dict:
