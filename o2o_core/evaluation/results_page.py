@@ -302,7 +302,7 @@ def status(records: Records, summary: dict, train_positives: dict[str, int], eva
                   for s in on_record if s["complete"] and s["target_positives"] is not None
                   and s["positives"] < s["target_positives"]]
         runs = [f"{r['method']} {r['step']} ({100 * r['val_ap']:.1f}"
-                + (f", {r['verdict']})" if isinstance(r["verdict"], str) else ")")
+                + (f", {r['verdict']})" if isinstance(r["verdict"], str) else f", next: step {r['verdict']})")
                 for r in run_status(records, task, rule, cut.get(task, ())) if r["step"] is not None]
         lines.append(f"| {task} | {'; '.join(splits) or 'none yet'} | {'; '.join(runs) or 'none yet'} |")
     cut_text = _describe_cut(cut)
