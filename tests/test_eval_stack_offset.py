@@ -97,3 +97,23 @@ def test_tables_show_the_bands_after_the_categories(stacking_report, capsys):
     bands = [line.split("|")[2].strip() for line in lines[2:] if line.startswith("| stack_offset |")]
     assert len(bands) >= 2 and bands == sorted(bands, key=lambda b: [stack_offset_band(x) for x in
                                                                   (0.0, 0.03, 0.07, 0.5)].index(b))
+
+
+def test_eval_records_each_trials_scan_and_exact_offset(stacking_report):
+    """What stacking's reference protocol reads (o2o_core.evaluation.reference_protocol)."""
+    from o2o_core.evaluation.reference_protocol import protocol_trials, reference_protocol_ap
+
+    data, report = stacking_report
+    for split, info in report["splits"].items():
+        ds = TrialDataset(data / "stacking" / split)
+        block = info["stacking"]
+        assert block["trial"] == info["categories"]["trial"]
+        assert block["offset_m"] == [ds.trial_meta(i)["stack_offset"] for i in block["trial"]]
+        pairs = list(zip(ds.shard_index[block["trial"]].tolist(), ds.scan_index[block["trial"]].tolist()))
+        same = [[a == b for b in pairs] for a in pairs]
+        assert [[x == y for y in block["scan"]] for x in block["scan"]] == same      # one number per scan
+        assert len(set(block["scan"])) == len(set(pairs)) >= 2
+        _, _, counts = protocol_trials(report, split)
+        assert counts["proxy"] == "offset" and counts["scenes"] == len(set(pairs))
+        out = reference_protocol_ap(report, split, draws=20)
+        assert out["trials"] == 2 * out["used"]

@@ -139,6 +139,7 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     from o2o_core.data.splits import EVAL_SPLITS, split_path
     from o2o_core.evaluation.by_category import stack_offset_bands
     from o2o_core.evaluation.rate_metrics import add_rate_metrics, resolve_reference_rate
+    from o2o_core.evaluation.reference_protocol import stack_queries
     from o2o_core.evaluation.reuse import carried_over, find_reusable, split_scores
     from o2o_core.metrics import binary_metrics
     from o2o_core.scoring import score_trials
@@ -163,6 +164,9 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
         bands = stack_offset_bands(ds, idx) if task == "stacking" else None
         if bands is not None:
             splits[split]["categories"]["stack_offset"] = bands
+        queries = stack_queries(ds, idx) if task == "stacking" else None
+        if queries is not None:                         # o2o_core/evaluation/reference_protocol.py
+            splits[split]["stacking"] = queries
     if not datasets:
         raise FileNotFoundError(f"no evaluation split ({', '.join(EVAL_SPLITS)}) for {task} under {data}")
     labels = {split: dict(zip(subsets[split].tolist(), ds.labels[subsets[split]].tolist()))
