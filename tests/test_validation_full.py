@@ -37,7 +37,8 @@ def test_a_run_scores_every_validation_trial_and_logs_the_bootstrap_error(tmp_pa
     data = tmp_path / "data"
     write_synthetic_split(data, "placement", "train_cat_train_shape", scans=4, trials_per_scan=8, n=256, m=48,
                           seed=0)
-    write_synthetic_split(data, "placement", "train_cat_test_shape", scans=5, trials_per_scan=9, n=256, m=48,
+    # 530 trials: more than the 512 the default once subsampled to
+    write_synthetic_split(data, "placement", "train_cat_test_shape", scans=53, trials_per_scan=10, n=128, m=48,
                           seed=1)
     calls = []
     real = trainer.score_trials
@@ -49,21 +50,21 @@ def test_a_run_scores_every_validation_trial_and_logs_the_bootstrap_error(tmp_pa
 
     monkeypatch.setattr(trainer, "score_trials", recording)
     run = tmp_path / "run"
-    assert cli.main(["train", "--task", "placement", "--data", str(data), "--out", str(run), "--steps", "4",
+    assert cli.main(["train", "--task", "placement", "--data", str(data), "--out", str(run), "--steps", "2",
                      "--batch-size", "8", "--scene-points", "128", "--object-points", "32", "--threads", "1",
                      "--checkpoint-every", "0", "--val-every", "2", "--log-every", "2", "--no-progress",
                      "--no-tensorboard"]) == 0
-    assert len(calls) == 2
+    assert len(calls) == 1
     for count, indices, _ in calls:
-        assert count == 45 and indices == list(range(45))                     # all of them, no subsample
+        assert count == 530 and indices == list(range(530))                   # all of them, no subsample
     rows = [r for r in read_log(run / "log.csv") if r["val_ap"] is not None]
-    assert [r["step"] for r in rows] == [2, 4]
+    assert [r["step"] for r in rows] == [2]
     scores, labels = calls[-1][2]["scores"], calls[-1][2]["labels"]
     assert rows[-1]["val_ap"] == pytest.approx(average_precision(scores, labels), rel=1e-5)
     se = bootstrap_ap_se(scores, labels, draws=trainer.VAL_BOOTSTRAP_DRAWS, seed=0)
     assert se > 0 and rows[-1]["val_ap_se"] == pytest.approx(se, rel=1e-5)
     steps, aps, ses = validation_series(run / "log.csv")
-    assert list(steps) == [2, 4] and ses[-1] == pytest.approx(se, rel=1e-5)
+    assert list(steps) == [2] and ses[-1] == pytest.approx(se, rel=1e-5)
 
 
 def test_a_log_written_before_the_column_still_reads_and_resumes(tmp_path):
