@@ -132,7 +132,7 @@ def read(path: str | Path, topics: Iterable[str], lo: int | None = None,
         connections = [c for c in reader.connections if c.topic in wanted]
         if not connections:
             return
-        stop = None if hi is None else hi + 1  # rosbags' stop is exclusive
+        stop = None if hi is None or hi >= END else hi + 1  # rosbags' stop is exclusive
         for conn, time_ns, data in reader.messages(connections=connections, start=lo, stop=stop):
             yield BagRecord(conn.topic, conn.msgtype, int(time_ns),
                             data if isinstance(data, bytes) else bytes(data))
