@@ -77,7 +77,10 @@ def test_fps_open3d_backend_gives_the_same_set(n, k, dup):
         if k <= n:
             assert len(set(fast[b].tolist())) == k                      # never repeats, duplicates or not
             assert fast[b].tolist() == sorted(fast[b].tolist())          # ascending index order
-    assert torch.equal(farthest_point_sample(x, k, start=starts), fast)  # auto picks open3d on CPU
+    # auto picks the native kernel on CPU (FPS order, test_fps_native.py), open3d without it
+    from o2o_core import native
+    picked = "native" if native.load() is not None else "open3d"
+    assert torch.equal(farthest_point_sample(x, k, start=starts), farthest_point_sample(x, k, start=starts, backend=picked))
 
 
 def test_fps_bad_inputs():

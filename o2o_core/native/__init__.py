@@ -1,8 +1,9 @@
 """Small C kernels of the fast inference path, compiled on first use and loaded with ctypes.
 
-Two sources, one library: ``kernel_knn.c`` (exact t-NN of object-kernel points) and
-``kernel_mlp.c`` (the fused first layer and max-pool of the object-kernel MLP); see their
-headers.  :func:`load` compiles them with the system C compiler (``$CC`` or ``cc``) into a
+Three sources, one library: ``kernel_knn.c`` (exact t-NN of object-kernel points),
+``kernel_mlp.c`` (the fused first layer and max-pool of the object-kernel MLP) and
+``kernel_fps.c`` (farthest point sampling, the ``"native"`` backend of
+:func:`o2o_core.ops.farthest_point_sample`); see their headers.  :func:`load` compiles them with the system C compiler (``$CC`` or ``cc``) into a
 per-user cache and returns the ``ctypes.CDLL``; the build takes about a second and happens
 once per source version, compiler and CPU.  ``tools/setup.sh`` runs it so the first
 prediction does not pay for it.
@@ -12,8 +13,8 @@ memory-bound chains of small torch ops; in C they run with the GIL released (cty
 it during the call), so the inference worker threads run them in parallel.
 
 Where no compiler works, or ``O2O_NATIVE=0`` is set, :func:`load` returns None (with one
-warning naming the reason) and the callers use the k-d tree path instead; both give the
-same neighbours.
+warning naming the reason) and the callers use the k-d tree path instead (both give the
+same neighbours), and FPS uses open3d or torch.
 
 Cache: ``$O2O_NATIVE_CACHE`` or ``$XDG_CACHE_HOME/o2o-afford/native`` (default
 ``~/.cache/o2o-afford/native``).  The file name holds a digest of the source, the flags,
@@ -32,7 +33,7 @@ import threading
 import warnings
 from pathlib import Path
 
-SOURCES = [Path(__file__).with_name(name) for name in ("kernel_knn.c", "kernel_mlp.c")]
+SOURCES = [Path(__file__).with_name(name) for name in ("kernel_knn.c", "kernel_mlp.c", "kernel_fps.c")]
 FLAGS = ["-O3", "-march=native", "-ffp-contract=off", "-fno-fast-math", "-std=c11", "-fPIC", "-shared"]
 
 _lock = threading.Lock()
@@ -113,6 +114,8 @@ def _bind(lib: ctypes.CDLL) -> ctypes.CDLL:
     for name in ("o2o_max_pool_bf16", "o2o_max_pool_f32"):
         getattr(lib, name).argtypes = [p, i64, i64, i64, p]
         getattr(lib, name).restype = None
+    lib.o2o_fps.argtypes = [p, i64, i64, i64, p, p, ctypes.c_int]
+    lib.o2o_fps.restype = ctypes.c_int
     return lib
 
 
@@ -126,7 +129,7 @@ def load(required: bool = False):
             _loaded["lib"], _loaded["why"] = _try_load()
             if _loaded["lib"] is None and not required:
                 warnings.warn(f"o2o_core.native unavailable ({_loaded['why']}); the fast path falls back to "
-                              f"the k-d tree 3-NN (same neighbours, slower)", RuntimeWarning, stacklevel=2)
+                              f"the k-d tree 3-NN (same neighbours, slower) and FPS to open3d or torch", RuntimeWarning, stacklevel=2)
         if _loaded["lib"] is None and required:
             raise NativeBuildError(str(_loaded.get("why") or "the native kernels are unavailable"))
         return _loaded["lib"]

@@ -39,6 +39,7 @@ def next_scene(env, camera, identity: dict, rng, count: int, seconds: Counter,
 
     Returns None when this attempt gave no usable scene (the reason is counted in
     ``scene_discards``); adds ``build_call``/``build``/``settle``/``scan``/``sample``
+    (and ``support`` where the scene timed one)
     seconds to ``seconds``.  ``identity`` is a plan identity (``split``, ``n_points``).
     """
     t0 = time.perf_counter()
@@ -49,6 +50,8 @@ def next_scene(env, camera, identity: dict, rng, count: int, seconds: Counter,
         return None
     seconds["build"] += scene.timings.get("build", 0.0)
     seconds["settle"] += scene.timings.get("settle", 0.0)
+    if "support" in scene.timings:                     # stacking's support check (kept scenes)
+        seconds["support"] += scene.timings["support"]
     t0 = time.perf_counter()
     pose = camera.sample_pose(rng, scene.center)
     try:
