@@ -1,7 +1,9 @@
 # Parameters of the O2O-Afford perception node (o2o_afford_ros/params.py declares them,
 # with descriptors and ranges; tests/test_node_parts.py keeps this file in step).
 # Use: ros2 run o2o_afford_ros affordance_node --ros-args --params-file <this file>
-affordance_node:
+#  or: ros2 launch o2o_afford_ros affordance.launch.py params_file:=<this file>
+# Keyed /** (every node name, every namespace), so a renamed or namespaced node reads it.
+/**:
   ros__parameters:
     # Affordance task; switching loads that task's weights. [one of: placement, fitting, pushing, stacking]
     task: "placement"
@@ -27,8 +29,16 @@ affordance_node:
     max_scene_points: 10000
     # Clouds with more points than this are rejected. [integer in [1, 50000000]]
     max_input_points: 2000000
-    # x y z roll pitch yaw (m, rad) of the input frame in a z-up frame, for clouds whose z is not up; outputs go back to the input frame. [6 finite numbers]
+    # x y z roll pitch yaw (m, rad) of the input frame in a z-up frame, for clouds whose z is not up (a fixed transform; ignored when gravity_frame is set). [6 finite numbers]
     input_to_gravity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # A z-up TF frame (e.g. base_link, odom): when set, each cloud is transformed into it from its own frame_id at its stamp (TF), the acting object's cloud too, and input_to_gravity is ignored. Empty = the fixed input_to_gravity, the object cloud taken as oriented like the scene's frame.
+    gravity_frame: ""
+    # Frame of every output (affordance cloud, poses, markers), looked up in TF at the cloud's stamp; empty = the scene cloud's own frame.
+    output_frame: ""
+    # Seconds to wait for a cloud's transforms to arrive before it is rejected (reason on /diagnostics). [number in [0, 10]]
+    tf_timeout_s: 0.2
+    # TF listener: tf2_ros (a full ROS install), builtin (follows /tf and /tf_static itself) or auto (tf2_ros when it imports). [one of: auto, tf2_ros, builtin, read-only]
+    tf_backend: "auto"
     # Scene clouds without normal_x/y/z fields get PCA normals oriented towards the sensor (sensor_position) or upwards. [one of: sensor, up]
     normals_facing: "sensor"
     # x y z (m) of the sensor in the input frame (the origin when clouds arrive in the camera's frame). [3 finite numbers]

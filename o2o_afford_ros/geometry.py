@@ -11,6 +11,7 @@ zeros) means the input is already z-up.  Quaternions are (x, y, z, w), as in ROS
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,3 +61,21 @@ def pose_to_frame(transform: np.ndarray, position: Sequence[float],
 def box_size(xyz: np.ndarray) -> np.ndarray:
     """Axis-aligned box size [3] of ``xyz`` [m, 3] (metres)."""
     return (xyz.max(axis=0) - xyz.min(axis=0)).astype(np.float64)
+
+
+@dataclass(frozen=True)
+class OutputFrames:
+    """The transforms of one scene cloud.
+
+    to_gravity: [4, 4] input frame -> gravity frame (network input).
+    to_output: [4, 4] gravity frame -> output frame (every output).
+    header: std_msgs/Header of the outputs: the cloud's stamp, the output frame.
+    output_is_input: the output frame is the cloud's own frame (its points go out unchanged).
+    stamp_ns: the cloud's stamp in ns.
+    """
+
+    to_gravity: np.ndarray
+    to_output: np.ndarray
+    header: object
+    output_is_input: bool
+    stamp_ns: int

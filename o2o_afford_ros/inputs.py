@@ -103,15 +103,25 @@ def decode_scene(cloud, to_gravity: np.ndarray, max_points: int) -> SceneInput:
                       normals=normals, valid_index=valid_index, total_points=total, notes=notes)
 
 
+def decode_object_points(cloud, max_points: int) -> tuple[np.ndarray, list]:
+    """Check and decode an acting-object PointCloud2 -> ([m, 3] f32 valid points in the
+    cloud's own frame, notes); :func:`orient_object` turns them into the network's input."""
+    xyz, valid, _total, notes = _decode_xyz(cloud, "object", max_points)
+    if int(valid.sum()) < MIN_OBJECT_POINTS:
+        raise InputError("too_few_points", f"object cloud has {int(valid.sum())} valid points; "
+                                           f"at least {MIN_OBJECT_POINTS} are needed")
+    return xyz[valid], notes
+
+
 def decode_object(cloud, to_gravity: np.ndarray, max_points: int) -> tuple[np.ndarray, list]:
     """Check and decode an acting-object PointCloud2 -> ([m, 3] f32 gravity-oriented, notes).
 
-    The object cloud is taken to share the scene cloud's orientation convention, so only
-    the rotation of ``to_gravity`` is applied; its position is irrelevant (the network
-    centres it) and it is returned centred at its box centre (:func:`orient_object`).
+    ``to_gravity`` maps the object cloud's frame to the gravity frame; only its rotation is
+    applied (the position is irrelevant: the network centres the object) and the points come
+    back centred at their box centre (:func:`orient_object`).
     """
-    xyz, valid, _total, notes = _decode_xyz(cloud, "object", max_points)
-    return orient_object(xyz[valid], to_gravity), notes
+    xyz, notes = decode_object_points(cloud, max_points)
+    return orient_object(xyz, to_gravity), notes
 
 
 def orient_object(xyz: np.ndarray, to_gravity: np.ndarray, what: str = "object cloud") -> np.ndarray:

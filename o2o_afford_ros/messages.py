@@ -1,7 +1,8 @@
 """Build the node's output messages from a prediction (small pure functions).
 
-All outputs copy the scene cloud's header (stamp and frame_id), and every position is in
-that frame (the :class:`o2o_afford_ros.pipeline.Suggestion` values already are).
+All outputs carry the header they are given: the scene cloud's stamp and the node's output
+frame (the scene cloud's own frame unless ``output_frame`` names another); every position is
+in that frame (the :class:`o2o_afford_ros.pipeline.Suggestion` values already are).
 """
 
 from __future__ import annotations
@@ -17,6 +18,13 @@ def copy_header(header):
     from std_msgs.msg import Header
 
     return Header(stamp=header.stamp, frame_id=header.frame_id)
+
+
+def stamped_header(stamp, frame_id: str):
+    """A new std_msgs/Header with ``stamp`` and ``frame_id``."""
+    from std_msgs.msg import Header
+
+    return Header(stamp=stamp, frame_id=frame_id)
 
 
 def affordance_cloud(header, xyz_input: np.ndarray, heat: np.ndarray):
@@ -43,13 +51,14 @@ def pose_array(header, suggestions: list[Suggestion]):
 
 def pose_suggestion(s: Suggestion):
     """o2o_afford_msgs/PoseSuggestion from one :class:`Suggestion`."""
-    from geometry_msgs.msg import Point
+    from geometry_msgs.msg import Point, Vector3
 
     from o2o_afford_msgs.msg import PoseSuggestion
 
     cx, cy, cz = (float(v) for v in s.contact_point)
+    ax, ay, az = (float(v) for v in s.approach)
     return PoseSuggestion(pose=pose(s.position, s.orientation_xyzw),
-                          contact_point=Point(x=cx, y=cy, z=cz),
+                          contact_point=Point(x=cx, y=cy, z=cz), approach=Vector3(x=ax, y=ay, z=az),
                           score=float(s.score), point_index=int(s.point_index))
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import threading
 import time
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import SetParametersResult
@@ -42,16 +43,19 @@ from o2o_afford_msgs.msg import AffordanceResult
 from o2o_afford_msgs.srv import PredictAffordance
 from o2o_afford_ros import geometry, markers, messages
 from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array
-from o2o_afford_ros.inputs import InputError, decode_object, decode_scene, orient_object
+from o2o_afford_ros.inputs import InputError, decode_object_points, decode_scene, orient_object
 from o2o_afford_ros.latest import LatestSlot
 from o2o_afford_ros.models import PredictorStore
 from o2o_afford_ros.params import NODE_NAME, check_all, declare_all, validate
 from o2o_afford_ros.pipeline import PredictSettings, predict_scene
+from o2o_afford_ros.tf_buffer import TransformError
 
 #: Parameters whose change needs another predictor.
 MODEL_PARAMS = ("task", "weights", "device", "dtype")
 #: Parameters that define the acting object's mesh (``object_mesh``).
 MESH_PARAMS = ("object_mesh", "object_mesh_scale", "object_mesh_frame")
+#: Parameters that need TF (a listener runs while one of them is set).
+TF_PARAMS = ("gravity_frame", "output_frame")
 #: Double-array parameters (rclpy hands them over as array.array).
 ARRAY_PARAMS = ("input_to_gravity", "sensor_position", "object_mesh_frame")
 
@@ -84,7 +88,7 @@ class AffordanceBase:
         self._store = PredictorStore()
         self._model_lock = threading.Lock()
         self._last_warn: dict[str, float] = {}
-        self._object = None  # (decoded [m, 3] gravity-oriented, source msg, to_gravity used)
+        self._object = None  # (decoded [m, 3] points in the cloud's own frame, source msg)
         self._mesh = None  # MeshSurface of object_mesh, or None
         self._mesh_cloud = None  # [m, 3] f32 its surface samples (object frame), m = model's n_object
         self._mesh_sampled = None  # the MeshSurface that _mesh_cloud was sampled from
@@ -98,6 +102,7 @@ class AffordanceBase:
         self._slot = None
         self._worker = None
         self._diag_timer = None
+        self._tf = None  # the TF lookup (tf_listener.make_transforms) while a TF_PARAMS is set
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -152,6 +157,7 @@ class AffordanceBase:
         self._object_subs = [self.create_subscription(PointCloud2, "object_cloud",
                                                       self._on_object, qos) for qos in (latched, any_pub)]
         self._srv = self.create_service(PredictAffordance, "predict", self._on_service)
+        self._start_tf()
         self._io = [self._pub_cloud, self._pub_poses, self._pub_result, self._pub_markers,
                     *self._object_subs, self._srv]
         self._slot = LatestSlot()
@@ -174,6 +180,21 @@ class AffordanceBase:
             else:
                 self.destroy_subscription(entity)
         self._io, self._scene_sub = [], None
+        if self._tf is not None:
+            self._tf.close()
+            self._tf = None
+
+    def _start_tf(self) -> None:
+        """Start the TF listener when gravity_frame or output_frame is set (and none runs)."""
+        if self._tf is not None or not any(self._values[k] for k in TF_PARAMS):
+            return
+        from o2o_afford_ros.tf_listener import make_transforms
+
+        try:
+            self._tf = make_transforms(self, self._values["tf_backend"])
+        except ImportError as exc:
+            raise NodeStartError(f"gravity_frame / output_frame need TF, but {exc} (the pip-only "
+                                 "route builds tf2_msgs in `make setup`)") from None
 
     def start_diagnostics(self) -> None:
         """Publish /diagnostics every ``diagnostics_period_s`` from now on."""
@@ -282,6 +303,8 @@ class AffordanceBase:
             self._sample_mesh()
         if values["input_to_gravity"] != old["input_to_gravity"]:
             self._to_gravity = geometry.transform_from_xyz_rpy(values["input_to_gravity"])
+        if self._io and any(values[k] for k in TF_PARAMS):
+            self._start_tf()
         if values["scene_reliability"] != old["scene_reliability"] and self._scene_sub is not None:
             self.destroy_subscription(self._scene_sub)
             self._scene_sub = self._subscribe_scene()
@@ -294,12 +317,12 @@ class AffordanceBase:
             return  # the same cloud through the second object_cloud reader
         self._stats.count("object_received")
         try:
-            obj, notes = decode_object(msg, self._to_gravity, self._values["max_input_points"])
+            obj, notes = decode_object_points(msg, self._values["max_input_points"])
         except InputError as exc:
             self._warn(exc.kind, str(exc))
             return
         self._notes(notes)
-        self._object = (obj, msg, self._to_gravity)
+        self._object = (obj, msg)
 
     def _on_scene(self, msg) -> None:
         self._stats.scene_arrived()
@@ -317,7 +340,7 @@ class AffordanceBase:
             msg, received = item
             try:
                 result, outcome = self._predict(msg, None, task=None, top_k=None)
-                self._publish(msg.header, result, outcome)
+                self._publish(result.header, result, outcome)
                 self._stats.processed((time.perf_counter() - received) * 1e3, outcome.inference_ms,
                                       self._input_age_ms(msg.header.stamp))
             except InputError as exc:
@@ -354,24 +377,11 @@ class AffordanceBase:
     # ----------------------------------------------------------------- work
     def _predict(self, scene_msg, object_msg, task: str | None, top_k: int | None):
         """Decode, predict, build the result -> (AffordanceResult, Outcome); InputError on bad input."""
-        to_gravity, values = self._to_gravity, self._values
-        scene = decode_scene(scene_msg, to_gravity, values["max_input_points"])
+        values = self._values
+        frames = self._frames(scene_msg.header)
+        scene = decode_scene(scene_msg, frames.to_gravity, values["max_input_points"])
         self._notes(scene.notes)
-        if object_msg is not None:
-            obj, notes = decode_object(object_msg, to_gravity, values["max_input_points"])
-            self._notes(notes)
-        else:
-            cached, mesh_cloud = self._object, self._mesh_cloud
-            if cached is not None:  # an object_cloud message wins over object_mesh
-                obj = cached[0]
-                if cached[2] is not to_gravity:  # input_to_gravity changed since it arrived
-                    obj, _ = decode_object(cached[1], to_gravity, values["max_input_points"])
-            elif mesh_cloud is not None:
-                obj = orient_object(mesh_cloud, to_gravity, "object_mesh")
-            else:
-                raise InputError("no_object", "no acting object yet: publish its cloud on "
-                                 f"{self._object_subs[0].topic_name} before the scene, or set "
-                                 "the object_mesh parameter")
+        obj = self._acting_object(object_msg, frames)
         predictor, task_name = self._predictor, values["task"]
         if task and task != task_name:
             try:
@@ -379,11 +389,77 @@ class AffordanceBase:
             except ValueError as exc:
                 raise InputError("unknown_task", str(exc)) from None
         with self._model_lock:
-            outcome = predict_scene(predictor, scene, obj, self.settings(), to_gravity, top_k=top_k)
-        cloud = messages.affordance_cloud(scene_msg.header, scene.xyz_input, outcome.heat)
-        result = messages.affordance_result(scene_msg.header, task_name, cloud, outcome,
+            outcome = predict_scene(predictor, scene, obj, self.settings(), frames.to_gravity,
+                                    top_k=top_k, to_output=frames.to_output)
+        xyz_out = scene.xyz_input if frames.output_is_input else \
+            geometry.apply_transform(frames.to_output, scene.xyz)
+        cloud = messages.affordance_cloud(frames.header, xyz_out, outcome.heat)
+        result = messages.affordance_result(frames.header, task_name, cloud, outcome,
                                             predictor.model_id)
         return result, outcome
+
+    def _frames(self, header) -> geometry.OutputFrames:
+        """The transforms of one scene cloud (fixed, or from TF at its stamp); InputError when
+        a transform cannot be had within ``tf_timeout_s``."""
+        v = self._values
+        scene_frame, gravity_frame = header.frame_id, v["gravity_frame"]
+        out_frame = v["output_frame"] or scene_frame
+        stamp_ns = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+        if gravity_frame:
+            to_gravity = self._lookup(gravity_frame, scene_frame, stamp_ns, "scene cloud")
+        else:
+            to_gravity = self._to_gravity
+        if out_frame == scene_frame:
+            to_output = geometry.invert(to_gravity)
+        elif gravity_frame and out_frame == gravity_frame:
+            to_output = np.eye(4)
+        else:
+            to_output = self._lookup(out_frame, scene_frame, stamp_ns, "output") @ geometry.invert(to_gravity)
+        return geometry.OutputFrames(to_gravity=to_gravity, to_output=to_output,
+                                     header=messages.stamped_header(header.stamp, out_frame),
+                                     output_is_input=out_frame == scene_frame, stamp_ns=stamp_ns)
+
+    def _lookup(self, target: str, source: str, stamp_ns: int, what: str) -> np.ndarray:
+        if not source:
+            raise InputError("no_frame_id", f"the {what} has no frame_id; gravity_frame / output_frame "
+                             "need the frame a cloud is in")
+        tf = self._tf
+        if tf is None:
+            raise InputError("tf_unavailable", "no TF listener is running")
+        try:
+            return tf.lookup(target, source, stamp_ns, self._values["tf_timeout_s"])
+        except TransformError as exc:
+            raise InputError(f"tf_{exc.kind}", f"{what}: no transform {source} -> {target} at "
+                             f"{stamp_ns / 1e9:.3f} s within tf_timeout_s="
+                             f"{self._values['tf_timeout_s']:g}: {exc}") from None
+
+    def _acting_object(self, object_msg, frames) -> np.ndarray:
+        """The acting object [m, 3] oriented in the gravity frame: ``object_msg`` (a service
+        request's), else the latest object_cloud, else the object_mesh samples.
+
+        With ``gravity_frame`` set an object cloud is turned from its own frame_id by TF at the
+        scene's stamp (the object as held when the scene was seen); without it, it is taken as
+        oriented like the scene's frame.  Mesh samples are oriented like the scene's frame.
+        """
+        values = self._values
+        if object_msg is not None:
+            xyz, notes = decode_object_points(object_msg, values["max_input_points"])
+            self._notes(notes)
+        else:
+            cached, mesh_cloud = self._object, self._mesh_cloud
+            if cached is not None:  # an object_cloud message wins over object_mesh
+                xyz, object_msg = cached
+            elif mesh_cloud is not None:
+                return orient_object(mesh_cloud, frames.to_gravity, "object_mesh")
+            else:
+                raise InputError("no_object", "no acting object yet: publish its cloud on "
+                                 f"{self._object_subs[0].topic_name} before the scene, or set "
+                                 "the object_mesh parameter")
+        rotation = frames.to_gravity
+        if values["gravity_frame"]:
+            rotation = self._lookup(values["gravity_frame"], object_msg.header.frame_id,
+                                    frames.stamp_ns, "object cloud")
+        return orient_object(xyz, rotation)
 
     def _publish(self, header, result, outcome) -> None:
         self._pub_cloud.publish(result.affordance_cloud)
@@ -415,7 +491,8 @@ class AffordanceBase:
                     has_object=self._object is not None or self._mesh_cloud is not None,
                     object_source=("object_cloud" if self._object is not None else
                                    "object_mesh" if self._mesh_cloud is not None else ""),
-                    model_error=self._model_error,
+                    model_error=self._model_error, gravity_frame=self._values["gravity_frame"],
+                    output_frame=self._values["output_frame"],
                     dtype=pred.dtype if pred else "", dtype_fallback=(pred.dtype_warning or "") if pred else "")
 
     def _publish_diagnostics(self) -> None:

@@ -92,8 +92,19 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("max_input_points", 2000000, "Clouds with more points than this are rejected.",
               int_range=(1, 50000000)),
     ParamSpec("input_to_gravity", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "x y z roll pitch yaw "
-              "(m, rad) of the input frame in a z-up frame, for clouds whose z is not up; "
-              "outputs go back to the input frame.", length=6),
+              "(m, rad) of the input frame in a z-up frame, for clouds whose z is not up "
+              "(a fixed transform; ignored when gravity_frame is set).", length=6),
+    ParamSpec("gravity_frame", "", "A z-up TF frame (e.g. base_link, odom): when set, each cloud "
+              "is transformed into it from its own frame_id at its stamp (TF), the acting "
+              "object's cloud too, and input_to_gravity is ignored. Empty = the fixed "
+              "input_to_gravity, the object cloud taken as oriented like the scene's frame."),
+    ParamSpec("output_frame", "", "Frame of every output (affordance cloud, poses, markers), "
+              "looked up in TF at the cloud's stamp; empty = the scene cloud's own frame."),
+    ParamSpec("tf_timeout_s", 0.2, "Seconds to wait for a cloud's transforms to arrive before "
+              "it is rejected (reason on /diagnostics).", float_range=(0.0, 10.0)),
+    ParamSpec("tf_backend", "auto", "TF listener: tf2_ros (a full ROS install), builtin (follows "
+              "/tf and /tf_static itself) or auto (tf2_ros when it imports).",
+              choices=("auto", "tf2_ros", "builtin"), read_only=True),
     ParamSpec("normals_facing", "sensor", "Scene clouds without normal_x/y/z fields get PCA "
               "normals oriented towards the sensor (sensor_position) or upwards.",
               choices=NORMALS_FACING),

@@ -33,8 +33,8 @@ class PredictSettings:
     sensor_position: tuple[float, float, float] | None = (0.0, 0.0, 0.0)  # input frame; None: normals up
 
 
-#: A pose suggestion, here in the *input* frame (position, orientation_xyzw, contact_point
-#: mapped back from gravity; point_index into the valid input points, input order).
+#: A pose suggestion, here in the *output* frame (position, orientation_xyzw, contact_point,
+#: approach mapped from gravity; point_index into the valid input points, input order).
 Suggestion = PoseSuggestion
 
 
@@ -60,11 +60,12 @@ class Outcome:
 
 def predict_scene(predictor, scene: SceneInput, object_xyz: np.ndarray,
                   settings: PredictSettings, to_gravity: np.ndarray,
-                  top_k: int | None = None) -> Outcome:
+                  top_k: int | None = None, to_output: np.ndarray | None = None) -> Outcome:
     """Run the network on ``scene`` with acting object ``object_xyz`` [m, 3] (gravity frame).
 
-    ``to_gravity`` [4, 4] maps input -> gravity; suggestions are mapped back with its inverse.
-    ``top_k`` overrides ``settings.top_k`` (a service request's value).
+    ``to_gravity`` [4, 4] maps input -> gravity; ``to_output`` [4, 4] maps gravity -> the
+    output frame the suggestions are expressed in (default: back to the input frame, the
+    inverse of ``to_gravity``).  ``top_k`` overrides ``settings.top_k`` (a service request's value).
     """
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -86,14 +87,15 @@ def predict_scene(predictor, scene: SceneInput, object_xyz: np.ndarray,
     heat = np.asarray(prediction.heatmap, dtype=np.float32).reshape(-1)
     if heat.shape[0] != scene.xyz.shape[0]:
         raise RuntimeError(f"predictor returned {heat.shape[0]} values for {scene.xyz.shape[0]} points")
-    back = geometry.invert(to_gravity)
+    back = geometry.invert(to_gravity) if to_output is None else np.asarray(to_output, np.float64)
     suggestions = []
     for s in raw:
         position, quat = geometry.pose_to_frame(back, s.position, s.orientation_xyzw)
-        contact = geometry.apply_transform(back, np.asarray(s.contact_point, np.float64)[None])[0]
+        contact = back[:3, :3] @ np.asarray(s.contact_point, np.float64) + back[:3, 3]
         suggestions.append(Suggestion(position=position, orientation_xyzw=quat,
-                                      contact_point=contact.astype(np.float64), score=float(s.score),
-                                      point_index=int(s.point_index), yaw=float(s.yaw)))
+                                      contact_point=contact, score=float(s.score),
+                                      point_index=int(s.point_index), yaw=float(s.yaw),
+                                      approach=back[:3, :3] @ np.asarray(s.approach, np.float64)))
     timings["suggest"] = (time.perf_counter() - t2) * 1e3
     timings["total"] = (time.perf_counter() - t0) * 1e3
     return Outcome(heat=np.clip(heat, 0.0, 1.0).astype(np.float32), suggestions=suggestions,

@@ -72,6 +72,12 @@ class TaskSpec:
             bias = size.new_tensor(self.offset_bias)
         return size * scale + bias
 
+    @property
+    def approach(self) -> tuple[float, float, float]:
+        """Unit direction [3] (cambase) the acting object moves in to and from its start pose:
+        ``motion``, or straight down where the object does not move (stacking)."""
+        return self.motion if any(self.motion) else (0.0, 0.0, -1.0)
+
     def start_center(self, point, size):
         """Acting object's box centre at the start: p + r_T(O); [..., 3] cambase."""
         return point + self.start_offset(size)

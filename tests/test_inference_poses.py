@@ -116,3 +116,15 @@ def test_bn_folding_matches_eval_forward():
     torch.testing.assert_close(y, mlp(x), atol=1e-5, rtol=1e-5)
     with pytest.raises(ValueError):
         fold_shared_mlp(torch.nn.Sequential(torch.nn.Linear(2, 2)))
+
+
+def test_suggestions_carry_the_tasks_approach_direction():
+    rng = np.random.default_rng(0)
+    scene = rng.uniform(-0.3, 0.3, (50, 3))
+    obj = rng.uniform(-0.03, 0.03, (40, 3))
+    for task, want in (("placement", [0, 0, -1]), ("fitting", [0, 0, -1]), ("pushing", [1, 0, 0]),
+                       ("stacking", [0, 0, -1])):
+        assert get_task(task).approach == tuple(float(v) for v in want)
+        out = make_suggestions(task, scene, obj, np.arange(5), np.linspace(0.9, 0.5, 5), np.zeros(5), top_k=3,
+                               min_distance=0.0)
+        assert len(out) == 3 and all(np.array_equal(s.approach, want) for s in out)

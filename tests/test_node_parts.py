@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_yaml_matches_the_parameter_table():
     data = yaml.safe_load((ROOT / "config" / "affordance_node.yaml").read_text())
-    values = data[params.NODE_NAME]["ros__parameters"]
+    values = data["/**"]["ros__parameters"]  # any node name, any namespace
     assert values == params.defaults()
     assert params.check_all(values) == []
 
@@ -143,7 +143,8 @@ class HeightPredictor:
         order = np.argsort(-res.heatmap)[:top_k]
         return [SimpleNamespace(position=scene_xyz[i] + [0, 0, 0.1], orientation_xyzw=yaw_to_quat_xyzw(0.5),
                                 contact_point=scene_xyz[i], score=float(res.heatmap[i]),
-                                point_index=int(i), yaw=0.5) for i in order]
+                                point_index=int(i), yaw=0.5, approach=np.array([0.0, 0.0, -1.0]))
+                for i in order]
 
 
 def test_pipeline_maps_frames_and_indices_and_passes_the_point_limit():
@@ -169,6 +170,18 @@ def test_pipeline_maps_frames_and_indices_and_passes_the_point_limit():
         np.testing.assert_allclose(up, [0, 0, 0.1], atol=1e-5)
         rot = t[:3, :3] @ quat_xyzw_to_matrix(best.orientation_xyzw)
         np.testing.assert_allclose(rot, quat_xyzw_to_matrix(yaw_to_quat_xyzw(0.5)), atol=1e-6)
+        # the approach (down in gravity) comes back in the input frame too
+        np.testing.assert_allclose(t[:3, :3] @ best.approach, [0, 0, -1], atol=1e-9)
+    # an output frame of its own: everything is expressed there (gravity -> output)
+    to_out = geometry.transform_from_xyz_rpy([1.0, -2.0, 0.5, 0.0, 0.0, 0.7])
+    out = predict_scene(stand_in, scene, obj, PredictSettings(top_k=3, max_scene_points=5000), t,
+                        to_output=to_out)
+    best = out.suggestions[0]
+    np.testing.assert_allclose(best.contact_point, geometry.apply_transform(to_out, grav[best.point_index][None])[0],
+                               atol=1e-5)
+    np.testing.assert_allclose(best.approach, [0, 0, -1], atol=1e-9)      # a yaw keeps down down
+    np.testing.assert_allclose(quat_xyzw_to_matrix(best.orientation_xyzw),
+                               to_out[:3, :3] @ quat_xyzw_to_matrix(yaw_to_quat_xyzw(0.5)), atol=1e-6)
 
 
 def test_help_lists_every_parameter_with_its_resolved_value(capsys):

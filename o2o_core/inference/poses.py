@@ -8,7 +8,7 @@ about +z as a quaternion (x, y, z, w), relative to the object cloud as given.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,6 +27,8 @@ class PoseSuggestion:
         score: predicted success probability at p (for the best yaw).
         point_index: index of p in the scene cloud.
         yaw: radians.
+        approach: [3] unit direction the object moves in from the start pose (the task's
+            :attr:`~o2o_core.tasks.TaskSpec.approach`: down, or the push direction).
     """
 
     position: np.ndarray
@@ -35,6 +37,7 @@ class PoseSuggestion:
     score: float
     point_index: int
     yaw: float
+    approach: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))
 
 
 def non_max_suppression(points: np.ndarray, scores: np.ndarray, top_k: int,
@@ -96,6 +99,7 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
     candidate_index = np.asarray(candidate_index, dtype=np.int64)
     picks = non_max_suppression(scene_xyz[candidate_index], candidate_score, top_k,
                                 min_distance, min_score)
+    approach = np.asarray(get_task(task).approach, dtype=np.float64)
     out = []
     for j in picks:
         index = int(candidate_index[j])
@@ -104,5 +108,5 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
         out.append(PoseSuggestion(position=start_position(task, point, object_xyz, yaw),
                                   orientation_xyzw=yaw_to_quat_xyzw(yaw),
                                   contact_point=point, score=float(candidate_score[j]),
-                                  point_index=index, yaw=yaw))
+                                  point_index=index, yaw=yaw, approach=approach.copy()))
     return out
