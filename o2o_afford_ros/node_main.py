@@ -7,7 +7,7 @@ Usage (both executables)::
 
 ``-h/--help`` prints this usage, the ROS arguments it honours and every parameter with its
 description, constraint and *resolved* value (declared default, overridden by
-``--params-file`` YAML under ``affordance_node: ros__parameters:`` and ``-p name:=value``),
+``--params-file`` YAML under ``/**: ros__parameters:`` or the node's name, and ``-p name:=value``),
 then exits 0.  ``--print-parameters`` prints only the resolved values as a parameter YAML
 (what ``--params-file`` reads) and exits 0.  Otherwise it spins the node until Ctrl-C or an
 external shutdown, the way ros2/demos nodes do.  ``affordance_lifecycle_node`` spins the
@@ -24,7 +24,7 @@ from o2o_afford_ros.params import NODE_NAME, PARAMS, check_all, declare_all, for
 
 _ROS_ARGS_HELP = """ROS arguments (after --ros-args; end with --):
   -p NAME:=VALUE          set a parameter (see the list below)
-  --params-file FILE      parameter YAML (top-level key: affordance_node, then ros__parameters)
+  --params-file FILE      parameter YAML (top key: /** or the node's name, then ros__parameters)
   -r FROM:=TO             remap a topic/service name, e.g. -r scene_cloud:=/camera/points
   -r __node:=NAME         rename the node;  -r __ns:=/NS  push it into a namespace
   --log-level LEVEL       debug | info | warn | error | fatal

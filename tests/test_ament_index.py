@@ -93,7 +93,7 @@ def test_installed_params_file_and_a_later_override_apply():
     from ament_index_python.packages import get_package_share_directory
 
     params_file = Path(get_package_share_directory(PACKAGE), "config", "affordance_node.yaml")
-    shipped = yaml.safe_load(params_file.read_text())["affordance_node"]["ros__parameters"]
+    shipped = yaml.safe_load(params_file.read_text())["/**"]["ros__parameters"]
     values = resolved_parameters("--params-file", str(params_file), "-p", "task:=stacking")
     assert values == {**shipped, "task": "stacking"}
 

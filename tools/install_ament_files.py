@@ -6,6 +6,8 @@ which is what ``ros2 run o2o_afford_ros affordance_node`` needs:
     <prefix>/share/ament_index/resource_index/packages/o2o_afford_ros   (index marker)
     <prefix>/share/o2o_afford_ros/package.xml
     <prefix>/share/o2o_afford_ros/config/*.yaml|*.xml
+    <prefix>/share/o2o_afford_ros/launch/affordance.launch.py              (ros2 launch)
+    <prefix>/share/o2o_afford_ros/rviz/affordance.rviz
     <prefix>/lib/o2o_afford_ros/affordance_node                           (the executables)
     <prefix>/lib/o2o_afford_ros/affordance_lifecycle_node
 

@@ -183,7 +183,7 @@ ament_index_files() {
 files_of() { find "$@" -type f ! -path 'msg_schemas/build/*' | LC_ALL=C sort; }
 mapfile -t msg_files < <(files_of msg_schemas/msg msg_schemas/srv msg_schemas/cmake msg_schemas/CMakeLists.txt msg_schemas/package.xml)
 mapfile -t fallback_files < <(files_of msg_schemas/fallback msg_schemas/cmake)
-mapfile -t ament_files < <(files_of setup.py package.xml tools/install_ament_files.py resource scripts config)
+mapfile -t ament_files < <(files_of setup.py package.xml tools/install_ament_files.py resource scripts config launch rviz)
 
 run_step python_packages "Python packages" requirements.txt constraints.txt
 run_step message_package "o2o_afford_msgs" constraints.txt "${msg_files[@]}"
