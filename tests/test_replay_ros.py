@@ -1,0 +1,167 @@
+"""A recorded bag replayed through a running node: ``o2o replay`` in its own process, the node
+(use_sim_time:=true) in another, both in a random ROS_DOMAIN_ID and namespace on loopback.
+
+The bag (tests/bag_fixtures.py) holds four scene clouds, an acting-object cloud, /tf and
+/tf_static, at a past epoch.  The node must answer exactly the bag's clouds (answer stamps =
+the recorded header stamps, answer points = the recorded points), follow the replay's /clock
+(its answer-age diagnostics are seconds, not years), and give what ``o2o replay --offline``
+computes for the same clouds.  The node's weights: a seeded, untrained checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("o2o_afford_msgs.msg")
+pytest.importorskip("rosgraph_msgs.msg")
+pytest.importorskip("tf2_msgs.msg")
+pytest.importorskip("rosbags")
+
+import bag_fixtures as bf
+from node_process import node_client, node_command, node_env, node_process, seeded_checkpoint
+
+from o2o_afford_ros import pointcloud2 as pc2
+from o2o_afford_ros import replay_offline
+
+ROOT = Path(__file__).resolve().parents[1]
+DOMAIN = random.Random(os.getpid() * 7 + 3).randint(101, 200)
+NAMESPACE = f"/t_replay_{os.getpid()}"
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    return bf.record(tmp_path_factory.mktemp("bag") / "robot_run")
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    return seeded_checkpoint(tmp_path_factory.mktemp("weights"), "placement")
+
+
+@pytest.fixture(scope="module")
+def node(weights, tmp_path_factory):
+    log_path = tmp_path_factory.mktemp("node") / "node.log"
+    # reliable scene subscription: a cloud the node does not answer is the replay's fault,
+    # not best effort's
+    cmd = node_command(NAMESPACE, f"weights:={weights}", "device:=cpu", "use_sim_time:=true",
+                       "scene_reliability:=reliable", "warn_throttle_s:=0.0")
+    with node_process(cmd, log_path, DOMAIN) as proc:
+        yield proc, log_path
+
+
+@pytest.fixture(scope="module")
+def client(node):
+    # the node's /diagnostics run on the bag's clock, so "up" is its service and topics
+    with node_client(NAMESPACE, "replay_test_client", DOMAIN, node[1]) as c:
+        yield c
+
+
+def _ns(stamp) -> int:
+    return int(stamp.sec) * 10**9 + int(stamp.nanosec)
+
+
+def test_settings_are_the_nodes():
+    """The offline mode builds the node's PredictSettings from the same parameter values."""
+    from o2o_afford_ros import params
+    from o2o_afford_ros.node import AffordanceBase
+
+    for overrides in ({}, {"num_seeds": 7, "top_k": 3, "min_score": 0.2, "yaw_samples": 4,
+                           "suggestion_min_distance": 0.1, "max_scene_points": 500,
+                           "normals_facing": "up", "sensor_position": [1.0, 2.0, 3.0]}):
+        values = params.defaults() | overrides
+        assert replay_offline.settings_from_values(values) == \
+            AffordanceBase.settings(SimpleNamespace(_values=values))
+
+
+def test_bag_replayed_through_the_node(client, node, recorded, weights, tmp_path):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from tf2_msgs.msg import TFMessage
+
+    clocks, tf = [], []
+    client.node.create_subscription(Clock, "/clock", lambda m: clocks.append(_ns(m.clock)),
+                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    client.node.create_subscription(TFMessage, "/tf", tf.append,
+                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    # one round trip of the client's own first: the node's outputs reach this client
+    rng = np.random.default_rng(5)
+    client.publish_object(rng.uniform(-0.05, 0.05, (100, 3)).astype(np.float32))
+    assert client.request(bf.table_scene(rng, 300), timeout=90.0, resend_s=5.0) is not None, \
+        node[1].read_text()[-3000:]
+
+    cmd = [sys.executable, "-m", "o2o_core.cli", "replay", str(recorded.path),
+           "--remap", f"/scene_cloud:={NAMESPACE}/scene_cloud",
+           "--remap", f"/object_cloud:={NAMESPACE}/object_cloud", "--wait-subscribers", "30"]
+    replay_log = tmp_path / "replay.log"
+    with open(replay_log, "w") as log:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True,
+                                env=node_env(DOMAIN), cwd=ROOT)
+    static = []
+    try:
+        bag_stamps = set(recorded.scene_stamps)
+
+        def answered():
+            return {_ns(m.header.stamp) for _, m in client.received["result"]} & bag_stamps
+
+        # /tf_static was published at the replay's start; subscribing once the first bag cloud
+        # is answered, this reader still gets it: latched (transient local)
+        assert client.spin_until(lambda: answered() or proc.poll() is not None, 60.0)
+        client.node.create_subscription(TFMessage, "/tf_static", static.append, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        assert client.spin_until(lambda: proc.poll() is not None, 60.0), "the replay did not end"
+        client.spin_until(lambda: answered() == bag_stamps, 30.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        out, _ = proc.communicate()
+    assert proc.returncode == 0, replay_log.read_text()[-2000:]
+    stats = json.loads(out.strip().splitlines()[-1])
+    assert stats["published"] == {"/scene_cloud": 4, "/object_cloud": 1, "/tf": recorded.n_tf,
+                                  "/tf_static": 1}
+    span = (recorded.scene_times[-1] - bf.EPOCH_NS) / 1e9
+    assert span <= stats["wall_s"] < span + 3.0  # the recorded pace (rate 1)
+
+    # every recorded cloud answered, with its recorded stamp and points; no other stamps
+    # from the bag's epoch (a re-stamped or invented cloud would show here)
+    results = {}
+    for _, m in client.received["result"]:
+        if _ns(m.header.stamp) < bf.EPOCH_NS + 10**12:
+            results[_ns(m.header.stamp)] = m
+    assert sorted(results) == recorded.scene_stamps, node[1].read_text()[-3000:]
+    clouds = {_ns(m.header.stamp): m for _, m in client.received["affordance_cloud"]}
+    for stamp, xyz in zip(recorded.scene_stamps, recorded.scenes):
+        assert results[stamp].header.frame_id == "base_link"
+        np.testing.assert_array_equal(pc2.read_points_numpy(clouds[stamp])[:, :3], xyz)
+
+    # /clock: bag time from the bag's start to its end, never backwards, ~100 Hz
+    assert clocks and clocks == sorted(clocks)
+    assert clocks[0] >= bf.EPOCH_NS and clocks[-1] == recorded.scene_times[-1]
+    assert len(clocks) > 50 * span
+    assert len(tf) == recorded.n_tf and static, "/tf or the latched /tf_static did not arrive"
+    assert static[0].transforms[0].child_frame_id == "camera"
+    # the node ran on that clock: the age of an answered cloud (its stamp to the answer, node
+    # clock) is under a second or so; on wall time it would be years
+    ages = [float(kv.value) for _, a in client.received["diagnostics"] for s in a.status
+            for kv in s.values if kv.key == "input_age_ms_last" and float(kv.value) >= 0]
+    assert ages and 0 <= ages[-1] < 10_000, ages
+
+    # the offline mode computes what the node answered, cloud by cloud
+    replay_offline.run(recorded.path, tmp_path / "offline", "placement", weights, progress=False)
+    index, arrays = replay_offline.load(tmp_path / "offline")
+    for c in index["clouds"]:
+        stamp = c["stamp"]["sec"] * 10**9 + c["stamp"]["nanosec"]
+        heat = pc2.read_points_numpy(clouds[stamp])[:, 3]
+        np.testing.assert_allclose(arrays[c["index"]]["heat"], heat, atol=1e-4)
+        node_sugg = results[stamp].suggestions
+        assert [s.point_index for s in node_sugg] == [s["point_index"] for s in c["suggestions"]]
