@@ -13,7 +13,8 @@ NO_BF16 = CpuFeatures(model="Simulated EPYC Zen 1", machine="x86_64", flags=froz
 
 
 def test_bench_tiny_prints_json_last_line(capsys):
-    code = main(["bench", "--preset", "tiny", "--repeats", "1", "--yaw-samples", "2", "--bf16"])
+    code = main(["bench", "--preset", "tiny", "--repeats", "1", "--yaw-samples", "2", "--bf16",
+                 "--dense-points", "2000"])
     captured = capsys.readouterr()
     out = captured.out.strip().splitlines()
     assert code == 0
@@ -34,6 +35,8 @@ def test_bench_tiny_prints_json_last_line(capsys):
     assert result["max_abs_diff"] <= 1e-4
     assert result["latency_ms"] > 0 and result["floor_ms"] > 0 and result["yaw_samples"] == 2
     assert "randomly initialised" in result["model"]
+    assert result["dense_points"] == 2000 and result["latency_dense_ms"] > 0   # 2000 -> 512 points first
+    assert result["dense_timings_ms"]["downsample_ms"] > 0
 
 
 @pytest.mark.parametrize("features", [NATIVE_BF16, NO_BF16], ids=["native-bf16", "no-bf16"])
@@ -55,3 +58,5 @@ def test_bench_bf16_follows_the_cpu_features(features):
 def test_bench_bad_arguments_exit_2(capsys):
     assert main(["bench", "--preset", "tiny", "--repeats", "0"]) == 2
     assert "--repeats" in capsys.readouterr().err
+    assert main(["bench", "--preset", "tiny", "--dense-points", "-1"]) == 2
+    assert "--dense-points" in capsys.readouterr().err

@@ -85,8 +85,13 @@ def _native_lanes(pred) -> int | None:
 
 def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int = 1, repeats: int = 5,
                   bf16: bool = False, reference_budget_s: float = 60.0, seed: int = 0,
-                  features=None) -> dict:
+                  features=None, dense_points: int = 0) -> dict:
     """Run the benchmark and return the result dict (what ``o2o bench`` prints as JSON).
+
+    ``dense_points`` > n also times the fast path on a scan of that many points with
+    ``max_points = n`` (FPS down-sampling first, o2o_core.inference.dense), as the node
+    does with a camera cloud: ``latency_dense_ms`` and ``dense_timings_ms`` (its
+    ``downsample_ms`` holds the FPS and the nearest-sample spreading).
 
     ``cpu_features`` in the result is the detected CPU (``o2o_core.cpu_features``;
     ``features`` overrides it, for tests).  With ``bf16`` on a CPU without native bf16 the
@@ -120,6 +125,14 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
     _log("warm-up, then the fast path (fp32)")
     pred.predict(scene, obj, scene_normals=normals)
     fast_ms, fast = _median_predict(pred, scene, normals, obj, repeats, "fast fp32")
+
+    dense = None
+    if dense_points and dense_points > n:
+        _log(f"dense scan: {dense_points} points down-sampled to {n} (max_points), the fast path (fp32)")
+        d_scene, d_normals = table_scan(dense_points, items=4, seed=seed, dense=20 * dense_points)
+        pred.predict(d_scene, obj, scene_normals=d_normals, max_points=n)
+        dense = (dense_points,) + _median_predict(pred, d_scene, d_normals, obj, repeats, "fast fp32, dense",
+                                                  max_points=n)
 
     _log("reference: timing a few seeds to size it")
     probe_k = min(k, 4)
@@ -165,6 +178,9 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
     }
     if pred.device.type == "cuda":
         result["device_name"] = torch.cuda.get_device_name(pred.device)
+    if dense is not None:
+        result.update(dense_points=dense[0], latency_dense_ms=round(dense[1], 2),
+                      dense_timings_ms={key: round(val, 1) for key, val in dense[2].timings.items()})
     if result["knn"] == "native":
         _log("the same fast path with the k-d tree 3-NN instead of the native search")
         pred_kd = Predictor(model, device=device, dtype="fp32", knn="kdtree")

@@ -8,7 +8,9 @@ median over ``--repeats`` (after one warm-up).  In the same run it measures fp32
 throughput and counts the FLOPs of every Linear layer of the forward pass (hooks), so the
 step is reported against a floor: 3 x forward-Linear FLOPs (forward + two backward GEMMs)
 over the measured GEMM rate.  Point ops: FPS, 3-NN by k-d tree vs brute force (same run,
-ratio), ball query at the preset's first SA level.  The last line printed is one JSON object.
+ratio), ball query at the preset's first SA level; on CPU also FPS of scan clouds 10000 -> 1000,
+40000 -> 10000 and 100000 -> 10000 with each backend (o2o_core/benchmarks/fps.py, ``fps_scan_*``
+keys).  The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -140,6 +142,9 @@ def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
         out["knn_kdtree_speedup"] = brute_s / tree_s
         out["fps_10000_to_1000_torch_ms"] = 1e3 * _median_s(
             lambda: farthest_point_sample(scene, 1000, backend="torch"), repeats, device)
+        from o2o_core.benchmarks.fps import bench_fps
+
+        out.update(bench_fps("scan", repeats=max(1, repeats // 2)))   # each backend, 10k..100k points
     return out
 
 

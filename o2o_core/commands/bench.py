@@ -27,6 +27,9 @@ def register(subparsers) -> None:
                    help="time the reference on a subset of seeds (scaled linearly) when it would take "
                         "longer than S seconds (default 60)")
     p.add_argument("--seed", type=int, default=0, help="seed of the scene, object and random weights")
+    p.add_argument("--dense-points", type=int, default=0, metavar="N",
+                   help="also time the fast path on a scan of N points down-sampled to the preset's n "
+                        "(FPS first, as the node does with a camera cloud)")
     p.add_argument("--threads", type=int, default=None, metavar="T",
                    help="torch CPU threads (default: torch's default, one per core)")
     p.set_defaults(func=_run)
@@ -41,6 +44,8 @@ def _run(args) -> int:
         raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
     if args.yaw_samples < 1:
         raise ValueError(f"--yaw-samples must be >= 1, got {args.yaw_samples}")
+    if args.dense_points < 0:
+        raise ValueError(f"--dense-points must be >= 0, got {args.dense_points}")
     if not args.reference_budget > 0:
         raise ValueError(f"--reference-budget must be > 0, got {args.reference_budget}")
     if args.threads is not None:
@@ -51,6 +56,6 @@ def _run(args) -> int:
         torch.set_num_threads(args.threads)
     result = run_benchmark(preset=args.preset, device=args.device, yaw_samples=args.yaw_samples,
                            repeats=args.repeats, bf16=args.bf16, reference_budget_s=args.reference_budget,
-                           seed=args.seed)
+                           seed=args.seed, dense_points=args.dense_points)
     print(json.dumps(result), flush=True)
     return 0
