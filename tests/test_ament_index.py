@@ -23,11 +23,15 @@ PACKAGE, EXECUTABLE = "o2o_afford_ros", "affordance_node"
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def resolve_like_ros2_run(package: str, executable: str) -> str:
-    """Path `ros2 run package executable` would execute (Jazzy ros2run semantics)."""
+def resolve_like_ros2_run(package: str, executable: str, prefix: str | None = None) -> str:
+    """Path `ros2 run package executable` would execute (Jazzy ros2run semantics).
+
+    ``prefix``: the package's prefix as the ament index gives it (default: this process's
+    index, ``get_package_prefix(package)``).
+    """
     from ament_index_python.packages import get_package_prefix
 
-    base = os.path.join(get_package_prefix(package), "lib", package)
+    base = os.path.join(prefix or get_package_prefix(package), "lib", package)
     matches = []
     for dirpath, dirnames, filenames in os.walk(base):
         dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
