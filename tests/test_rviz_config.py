@@ -113,6 +113,8 @@ def test_the_cloud_is_coloured_by_the_field_the_node_writes(config):
     assert cloud["Channel Name"] in [f.name for f in msg.fields if f.name not in "xyz"]
     assert cloud["Autocompute Intensity Bounds"] is False
     assert (cloud["Min Intensity"], cloud["Max Intensity"]) == (0, 1)  # affordance in [0, 1]
+    # RViz's rainbow runs red (min) .. violet (max); inverted, high affordance is red
+    assert cloud["Use rainbow"] is True and cloud["Invert Rainbow"] is True
 
 
 def test_the_view_has_a_fixed_frame(config):
