@@ -148,7 +148,12 @@ def test_bag_replayed_through_the_node(client, node, recorded, weights, tmp_path
     assert clocks and clocks == sorted(clocks)
     assert clocks[0] >= bf.EPOCH_NS and clocks[-1] == recorded.scene_times[-1]
     assert len(clocks) > 50 * span
-    assert len(tf) == recorded.n_tf and static, "/tf or the latched /tf_static did not arrive"
+    # /tf is volatile: its first messages can go before the replay has discovered this
+    # client's reader (the replay waits for the node's cloud readers only); those that came
+    # are the bag's, in order
+    xs = [round(m.transforms[0].transform.translation.x * 100) for m in tf]
+    assert len(xs) >= recorded.n_tf // 2 and xs == sorted(set(xs)) and xs[-1] < recorded.n_tf, xs
+    assert static, "the latched /tf_static did not arrive"
     assert static[0].transforms[0].child_frame_id == "camera"
     # the node ran on that clock: the age of an answered cloud (its stamp to the answer, node
     # clock) is under a second or so; on wall time it would be years
