@@ -59,7 +59,8 @@ def test_ap_against_the_closed_form():
     """Ours on the pairs: scores 0.9 (+), 0.8 (-), 0.5 (-), 0.3 (+), 0.2 (-), 0.1 (+): AP =
     (1/1 + 2/4 + 3/6) / 3 = 2/3.  With the stacked trials counted positive (the reference's
     rule) the 0.8 becomes a positive: (1 + 1 + 3/4 + 4/6) / 4."""
-    out = reference_protocol_ap(make_report(), SPLIT, seed=0, trials_per_scene=4, draws=200)
+    out = reference_protocol_ap(make_report(), SPLIT, seed=0, trials_per_scene=4, stacked_label="recorded",
+                                draws=200)
     assert out["methods"]["ours"]["ap"] == pytest.approx(2 / 3, abs=1e-6)
     assert (out["trials"], out["positives"], out["stacked_positives"], out["ground_positives"]) == (6, 3, 2, 1)
     lo, hi = out["methods"]["ours"]["interval"]
@@ -70,7 +71,7 @@ def test_ap_against_the_closed_form():
     assert margin["method"] == "b-bbox"
     assert margin["margin_points"] == pytest.approx(100 * (2 / 3 - 2.6 / 3), abs=1e-3)
     assert margin["interval_points"][0] <= margin["margin_points"] <= margin["interval_points"][1]
-    ref = reference_protocol_ap(make_report(), SPLIT, trials_per_scene=4, stacked_label="positive", draws=50)
+    ref = reference_protocol_ap(make_report(), SPLIT, trials_per_scene=4, draws=50)        # the default
     assert ref["methods"]["ours"]["ap"] == pytest.approx((1 + 1 + 3 / 4 + 4 / 6) / 4, abs=1e-6)
     assert ref["positives"] == 4 and ref["stacked_positives"] == 2
 
@@ -116,7 +117,8 @@ def test_command_line(tmp_path, capsys):
     manifests.mkdir(parents=True)
     (manifests / "manifest.json").write_text(json.dumps({"config": {"trials_per_scene": 4}, "scans": 3,
                                                          "trials": 12}))
-    assert main([str(path), "--manifests", str(tmp_path / "manifests"), "--draws", "20"]) == 0
+    assert main([str(path), "--manifests", str(tmp_path / "manifests"), "--draws", "20",
+                 "--stacked-label", "recorded"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out[0]["methods"]["ours"]["ap"] == pytest.approx(2 / 3, abs=1e-6)
     assert main([str(path)]) == 2                             # no scan per trial, no manifests

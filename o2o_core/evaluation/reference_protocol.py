@@ -16,8 +16,10 @@ holds and computes every method's AP on them:
   now on), the trial of least offset, if under ``STACKED_WITHIN`` (2 cm); where it holds only
   the offset bands (``categories["stack_offset"]``, reports written before), a trial drawn
   at random among the scene's "0-2 cm" trials.  That is the proxy: no trial sits exactly at
-  the stack (trials are drawn from scan points), and its label is the one our simulation gave
-  (``stacked_label="recorded"``) or, as the reference did, positive (``"positive"``).
+  the stack (trials are drawn from scan points).  Its label is, as in the reference,
+  positive (``stacked_label="positive"``, the default: the scene was built around a stack
+  there), or the one our simulation gave that trial a few millimetres off
+  (``"recorded"``; on the narrow tops of the held-out categories it often fails).
 - **the ground trial**: a trial drawn at random among the scene's trials at least
   ``GROUND_FROM`` (10 cm) from the stack.  Our query points mix a uniform draw on the ground
   square (1.5 m side) with a Gaussian of sigma 2 cm around the stack; a Gaussian draw lies
@@ -182,7 +184,7 @@ def _method_runs(report: dict) -> dict[str, dict]:
 
 
 def reference_protocol_ap(report: dict, split: str, seed: int = 0, trials_per_scene: int | None = None,
-                          stacked_label: str = "recorded", draws: int = DRAWS) -> dict:
+                          stacked_label: str = "positive", draws: int = DRAWS) -> dict:
     """Every method's AP on the reference protocol's trials of ``split`` (see the module).
 
     Args:
@@ -190,8 +192,8 @@ def reference_protocol_ap(report: dict, split: str, seed: int = 0, trials_per_sc
             whose runs hold per-trial scores.
         seed: picks the trials (:func:`protocol_trials`) and the bootstrap draws.
         trials_per_scene: for reports that record no scan per trial (:func:`trial_scenes`).
-        stacked_label: "recorded" (the simulated label of the stacked trial) or "positive"
-            (the reference's: the constructed stack counts as a success).
+        stacked_label: "positive" (the reference's: the constructed stack counts as a
+            success) or "recorded" (the simulated label of the stacked trial).
     Returns:
         ``{"split", "seed", "stacked_label", "proxy", "scenes", "used", "no_stacked",
         "no_ground", "trials" (2 x used), "positives", "stacked_positives",
@@ -250,7 +252,9 @@ def main(argv=None) -> int:
     parser.add_argument("--trials-per-scene", type=int, help="instead of --manifests")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--draws", type=int, default=DRAWS)
-    parser.add_argument("--stacked-label", choices=("recorded", "positive"), default="recorded")
+    parser.add_argument("--stacked-label", choices=("positive", "recorded"), default="positive",
+                        help="the stacked trial's label: positive, as the reference counted it (default), "
+                             "or the one its simulation recorded")
     args = parser.parse_args(argv)
     try:
         report = read_report(args.report)
