@@ -24,7 +24,19 @@ remain (even exact duplicates of chosen ones).  Backends:
 - ``"auto"`` (default): on CPU native when the kernels load, else open3d when it imports
   (``O2O_NATIVE=0`` or no C compiler), else torch; on CUDA torch.
 
-Measure with ``python -m o2o_core.benchmarks.fps``.
+Measured with ``python -m o2o_core.benchmarks.fps --repeats 3`` (table-scan clouds, one
+torch thread, medians, all backends in one run; AMD EPYC (lscpu's model name), 2 cores
+with AVX-512, shared machine at load average 7-9, 2026-12-24):
+
+    n -> k              torch     open3d    native    open3d / native   torch / native
+    10 000 -> 1 000     115 ms    27 ms     1.4 ms    19x               82x
+    40 000 -> 10 000    2.70 s    1.26 s    41 ms     31x               66x
+    100 000 -> 10 000   5.29 s    2.33 s    41 ms     57x               130x
+
+A Python loop counting on one thread while FPS 100 000 -> 10 000 ran on another kept 58 %
+of its rate alone with native (the GIL is released; the rest is the loaded machine) and
+1.7 % with open3d (it holds the GIL for the whole call).  docs/PERFORMANCE.md has the
+dense-scan prediction times.
 """
 
 from __future__ import annotations
