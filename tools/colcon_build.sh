@@ -19,7 +19,8 @@
 # ROS 2 wheels are the underlay (CMAKE_PREFIX_PATH / AMENT_PREFIX_PATH = VENV, its python
 # for the generators); otherwise the colcon and ROS already on PATH (a sourced ROS 2
 # install).  Remove WORKSPACE for a clean build.  Extra arguments after `--` go to colcon
-# build (e.g. -- --symlink-install).
+# build.  (--symlink-install fails on the venv route: colcon-core 0.19 runs
+# `setup.py develop --editable` for it, an option setuptools >= 80 no longer has.)
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 WS=${1:-$HOME/.cache/o2o-afford/colcon_ws}
@@ -47,11 +48,13 @@ fi
 mkdir -p "$WS"
 cd "$WS"
 echo "[colcon] building o2o_afford_msgs and o2o_afford_ros from $ROOT in $WS on $underlay"
-# console_direct- : package output goes to WS/log only; a failing package's output is shown.
+# console_direct- : package output goes to WS/log/latest_build/<package>/ only (colcon-output);
+# a failed package's log tail is shown.
 if ! colcon build --base-paths "$ROOT" "$ROOT/msg_schemas" --event-handlers console_direct- \
-      "$@" --cmake-args "${cmake_args[@]}"; then
-  for log in log/latest_build/*/stdout_stderr.log; do
-    if [ -s "$log" ]; then echo "--- $log (last 40 lines)"; tail -n 40 "$log"; fi
+      "$@" --cmake-args "${cmake_args[@]}" 2>&1 | tee "$WS/colcon_build.out"; then
+  for package in $(sed -n 's/^Failed *<<< \([^ ]*\).*/\1/p' "$WS/colcon_build.out"); do
+    log=log/latest_build/$package/stdout_stderr.log
+    if [ -s "$log" ]; then echo "--- $WS/$log (last 40 lines)"; tail -n 40 "$log"; fi
   done >&2
   echo "[colcon] FAILED after $(( $(date +%s) - T0 )) s (logs: $WS/log/latest_build)" >&2
   exit 1
