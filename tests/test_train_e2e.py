@@ -106,7 +106,8 @@ def test_train_resume_and_eval(synthetic_data, tmp_path, capsys):
     assert text.count("AP by category, placement `") == 2
     assert f"ours ({straight}) AP (%)" in text and f"ours ({resumed / 'checkpoint.safetensors'}) AP (%)" in text
     for row in ("| scene | table |", "| scene | cabinet |", "| object | box |", "| object | mug |"):
-        assert text.count(row) == 2, row
+        assert text.count(row) == 4, row           # per split: its AP table and its AUC / rate-matched AP table
+    assert f"| placement | Ours ({straight}) | test_cat |" in text    # the intervals table names both runs
     assert cli.main(["eval", "--task", "placement", "--data", str(synthetic_data)]) == 2   # no --runs
 
 

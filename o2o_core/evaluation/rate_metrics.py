@@ -153,14 +153,18 @@ def _with_interval(metrics: dict, key: str) -> str:
 
 def interval_table(reports: list[dict]) -> str:
     """Markdown: per task, run and split, AP, AP at π_ref and ROC-AUC (%) with their 95 %
-    bootstrap intervals in brackets, the split's positive rate and F-score."""
+    bootstrap intervals in brackets, the split's positive rate and F-score (a run is named by
+    its method, and by method and run path where two runs of a report share a method)."""
     header = " | ".join(f"{METRIC_LABELS[m]} (%) [95 %]" for m in RESAMPLED_METRICS)
     lines = [f"| task | method | split | positive rate (%) | F-score (%) | {header} |", "|---|---|---|---|---|---|---|---|"]
     for report in _ordered(reports):
+        methods = [run["method"] for run in report["runs"]]
         for run in report["runs"]:
+            name = METHOD_NAMES.get(run["method"], run["method"])
+            name = name if methods.count(run["method"]) == 1 else f"{name} ({run.get('run')})"
             for split in (s for s in EVAL_SPLITS if s in run.get("metrics", {})):
                 m = run["metrics"][split]
-                lines.append(f"| {report['task']} | {METHOD_NAMES.get(run['method'], run['method'])} | {split} | "
+                lines.append(f"| {report['task']} | {name} | {split} | "
                              f"{_pct(m.get('positive_rate'))} | {_pct(m.get('f_score'))} | "
                              + " | ".join(_with_interval(m, key) for key in RESAMPLED_METRICS) + " |")
     return "\n".join(lines) + "\n"
