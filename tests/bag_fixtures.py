@@ -2,9 +2,9 @@
 (o2o_afford_ros.bag.write, rosbags underneath) from messages built without ROS.
 
 The bag (:func:`record`): ``/tf_static`` (base_link -> camera), ``/object_cloud`` (the acting
-object), ``/tf`` (odom -> base_link, moving) and ``/scene_cloud`` clouds in base_link (z up),
-each scene's header stamp 30 ms before its bag time, at a fixed past epoch (so a node on wall
-time would see clouds years old).
+object), ``/tf`` (odom -> base_link, moving) and ``/scene_cloud`` clouds, in base_link (z up)
+or in the tilted camera's frame; each scene's header stamp 30 ms before its bag time, at a
+fixed past epoch (so a node on wall time would see clouds years old).
 """
 
 from __future__ import annotations
@@ -17,6 +17,11 @@ import numpy as np
 from o2o_afford_ros import bag as bagio
 
 EPOCH_NS = 1_700_000_000 * 1_000_000_000
+#: /tf_static base_link -> camera: 1.2 m up, pitched 45 degrees about y (x y z, quaternion xyzw,
+#: and as x y z roll pitch yaw, the node's input_to_gravity convention)
+CAMERA_XYZ = (0.1, 0.0, 1.2)
+CAMERA_QUAT = (0.0, float(np.sin(np.pi / 8)), 0.0, float(np.cos(np.pi / 8)))
+CAMERA_XYZ_RPY = [0.1, 0.0, 1.2, 0.0, float(np.pi / 4), 0.0]
 STAMP_LAG_NS = 30_000_000  # header stamp = bag time - 30 ms (capture before recording)
 
 
@@ -70,7 +75,8 @@ def table_scene(rng, n: int = 1500) -> np.ndarray:
 @dataclass
 class RecordedBag:
     """A bag written by :func:`record`: ``path``, the scene clouds' bag times and header stamps
-    (ns), the object cloud's bag time, the /tf and /tf_static counts and the scene points."""
+    (ns), the object cloud's bag time, the /tf and /tf_static counts and the scene points
+    (in the clouds' frame)."""
 
     path: Path
     scene_times: list[int]
@@ -81,17 +87,28 @@ class RecordedBag:
     scenes: list[np.ndarray]
 
 
+def to_camera(xyz_base: np.ndarray) -> np.ndarray:
+    """Points [n, 3] in base_link -> the same points in the camera frame (f32)."""
+    from o2o_core.frames import transform_from_xyz_rpy
+
+    t = transform_from_xyz_rpy(CAMERA_XYZ_RPY)
+    return ((xyz_base.astype(np.float64) - t[:3, 3]) @ t[:3, :3]).astype(np.float32)
+
+
 def record(path: Path, storage: str = "mcap", scene_at_s=(0.5, 2.0, 3.5, 5.0),
-           object_at_s: float = 0.05, n_points: int = 1500, seed: int = 0) -> RecordedBag:
+           object_at_s: float = 0.05, n_points: int = 1500, seed: int = 0,
+           frame: str = "base_link") -> RecordedBag:
     """Write the test bag at ``path`` (a new rosbag2 folder): scene clouds at ``scene_at_s``
-    seconds, the object cloud at ``object_at_s``, /tf_static at 0 and /tf every 0.5 s."""
+    seconds, the object cloud at ``object_at_s``, /tf_static at 0 and /tf every 0.5 s.
+    ``frame``: base_link (z up) or camera (the clouds as the tilted camera sees them)."""
     rng = np.random.default_rng(seed)
+    move = to_camera if frame == "camera" else (lambda xyz: xyz)
     records = [bagio.BagRecord("/tf_static", bagio.TFMESSAGE, EPOCH_NS, tf_cdr(
-        [("base_link", "camera", EPOCH_NS, (0.1, 0.0, 1.2), (0.0, 0.3826834, 0.0, 0.9238795))]))]
+        [("base_link", "camera", EPOCH_NS, CAMERA_XYZ, CAMERA_QUAT)]))]
     obj_ns = EPOCH_NS + round(object_at_s * 1e9)
     obj = rng.uniform(-0.04, 0.04, (200, 3)).astype(np.float32)
     records.append(bagio.BagRecord("/object_cloud", bagio.POINTCLOUD2, obj_ns,
-                                   cloud_cdr(obj, "base_link", obj_ns - STAMP_LAG_NS)))
+                                   cloud_cdr(move(obj), frame, obj_ns - STAMP_LAG_NS)))
     end_s = max(max(scene_at_s), object_at_s)
     tf_times = [EPOCH_NS + round(s * 1e9) for s in np.arange(0.1, end_s + 0.01, 0.5)]
     for i, t in enumerate(tf_times):
@@ -100,9 +117,9 @@ def record(path: Path, storage: str = "mcap", scene_at_s=(0.5, 2.0, 3.5, 5.0),
     scenes, times, stamps = [], [], []
     for s in scene_at_s:
         t = EPOCH_NS + round(s * 1e9)
-        xyz = table_scene(rng, n_points)
+        xyz = move(table_scene(rng, n_points))
         records.append(bagio.BagRecord("/scene_cloud", bagio.POINTCLOUD2, t,
-                                       cloud_cdr(xyz, "base_link", t - STAMP_LAG_NS)))
+                                       cloud_cdr(xyz, frame, t - STAMP_LAG_NS)))
         scenes.append(xyz)
         times.append(t)
         stamps.append(t - STAMP_LAG_NS)

@@ -1,11 +1,13 @@
 """A recorded bag replayed through a running node: ``o2o replay`` in its own process, the node
 (use_sim_time:=true) in another, both in a random ROS_DOMAIN_ID and namespace on loopback.
 
-The bag (tests/bag_fixtures.py) holds four scene clouds, an acting-object cloud, /tf and
-/tf_static, at a past epoch.  The node must answer exactly the bag's clouds (answer stamps =
-the recorded header stamps, answer points = the recorded points), follow the replay's /clock
-(its answer-age diagnostics are seconds, not years), and give what ``o2o replay --offline``
-computes for the same clouds.  The node's weights: a seeded, untrained checkpoint.
+The bag (tests/bag_fixtures.py) holds four scene clouds and an acting-object cloud in a
+tilted camera's frame, /tf and /tf_static (base_link -> camera), at a past epoch.  The node
+(gravity_frame:=base_link: it needs the bag's /tf_static) must answer exactly the bag's clouds
+(answer stamps = the recorded header stamps, answer points = the recorded points), follow the
+replay's /clock (its answer-age diagnostics are seconds, not years), and give what
+``o2o replay --offline`` computes for the same clouds with the camera's pose as the fixed
+``input_to_gravity``.  The node's weights: a seeded, untrained checkpoint.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ NAMESPACE = f"/t_replay_{os.getpid()}"
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    return bf.record(tmp_path_factory.mktemp("bag") / "robot_run")
+    return bf.record(tmp_path_factory.mktemp("bag") / "robot_run", frame="camera")
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +57,7 @@ def node(weights, tmp_path_factory):
     # reliable scene subscription: a cloud the node does not answer is the replay's fault,
     # not best effort's
     cmd = node_command(NAMESPACE, f"weights:={weights}", "device:=cpu", "use_sim_time:=true",
-                       "scene_reliability:=reliable", "warn_throttle_s:=0.0")
+                       "scene_reliability:=reliable", "warn_throttle_s:=0.0", "gravity_frame:=base_link")
     with node_process(cmd, log_path, DOMAIN) as proc:
         yield proc, log_path
 
@@ -141,7 +143,7 @@ def test_bag_replayed_through_the_node(client, node, recorded, weights, tmp_path
     assert sorted(results) == recorded.scene_stamps, node[1].read_text()[-3000:]
     clouds = {_ns(m.header.stamp): m for _, m in client.received["affordance_cloud"]}
     for stamp, xyz in zip(recorded.scene_stamps, recorded.scenes):
-        assert results[stamp].header.frame_id == "base_link"
+        assert results[stamp].header.frame_id == "camera"
         np.testing.assert_array_equal(pc2.read_points_numpy(clouds[stamp])[:, :3], xyz)
 
     # /clock: bag time from the bag's start to its end, never backwards, ~100 Hz
@@ -161,12 +163,18 @@ def test_bag_replayed_through_the_node(client, node, recorded, weights, tmp_path
             for kv in s.values if kv.key == "input_age_ms_last" and float(kv.value) >= 0]
     assert ages and 0 <= ages[-1] < 10_000, ages
 
-    # the offline mode computes what the node answered, cloud by cloud
-    replay_offline.run(recorded.path, tmp_path / "offline", "placement", weights, progress=False)
+    # the offline mode computes what the node answered, cloud by cloud: TF is the ROS mode's,
+    # so offline the camera's pose is given as the fixed input_to_gravity
+    replay_offline.run(recorded.path, tmp_path / "offline", "placement", weights, progress=False,
+                       overrides={"input_to_gravity": bf.CAMERA_XYZ_RPY})
     index, arrays = replay_offline.load(tmp_path / "offline")
     for c in index["clouds"]:
         stamp = c["stamp"]["sec"] * 10**9 + c["stamp"]["nanosec"]
         heat = pc2.read_points_numpy(clouds[stamp])[:, 3]
-        np.testing.assert_allclose(arrays[c["index"]]["heat"], heat, atol=1e-4)
+        # (the untrained network's heat spans ~1e-4 around 0.49: the tolerance is far below it)
+        np.testing.assert_allclose(arrays[c["index"]]["heat"], heat, rtol=0, atol=1e-6)
         node_sugg = results[stamp].suggestions
         assert [s.point_index for s in node_sugg] == [s["point_index"] for s in c["suggestions"]]
+        np.testing.assert_allclose([[s.pose.position.x, s.pose.position.y, s.pose.position.z]
+                                    for s in node_sugg], [s["position"] for s in c["suggestions"]],
+                                   atol=1e-5)
