@@ -18,8 +18,9 @@ object (the fresh trial scene: ground and the scene object released at its stack
 the scene object must leave the trial's scene-object tolerances (``scene_max_move``,
 ``scene_max_rot_deg``) within ``support_steps`` steps.  A scene object that stays within
 them stands by itself (it slid off and rests on the ground beside the acting object,
-merely touching it): every trial that does not disturb it would succeed wherever the
-acting object stands, so the scene is discarded as ``scene_stands_alone``.
+merely touching it, or it fell into an open container and stands on its bottom, a few
+millimetres up): every trial that does not disturb it would succeed wherever the acting
+object stands, so the scene is discarded as ``scene_stands_alone``.
 
 Applicable and possible: ground points.  Trials (the paper's protocol): the query point
 p is a scanned ground point drawn from a mixture of uniform-on-ground (weight
