@@ -18,7 +18,7 @@ from typing import Any
 
 from o2o_core.tasks import TASK_NAMES
 
-#: The node's default name; YAML parameter files use it as their top-level key.
+#: The node's default name (parameter files may use it, or `/**`, as their top-level key).
 NODE_NAME = "affordance_node"
 
 TRIGGERS = ("topic", "service", "both")
