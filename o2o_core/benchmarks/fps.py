@@ -57,9 +57,10 @@ def make_cloud(kind: str, n: int, seed: int = 0) -> torch.Tensor:
 def available_backends(wanted) -> list[str]:
     """The backends of ``wanted`` that run here (open3d imports, the native kernels load)."""
     from o2o_core import native
-    from o2o_core.ops.fps import _open3d
+    from o2o_core.ops import fps
 
-    ok = {"torch": True, "open3d": _open3d() is not None, "native": native.load() is not None}
+    ok = {"torch": True, "open3d": fps._open3d() is not None,
+          "native": "native" in fps.BACKENDS and native.load() is not None}
     return [b for b in wanted if ok[b]]
 
 
