@@ -139,7 +139,8 @@ def expected_summary(truth: dict) -> dict:
                                  "positives": report["splits"][split]["positives"], "methods": methods,
                                  "ours_vs_best_other": _versus(per, best, split),
                                  "ours_vs_ablated": _versus(per, "ablated", split),
-                                 "by_category": _by_category(report, per, split, rate)}
+                                 "by_category": _by_category(report, per, split, rate),
+                                 "reference_protocol": None}          # stacking's only
             for metric in ("auc", "rate_matched_ap"):
                 best = max((m for m in methods if m != "ours"), key=lambda m: methods[m][metric])
                 evaluation[split][f"ours_vs_best_other_{metric}"] = _versus_by(metric, per, best, split, rate, draws)

@@ -7,8 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from results_fixtures import make_run
+from test_reference_protocol import make_report as stacking_report
 
 from o2o_core.evaluation.records import Records, copy_records
+from o2o_core.evaluation.reference_protocol import reference_protocol_ap
 from o2o_core.evaluation.results_tables import (
     ablation_margin_table,
     ablation_rate_table,
@@ -24,11 +26,12 @@ from o2o_core.evaluation.results_tables import (
     main,
     rate_ablation_margin_table,
     rate_verdict_table,
+    reference_protocol_table,
     training_table,
     verdict_table,
 )
 from o2o_core.evaluation.summary import bootstrap_ap_difference, build_summary
-from o2o_core.metrics import rate_matched_average_precision, roc_auc
+from o2o_core.metrics import binary_metrics, rate_matched_average_precision, roc_auc
 
 
 @pytest.fixture
@@ -276,3 +279,41 @@ def test_category_rate_tables_show_every_methods_rate_matched_ap_and_auc(records
     assert rows[("scene", "safe")] == ["n/a / n/a"] * len(methods)       # no positive: neither is defined
     text = category_tables(summary)
     assert text.count("AP at π_ref / ROC-AUC (%)") > 0 and text.count("The same trials, AP at π_ref") == 2
+
+
+def test_stackings_reference_protocol_ap_stands_beside_its_ap_in_the_summary_and_its_table(records, tmp_path):
+    """A stacking report of three scenes of four trials (trial = 4 x scene + k, no scan
+    recorded, so the split manifest's trials per scene tells the scenes apart)."""
+    records, _ = records
+    report = stacking_report()
+    for run in report["runs"]:
+        per = run["per_trial"]["test_cat"]
+        run.update(step=None, metrics={"test_cat": binary_metrics(per["score"], per["label"])})
+    (tmp_path / "records" / "eval" / "stacking.json").write_text(json.dumps(report))
+    split = tmp_path / "records" / "data-eval" / "stacking" / "test_cat"
+    split.mkdir(parents=True)
+    split.joinpath("manifest.json").write_text(json.dumps(
+        {"trials": 12, "positives": 6, "scans": 3, "scenes": 3, "config": {"trials_per_scene": 4}}))
+    summary = build_summary(records, draws=40)
+    got = summary["tasks"]["stacking"]["evaluation"]["test_cat"]["reference_protocol"]
+    assert got == reference_protocol_ap(report, "test_cat", 0, 4, draws=40)
+    assert got["used"] == 3 and got["trials"] == 6
+    assert summary["tasks"]["placement"]["evaluation"]["test_cat"]["reference_protocol"] is None
+    table = reference_protocol_table(summary)
+    rows = {tuple(c.strip() for c in line.split("|")[1:3]): [c.strip() for c in line.split("|")[3:-1]]
+            for line in table.splitlines()[2:] if line.startswith("|")}
+    every = summary["tasks"]["stacking"]["evaluation"]["test_cat"]["methods"]
+    for method in ("ours", "b-bbox"):
+        lo, hi = got["methods"][method]["interval"]
+        assert rows[("test_cat", method)] == [f"{100 * every[method]['ap']:.1f}",
+                                              f"{100 * got['methods'][method]['ap']:.1f}",
+                                              f"{100 * lo:.1f} .. {100 * hi:.1f}"]
+    assert "`test_cat`: 3 of 3 scenes" in table
+    # with the reports, the "every trial" AP is the report's own (the comparison table's), unrounded
+    ours_ap = next(r for r in report["runs"] if r["method"] == "ours")["metrics"]["test_cat"]["ap"]
+    assert f"| test_cat | ours | {100 * ours_ap:.1f} | " in reference_protocol_table(summary, [report])
+    # without a way to tell the scenes apart there is no protocol, and no table
+    split.joinpath("manifest.json").write_text(json.dumps({"trials": 12, "positives": 6, "scans": 3}))
+    summary = build_summary(records, draws=10)
+    assert summary["tasks"]["stacking"]["evaluation"]["test_cat"]["reference_protocol"] is None
+    assert reference_protocol_table(summary) is None

@@ -14,7 +14,9 @@ section built from files, none typed in:
   (``o2o_core.evaluation.report``), ``comparison_rates`` / ``ablation_rates``: the same
   tables of the rate-independent metrics (AP at the training split's positive rate, ROC-AUC;
   ``o2o_core.evaluation.rate_metrics``), ``base_rates``: each split's positive rate against
-  ours' AP, rate-matched AP and ROC-AUC; ``verdict`` / ``ablation_margins``: ours' AP
+  ours' AP, rate-matched AP and ROC-AUC; ``reference_protocol``: stacking's AP on the
+  reference code's protocol beside its AP over every trial
+  (``o2o_core.evaluation.reference_protocol``); ``verdict`` / ``ablation_margins``: ours' AP
   margins with their paired-bootstrap intervals (``o2o_core.evaluation.summary``) and a
   verdict counted from them, ``rate_verdict`` / ``rate_ablation_margins``: the same margins
   of the rate-matched AP and ROC-AUC; ``categories``: every method's AP, and its
@@ -403,6 +405,7 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
         "comparison": results_tables.comparison_table(reports),
         "comparison_rates": results_tables.comparison_rate_table(reports),
         "base_rates": results_tables.base_rate_table(summary),
+        "reference_protocol": results_tables.reference_protocol_table(summary, reports),
         "ablation": results_tables.ablation_table(reports),
         "ablation_rates": results_tables.ablation_rate_table(reports),
         "verdict": "\n\n".join(t for t in (verdict(summary, cut), cut_validation(records, cut)) if t) or None,

@@ -19,6 +19,9 @@ files, none typed in:
   reference rates;
 - base rates: per task and evaluation split, its positive rate, pi_ref and ours' AP,
   rate-matched AP and ROC-AUC (why AP falls with the positive rate and the others do not);
+- stacking on the reference protocol: every method's AP over every trial beside its AP on
+  the reference code's two trials per scene (``o2o_core.evaluation.reference_protocol``,
+  through the summary), the number that compares with the paper's stacking table;
 - does ours have the best AP: per task and evaluation split, ours' AP, the best other
   method at the table step, the margin with its paired-bootstrap 95 % interval (computed
   by ``o2o_core.evaluation.summary``, the numbers of ``docs/results/summary.json``); then
@@ -226,6 +229,38 @@ def base_rate_table(summary: dict) -> str | None:
     return "\n".join(lines) if len(lines) > 2 else None
 
 
+def reference_protocol_table(summary: dict, reports: list[dict] = ()) -> str | None:
+    """Markdown: stacking's AP of every method per evaluation split over every trial (the
+    comparison table's, from the stacking report among ``reports`` where given, else the
+    summary's rounded one) beside its AP on the reference code's protocol with the 95 %
+    bootstrap interval over scenes, then per split the scenes and trials that protocol used;
+    None without it."""
+    stacking = next((r for r in reports if r.get("task") == "stacking"), None)
+    reported = {} if stacking is None else {run["method"]: run.get("metrics", {}) for run in stacking["runs"]}
+    entry = summary["tasks"].get("stacking") or {}
+    found = [(split, r["reference_protocol"], r) for split, r in entry.get("evaluation", {}).items()
+             if r.get("reference_protocol")]
+    if not found:
+        return None
+    lines = ["| split | method | AP (%), every trial | AP (%), reference protocol | 95 % interval (bootstrap over scenes) |",
+             "|---|---|---|---|---|"]
+    notes = []
+    for split, protocol, result in found:
+        for method, value in protocol["methods"].items():
+            interval = value.get("interval")
+            every = (reported.get(method, {}).get(split) or result["methods"].get(method, {})).get("ap")
+            lines.append(f"| {split} | {method} | {percent(every)} | "
+                         f"{percent(value.get('ap'))} | "
+                         + ("" if not interval or None in interval else
+                            f"{percent(interval[0])} .. {percent(interval[1])}") + " |")
+        notes.append(f"`{split}`: {protocol['used']} of {protocol['scenes']} scenes "
+                     f"({protocol['no_stacked']} without a trial within 2 cm of the stack, {protocol['no_ground']} "
+                     f"without one on the ground), {protocol['trials']} trials, {protocol['positives']} positives "
+                     f"({protocol['stacked_positives']} of the stacked trials succeeded in our simulation, "
+                     f"{protocol['ground_positives']} of the ground trials)")
+    return "\n".join(lines) + "\n\nTrials of the protocol: " + "; ".join(notes) + "."
+
+
 def ablation_margin_table(summary: dict) -> str:
     """Markdown: ours' AP minus the ablation's at the table step, with the paired-bootstrap
     95 % interval."""
@@ -354,7 +389,8 @@ def render(records: Records, curve_every: int | None = None, curve_points: int =
               ("Comparison, rate-independent", comparison_rate_table(reports)),
               ("Ablation (paper's ablation table format)", ablation_table(reports)),
               ("Ablation, rate-independent", ablation_rate_table(reports)),
-              ("Base rates", base_rate_table(summary))) if table]
+              ("Base rates", base_rate_table(summary)),
+              ("Stacking on the reference protocol", reference_protocol_table(summary, reports))) if table]
     if any(entry["evaluation"] for entry in summary["tasks"].values()):
         note = excluded_note(summary)
         parts.append("### Does ours have the best AP?\n\n" + verdict_table(summary) + ("\n\n" + note if note else ""))

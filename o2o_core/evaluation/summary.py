@@ -27,7 +27,9 @@ same bytes.  Layout (``null`` where a record is missing)::
                 {"method", "ours_rate_matched_ap", "other_rate_matched_ap", "margin_points",
                  "interval_points"},
             "by_category": {"scene" | "object" | "stack_offset": {"<category>": {"trials", "positives",
-                            "ap" | "auc" | "rate_matched_ap": {"<method>": value}}}}}},
+                            "ap" | "auc" | "rate_matched_ap": {"<method>": value}}}},
+            "reference_protocol": stacking only, else null: the AP on the reference code's
+                protocol (o2o_core.evaluation.reference_protocol.reference_protocol_ap)}},
         "excluded_runs": [{"method", "step"}]}}}     # report runs not at the table step
 
 ``data`` counts come from the splits' manifests; ``evaluation`` from the ``o2o eval``
@@ -49,6 +51,12 @@ positive rate pi_ref (:func:`reference_rate`: the training split's, from its man
 ``_rate_matched_ap`` margins compare ours with the best other method *by that metric* and
 with the ablation, in points, with the same paired bootstrap (every metric and method of a
 split resampled on the same draws, :func:`resample`).  Format version 2 added these.
+
+``reference_protocol`` (stacking): per scene the trial nearest the stack, counted a
+success as the reference code counted its constructed stack, and one random trial on the
+ground >= 10 cm away; every method's AP on those trials with a bootstrap over scenes, and
+ours' margin over the best other method.  The paper's stacking numbers were measured so:
+this AP, not the one over every trial, compares with them.
 """
 
 from __future__ import annotations
@@ -63,6 +71,7 @@ import numpy as np
 from o2o_core.data.splits import EVAL_SPLITS
 from o2o_core.evaluation.by_category import category_metrics, recorded_roles
 from o2o_core.evaluation.records import Records, cpu_hours
+from o2o_core.evaluation.reference_protocol import reference_protocol_ap, trials_per_scene_of
 from o2o_core.methods import METHODS
 from o2o_core.metrics import (  # noqa: F401  (resampled_average_precision: importable from here, as before)
     Ranking,
@@ -278,6 +287,22 @@ def _by_category(report: dict, runs: dict[str, dict], split: str, reference: flo
     return out
 
 
+def _reference_protocol(records: Records, task: str, split: str, report: dict, runs: dict[str, dict],
+                        draws: int, seed: int) -> dict | None:
+    """Stacking: every method's AP on the reference code's protocol (per scene the stacked
+    trial and one random ground trial; ``o2o_core.evaluation.reference_protocol``, the
+    stacked trial counted a success as the reference counted it) on ``split``; None for the
+    other tasks and where the report cannot tell its trials' scenes apart."""
+    if task != "stacking":
+        return None
+    manifest = next((m for use, s, m in records.splits(task) if use == "evaluation" and s == split), None)
+    try:
+        return reference_protocol_ap({**report, "runs": [runs[m] for m in _method_order(runs)]}, split, seed,
+                                     trials_per_scene_of(manifest) if manifest else None, draws=draws)
+    except (KeyError, ValueError):
+        return None
+
+
 def _split_summary(records: Records, task: str, split: str, report: dict, runs: dict[str, dict],
                    reference: float | None, draws: int, seed: int) -> dict:
     info = report.get("splits", {}).get(split, {})
@@ -313,7 +338,8 @@ def _split_summary(records: Records, task: str, split: str, report: dict, runs: 
         return _margin(metric, other, values, interval)
 
     out = {"trials": info.get("trials"), "positives": info.get("positives"), "methods": methods,
-           "by_category": _by_category(report, runs, split, reference)}
+           "by_category": _by_category(report, runs, split, reference),
+           "reference_protocol": _reference_protocol(records, task, split, report, runs, draws, seed)}
     for metric in RESAMPLED_METRICS:
         suffix = "" if metric == "ap" else f"_{metric}"
         out[f"ours_vs_best_other{suffix}"] = out[f"ours_vs_ablated{suffix}"] = None
