@@ -68,6 +68,7 @@ def test_planner_section_renders_every_method_with_counts(tmp_path):
     assert "| `ours` | 50 % [19-81] (3/6) | 100 % [61-100] (6/6) | 50, 100 | start_collision 3 |" in text
     assert "| random point | 0 % [0-39] (0/6) |" in text
     assert "| geometric heuristic | 33 % [10-70] (2/6) |" in text
+    assert text.index("| `ours`") < text.index("| random point") < text.index("| geometric heuristic")
     assert "ours-heuristic +17 pts" in text and "`docs/results/eval_suggestions.json`" in text
     with pytest.raises(ValueError, match="schema"):
         planner_section({"schema": "other"})

@@ -34,6 +34,24 @@ def _diff(d: dict | None) -> str:
     return f"{100 * d['diff']:+.0f} pts [{100 * lo:+.0f}, {100 * hi:+.0f}]"
 
 
+def _ordered(summary: dict):
+    """(task, split, block, method names) in the run's task and split order, models first,
+    then random, then the heuristic (a JSON file written with sorted keys loses that order)."""
+    cfg = summary["config"]
+    rank = {"model": 0, "random": 1, "heuristic": 2}
+    results = summary["results"]
+    tasks = [t for t in cfg.get("tasks", []) if t in results] + sorted(set(results) - set(cfg.get("tasks", [])))
+    for task in tasks:
+        splits = results[task]
+        order = [s for s in cfg.get("splits", []) if s in splits] + sorted(set(splits) - set(cfg.get("splits", [])))
+        for split in order:
+            block = splits[split]
+            models = list(cfg.get("methods", {}))
+            names = sorted(block["methods"], key=lambda n: (rank.get(block["methods"][n]["kind"], 3),
+                                                            models.index(n) if n in models else 0, n))
+            yield task, split, block, names
+
+
 def planner_section(summary: dict, source: str | None = None, heading: str = "## What a planner gets") -> str:
     """Markdown: per task and split, success@1 / success@k by method with 95 % intervals and
     counts, the oracle rate, the paired differences, and the command's settings.
@@ -52,21 +70,21 @@ def planner_section(summary: dict, source: str | None = None, heading: str = "##
              f"min_score {params.get('min_score')}, num_seeds {params.get('num_seeds')}. "
              f"Rates over scenes with 95 % Wilson intervals and counts"
              + (f"; data: `{source}`." if source else "."), ""]
-    for task, splits in summary["results"].items():
-        for split, block in splits.items():
-            lines += [f"**{task}, {split}** ({block['scenes']} scenes; oracle {_cell(block['oracle'])})", "",
-                      f"| method | success@1 | success@{k} | success by rank 1..{k} | top-1 failure reasons |",
-                      "|---|---|---|---|---|"]
-            for name, m in block["methods"].items():
-                ranks = ", ".join("-" if r["rate"] is None else f"{100 * r['rate']:.0f}" for r in m["ranks"])
-                reasons = ", ".join(f"{why} {n}" for why, n in m["top1_failures"].items())
-                label = {"random": "random point", "heuristic": "geometric heuristic"}.get(name, f"`{name}`")
-                lines.append(f"| {label} | {_cell(m['success_at_1'])} | {_cell(m['success_at_k'])} | {ranks} | "
-                             f"{reasons or '-'} |")
-            pairs = [f"{a} {_diff(d['success_at_1'])}" for a, d in block.get("paired", {}).items()]
-            if pairs:
-                lines += ["", "Paired success@1 differences (bootstrap over scenes): " + "; ".join(pairs) + "."]
-            lines.append("")
+    for task, split, block, names in _ordered(summary):
+        lines += [f"**{task}, {split}** ({block['scenes']} scenes; oracle {_cell(block['oracle'])})", "",
+                  f"| method | success@1 | success@{k} | success by rank 1..{k} | top-1 failure reasons |",
+                  "|---|---|---|---|---|"]
+        for name in names:
+            m = block["methods"][name]
+            ranks = ", ".join("-" if r["rate"] is None else f"{100 * r['rate']:.0f}" for r in m["ranks"])
+            reasons = ", ".join(f"{why} {n}" for why, n in m["top1_failures"].items())
+            label = {"random": "random point", "heuristic": "geometric heuristic"}.get(name, f"`{name}`")
+            lines.append(f"| {label} | {_cell(m['success_at_1'])} | {_cell(m['success_at_k'])} | {ranks} | "
+                         f"{reasons or '-'} |")
+        pairs = [f"{a} {_diff(d['success_at_1'])}" for a, d in block.get("paired", {}).items()]
+        if pairs:
+            lines += ["", "Paired success@1 differences (bootstrap over scenes): " + "; ".join(pairs) + "."]
+        lines.append("")
     run = summary.get("run") or {}
     if run:
         lines.append(f"Run: {run.get('date')}, {run.get('workers')} worker(s) on {run.get('cpu')}.")
@@ -84,14 +102,15 @@ def success_figure(summary: dict, path) -> None:
     import numpy as np
 
     _check(summary)
-    tasks = list(summary["results"])
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 3.8), squeeze=False)
-    for ax, task in zip(axes[0], tasks):
-        splits = summary["results"][task]
-        names = list(next(iter(splits.values()))["methods"])
+    rows: dict = {}
+    for task, split, block, names in _ordered(summary):
+        rows.setdefault(task, []).append((split, block, names))
+    fig, axes = plt.subplots(1, len(rows), figsize=(5.2 * len(rows), 3.8), squeeze=False)
+    for ax, (task, splits) in zip(axes[0], rows.items()):
+        names = splits[0][2]
         width = 0.8 / max(1, len(splits))
         x = np.arange(len(names))
-        for s, (split, block) in enumerate(splits.items()):
+        for s, (split, block, _) in enumerate(splits):
             rates, err = [], [[], []]
             for name in names:
                 r = block["methods"][name]["success_at_1"]
