@@ -401,9 +401,18 @@ def run(cfg: SuggestionEvalConfig, show_progress: bool = True) -> tuple[dict, li
     records = [done[j.key] for j in jobs]
     summary = summarise(cfg, identity, records)
     summary["run"] = {"cpu": _cpu(), "workers": int(cfg.workers), "wall_s": round(time.perf_counter() - t0, 3),
-                      "scenes_run": len(pending), "records": str(directory / RECORDS_NAME),
+                      "scenes_run": len(pending), "records": _home_relative(directory / RECORDS_NAME),
                       "date": time.strftime("%Y-%m-%d"), "seconds_per_scene": scene_seconds(records)}
     return summary, records
+
+
+def _home_relative(path: Path) -> str:
+    """``path`` with the home directory written as ``~`` (no user paths in stored summaries)."""
+    home = Path.home()
+    try:
+        return str(Path("~") / Path(path).resolve().relative_to(home.resolve()))
+    except ValueError:
+        return str(path)
 
 
 def _cpu() -> str:
