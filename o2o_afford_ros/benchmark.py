@@ -12,8 +12,8 @@ each phase measures:
 - **behind**: for each answer, how many newer clouds had been published when it arrived
   (median / max), and the same in *answer periods* (``behind * answer rate / input rate``:
   how many answers ago the newest cloud would have been answered);
-- **memory**: the node's RSS (``/proc/<pid>/status``) sampled twice a second; growth from
-  25 % of the phase to its end, in %;
+- **memory**: the node's RSS (``/proc/<pid>/status``) sampled twice a second; growth in %
+  from the phase's second quarter to its last (medians of the samples in each);
 - the node's own counters over the phase (received, dropped, rejected; /diagnostics).
 
 Reference: the node at 2 Hz answers every cloud; its median latency there, ``L2``, makes
@@ -144,11 +144,17 @@ def phase_stats(published: list[tuple[tuple[int, int], float]], answers: list[tu
 
 
 def memory_growth_pct(samples: list[tuple[float, float]], duration_s: float) -> float | None:
-    """RSS growth in % from the first sample at >= 25 % of the phase to the last one."""
-    warm = [mb for t, mb in samples if t >= 0.25 * duration_s and np.isfinite(mb)]
-    if len(warm) < 2:
+    """RSS growth in %: the median of the samples in the phase's last quarter against the
+    median of those in its second quarter (25-50 %).  Medians, because the allocator moves RSS
+    by a few MB from one sample to the next; a leak moves the whole last quarter."""
+    def median_of(lo: float, hi: float):
+        values = [mb for t, mb in samples if lo * duration_s <= t <= hi * duration_s and np.isfinite(mb)]
+        return float(np.median(values)) if values else None
+
+    early, late = median_of(0.25, 0.5), median_of(0.75, 1.0)
+    if early is None or late is None:
         return None
-    return 100.0 * (warm[-1] - warm[0]) / warm[0]
+    return 100.0 * (late - early) / early
 
 
 def judge(rows: list[dict]) -> list[dict]:
@@ -284,6 +290,7 @@ def run(weights: str = "", task: str = "placement", phases: list[Phase] | None =
             row.update(stats)
             row["memory_growth_pct"] = memory_growth_pct(rss, phase.duration_s)
             row["rss_mb_start"], row["rss_mb_end"] = (rss[0][1], rss[-1][1]) if rss else (None, None)
+            row["rss_mb_samples"] = [round(mb, 1) for _, mb in rss]
             for name in ("scene_received", "dropped", "rejected", "processed"):
                 row[f"node_{name}"] = int(after.get(name, 0)) - int(before.get(name, 0))
             for name in ("inference_ms_median", "latency_ms_median"):

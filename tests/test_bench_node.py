@@ -38,9 +38,13 @@ def test_phase_stats_of_a_backlog_shows_it():
     assert stats["behind_max"] >= 40 and stats["latency_ms_max"] > 1300
 
 
-def test_memory_growth_starts_at_a_quarter_of_the_phase():
-    samples = [(0.0, 50.0), (1.0, 100.0), (2.0, 101.0), (3.0, 102.0)]
+def test_memory_growth_compares_the_last_quarter_with_the_second():
+    # start-up growth before 25 % does not count; one allocator spike does not either
+    samples = [(0.0, 50.0), (1.0, 100.0), (1.5, 100.0), (2.0, 100.0), (3.0, 102.0), (3.5, 102.0),
+               (3.9, 130.0)]
     assert benchmark.memory_growth_pct(samples, 4.0) == pytest.approx(2.0)
+    leak = [(t / 10, 100.0 + t) for t in range(41)]          # +1 MB every 0.1 s: caught
+    assert benchmark.memory_growth_pct(leak, 4.0) > 15
     assert benchmark.memory_growth_pct([(0.0, 1.0)], 4.0) is None
 
 
