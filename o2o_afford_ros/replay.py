@@ -32,6 +32,7 @@ from __future__ import annotations
 import importlib
 import statistics
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
@@ -91,22 +92,24 @@ def plan_topics(info: bagio.BagInfo, object_topic: str | None,
 @dataclass
 class PlayStats:
     """What a replay did: messages per published topic, /clock ticks, wall and bag seconds,
-    and how late each message went out against its due time (ms)."""
+    and how late messages went out against their due time (ms): the last 100 000 and the
+    largest."""
 
     published: dict[str, int] = field(default_factory=dict)
     clock_ticks: int = 0
     loops: int = 0
     wall_s: float = 0.0
     bag_s: float = 0.0
-    late_ms: list[float] = field(default_factory=list)
+    late_ms: deque = field(default_factory=lambda: deque(maxlen=100_000))
+    late_max_ms: float = 0.0
     interrupted: bool = False
 
     def summary(self) -> dict:
         """JSON-ready figures (late_ms: median / max)."""
-        late = self.late_ms or [0.0]
+        late = list(self.late_ms) or [0.0]
         return {"published": dict(sorted(self.published.items())), "clock_ticks": self.clock_ticks,
                 "loops": self.loops, "wall_s": round(self.wall_s, 3), "bag_s": round(self.bag_s, 3),
-                "late_ms_median": round(statistics.median(late), 2), "late_ms_max": round(max(late), 2),
+                "late_ms_median": round(statistics.median(late), 2), "late_ms_max": round(self.late_max_ms, 2),
                 "interrupted": self.interrupted}
 
 
@@ -138,6 +141,15 @@ def play(records: Callable[[], Iterator[bagio.BagRecord]], prelude: list[bagio.B
         publish_clock(bag_ns)
         stats.clock_ticks += 1
 
+    try:
+        _play_loops(records, prelude, lo, publish, tick, rate, period, loops, now, sleep, stats)
+    finally:  # also when interrupted
+        stats.wall_s = now() - started
+    return stats
+
+
+def _play_loops(records, prelude, lo, publish, tick, rate, period, loops, now, sleep, stats) -> None:
+    """The loops of :func:`play` (its arguments; ``tick(bag_ns)`` publishes one /clock)."""
     while loops is None or stats.loops < loops:
         t0 = now()
         tick(lo)
@@ -159,13 +171,13 @@ def play(records: Callable[[], Iterator[bagio.BagRecord]], prelude: list[bagio.B
                 sleep(wait)
             tick(rec.time_ns)
             publish(rec)
-            stats.late_ms.append(max(0.0, (now() - due) * 1e3))
+            late = max(0.0, (now() - due) * 1e3)
+            stats.late_ms.append(late)
+            stats.late_max_ms = max(stats.late_max_ms, late)
             stats.published[rec.topic] = stats.published.get(rec.topic, 0) + 1
             last_ns = rec.time_ns
         stats.loops += 1
         stats.bag_s += (last_ns - lo) / 1e9
-        stats.wall_s = now() - started
-    return stats
 
 
 def message_class(msgtype: str):

@@ -200,7 +200,7 @@ def test_play_prelude_loops_and_lateness():
     # the clock jumps back to the window start at each loop, as ros2 bag play --loop
     assert [ns for _, ns in clock.ticks].count(bf.EPOCH_NS) == 4  # loop start + first message, twice
     assert stats.loops == 2 and stats.published == {"/object_cloud": 2, "/scene_cloud": 6}
-    assert max(stats.late_ms) > 200  # lateness is measured, not hidden
+    assert max(stats.late_ms) > 200 and stats.late_max_ms == max(stats.late_ms)  # measured, not hidden
     with pytest.raises(ValueError, match="--rate"):
         replay.play(lambda: iter(recs), [], 0, clock.publish, clock.publish_clock, rate=0.0)
 
