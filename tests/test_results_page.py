@@ -354,3 +354,16 @@ def test_cut_methods_validation_ap_at_the_table_step_follows_the_verdict(records
     parts = sections(Records.at(root), tmp_path / "no-weights", tmp_path, tmp_path, None, task_targets("20000"),
                      task_targets("1000"), ConvergenceRule(min_steps=500), cut=cut)
     assert parts["verdict"].endswith(text)
+
+
+def test_the_planner_section_comes_from_the_stored_suggestion_run(tmp_path):
+    from o2o_core.evaluation.results_page import planner
+
+    assert planner(tmp_path, tmp_path) is None                  # no run on record: the block is dropped
+    stored = REPO / "docs/results/eval_suggestions.json"
+    (tmp_path / "eval_suggestions.json").write_text(stored.read_text())
+    text = planner(tmp_path, tmp_path)
+    assert "| `ours` |" in text and "success@1" in text and "eval_suggestions.json" in text
+    assert "![" not in text                                     # no figure stored beside it
+    (tmp_path / "eval_suggestions.png").write_bytes(b"")
+    assert planner(tmp_path, tmp_path).endswith("(eval_suggestions.png)")

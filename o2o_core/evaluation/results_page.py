@@ -390,6 +390,21 @@ def evaluation_figures(records: Records, page_dir: Path) -> str | None:
                                if sensitivity else "")
 
 
+def planner(results_dir: Path, page_dir: Path) -> str | None:
+    """'What a planner gets' from ``results_dir/eval_suggestions.json`` (``o2o eval-suggestions``)
+    and its figure; None when no such run is on record."""
+    import json
+
+    from o2o_core.evaluation.planner_report import planner_section
+
+    path = results_dir / "eval_suggestions.json"
+    if not path.is_file():
+        return None
+    text = planner_section(json.loads(path.read_text()), _link(path, page_dir), heading="").strip()
+    figure = results_dir / "eval_suggestions.png"
+    return text + (f"\n\n![success@1 by method]({_link(figure, page_dir)})" if figure.is_file() else "")
+
+
 def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path, earlier: Path | None,
              train_positives: dict[str, int], eval_positives: dict[str, int], rule: ConvergenceRule,
              draws: int = DRAWS, seed: int = SEED,
@@ -425,6 +440,7 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
         "curve_figures": curve_figures(results_dir, page_dir),
         "figures": evaluation_figures(records, page_dir),
         "scale": scale(records),
+        "planner": planner(results_dir, page_dir),
         # "" rather than None once dropped: the earlier tables bring their own heading, so
         # the section the placeholder ends (the template's Commands) must stay.
         "earlier": earlier.read_text().rstrip() if keep_earlier else "",
