@@ -47,7 +47,7 @@ from o2o_afford_ros.inputs import InputError, decode_object_points, decode_scene
 from o2o_afford_ros.latest import LatestSlot
 from o2o_afford_ros.models import PredictorStore
 from o2o_afford_ros.params import NODE_NAME, check_all, declare_all, validate
-from o2o_afford_ros.pipeline import PredictSettings, predict_scene
+from o2o_afford_ros.pipeline import PredictSettings, predict_scene, settings_from_values
 from o2o_afford_ros.tf_buffer import TransformError
 
 #: Parameters whose change needs another predictor.
@@ -253,12 +253,7 @@ class AffordanceBase:
                    "to match the publisher (reliable vs best_effort)")
 
     def settings(self) -> PredictSettings:
-        v = self._values
-        return PredictSettings(num_seeds=v["num_seeds"] or None, top_k=v["top_k"],
-                               min_score=v["min_score"], min_distance=v["suggestion_min_distance"],
-                               yaw_samples=v["yaw_samples"], max_scene_points=v["max_scene_points"],
-                               sensor_position=(tuple(v["sensor_position"]) if v["normals_facing"] == "sensor"
-                                                else None))
+        return settings_from_values(self._values)
 
     # ----------------------------------------------------------------- parameters
     def _on_set_parameters(self, params) -> SetParametersResult:

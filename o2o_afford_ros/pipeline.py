@@ -33,6 +33,16 @@ class PredictSettings:
     sensor_position: tuple[float, float, float] | None = (0.0, 0.0, 0.0)  # input frame; None: normals up
 
 
+def settings_from_values(values: dict) -> PredictSettings:
+    """The PredictSettings of the node's parameter ``values`` (name -> value; params.PARAMS):
+    what the node, ``o2o replay --offline`` and ``o2o eval-suggestions`` predict with."""
+    return PredictSettings(num_seeds=values["num_seeds"] or None, top_k=values["top_k"],
+                           min_score=values["min_score"], min_distance=values["suggestion_min_distance"],
+                           yaw_samples=values["yaw_samples"], max_scene_points=values["max_scene_points"],
+                           sensor_position=(tuple(values["sensor_position"])
+                                            if values["normals_facing"] == "sensor" else None))
+
+
 #: A pose suggestion, here in the *output* frame (position, orientation_xyzw, contact_point,
 #: approach mapped from gravity; point_index into the valid input points, input order).
 Suggestion = PoseSuggestion

@@ -37,7 +37,7 @@ import numpy as np
 from o2o_afford_ros import bag as bagio
 from o2o_afford_ros import geometry, params
 from o2o_afford_ros.inputs import InputError, decode_object, decode_scene, orient_object
-from o2o_afford_ros.pipeline import PredictSettings, predict_scene
+from o2o_afford_ros.pipeline import predict_scene, settings_from_values
 
 
 def node_values(task: str, weights: str = "", overrides: dict | None = None) -> dict:
@@ -55,15 +55,6 @@ def node_values(task: str, weights: str = "", overrides: dict | None = None) -> 
             raise ValueError(reason)
         values[name] = value
     return values
-
-
-def settings_from_values(values: dict) -> PredictSettings:
-    """The PredictSettings the node builds from its parameter ``values`` (as its ``settings()``)."""
-    return PredictSettings(num_seeds=values["num_seeds"] or None, top_k=values["top_k"],
-                           min_score=values["min_score"], min_distance=values["suggestion_min_distance"],
-                           yaw_samples=values["yaw_samples"], max_scene_points=values["max_scene_points"],
-                           sensor_position=(tuple(values["sensor_position"])
-                                            if values["normals_facing"] == "sensor" else None))
 
 
 def parse_param(item: str) -> tuple[str, object]:

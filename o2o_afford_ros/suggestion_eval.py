@@ -244,8 +244,7 @@ def run_scene_job(job: SceneJob, progress=None) -> dict:
 
     from o2o_afford_ros import geometry
     from o2o_afford_ros.inputs import decode_object, decode_scene
-    from o2o_afford_ros.pipeline import predict_scene
-    from o2o_afford_ros.replay_offline import settings_from_values
+    from o2o_afford_ros.pipeline import predict_scene, settings_from_values
     from o2o_core.evaluation.suggestion_heuristic import HEURISTIC_TASKS, heuristic_suggestions
     from o2o_core.inference.normals import estimate_normals
     from o2o_core.inference.yaw import yaw_grid

@@ -12,7 +12,9 @@ buffer from ``/tf`` and ``/tf_static``.  The rules are tf2's (BufferCore):
   chain is an *extrapolation* error (a single sample answers only its own time).
   ``stamp_ns == 0`` means "latest": the latest time at which every moving frame on the
   chain has data.
-- samples older than ``cache_s`` (10 s, tf2's default) behind a frame's newest are dropped.
+- samples older than ``cache_s`` (10 s, tf2's default) behind a frame's newest are dropped;
+  a sample older than that (time jumped back: a bag replayed in a loop, a simulator reset)
+  starts the frame's history anew, as tf2_ros clears its buffer on a jump back.
 
 Errors are :class:`TransformError` (a ``LookupError``) with ``kind`` ``unknown_frame``,
 ``disconnected`` or ``extrapolation`` and a message that names the frames and times.
@@ -114,7 +116,8 @@ class TransformBuffer:
                       static: bool = False) -> None:
         """Record the pose of ``child`` in ``parent`` at ``stamp_ns`` (ns since the epoch).
 
-        A new parent for a frame (or a static/moving switch) starts its history anew.
+        A new parent for a frame, a static/moving switch or a jump back in time by more than
+        the cache starts its history anew.
         """
         parent, child = _name(parent), _name(child)
         if not parent or not child or parent == child:
@@ -125,7 +128,9 @@ class TransformBuffer:
             raise ValueError(f"transform {parent} -> {child}: non-finite values or a zero quaternion")
         with self._cond:
             history = self._frames.get(child)
-            if history is None or history.parent != parent or history.static != static:
+            jumped_back = (not static and history is not None and history.stamps
+                           and int(stamp_ns) < history.stamps[-1] - self.cache_ns)
+            if history is None or history.parent != parent or history.static != static or jumped_back:
                 history = self._frames[child] = _History(parent, static)
             if static:
                 history.stamps, history.translations, history.quaternions = [int(stamp_ns)], \

@@ -18,7 +18,6 @@ import random
 import subprocess
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -71,19 +70,6 @@ def client(node):
 
 def _ns(stamp) -> int:
     return int(stamp.sec) * 10**9 + int(stamp.nanosec)
-
-
-def test_settings_are_the_nodes():
-    """The offline mode builds the node's PredictSettings from the same parameter values."""
-    from o2o_afford_ros import params
-    from o2o_afford_ros.node import AffordanceBase
-
-    for overrides in ({}, {"num_seeds": 7, "top_k": 3, "min_score": 0.2, "yaw_samples": 4,
-                           "suggestion_min_distance": 0.1, "max_scene_points": 500,
-                           "normals_facing": "up", "sensor_position": [1.0, 2.0, 3.0]}):
-        values = params.defaults() | overrides
-        assert replay_offline.settings_from_values(values) == \
-            AffordanceBase.settings(SimpleNamespace(_values=values))
 
 
 def test_bag_replayed_through_the_node(client, node, recorded, weights, tmp_path):

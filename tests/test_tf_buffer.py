@@ -91,6 +91,18 @@ def test_history_is_bounded_and_bad_transforms_are_refused():
         buf.set_transform("a", "b", 0, [0, 0, 0], [0, 0, 0, 0])
 
 
+def test_a_jump_back_in_time_starts_the_history_anew():
+    """A bag replayed in a loop: its clock restarts 30 s back; the new samples must be kept."""
+    buf = TransformBuffer(cache_s=10.0)
+    for i in range(31):
+        _set(buf, "odom", "base_link", 100 * S + i * S, [i, 0, 0, 0, 0, 0])
+    for i in range(3):
+        _set(buf, "odom", "base_link", 100 * S + i * S, [i, 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(buf.lookup("odom", "base_link", 101 * S + S // 2)[:3, 3], [1.5, 0, 0])
+    with pytest.raises(TransformError, match="future"):
+        buf.lookup("odom", "base_link", 125 * S)        # the previous loop's samples are gone
+
+
 def test_wait_for_returns_once_the_transform_arrives_and_times_out_otherwise():
     buf = TransformBuffer()
     _set(buf, "odom", "base_link", 10 * S, [0, 0, 0, 0, 0, 0])
