@@ -3,6 +3,8 @@
     o2o datagen --task stacking --split test_cat --trials 3000 --workers 2 --seed 3 --points 1024 \\
         --object-points 256 --trials-per-scene 10 --out DIR --env-config '{"require_support": false}'
     python tools/stacking_support_survey.py DIR/stacking/test_cat [MORE SPLIT DIRS]
+    python tools/stacking_support_survey.py --report docs/results/records/eval/stacking.json.gz \
+        --manifests docs/results/records/data-eval/stacking
 
 Every scene of the split is rebuilt from its seed (scan meta ``scene_seed_in_shard``) with
 the default environment, the check on (``sim_datagen.envs.stacking``), and set beside what
@@ -11,6 +13,10 @@ succeed (at least two of them, half or more positive) holds free positives.  Pri
 counts of (free positives, the rule's verdict) and one line per rejected or free scene:
 scene and acting categories, the scene object's stacked height (m) and tilt (deg), the far
 trials' labels and the trials' failure reasons.
+
+``--report``: no simulation; the scenes of an ``o2o eval`` stacking report whose far trials
+(offset band ">= 10 cm") hold free positives by the same rule, and the positives they hold,
+per evaluation split (scenes told apart as in ``o2o_core.evaluation.reference_protocol``).
 """
 
 from __future__ import annotations
@@ -54,7 +60,7 @@ def survey(split_dir: str) -> list[dict]:
         built = env._build_timed(int(meta["scene_seed_in_shard"]), split, {})
         pose = meta["scene_pose"]
         up = float(np.clip(quat_wxyz_to_matrix(pose["q"])[2, 2], -1.0, 1.0))
-        rows.append({"free": bool(len(far) >= 2 and far.mean() >= 0.5), "verdict": built.reason if not built else "kept",
+        rows.append({"free": _free(far), "verdict": built.reason if not built else "kept",
                      "scene": meta["scene_category"], "acting": meta["acting_category"],
                      "z": round(pose["p"][2], 4), "tilt_deg": round(float(np.degrees(np.arccos(up))), 1),
                      "far_labels": far.tolist(),
@@ -62,10 +68,50 @@ def survey(split_dir: str) -> list[dict]:
     return rows
 
 
+def _free(far) -> bool:
+    return len(far) >= 2 and float(np.mean(far)) >= 0.5
+
+
+def report_free_scenes(report_path: str, manifests: str | None) -> list[str]:
+    """One line per evaluation split of a stacking report: scenes, those with free positives
+    and the positives they hold."""
+    from pathlib import Path
+
+    from o2o_core.evaluation.by_category import stack_offset_band
+    from o2o_core.evaluation.records import read_report
+    from o2o_core.evaluation.reference_protocol import trial_scenes, trials_per_scene_of
+
+    report = read_report(report_path)
+    far_band = stack_offset_band(FAR)
+    lines = []
+    for split, block in report["splits"].items():
+        per_scene = None
+        if manifests:
+            per_scene = trials_per_scene_of(json.loads((Path(manifests) / split / "manifest.json").read_text()))
+        scene_of = trial_scenes(report, split, per_scene)
+        per = report["runs"][0]["per_trial"][split]
+        label_of = dict(zip(per["trial"], per["label"]))
+        band_of = dict(zip(block["categories"]["trial"], block["categories"]["stack_offset"]))
+        trials: dict[int, list[int]] = collections.defaultdict(list)
+        for t, scene in scene_of.items():
+            trials[scene].append(t)
+        free = [ts for ts in trials.values() if _free([label_of[t] for t in ts if band_of[t] == far_band])]
+        lines.append(f"{split}: {len(trials)} scenes, {len(free)} with free positives, holding "
+                     f"{sum(label_of[t] for ts in free for t in ts)} of {sum(label_of.values())} positives")
+    return lines
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("splits", nargs="+", help="stacking split directories (shards + manifest)")
+    parser.add_argument("splits", nargs="*", help="stacking split directories (shards + manifest)")
+    parser.add_argument("--report", help="an o2o eval stacking report instead (no simulation)")
+    parser.add_argument("--manifests", help="with --report: the evaluation splits' <split>/manifest.json")
     args = parser.parse_args(argv)
+    if args.report:
+        print("\n".join(report_free_scenes(args.report, args.manifests)))
+        return 0
+    if not args.splits:
+        parser.error("give split directories or --report")
     rows = [row for split_dir in args.splits for row in survey(split_dir)]
     counts = collections.Counter((row["free"], row["verdict"]) for row in rows)
     print(f"{len(rows)} scenes; (free positives, verdict): "
