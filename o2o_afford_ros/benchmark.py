@@ -306,15 +306,10 @@ def run(weights: str = "", task: str = "placement", phases: list[Phase] | None =
 
 
 def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
+    """The CPU's model name (o2o_core.cpu_features)."""
+    from o2o_core.cpu_features import cpu_features
 
-    return platform.processor() or platform.machine()
+    return cpu_features().model or "unknown CPU"
 
 
 def _fmt(value, spec: str = ".0f") -> str:

@@ -24,7 +24,6 @@ import json
 import statistics
 import threading
 import time
-from pathlib import Path
 
 import torch
 
@@ -33,14 +32,10 @@ BACKENDS = ("torch", "open3d", "native")
 
 
 def cpu_model() -> str:
-    """The CPU's model name (``lscpu``'s "Model name"), or "" where /proc/cpuinfo lacks it."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return ""
+    """The CPU's model name (``lscpu``'s "Model name"; o2o_core.cpu_features), or ""."""
+    from o2o_core.cpu_features import cpu_features
+
+    return cpu_features().model
 
 
 def make_cloud(kind: str, n: int, seed: int = 0) -> torch.Tensor:
