@@ -20,6 +20,11 @@ def copy_header(header):
     return Header(stamp=header.stamp, frame_id=header.frame_id)
 
 
+def stamp_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def stamped_header(stamp, frame_id: str):
     """A new std_msgs/Header with ``stamp`` and ``frame_id``."""
     from std_msgs.msg import Header

@@ -299,7 +299,10 @@ class AffordanceBase:
         if values["input_to_gravity"] != old["input_to_gravity"]:
             self._to_gravity = geometry.transform_from_xyz_rpy(values["input_to_gravity"])
         if self._io and any(values[k] for k in TF_PARAMS):
-            self._start_tf()
+            try:
+                self._start_tf()
+            except NodeStartError as exc:  # clouds are then rejected with tf_unavailable
+                self._warn("tf_unavailable", str(exc))
         if values["scene_reliability"] != old["scene_reliability"] and self._scene_sub is not None:
             self.destroy_subscription(self._scene_sub)
             self._scene_sub = self._subscribe_scene()
@@ -347,10 +350,10 @@ class AffordanceBase:
 
     def _input_age_ms(self, stamp) -> float | None:
         """Now minus ``stamp`` on the node's clock, in ms; None for an unstamped (zero) cloud."""
-        stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-        if stamp_ns == 0:
+        nanoseconds = messages.stamp_ns(stamp)
+        if nanoseconds == 0:
             return None
-        return (self.get_clock().now().nanoseconds - stamp_ns) / 1e6
+        return (self.get_clock().now().nanoseconds - nanoseconds) / 1e6
 
     def _on_service(self, request, response):
         self._stats.count("service_calls")
@@ -399,7 +402,7 @@ class AffordanceBase:
         v = self._values
         scene_frame, gravity_frame = header.frame_id, v["gravity_frame"]
         out_frame = v["output_frame"] or scene_frame
-        stamp_ns = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+        stamp_ns = messages.stamp_ns(header.stamp)
         if gravity_frame:
             to_gravity = self._lookup(gravity_frame, scene_frame, stamp_ns, "scene cloud")
         else:

@@ -37,6 +37,7 @@ import numpy as np
 from o2o_afford_ros import bag as bagio
 from o2o_afford_ros import geometry, params
 from o2o_afford_ros.inputs import InputError, decode_object, decode_scene, orient_object
+from o2o_afford_ros.messages import stamp_ns
 from o2o_afford_ros.pipeline import predict_scene, settings_from_values
 
 
@@ -170,8 +171,7 @@ def _one_scene(msg, rec, i: int, obj, mesh_xyz, predictor, settings, to_gravity,
     except InputError as exc:
         return entry | {"status": exc.kind, "message": str(exc)}
     name = f"clouds/{i:06d}.npz"
-    _save_cloud(out / name, scene, outcome, int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
-                rec.time_ns)
+    _save_cloud(out / name, scene, outcome, stamp_ns(stamp), rec.time_ns)
     return entry | {"points": int(len(scene.xyz)), "inference_ms": round(outcome.inference_ms, 3),
                     "object_time_ns": None if obj is None else obj[1], "file": name,
                     "suggestions": [_suggestion_dict(s) for s in outcome.suggestions]}

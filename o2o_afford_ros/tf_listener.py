@@ -21,13 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from o2o_afford_ros.messages import stamp_ns
 from o2o_afford_ros.tf_buffer import TransformBuffer, TransformError, matrix
 
 BACKENDS = ("auto", "tf2_ros", "builtin")
-
-
-def _stamp_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def transform_stamped_matrix(msg) -> np.ndarray:
@@ -58,7 +55,7 @@ class TopicTransforms:
         for t in message.transforms:
             tr, q = t.transform.translation, t.transform.rotation
             try:
-                self.buffer.set_transform(t.header.frame_id, t.child_frame_id, _stamp_ns(t.header.stamp),
+                self.buffer.set_transform(t.header.frame_id, t.child_frame_id, stamp_ns(t.header.stamp),
                                           (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w), static=static)
             except ValueError:
                 self.rejected += 1
