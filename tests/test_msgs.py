@@ -97,8 +97,8 @@ def test_messages_and_service_have_the_agreed_fields():
         "suggestions": "sequence<o2o_afford_msgs/PoseSuggestion>",
         "inference_ms": "float", "model_id": "string"}
     assert PoseSuggestion.get_fields_and_field_types() == {
-        "pose": "geometry_msgs/Pose", "contact_point": "geometry_msgs/Point",
-        "score": "float", "point_index": "uint32"}
+        "pose": "geometry_msgs/Pose", "approach": "geometry_msgs/Vector3",
+        "contact_point": "geometry_msgs/Point", "score": "float", "point_index": "uint32"}
     assert PredictAffordance.Request.get_fields_and_field_types() == {
         "scene": "sensor_msgs/PointCloud2", "acting_object": "sensor_msgs/PointCloud2",
         "task": "string", "top_k": "uint32"}
