@@ -23,6 +23,10 @@
     min_score: 0.0
     # Minimum distance between suggested contact points, metres. [number in [0, 10]]
     suggestion_min_distance: 0.05
+    # Never suggest a start pose whose acting-object box (shrunk by start_clearance) already holds scan points: such a start collides.
+    start_collision_check: true
+    # Metres the start-collision check shrinks the object's box by on every side (keeps its support and scan noise out). [number in [0, 0.1]]
+    start_clearance: 0.005
     # Object yaws tried per seed (1 = as held). [integer in [1, 64]]
     yaw_samples: 1
     # Above this many valid points the scene is down-sampled by farthest-point sampling; every input point still gets a value. [integer in [64, 200000]]

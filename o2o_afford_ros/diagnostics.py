@@ -34,7 +34,8 @@ class NodeStats:
         self._inference_ms: deque[float] = deque(maxlen=window)
         self._input_age_ms: deque[float] = deque(maxlen=window)
         self.counts = dict(scene_received=0, object_received=0, processed=0, dropped=0,
-                           rejected=0, service_calls=0, service_failures=0, notes=0)
+                           rejected=0, service_calls=0, service_failures=0, notes=0,
+                           start_collisions=0)
         self.last_error = ""
         self._last_error_time = -1e9
         self.last_error_kind = ""
@@ -132,6 +133,7 @@ def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
         "scene_received": str(stats["scene_received"]), "object_received": str(stats["object_received"]),
         "processed": str(stats["processed"]), "dropped": str(stats["dropped"]),
         "rejected": str(stats["rejected"]), "service_calls": str(stats["service_calls"]),
+        "start_collisions": str(stats["start_collisions"]),
         "service_failures": str(stats["service_failures"]),
         "last_error": stats["last_error"], "last_error_kind": stats["last_error_kind"],
     }

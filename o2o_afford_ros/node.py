@@ -389,6 +389,7 @@ class AffordanceBase:
         with self._model_lock:
             outcome = predict_scene(predictor, scene, obj, self.settings(), frames.to_gravity,
                                     top_k=top_k, to_output=frames.to_output)
+        self._stats.count("start_collisions", outcome.start_collisions)
         xyz_out = scene.xyz_input if frames.output_is_input else \
             geometry.apply_transform(frames.to_output, scene.xyz)
         cloud = messages.affordance_cloud(frames.header, xyz_out, outcome.heat)

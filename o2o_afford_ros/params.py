@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from o2o_core.tasks import TASK_NAMES
+from o2o_core.tasks import START_CLEARANCE, TASK_NAMES
 
 #: The node's default name (parameter files may use it, or `/**`, as their top-level key).
 NODE_NAME = "affordance_node"
@@ -85,6 +85,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("min_score", 0.0, "Drop suggestions scoring below this.", float_range=(0.0, 1.0)),
     ParamSpec("suggestion_min_distance", 0.05, "Minimum distance between suggested contact "
               "points, metres.", float_range=(0.0, 10.0)),
+    ParamSpec("start_collision_check", True, "Never suggest a start pose whose acting-object box "
+              "(shrunk by start_clearance) already holds scan points: such a start collides."),
+    ParamSpec("start_clearance", START_CLEARANCE, "Metres the start-collision check shrinks the object's "
+              "box by on every side (keeps its support and scan noise out).", float_range=(0.0, 0.1)),
     ParamSpec("yaw_samples", 1, "Object yaws tried per seed (1 = as held).", int_range=(1, 64)),
     ParamSpec("max_scene_points", 10000, "Above this many valid points the scene is "
               "down-sampled by farthest-point sampling; every input point still gets a value.",

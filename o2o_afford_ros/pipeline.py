@@ -18,6 +18,7 @@ import numpy as np
 from o2o_afford_ros import geometry
 from o2o_afford_ros.inputs import SceneInput
 from o2o_core.inference.poses import PoseSuggestion
+from o2o_core.tasks import START_CLEARANCE
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,7 @@ class PredictSettings:
     min_score: float = 0.0
     min_distance: float = 0.05
     yaw_samples: int = 1
+    start_clearance: float | None = START_CLEARANCE  # None: suggestions are not checked for start collisions
     max_scene_points: int = 10000
     sensor_position: tuple[float, float, float] | None = (0.0, 0.0, 0.0)  # input frame; None: normals up
 
@@ -39,6 +41,8 @@ def settings_from_values(values: dict) -> PredictSettings:
     return PredictSettings(num_seeds=values["num_seeds"] or None, top_k=values["top_k"],
                            min_score=values["min_score"], min_distance=values["suggestion_min_distance"],
                            yaw_samples=values["yaw_samples"], max_scene_points=values["max_scene_points"],
+                           start_clearance=(values["start_clearance"] if values["start_collision_check"]
+                                            else None),
                            sensor_position=(tuple(values["sensor_position"])
                                             if values["normals_facing"] == "sensor" else None))
 
@@ -58,6 +62,7 @@ class Outcome:
     timings: named stage times in ms (downsample, predict, suggest, total).
     downsampled_to: points given to the network when down-sampled, else None.
     object_size: [3] the acting object's box size (m, gravity frame).
+    start_collisions: candidates skipped because their start pose intersects the scan.
     """
 
     heat: np.ndarray
@@ -66,6 +71,7 @@ class Outcome:
     timings: dict[str, float]
     downsampled_to: int | None = None
     object_size: np.ndarray | None = None
+    start_collisions: int = 0
 
 
 def predict_scene(predictor, scene: SceneInput, object_xyz: np.ndarray,
@@ -91,9 +97,11 @@ def predict_scene(predictor, scene: SceneInput, object_xyz: np.ndarray,
     timings["downsample"] = float(getattr(prediction, "timings", {}).get("downsample_ms", 0.0))
 
     t2 = time.perf_counter()
+    checks: dict = {}
     raw = predictor.suggest_poses(prediction, scene.xyz, object_xyz,
                                   top_k=int(top_k or settings.top_k),
-                                  min_distance=settings.min_distance, min_score=settings.min_score)
+                                  min_distance=settings.min_distance, min_score=settings.min_score,
+                                  start_clearance=settings.start_clearance, stats=checks)
     heat = np.asarray(prediction.heatmap, dtype=np.float32).reshape(-1)
     if heat.shape[0] != scene.xyz.shape[0]:
         raise RuntimeError(f"predictor returned {heat.shape[0]} values for {scene.xyz.shape[0]} points")
@@ -112,4 +120,5 @@ def predict_scene(predictor, scene: SceneInput, object_xyz: np.ndarray,
                    inference_ms=float(getattr(prediction, "inference_ms", timings["predict"]))
                    + timings["suggest"],
                    timings=timings, downsampled_to=getattr(prediction, "downsampled_to", None),
-                   object_size=geometry.box_size(object_xyz))
+                   object_size=geometry.box_size(object_xyz),
+                   start_collisions=int(checks.get("start_collisions", 0)))

@@ -40,6 +40,10 @@ UP_NORMAL_Z = 0.95
 FITTING_TOP_MARGIN = 0.05
 #: Ground estimate at inference: points within this height above the lowest points.
 GROUND_TOLERANCE = 0.01
+#: Default clearance (metres) of the suggestions' start-collision check: the acting object's
+#: start box is shrunk by it on every side before scan points inside it count
+#: (o2o_core.inference.poses.make_suggestions).
+START_CLEARANCE = 0.005
 
 
 @dataclass(frozen=True)

@@ -128,3 +128,38 @@ def test_suggestions_carry_the_tasks_approach_direction():
         out = make_suggestions(task, scene, obj, np.arange(5), np.linspace(0.9, 0.5, 5), np.zeros(5), top_k=3,
                                min_distance=0.0)
         assert len(out) == 3 and all(np.array_equal(s.approach, want) for s in out)
+
+
+def test_a_start_pose_that_intersects_the_scan_is_never_suggested():
+    """A table (z = 0) with a box standing on it: the best-scored candidate sits so close to
+    the box that the acting object, hovering above it, would start inside the box."""
+    rng = np.random.default_rng(1)
+    table = np.c_[rng.uniform(-0.5, 0.5, (4000, 2)), np.zeros(4000)]
+    box = np.c_[rng.uniform(0.10, 0.20, (600, 2)), rng.uniform(0.0, 0.15, 600)]   # 10 x 10 x 15 cm
+    scene = np.r_[table, box, [[0.08, 0.15, 0.0], [-0.3, -0.3, 0.0]]]
+    near, free = len(scene) - 2, len(scene) - 1       # 2 cm beside the box / open table
+    obj = np.c_[rng.uniform(-0.05, 0.05, (300, 2)), rng.uniform(-0.04, 0.04, 300)]  # 10 x 10 x 8 cm
+    stats = {}
+    out = make_suggestions("placement", scene, obj, np.array([near, free]), np.array([0.9, 0.5]),
+                           np.zeros(2), top_k=2, min_distance=0.0, stats=stats)
+    assert [s.point_index for s in out] == [free] and stats["start_collisions"] == 1
+    # with the check off, the colliding one comes first; the table under the object never counts
+    unchecked = make_suggestions("placement", scene, obj, np.array([near, free]), np.array([0.9, 0.5]),
+                                 np.zeros(2), top_k=2, min_distance=0.0, start_clearance=None)
+    assert [s.point_index for s in unchecked] == [near, free]
+    # stacking starts *on* the ground: the ground points at its bottom face do not count
+    ground_stats = {}
+    on_ground = make_suggestions("stacking", scene, obj, np.array([free]), np.array([0.5]), np.zeros(1),
+                                 top_k=1, stats=ground_stats)
+    assert len(on_ground) == 1 and ground_stats["start_collisions"] == 0
+    # turning the object by the suggested yaw changes its box: a long object turned along
+    # the gap between two walls fits, across it does not
+    walls = np.r_[np.c_[rng.uniform(-0.3, 0.3, 500), np.full(500, -0.06), rng.uniform(0, 0.2, 500)],
+                  np.c_[rng.uniform(-0.3, 0.3, 500), np.full(500, 0.06), rng.uniform(0, 0.2, 500)],
+                  [[0.0, 0.0, 0.0]]]
+    long_obj = np.c_[rng.uniform(-0.15, 0.15, 300), rng.uniform(-0.03, 0.03, 300), rng.uniform(-0.03, 0.03, 300)]
+    along = make_suggestions("placement", walls, long_obj, np.array([len(walls) - 1]), np.array([0.9]),
+                             np.array([0.0]), top_k=1)
+    across = make_suggestions("placement", walls, long_obj, np.array([len(walls) - 1]), np.array([0.9]),
+                              np.array([np.pi / 2]), top_k=1)
+    assert len(along) == 1 and across == []

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from o2o_core.boxes import box_center_and_size
-from o2o_core.tasks import get_task
+from o2o_core.tasks import START_CLEARANCE, get_task
 
 
 @dataclass(frozen=True)
@@ -41,16 +41,18 @@ class PoseSuggestion:
 
 
 def non_max_suppression(points: np.ndarray, scores: np.ndarray, top_k: int,
-                        min_distance: float, min_score: float = 0.0) -> np.ndarray:
+                        min_distance: float, min_score: float = 0.0, accept=None) -> np.ndarray:
     """Greedy NMS: indices (into ``points``) of at most ``top_k`` picks, best first.
 
     Candidates are visited by descending score (ties: lower index first); one is kept
-    when its score is >= ``min_score`` and it lies at least ``min_distance`` (Euclidean,
-    metres) from every pick so far.
+    when its score is >= ``min_score``, it lies at least ``min_distance`` (Euclidean,
+    metres) from every pick so far, and ``accept(i)`` (when given) is true.  A candidate
+    that ``accept`` refuses suppresses nothing.
 
     Args:
         points: [k, 3] candidate positions.
         scores: [k] their scores.
+        accept: optional ``callable(i) -> bool``, asked only for candidates that would be picked.
     """
     points = np.asarray(points, dtype=np.float64)
     scores = np.asarray(scores, dtype=np.float64)
@@ -67,24 +69,54 @@ def non_max_suppression(points: np.ndarray, scores: np.ndarray, top_k: int,
             break
         if picked and np.min(np.linalg.norm(points[picked] - points[i], axis=1)) < min_distance:
             continue
+        if accept is not None and not accept(int(i)):
+            continue
         picked.append(int(i))
     return np.asarray(picked, dtype=np.int64)
 
 
+def _turned(object_xyz: np.ndarray, yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.asarray(object_xyz, dtype=np.float64) @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def start_position(task: str, contact_point: np.ndarray, object_xyz: np.ndarray, yaw: float) -> np.ndarray:
     """Acting object's box centre p + r_T(O_yaw) [3] for the cloud turned by ``yaw``."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    obj = np.asarray(object_xyz, dtype=np.float64)
-    turned = obj @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-    _, size = box_center_and_size(turned)
+    _, size = box_center_and_size(_turned(object_xyz, yaw))
     return get_task(task).start_center(np.asarray(contact_point, dtype=np.float64), size)
+
+
+def start_box(task: str, contact_point: np.ndarray, object_xyz: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lo [3], hi [3]): the axis-aligned box of the acting object turned by ``yaw`` at its
+    start pose (cambase; the turn is about z, so this is the turned cloud's own box)."""
+    _, size = box_center_and_size(_turned(object_xyz, yaw))
+    centre = start_position(task, contact_point, object_xyz, yaw)
+    return centre - size / 2, centre + size / 2
+
+
+def points_in_start_box(scene_xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray, clearance: float) -> int:
+    """How many of ``scene_xyz`` [n, 3] lie inside the box [lo, hi] shrunk by ``clearance``
+    (metres) on every side: scan points the acting object would already intersect."""
+    inner_lo, inner_hi = np.asarray(lo) + clearance, np.asarray(hi) - clearance
+    if np.any(inner_lo >= inner_hi):
+        return 0
+    inside = np.all((scene_xyz > inner_lo) & (scene_xyz < inner_hi), axis=1)
+    return int(np.count_nonzero(inside))
 
 
 def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
                      candidate_index: np.ndarray, candidate_score: np.ndarray,
                      candidate_yaw: np.ndarray, top_k: int = 5, min_distance: float = 0.05,
-                     min_score: float = 0.0) -> list[PoseSuggestion]:
+                     min_score: float = 0.0, start_clearance: float | None = START_CLEARANCE,
+                     stats: dict | None = None) -> list[PoseSuggestion]:
     """Pose suggestions from scored candidate points (the seeds), best first.
+
+    A candidate whose start pose already intersects the scan is never suggested: with
+    ``start_clearance`` (metres; None turns the check off) a candidate is skipped when any
+    scan point lies inside the acting object's box at its start pose (:func:`start_box`)
+    shrunk by that clearance on every side (the shrink keeps the support the object starts
+    on, e.g. the ground under a stacking start, and scan noise out).  It is checked only for
+    candidates that would otherwise be picked, so it costs a few box tests per suggestion.
 
     Args:
         scene_xyz: [n, 3] scene cloud (cambase).
@@ -92,13 +124,28 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
         candidate_index: [k] indices into the scene of the candidates (applicable ones only).
         candidate_score: [k] probabilities (best yaw).
         candidate_yaw: [k] the yaw (radians) that gave each score.
+        stats: when given, ``stats["start_collisions"]`` is set to the number of candidates
+            skipped by the check.
     """
     from o2o_core.rotations import yaw_to_quat_xyzw
 
     scene_xyz = np.asarray(scene_xyz)
     candidate_index = np.asarray(candidate_index, dtype=np.int64)
+    skipped = 0
+
+    def free(j: int) -> bool:
+        nonlocal skipped
+        lo, hi = start_box(task, scene_xyz[candidate_index[j]].astype(np.float64), object_xyz,
+                           float(candidate_yaw[j]))
+        if points_in_start_box(scene_xyz, lo, hi, float(start_clearance)):
+            skipped += 1
+            return False
+        return True
+
     picks = non_max_suppression(scene_xyz[candidate_index], candidate_score, top_k,
-                                min_distance, min_score)
+                                min_distance, min_score, accept=None if start_clearance is None else free)
+    if stats is not None:
+        stats["start_collisions"] = skipped
     approach = np.asarray(get_task(task).approach, dtype=np.float64)
     out = []
     for j in picks:

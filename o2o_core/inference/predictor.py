@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from o2o_core.inference.inputs import as_cloud, as_normals, positive_int
+from o2o_core.tasks import START_CLEARANCE
 
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
@@ -294,8 +295,12 @@ class Predictor:
         return res
 
     def suggest_poses(self, res: Prediction, scene_xyz, object_xyz, top_k: int = 5,
-                      min_distance: float = 0.05, min_score: float = 0.0):
-        """Best start poses from ``res`` (applicable seeds only, NMS by ``min_distance`` metres).
+                      min_distance: float = 0.05, min_score: float = 0.0,
+                      start_clearance: float | None = START_CLEARANCE, stats: dict | None = None):
+        """Best start poses from ``res`` (applicable seeds only, NMS by ``min_distance`` metres),
+        never one whose start pose already intersects the scan (``start_clearance`` metres,
+        None: no check; ``stats["start_collisions"]``: how many were skipped;
+        :func:`~o2o_core.inference.poses.make_suggestions`).
 
         Returns a list of :class:`~o2o_core.inference.poses.PoseSuggestion`, best first.
         """
@@ -308,7 +313,9 @@ class Predictor:
         keep = res.applicable[res.seed_index]
         return make_suggestions(self.task, scene, obj, res.seed_index[keep], res.best_scores[keep],
                                 res.best_yaw[keep], top_k=positive_int("top_k", top_k, 0),
-                                min_distance=float(min_distance), min_score=float(min_score))
+                                min_distance=float(min_distance), min_score=float(min_score),
+                                start_clearance=None if start_clearance is None else float(start_clearance),
+                                stats=stats)
 
 
 def _density_subset(xyz: torch.Tensor, size: int) -> torch.Tensor | None:
