@@ -197,8 +197,15 @@ def _bad_inputs(client):
 def test_05_bad_inputs_warn_and_the_node_keeps_answering(client, node):
     good_xyz, _ = table_scene(np.random.default_rng(5))
     for name, msg, text, processed in _bad_inputs(client):
-        stamp = client.publish_scene(msg)
-        assert wait_log(client, node[1], text), f"{name}: no warning containing {text!r}"
+        # a new warning of this input's kind, not one an earlier input logged (a best-effort
+        # cloud can be lost: it is sent again)
+        seen = node[1].read_text().count(text)
+        for _ in range(3):
+            stamp = client.publish_scene(msg)
+            if client.spin_until(lambda t=text, n=seen: node[1].read_text().count(t) > n, 10.0, step=0.05):
+                break
+        else:
+            pytest.fail(f"{name}: no new warning containing {text!r}")
         if processed:
             got = client.wait_result(stamp, 60.0)
             assert got is not None, f"{name}: the valid rest was not processed"
