@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from metric_cases import FIXED
 
 from o2o_core.evaluation.report import data_table, markdown_table, ours_beats_baselines
 from o2o_core.metrics import average_precision, binary_metrics, confusion, f_score
@@ -31,16 +32,6 @@ def reference_f1(scores, labels, threshold=0.5):
         fp += predicted and y == 0
         fn += (not predicted) and y == 1
     return 0.0 if tp == 0 else 2 * tp / (2 * tp + fp + fn)
-
-
-FIXED = [
-    # (scores, labels): small hand-made cases, ties included
-    ([0.1, 0.4, 0.35, 0.8], [0, 0, 1, 1]),
-    ([0.9, 0.9, 0.9, 0.1], [1, 0, 1, 0]),
-    ([0.5, 0.5, 0.2, 0.7, 0.51], [1, 0, 1, 0, 1]),
-    ([0.3] * 6, [1, 0, 0, 1, 0, 0]),
-    ([0.99, 0.01], [0, 1]),
-]
 
 
 @pytest.mark.parametrize("scores,labels", FIXED)

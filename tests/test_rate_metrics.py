@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from metric_cases import FIXED
 
 from o2o_core.evaluation.summary import bootstrap_ap_difference, bootstrap_difference, resample
 from o2o_core.metrics import (
@@ -41,15 +42,6 @@ def reference_rate_matched_ap(scores, labels, pi_ref):
         fpr = sum(1 for s, y in zip(scores, labels) if y == 0 and s >= s_i) / neg
         precisions.append(pi_ref * tpr / (pi_ref * tpr + (1 - pi_ref) * fpr))
     return sum(precisions) / len(precisions)
-
-
-FIXED = [
-    ([0.1, 0.4, 0.35, 0.8], [0, 0, 1, 1]),
-    ([0.9, 0.9, 0.9, 0.1], [1, 0, 1, 0]),
-    ([0.5, 0.5, 0.2, 0.7, 0.51], [1, 0, 1, 0, 1]),
-    ([0.3] * 6, [1, 0, 0, 1, 0, 0]),
-    ([0.99, 0.01], [0, 1]),
-]
 
 
 def test_auc_closed_forms():
