@@ -5,7 +5,7 @@ is the z-up frame the network expects, an alias of cambase (docs/architecture.md
 ``input_to_gravity`` parameter (x y z roll pitch yaw, metres/radians) is the pose of the
 input frame in the gravity frame: ``p_gravity = R @ p_input + t``.  The identity (all
 zeros) means the input is already z-up.  Quaternions are (x, y, z, w), as in ROS
-(conversions: :mod:`o2o_core.rotations`).
+(conversions: :mod:`o2o_core.geometry.rotations`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from o2o_core.frames import rpy_to_matrix, transform_from_xyz_rpy  # noqa: F401  (re-exported)
-from o2o_core.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix
+from o2o_core.geometry.frames import rpy_to_matrix, transform_from_xyz_rpy  # noqa: F401  (re-exported)
+from o2o_core.geometry.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix
 
 
 def is_identity(transform: np.ndarray) -> bool:

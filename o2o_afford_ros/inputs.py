@@ -14,7 +14,7 @@ import numpy as np
 
 from o2o_afford_ros import geometry
 from o2o_afford_ros.pointcloud2 import CloudFormatError, read_points_numpy, read_xyz
-from o2o_core.boxes import box_centred
+from o2o_core.geometry.boxes import box_centred
 
 #: Fewest valid points a scene cloud / object cloud must have.
 MIN_SCENE_POINTS = 16

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from o2o_afford_ros.geometry import invert
-from o2o_core.rotations import quat_xyzw_to_matrix
+from o2o_core.geometry.rotations import quat_xyzw_to_matrix
 
 #: Seconds of history kept per moving frame (tf2's default cache time).
 DEFAULT_CACHE_S = 10.0

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from o2o_core.boxes import box_center_and_size
+from o2o_core.geometry.boxes import box_center_and_size
 
 #: A scan point is "up-facing" when its unit normal's z component exceeds this.
 UP_NORMAL_Z = 0.95

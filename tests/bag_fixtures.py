@@ -89,7 +89,7 @@ class RecordedBag:
 
 def to_camera(xyz_base: np.ndarray) -> np.ndarray:
     """Points [n, 3] in base_link -> the same points in the camera frame (f32)."""
-    from o2o_core.frames import transform_from_xyz_rpy
+    from o2o_core.geometry.frames import transform_from_xyz_rpy
 
     t = transform_from_xyz_rpy(CAMERA_XYZ_RPY)
     return ((xyz_base.astype(np.float64) - t[:3, 3]) @ t[:3, :3]).astype(np.float32)

@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from o2o_core.boxes import box_center_and_size, box_centred
+from o2o_core.geometry.boxes import box_center_and_size, box_centred
 
 
 def test_box_of_a_cloud_is_the_midpoint_of_its_extremes_not_its_mean():

@@ -4,7 +4,7 @@ import numpy as np
 
 from o2o_core.cli import main
 from o2o_core.data import ShardWriter, TrialDataset, shard_name
-from o2o_core.rotations import quat_wxyz_to_matrix
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix
 from sim_datagen.commands.show_trial import acting_clouds
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from o2o_core.boxes import box_center_and_size
-from o2o_core.rotations import quat_wxyz_to_matrix, yaw_of_quat_wxyz, yaw_to_quat_wxyz
+from o2o_core.geometry.boxes import box_center_and_size
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix, yaw_of_quat_wxyz, yaw_to_quat_wxyz
 from o2o_core.tasks import get_task
 from sim_datagen.envs import TASK_ENVS, make_env
 from sim_datagen.envs.acting import acting_cloud, cambase_box, start_root_pose

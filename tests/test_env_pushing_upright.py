@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import sapien
 
-from o2o_core.rotations import quat_wxyz_to_matrix
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix
 from sim_datagen.envs import SceneInstance, make_env
 from sim_datagen.envs.checks import rigid_component, tilt_cos
 from sim_datagen.envs.pushing import _entity_collision_vertices

@@ -11,7 +11,7 @@ also built with the rule switched off, where it stands, so the rejections are th
 import numpy as np
 import pytest
 
-from o2o_core.rotations import quat_wxyz_to_matrix
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix
 from sim_datagen.envs import SceneInstance, make_env
 from sim_datagen.envs.acting import collision_vertices
 

@@ -118,7 +118,7 @@ def test_the_suggested_yaw_decides_the_outcome_at_a_table_edge(lib, edge_table):
     assert wrong_sign.label is False
 
     # the trial's cloud is the held cloud turned by the suggested yaw (cambase, about +z)
-    from o2o_core.boxes import box_centred
+    from o2o_core.geometry.boxes import box_centred
     from o2o_core.inference.yaw import rotate_about_z
 
     mug = lib.get("mug", 0)

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 import torch
 
+from o2o_core.geometry.rotations import yaw_to_quat_xyzw
 from o2o_core.inference.folding import fold_shared_mlp
 from o2o_core.inference.normals import estimate_normals
 from o2o_core.inference.poses import make_suggestions, non_max_suppression, start_position
 from o2o_core.inference.three_nn import three_nn_brute, three_nn_kdtree
 from o2o_core.inference.yaw import yaw_grid
-from o2o_core.rotations import yaw_to_quat_xyzw
 from o2o_core.tasks import get_task
 
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from o2o_core.frames import transform_from_xyz_rpy
+from o2o_core.geometry.frames import transform_from_xyz_rpy
+from o2o_core.geometry.surface import SurfaceSampler
 from o2o_core.io.mesh import MeshSurface, mesh_cloud, read_mesh_triangles
-from o2o_core.surface import SurfaceSampler
 
 
 def test_samples_follow_the_area_and_lie_on_the_triangles():

@@ -22,7 +22,7 @@ from o2o_afford_ros import geometry, params
 from o2o_afford_ros.inputs import InputError, decode_object, decode_scene
 from o2o_afford_ros.latest import LatestSlot
 from o2o_afford_ros.pipeline import PredictSettings, predict_scene
-from o2o_core.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix, yaw_to_quat_xyzw
+from o2o_core.geometry.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix, yaw_to_quat_xyzw
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -27,7 +27,7 @@ pytest.importorskip("tf2_msgs.msg")
 from node_process import node_client, node_command, node_process, seeded_checkpoint
 
 from o2o_afford_ros.geometry import apply_transform, invert, rotate, transform_from_xyz_rpy
-from o2o_core.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix
+from o2o_core.geometry.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix
 
 DOMAIN = random.Random(os.getpid() + 11).randint(201, 230)
 NAMESPACE = f"/t_tf_{os.getpid()}"

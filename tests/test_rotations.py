@@ -1,10 +1,10 @@
-"""o2o_core.rotations: both quaternion orders, matrices, yaws; agreement with scipy."""
+"""o2o_core.geometry.rotations: both quaternion orders, matrices, yaws; agreement with scipy."""
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from o2o_core import rotations as rot
+from o2o_core.geometry import rotations as rot
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ import pytest
 
 from o2o_afford_ros.geometry import invert, transform_from_xyz_rpy
 from o2o_afford_ros.tf_buffer import TransformBuffer, TransformError
-from o2o_core.rotations import matrix_to_quat_xyzw
+from o2o_core.geometry.rotations import matrix_to_quat_xyzw
 
 S = 1_000_000_000  # ns per second
 

@@ -40,7 +40,7 @@ def _median_ms(fn, repeats: int) -> float:
 def knn_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
     """Scalar vs vector native 3-NN of every kernel point (centred frame); {} without the C kernels."""
     from o2o_core import native
-    from o2o_core.boxes import box_center_and_size
+    from o2o_core.geometry.boxes import box_center_and_size
     from o2o_core.inference.kernel_knn import KernelNN, group_points, vector_lanes
     from o2o_core.ops import farthest_point_sample
     from o2o_core.tasks import get_task

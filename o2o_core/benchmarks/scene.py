@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from o2o_core.boxes import box_centred
+from o2o_core.geometry.boxes import box_centred
 
 #: Camera intrinsics of the scan (``sim_datagen.camera`` defaults).
 IMAGE_SIZE = 448

@@ -127,7 +127,7 @@ def _start_box(pose, object_xyz):
     import numpy as np
     import torch
 
-    from o2o_core.boxes import box_center_and_size
+    from o2o_core.geometry.boxes import box_center_and_size
     from o2o_core.inference.yaw import rotate_about_z
 
     turned = rotate_about_z(torch.as_tensor(np.asarray(object_xyz, np.float32)),

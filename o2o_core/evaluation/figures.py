@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from o2o_core.boxes import box_center_and_size
+from o2o_core.geometry.boxes import box_center_and_size
 from o2o_core.tasks import place_object
 
 

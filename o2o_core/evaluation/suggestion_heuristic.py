@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from o2o_core.boxes import box_center_and_size
+from o2o_core.geometry.boxes import box_center_and_size
 from o2o_core.inference.poses import non_max_suppression
 from o2o_core.tasks import get_task
 

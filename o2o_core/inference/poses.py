@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from o2o_core.boxes import box_center_and_size
+from o2o_core.geometry.boxes import box_center_and_size
 from o2o_core.tasks import START_CLEARANCE, get_task
 
 
@@ -127,7 +127,7 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
         stats: when given, ``stats["start_collisions"]`` is set to the number of candidates
             skipped by the check.
     """
-    from o2o_core.rotations import yaw_to_quat_xyzw
+    from o2o_core.geometry.rotations import yaw_to_quat_xyzw
 
     scene_xyz = np.asarray(scene_xyz)
     candidate_index = np.asarray(candidate_index, dtype=np.int64)

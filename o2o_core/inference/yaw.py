@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from o2o_core.boxes import box_center_and_size
+from o2o_core.geometry.boxes import box_center_and_size
 
 
 def yaw_grid(samples: int) -> np.ndarray:

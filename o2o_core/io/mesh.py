@@ -3,12 +3,12 @@
 A robot usually knows what it holds as a CAD mesh.  :class:`MeshSurface` reads a mesh file
 with trimesh (``.obj .stl .ply .glb .gltf .off``; a multi-part scene is merged with its
 node transforms applied), poses it, and samples its surface area-weighted
-(``o2o_core.surface``) with a seeded generator, so a mesh always gives the same cloud.
+(``o2o_core.geometry.surface``) with a seeded generator, so a mesh always gives the same cloud.
 
 Pose convention (the node's ``object_mesh_scale`` / ``object_mesh_frame``, ``o2o predict
 --object-scale / --object-frame``): a vertex v of the file becomes ``R (s v) + t`` with
 s the scale (e.g. 0.001 for a mesh in millimetres) and (t, R) = x y z roll pitch yaw
-(``o2o_core.frames``), the mesh's pose in the *object frame*: the frame an acting-object
+(``o2o_core.geometry.frames``), the mesh's pose in the *object frame*: the frame an acting-object
 cloud would be given in (held as it will be used; the same orientation convention as the
 scene).  The translation does not change the prediction (object clouds are centred).
 """
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from o2o_core.frames import transform_from_xyz_rpy
-from o2o_core.surface import SurfaceSampler
+from o2o_core.geometry.frames import transform_from_xyz_rpy
+from o2o_core.geometry.surface import SurfaceSampler
 
 #: File endings trimesh reads here without extra packages.
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
@@ -66,7 +66,7 @@ class MeshSurface:
 
     Attributes:
         key: (resolved path, file mtime, scale, frame) - equal keys give equal clouds.
-        sampler: the :class:`~o2o_core.surface.SurfaceSampler` of the posed triangles.
+        sampler: the :class:`~o2o_core.geometry.surface.SurfaceSampler` of the posed triangles.
 
     Raises FileNotFoundError / ValueError (see :func:`read_mesh_triangles`; also a scale
     that is not a positive finite number, a frame that is not 6 finite numbers, or a mesh

@@ -34,7 +34,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from ..boxes import box_center_and_size, box_centred
+from ..geometry.boxes import box_center_and_size, box_centred
 from ..methods import METHODS
 from ..ops import farthest_point_sample, gather_points, idw_weights, interpolate_features
 from ..tasks import get_task

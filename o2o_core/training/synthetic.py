@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o2o_core.boxes import box_centred
+from o2o_core.geometry.boxes import box_centred
 from o2o_core.tasks import task_masks
 
 

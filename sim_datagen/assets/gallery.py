@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from o2o_core.boxes import box_center_and_size
+from o2o_core.geometry.boxes import box_center_and_size
 
 ROLE_COLORS = {"body": (0.72, 0.62, 0.50), "drawer": (0.35, 0.55, 0.80), "door": (0.45, 0.72, 0.45),
                "shelf": (0.85, 0.75, 0.30), "item": (0.80, 0.45, 0.40)}

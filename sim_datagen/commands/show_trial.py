@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from o2o_core.rotations import quat_wxyz_to_matrix
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix
 
 
 def register(subparsers) -> None:

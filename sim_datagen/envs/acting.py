@@ -13,9 +13,9 @@ from collections import OrderedDict
 
 import numpy as np
 
-from o2o_core.boxes import box_center_and_size, box_centred
-from o2o_core.rotations import quat_wxyz_to_matrix, yaw_to_quat_wxyz
-from o2o_core.surface import SurfaceSampler
+from o2o_core.geometry.boxes import box_center_and_size, box_centred
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix, yaw_to_quat_wxyz
+from o2o_core.geometry.surface import SurfaceSampler
 
 
 def _rotation(orientation) -> np.ndarray:
@@ -67,7 +67,7 @@ def acting_cloud(asset, orientation, scale: float, cambase2world: np.ndarray, co
     """[count, 3] float32 surface samples of the collision geometry, cambase, box-centred.
 
     Area-weighted uniform samples over the collision parts' triangles (drawn with ``rng``,
-    o2o_core.surface); orientation (yaw or quaternion) and scale are applied, so the cloud
+    o2o_core.geometry.surface); orientation (yaw or quaternion) and scale are applied, so the cloud
     looks as the object is held relative to the camera.
     """
     if count <= 0:

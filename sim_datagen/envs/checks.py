@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from o2o_core.rotations import quat_wxyz_to_matrix
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix
 
 
 def rotation_angle_deg(q0, q1) -> float:

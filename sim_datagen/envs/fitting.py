@@ -32,7 +32,7 @@ from collections import deque
 
 import numpy as np
 
-from o2o_core.rotations import quat_wxyz_to_matrix
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix
 from o2o_core.tasks import task_masks
 
 from .acting import collision_vertices, pose_dict, spawn_item, start_root_pose

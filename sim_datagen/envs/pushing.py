@@ -37,7 +37,7 @@ import time
 
 import numpy as np
 
-from o2o_core.rotations import quat_wxyz_to_matrix, yaw_to_quat_wxyz
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix, yaw_to_quat_wxyz
 
 from .acting import pose_dict, spawn_item, start_root_pose
 from .base import LABEL_ITEM, Discard, SceneInstance, TaskEnv

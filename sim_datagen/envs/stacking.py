@@ -56,7 +56,7 @@ import time
 import numpy as np
 import trimesh
 
-from o2o_core.rotations import quat_wxyz_to_matrix, yaw_of_quat_wxyz, yaw_to_quat_wxyz
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix, yaw_of_quat_wxyz, yaw_to_quat_wxyz
 from o2o_core.tasks import get_task
 
 from .acting import cambase_box, pose_dict, spawn_item, start_root_pose

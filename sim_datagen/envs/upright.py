@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from o2o_core.rotations import quat_wxyz_to_matrix
+from o2o_core.geometry.rotations import quat_wxyz_to_matrix
 
 from .checks import rigid_component
 
