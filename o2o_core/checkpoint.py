@@ -7,7 +7,10 @@
 The JSON holds ``format`` (= :data:`FORMAT`), ``format_version``, the model ``config``
 (method, preset sizes, task, model_version), ``weights_file``, ``weights_sha256`` (of the
 .safetensors file's bytes), ``num_parameters``, ``torch_version``, ``created_utc``,
-``data_digest`` (from ``extra``, or None) and ``extra`` (JSON-able, caller's).  The model
+``data_digest`` (from ``extra``, or None), ``weights`` (from ``extra`` where it says which
+weights the file holds: ``ema``, the moving average of a training run's weights, or
+``last``, its last weights; absent in checkpoints written before, which hold the last) and
+``extra`` (JSON-able, caller's).  The model
 config is also written into the safetensors header metadata, so a weights file that was
 paired with the wrong JSON is detected.  That metadata is written in sorted order
 (:func:`canonical_safetensors`), so the same tensors give the same bytes and sha256 in
@@ -114,6 +117,8 @@ def save_checkpoint(path_stem, model: torch.nn.Module, extra: dict | None = None
         "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "data_digest": extra_json.get("data_digest"), "extra": extra_json,
     }
+    if "weights" in extra_json:
+        meta["weights"] = extra_json["weights"]
     meta_path.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
     # safetensors creates its file 0600 whatever the umask; give the weights the sidecar's
     # mode (the umask's), so that shipped or shared weights are readable like the JSON

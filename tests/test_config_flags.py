@@ -141,10 +141,17 @@ def test_train_choices_are_the_models_methods():
 def test_train_flags_set_the_fields_they_name():
     cfg = train.build_config(train_args([
         "--task", "pushing", *REQUIRED, "--method", "b-bbox", "--workers", "3", "--no-mirror", "--yaw-range", "30",
-        "--no-augmented-negatives", "--no-category-balance", "--batch-size", "16", "--queries", "4"]))
+        "--no-augmented-negatives", "--sampler", "category-balanced", "--batch-size", "16", "--queries", "4",
+        "--lr-schedule", "step", "--lr-min", "2e-5", "--lr-warmup", "10", "--lr-horizon", "900",
+        "--ema-decay", "0", "--bn-recompute", "8"]))
     assert (cfg.method, cfg.num_workers, cfg.batch_size, cfg.queries) == ("b-bbox", 3, 16, 4)
     assert cfg.augment == AugmentConfig(yaw_range_deg=30.0, mirror_y=False, scale_jitter=0.05)
-    assert cfg.augmented_negatives is False and cfg.category_balanced is False
+    assert cfg.augmented_negatives is False and cfg.sampler == "category-balanced"
+    assert (cfg.lr_schedule, cfg.lr_min, cfg.lr_warmup, cfg.lr_horizon) == ("step", 2e-5, 10, 900)
+    assert (cfg.ema_decay, cfg.bn_recompute, cfg.weights_kind) == (0.0, 8, "last")
+    default = train.build_config(train_args(["--task", "pushing", *REQUIRED]))
+    assert (default.sampler, default.lr_schedule, default.lr_min, default.ema_decay, default.bn_recompute) == \
+        ("natural", "cosine", 1e-5, 0.999, 0)
 
 
 def test_train_config_file_then_command_line(tmp_path):
@@ -158,6 +165,11 @@ def test_train_config_file_then_command_line(tmp_path):
     assert (both.steps, both.augment.yaw_range_deg, both.queries) == (1000, 180.0, 4)
     # what the run records (checkpoint.json's train_config) is this effective config
     assert TrainConfig.from_dict(both.to_dict()) == both
+    recipe = write(tmp_path, "sampler: category-balanced\nlr-schedule: step\nema-decay: 0\nbn-recompute: 4\n"
+                             "lr-min: 1e-6\nlr-warmup: 5\nlr-horizon: 3000\n")
+    old = train.build_config(train_args(["--task", "fitting", *REQUIRED, "--config", recipe]))
+    assert (old.sampler, old.lr_schedule, old.ema_decay, old.bn_recompute) == ("category-balanced", "step", 0.0, 4)
+    assert (old.lr_min, old.lr_warmup, old.lr_horizon) == (1e-6, 5, 3000)
 
 
 def test_train_config_file_errors(tmp_path):

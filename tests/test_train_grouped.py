@@ -40,7 +40,8 @@ def _label(labels, draw):
 
 def test_grouped_batches_are_balanced_one_scan_per_group_and_deterministic():
     labels, cats, scans = _trials()
-    sampler = GroupedBatchSampler(labels, cats, scans, groups=4, queries=6, steps=30, seed=3)
+    sampler = GroupedBatchSampler(labels, cats, scans, groups=4, queries=6, steps=30, seed=3,
+                                  pool_weights="category-balanced")
     mixed = pure = 0
     for step, batch in enumerate(sampler):
         assert len(batch) == 4 and all(len(g.draws) == 6 for g in batch)
@@ -54,24 +55,30 @@ def test_grouped_batches_are_balanced_one_scan_per_group_and_deterministic():
             assert counts in ([3, 3], [6, 0])
         assert batch == sampler.batch(step)
     assert mixed and pure                 # scans 22/23 force pure pairs now and then
-    again = GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3)
+    old = dict(pool_weights="category-balanced")
+    again = GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3, **old)
     assert again.batch(11) == sampler.batch(11) and sampler.batch(11) != sampler.batch(12)
-    assert GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=4).batch(11) != sampler.batch(11)
-    resumed = list(GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3, start_step=20))
+    assert GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=4, **old).batch(11) != sampler.batch(11)
+    resumed = list(GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3, start_step=20, **old))
     assert resumed == list(sampler)[20:]
-    shares = [list(GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3, rank=r, world_size=2))
+    shares = [list(GroupedBatchSampler(labels, cats, scans, 4, 6, 30, seed=3, rank=r, world_size=2, **old))
               for r in range(2)]
     for step in range(30):
         assert shares[0][step] + shares[1][step] == sampler.batch(step)
         assert all(sum(_label(labels, d) for g in share[step] for d in g.draws) == 6 for share in shares)
+    natural = GroupedBatchSampler(labels, cats, scans, groups=4, queries=6, steps=30, seed=3)
+    for batch in natural:                 # natural pairs are pure: Q positives, then Q negatives
+        assert [sum(_label(labels, d) for d in g.draws) for g in batch] == [6, 0, 6, 0]
+        assert all({scans[d.trial] for d in g.draws} == {g.scan} for g in batch)
 
 
 def test_categories_are_uniform_and_one_query_groups_match_the_one_query_sampler():
     labels, cats, scans = _trials()
-    sampler = GroupedBatchSampler(labels, cats, scans, groups=8, queries=4, steps=150, seed=0)
+    sampler = GroupedBatchSampler(labels, cats, scans, groups=8, queries=4, steps=150, seed=0,
+                                  pool_weights="category-balanced")
     positives = [cats[d.trial] for b in sampler for g in b for d in g.draws if _label(labels, d)]
     assert 0.45 < np.mean(np.array(positives) == "cabinet") < 0.55     # 5 of 24 scans, drawn half the time
-    plain = GroupedBatchSampler(labels, cats, scans, 8, 4, 150, seed=0, category_balanced=False)
+    plain = GroupedBatchSampler(labels, cats, scans, 8, 4, 150, seed=0)          # natural, the default
     share = np.mean([cats[d.trial] == "cabinet" for b in plain for g in b for d in g.draws if _label(labels, d)])
     assert 0.14 < share < 0.28                                          # 5/24 of the positives
     single = GroupedBatchSampler(labels, cats, scans, groups=32, queries=1, steps=20, seed=0)
@@ -81,7 +88,8 @@ def test_categories_are_uniform_and_one_query_groups_match_the_one_query_sampler
 
 def test_augmented_negatives_borrow_a_positive_object_in_mixed_groups():
     labels, cats, scans = _trials()
-    sampler = GroupedBatchSampler(labels, cats, scans, 4, 6, 60, seed=1, augmented_negatives=True)
+    sampler = GroupedBatchSampler(labels, cats, scans, 4, 6, 60, seed=1, augmented_negatives=True,
+                                  pool_weights="category-balanced")           # mixed groups
     negatives = [(g, i, d) for b in sampler for g in b for i, d in enumerate(g.draws) if not _label(labels, d)
                  or d.augmented]
     assert 0.5 < np.mean([d.augmented for _, _, d in negatives]) < 0.8
@@ -202,7 +210,7 @@ def test_grouped_forward_trains_and_rejects_bad_object_index(grouped_data, tiny_
 
 
 def test_bf16_autocast_only_where_the_cpu_has_native_bf16():
-    from o2o_core.cpu_features import CpuFeatures
+    from o2o_core.platform.cpu_features import CpuFeatures
     from o2o_core.training.trainer import effective_amp
 
     zen3 = CpuFeatures("AMD EPYC 7B13", "x86_64", frozenset({"avx2", "fma"}), "AVX2")
@@ -238,7 +246,7 @@ def test_grouped_training_resumes_bit_identically(tmp_path):
              "--scene-points", "128", "--object-points", "32", "--threads", "1", "--val-size", "0",
              "--no-progress", "--no-tensorboard", "--checkpoint-every", "2", "--log-every", "1"]
     assert cli.main(["train", "--out", str(tmp_path / "straight"), "--steps", "4", *flags]) == 0
-    assert cli.main(["train", "--out", str(tmp_path / "resumed"), "--steps", "2", *flags]) == 0
+    assert cli.main(["train", "--out", str(tmp_path / "resumed"), "--steps", "2", "--lr-horizon", "4", *flags]) == 0
     resume_other_q = [f if f != "4" else "2" for f in flags]
     assert cli.main(["train", "--out", str(tmp_path / "resumed"), "--steps", "4", "--resume", *resume_other_q]) == 2
     assert cli.main(["train", "--out", str(tmp_path / "resumed"), "--steps", "4", "--resume", *flags]) == 0

@@ -36,11 +36,12 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="run directory for checkpoints and logs")
     flags.add_fields(TrainConfig, "method", "preset", "steps")
     p.add_argument("--resume", action="store_true", help="continue RUN from its last checkpoint")
-    flags.add_fields(TrainConfig, "init", "batch_size", "lr", "lr_decay", "lr_decay_every", "weight_decay",
+    flags.add_fields(TrainConfig, "init", "batch_size", "lr", "lr_schedule", "lr_min", "lr_warmup", "lr_horizon",
+                     "lr_decay", "lr_decay_every", "weight_decay", "ema_decay", "bn_recompute", "sampler",
                      "seed", "device", "amp", "queries", "threads", "num_workers", "checkpoint_every",
                      "val_every", "val_size", "log_every", "scene_points", "object_points")
     flags.add_fields(AugmentConfig, "yaw_range_deg", "scale_jitter", "mirror_y")
-    flags.add_fields(TrainConfig, "augmented_negatives", "category_balanced")
+    flags.add_fields(TrainConfig, "augmented_negatives")
     p.add_argument("--no-tensorboard", action="store_true")
     flags.add_config_argument("batch-size: 64")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -58,20 +59,40 @@ def build_config(args):
     return TrainConfig(**field_values(args, TrainConfig), augment=AugmentConfig(**augment))
 
 
+#: Settings a resumed run must repeat (a run from before the recipe fields has LEGACY_RECIPE's).
+RESUME_KEYS = ("task", "method", "preset", "batch_size", "seed", "lr", "lr_decay_every", "queries",
+               "sampler", "lr_schedule", "ema_decay", "bn_recompute")
+#: ... and those of the cosine schedule.
+COSINE_RESUME_KEYS = ("lr_min", "lr_warmup")
+
+
 def _check_resume(config, run_dir) -> dict:
-    """--resume must repeat the run's settings (only --steps may grow); returns the saved config."""
+    """--resume must repeat the run's settings (only --steps may grow, and with the cosine
+    schedule only up to its horizon unless the horizon stays); returns the saved config."""
     import json
     from pathlib import Path
+
+    from o2o_core.training.config import stored_recipe
 
     meta_path = Path(run_dir) / "checkpoint.json"
     if not meta_path.exists():
         raise FileNotFoundError(f"--resume: {meta_path} does not exist")
     meta = json.loads(meta_path.read_text())
     saved = meta.get("train_config") or (meta.get("extra") or {}).get("train_config") or {}
-    for key in ("task", "method", "preset", "batch_size", "seed", "lr", "lr_decay_every", "queries"):
-        if key in saved and saved[key] != getattr(config, key):
-            raise ValueError(f"--resume: the run was trained with {key}={saved[key]!r}, "
-                             f"this command says {getattr(config, key)!r}")
+    recipe = stored_recipe(saved) if saved else {}
+    keys = RESUME_KEYS + (COSINE_RESUME_KEYS if config.lr_schedule == "cosine" else ())
+    for key in keys:
+        if key in recipe and recipe[key] != getattr(config, key):
+            flag = "--" + key.replace("_", "-")
+            raise ValueError(f"--resume: the run was trained with {key}={recipe[key]!r}, "
+                             f"this command says {getattr(config, key)!r} (give {flag} {recipe[key]})")
+    if config.lr_schedule == "cosine" and "steps" in saved:
+        horizon = saved.get("lr_horizon") or saved["steps"]
+        if horizon != config.schedule_horizon:
+            raise ValueError(
+                f"--resume: the run's cosine schedule reaches --lr-min at step {horizon}, this command's at "
+                f"{config.schedule_horizon}; give --lr-horizon {horizon} to continue it (steps past the horizon "
+                f"train at --lr-min), or start a new run with the budget as --steps")
     return saved
 
 

@@ -1,9 +1,14 @@
 """Training hyper-parameters (paper appendix "More Details on Training" and the reference code).
 
-Defaults are the reference trainer's values: binary cross-entropy, batch 32, Adam with
-learning rate 1e-3 decayed by 0.9 every 5000 steps, weight decay 1e-5, equal numbers of
-positives and negatives in every batch, category-balanced sampling, and for placement and
-fitting augmented negatives drawn from applicable-but-not-possible scan points.
+Defaults: binary cross-entropy, batch 32, Adam with learning rate 1e-3 and weight decay
+1e-5, equal numbers of positives and negatives in every batch, and for placement and
+fitting augmented negatives drawn from applicable-but-not-possible scan points (the
+reference trainer's values); each label class drawn in its natural proportions, the
+learning rate annealed by a cosine to 1e-5 over the run's steps, and the weights that are
+validated and saved an exponential moving average (the recipe of docs/training.md).  The
+recipe before (category-balanced pools, StepLR x0.9 every 5000 steps, the last weights)
+stays selectable: ``--sampler category-balanced --lr-schedule step --ema-decay 0``, and a
+stored config that predates a recipe field reads as that recipe (:data:`LEGACY_RECIPE`).
 
 Augmentation (label-preserving transformations of one trial, applied on the fly):
 
@@ -29,6 +34,7 @@ from dataclasses import dataclass, field
 from o2o_core.config_flags import option
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES, get_task
+from o2o_core.training.sampler import POOL_WEIGHTS
 
 #: Tasks whose trainer adds augmented negatives (reference: all but pushing/stacking).
 AUGMENTED_NEGATIVE_TASKS: frozenset[str] = frozenset({"placement", "fitting"})
@@ -39,6 +45,11 @@ DEFAULT_YAW_RANGE_DEG: dict[str, float] = {
 #: The trainable methods (one list for every package: o2o_core/methods.py, torch-free).
 METHOD_NAMES: tuple[str, ...] = METHODS
 PRESET_NAMES: tuple[str, ...] = ("small", "paper")
+#: Learning-rate schedules (o2o_core/training/schedule.py); the first is the default.
+LR_SCHEDULES: tuple[str, ...] = ("cosine", "step")
+#: The recipe of a stored config without these fields: it was trained before they existed.
+LEGACY_RECIPE: dict = {"sampler": "category-balanced", "lr_schedule": "step", "ema_decay": 0.0,
+                       "bn_recompute": 0}
 
 
 def _yaw_default_text() -> str:
@@ -77,9 +88,19 @@ class TrainConfig:
         task, method, preset: what is trained (names of ``o2o_core.models``).
         steps: total optimisation steps (a resumed run continues up to this number).
         batch_size: global batch (split evenly over DDP processes); even, half positives.
-        lr, lr_decay, lr_decay_every, weight_decay: Adam + StepLR, per step.
+        lr, weight_decay: Adam's.
+        lr_schedule: ``cosine`` (default) | ``step`` (training/schedule.py).
+        lr_min, lr_warmup, lr_horizon: the cosine's floor, its linear warm-up steps and
+            the step it reaches the floor at (None: ``steps``; a run trained in several
+            ``--resume`` legs names its final step count here).
+        lr_decay, lr_decay_every: ``step``'s StepLR factor and interval, per step.
+        ema_decay: decay of the weights' exponential moving average (training/ema.py), the
+            weights that are validated and saved; 0 validates and saves the last weights.
+        bn_recompute: N > 0 recomputes the BatchNorm statistics of the saved weights over
+            N training batches before each validation and save (training/batchnorm.py).
         augmented_negatives: draw extra negatives at applicable-but-not-possible points.
-        category_balanced: sample scene categories uniformly inside each label class.
+        sampler: how each label class is drawn: ``natural`` (uniformly over its trials) or
+            ``category-balanced`` (scene categories uniformly) (training/sampler.py).
         augment: :class:`AugmentConfig`.
         seed: decides initial weights, every batch and every augmentation.
         checkpoint_every, val_every, log_every: in steps (0 disables periodic ones).
@@ -108,14 +129,35 @@ class TrainConfig:
     steps: int = option(1000, help="total optimisation steps (default %(default)s)")
     batch_size: int = option(32, help="global batch, half positives (default %(default)s)")
     lr: float = option(1e-3)
-    lr_decay: float = option(0.9, help="StepLR factor (default %(default)s)")
-    lr_decay_every: int = option(5000, help="steps between decays (default %(default)s)")
+    lr_schedule: str = option("cosine", choices=LR_SCHEDULES,
+                              help="cosine: warm-up, then a half cosine from --lr to --lr-min at --lr-horizon; "
+                                   "step: StepLR, --lr x --lr-decay every --lr-decay-every steps, whatever the "
+                                   "budget (the recipe before) (default %(default)s)")
+    lr_min: float = option(1e-5, help="cosine: the rate at the horizon and after (default %(default)s)")
+    lr_warmup: int = option(0, metavar="STEPS",
+                            help="cosine: linear warm-up from lr/STEPS to --lr over the first STEPS steps "
+                                 "(default %(default)s)")
+    lr_horizon: int | None = option(None, metavar="STEPS",
+                                    help="cosine: the step the rate reaches --lr-min (default: --steps); a run "
+                                         "trained in several --resume legs gives its final step count here")
+    lr_decay: float = option(0.9, help="step: StepLR factor (default %(default)s)")
+    lr_decay_every: int = option(5000, help="step: steps between decays (default %(default)s)")
     weight_decay: float = option(1e-5)
     augmented_negatives: bool | None = option(
         None, flag="--no-augmented-negatives", switch=False,
         help="placement/fitting: do not add applicable-but-not-possible negatives")
-    category_balanced: bool = option(True, flag="--no-category-balance", switch=False,
-                                     help="sample trials uniformly")
+    sampler: str = option("natural", choices=POOL_WEIGHTS,
+                          help="inside each label class, natural: draw trials uniformly (each scene category "
+                               "at its natural share, every positive replayed equally often); category-"
+                               "balanced: draw a scene category uniformly first (the recipe before) "
+                               "(default %(default)s)")
+    ema_decay: float = option(0.999, help="decay of the exponential moving average of the weights that "
+                                          "validation scores and the checkpoints hold; 0: the last weights "
+                                          "(default %(default)s)")
+    bn_recompute: int = option(0, metavar="N",
+                               help="recompute the BatchNorm statistics of the validated and saved weights "
+                                    "over N training batches before each validation and save (default "
+                                    "%(default)s: off)")
     augment: AugmentConfig | None = None
     seed: int = option(0)
     checkpoint_every: int = option(500, help="steps (0: only at the end)")
@@ -160,6 +202,21 @@ class TrainConfig:
             raise ValueError(f"batch_size must be even and >= 2 (half positives), got {self.batch_size}")
         if self.lr <= 0 or not 0 < self.lr_decay <= 1 or self.lr_decay_every < 1:
             raise ValueError("lr must be > 0, lr_decay in (0, 1], lr_decay_every >= 1")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        if not 0 <= self.lr_min <= self.lr:
+            raise ValueError(f"lr_min must be in [0, lr={self.lr}], got {self.lr_min}")
+        if self.lr_horizon is not None and self.lr_horizon < 1:
+            raise ValueError(f"lr_horizon must be >= 1, got {self.lr_horizon}")
+        if not 0 <= self.lr_warmup < self.schedule_horizon:
+            raise ValueError(f"lr_warmup must be in [0, {self.schedule_horizon}) (the schedule's horizon), "
+                             f"got {self.lr_warmup}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1) (0: no averaging), got {self.ema_decay}")
+        if self.bn_recompute < 0:
+            raise ValueError(f"bn_recompute must be >= 0, got {self.bn_recompute}")
+        if self.sampler not in POOL_WEIGHTS:
+            raise ValueError(f"sampler must be one of {', '.join(POOL_WEIGHTS)}, got {self.sampler!r}")
         if self.weight_decay < 0:
             raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
         for name in ("checkpoint_every", "val_every", "log_every", "val_size", "num_workers"):
@@ -178,14 +235,37 @@ class TrainConfig:
             raise ValueError(f"amp must be 'none' or 'bf16', got {self.amp!r}")
         self.augment.validate()
 
+    @property
+    def schedule_horizon(self) -> int:
+        """The step the cosine schedule reaches ``lr_min`` (``lr_horizon``, else ``steps``)."""
+        return self.steps if self.lr_horizon is None else self.lr_horizon
+
+    @property
+    def weights_kind(self) -> str:
+        """What the checkpoints hold: ``ema`` (the moving average) or ``last`` (the live weights)."""
+        return "ema" if self.ema_decay > 0 else "last"
+
     def to_dict(self) -> dict:
         """JSON-able dict (round-trips through :meth:`from_dict`)."""
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> TrainConfig:
+        """The config of :meth:`to_dict`; a stored config from before the recipe fields gets
+        :data:`LEGACY_RECIPE` for those it lacks (its old ``category_balanced`` switch maps to
+        ``sampler``: true ``category-balanced``; false drew each pool uniformly, which is ``natural``)."""
+        data = stored_recipe(data)
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - known
         if unknown:
             raise ValueError(f"unknown training config keys: {', '.join(sorted(unknown))}")
         return cls(**data)
+
+
+def stored_recipe(data: dict) -> dict:
+    """A stored ``train_config`` dict with :data:`LEGACY_RECIPE` filled in where it predates a
+    recipe field (an old ``category_balanced`` switch becomes ``sampler``)."""
+    data = dict(data)
+    if "category_balanced" in data and "sampler" not in data:
+        data["sampler"] = "category-balanced" if data.pop("category_balanced") else "natural"
+    return {**LEGACY_RECIPE, **data}

@@ -6,10 +6,13 @@ B = G x Q samples is drawn as G groups of Q draws that share one scan.  It keeps
 guarantees of :class:`~o2o_core.training.sampler.BalancedBatchSampler`:
 
 * **half positives, half negatives** in every batch (and in every DDP share);
-* **categories uniform**: a group's scan is picked by an *anchor* drawn from the positive
-  or the negative pool exactly as the one-query sampler draws a sample (category first,
-  uniformly, then a member), so every group's category, shared by all its draws, is
-  uniform.  Draws are uniform over the scan's members of their class, so the positives of
+* **the pools' weighting** (``natural`` or ``category-balanced``,
+  :data:`~o2o_core.training.sampler.POOL_WEIGHTS`): a group's scan is picked by an
+  *anchor* drawn from the positive or the negative pool exactly as the one-query sampler
+  draws a sample (``natural``: a member uniformly, so a scan is picked in proportion to
+  its members of that class; ``category-balanced``: a category uniformly, then a member),
+  so every group's category, shared by all its draws, is distributed as the one-query
+  sampler's.  Draws are uniform over the scan's members of their class, so the positives of
   a positive-anchored group and the negatives of a negative-anchored group have exactly
   the one-query sampler's marginal probabilities; the other half of a mixed group follows
   its scan (scans rich in positives contribute their negatives more often);
@@ -17,12 +20,24 @@ guarantees of :class:`~o2o_core.training.sampler.BalancedBatchSampler`:
   slot per trial, as before;
 * **a pure function of (seed, step)**, so a resumed run sees the same batches.
 
-Groups come in pairs (2j, 2j + 1) anchored on a positive and on a negative.  When both
-anchors' scans hold positive and negative members and Q is even, both groups are *mixed*:
-Q/2 positives and Q/2 negatives of their scan, so the network sees positives and negatives
-at different points of the same scene.  Otherwise the pair is *pure*: group 2j holds Q
-positives, group 2j + 1 Q negatives of their scans (with Q = 1 this is the one-query
-sampler's distribution).  Either way the pair holds Q positives and Q negatives.
+Groups come in pairs (2j, 2j + 1) anchored on a positive and on a negative.  With
+``natural`` pools every pair is *pure*: group 2j holds Q positives of its scan, group
+2j + 1 Q negatives of its scan, so every positive and every negative is drawn exactly as
+often as by the one-query sampler.  With ``category-balanced`` pools (the recipe before),
+when both anchors' scans hold positive and negative members and Q is even, both groups are
+*mixed*: Q/2 positives and Q/2 negatives of their scan, so the network sees positives and
+negatives at different points of the same scene; otherwise the pair is pure.  Either way
+the pair holds Q positives and Q negatives (with Q = 1 this is the one-query sampler's
+distribution).
+
+Why natural pairs are never mixed: the other half of a mixed group follows its scan, so a
+positive on a scan with few positives among many negatives is drawn every time a negative
+anchor lands there.  Its draws grow with the scan's negatives-to-positives ratio relative to
+the data's: a scan with 1 positive among 30 trials of a task with 45 % positives gets its
+positive drawn some twenty times as often as an average positive, and categories that succeed
+rarely get more positive draws than their share.  No choice of scans can keep both
+classes' draws uniform inside mixed groups (it would need every scan's positives and
+negatives in the data's ratio).
 
 In a mixed group the i-th negative, when it is an augmented slot, is scored with the
 acting object of the group's i-th positive (an applicable-but-not-possible point is a
@@ -70,19 +85,19 @@ class GroupedBatchSampler(StepBatches):
 
     Args:
         labels: [T] 0/1 outcome of every trial.
-        categories: [T] scene category of every trial (the balancing key).
+        categories: [T] scene category of every trial (the key of ``category-balanced``).
         scan_ids: [T] int, the scan each trial was simulated on (trials of one scan share
             an id; :func:`scan_ids_of` builds it from a dataset).
         groups: G, even (groups come in positive/negative-anchored pairs).
         queries: Q, draws per group (B = G x Q).
-        steps, seed, augmented_negatives, category_balanced, start_step: as in
+        steps, seed, augmented_negatives, pool_weights, start_step: as in
             :class:`~o2o_core.training.sampler.BalancedBatchSampler`.
         rank, world_size: a DDP process gets the contiguous slice ``rank`` of the groups
             (G must split into ``world_size`` shares of whole pairs).
     """
 
     def __init__(self, labels, categories, scan_ids, groups: int, queries: int, steps: int, seed: int = 0,
-                 augmented_negatives: bool = False, category_balanced: bool = True,
+                 augmented_negatives: bool = False, pool_weights: str = "natural",
                  start_step: int = 0, rank: int = 0, world_size: int = 1):
         labels = np.asarray(labels).astype(np.int64).reshape(-1)
         categories = np.asarray(categories).astype(str).reshape(-1)
@@ -100,7 +115,8 @@ class GroupedBatchSampler(StepBatches):
             raise ValueError(f"groups {groups} must split into {world_size} shares of whole pairs")
         self.scan_ids = scan_ids.astype(np.int64)
         self.positives, self.negatives = class_pools(labels, categories, augmented_negatives,
-                                                     category_balanced)
+                                                     pool_weights)
+        self.mixing = pool_weights == "category-balanced"         # natural pairs stay pure (module docstring)
         self._by_scan = (_ScanIndex(self.positives, self.scan_ids), _ScanIndex(self.negatives, self.scan_ids))
         self.groups, self.queries, self.batch_size = int(groups), int(queries), int(groups) * int(queries)
         self.steps, self.seed = steps, int(seed)
@@ -127,7 +143,7 @@ class GroupedBatchSampler(StepBatches):
         q, out = self.queries, []
         for _ in range(self.groups // 2):
             scans = (self._anchor_scan(rng, 1), self._anchor_scan(rng, 0))
-            mixed = q % 2 == 0 and all(self._has_both(s) for s in scans)
+            mixed = self.mixing and q % 2 == 0 and all(self._has_both(s) for s in scans)
             for scan, cls in zip(scans, (1, 0)):
                 if mixed:
                     pos = self._members(rng, 1, scan, q // 2)

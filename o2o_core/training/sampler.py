@@ -1,15 +1,28 @@
-"""Balanced batches: equal positives and negatives, categories sampled uniformly.
+"""Balanced batches: equal positives and negatives, each pool weighted naturally or by category.
 
-Paper appendix: "We equally sample data from different object categories" and "It is
-also important to equally sample positive and negative data points in every batch".
-The reference trainer (exps/data.py) keeps two pools, *true* trials and *false* trials,
-where the false pool also holds one augmented negative per trial for placement and
-fitting (the query moved to a random applicable-but-not-possible point, label 0).
+Paper appendix: "It is also important to equally sample positive and negative data points
+in every batch".  The reference trainer (exps/data.py) keeps two pools, *true* trials and
+*false* trials, where the false pool also holds one augmented negative per trial for
+placement and fitting (the query moved to a random applicable-but-not-possible point,
+label 0).
 
 Here every batch is a pure function of ``(seed, step)``: half its draws come from the
-positive pool, half from the negative pool, and inside each pool a draw first picks a
-scene category uniformly (among the categories present in that pool) and then a member
-of that category uniformly.  A draw is a :class:`Draw` ``(trial, augmented, seed)``;
+positive pool, half from the negative pool.  Inside a pool, :data:`POOL_WEIGHTS` names
+how a member is drawn:
+
+* ``natural`` (the default): uniformly over the pool's members, so each scene category
+  gets its natural share of the class (its positives' share of all positives, its
+  negatives' share of all negatives), every positive is replayed equally often, and the
+  per-category positive rate a batch shows is the data's up to the one class-balance
+  factor common to every category;
+* ``category-balanced`` (the recipe before): a scene category first, uniformly among the
+  categories present in the pool, then a member of it uniformly.  A category with 4
+  positives in 16 000 trials then gets as many positive draws as one with 2 000, so its
+  positives are replayed hundreds of times more often and the network learns that it
+  succeeds as often as any other.  ("We equally sample data from different object
+  categories", in the paper's appendix, is about which objects are simulated.)
+
+  A draw is a :class:`Draw` ``(trial, augmented, seed)``;
 ``augmented`` draws are resolved to a concrete point by
 :class:`o2o_core.training.samples.TrainingSamples`.  Draws alternate positive, negative,
 so any even-sized contiguous slice of a batch (one DDP process's share) is balanced too.
@@ -31,14 +44,25 @@ class Draw(NamedTuple):
     seed: int
 
 
+#: How a pool's members are weighted (module docstring); the first is the default.
+POOL_WEIGHTS: tuple[str, ...] = ("natural", "category-balanced")
+
+
+def check_pool_weights(pool_weights: str) -> str:
+    """``pool_weights`` when it is one of :data:`POOL_WEIGHTS`, else ValueError."""
+    if pool_weights not in POOL_WEIGHTS:
+        raise ValueError(f"sampler must be one of {', '.join(POOL_WEIGHTS)}, got {pool_weights!r}")
+    return pool_weights
+
+
 class _Pool:
-    """Members (trial, augmented) of one label class with category-balanced weights."""
+    """Members (trial, augmented) of one label class, drawn with :data:`POOL_WEIGHTS` weights."""
 
     def __init__(self, trials: np.ndarray, augmented: np.ndarray, categories: np.ndarray,
-                 balanced: bool):
+                 pool_weights: str):
         self.trials = trials.astype(np.int64)
         self.augmented = augmented.astype(bool)
-        if balanced and len(trials):
+        if check_pool_weights(pool_weights) == "category-balanced" and len(trials):
             _, inverse, counts = np.unique(categories, return_inverse=True, return_counts=True)
             weights = 1.0 / counts[inverse]
         else:
@@ -54,10 +78,10 @@ class _Pool:
 
 
 def class_pools(labels: np.ndarray, categories: np.ndarray, augmented_negatives: bool,
-                category_balanced: bool) -> tuple[_Pool, _Pool]:
+                pool_weights: str) -> tuple[_Pool, _Pool]:
     """(positive pool, negative pool) of the trials with ``labels`` [T] (0/1) and
-    ``categories`` [T]; with ``augmented_negatives`` every trial also enters the negative
-    pool as an augmented draw.  ValueError when labels are not 0/1 or a pool is empty."""
+    ``categories`` [T], weighted by ``pool_weights`` (:data:`POOL_WEIGHTS`); with
+    ``augmented_negatives`` every trial also enters the negative pool as an augmented draw.  ValueError when labels are not 0/1 or a pool is empty."""
     if not np.isin(labels, (0, 1)).all():
         raise ValueError("labels must be 0 or 1")
     positives = np.flatnonzero(labels == 1)
@@ -71,8 +95,8 @@ def class_pools(labels: np.ndarray, categories: np.ndarray, augmented_negatives:
     neg_trials = np.concatenate(neg_trials)
     if not len(neg_trials):
         raise ValueError("the training data has no negative trial and the task has no augmented negatives")
-    return (_Pool(positives, np.zeros(len(positives), bool), categories[positives], category_balanced),
-            _Pool(neg_trials, np.concatenate(neg_aug), categories[neg_trials], category_balanced))
+    return (_Pool(positives, np.zeros(len(positives), bool), categories[positives], pool_weights),
+            _Pool(neg_trials, np.concatenate(neg_aug), categories[neg_trials], pool_weights))
 
 
 class StepBatches:
@@ -105,19 +129,20 @@ class BalancedBatchSampler(StepBatches):
 
     Args:
         labels: [T] 0/1 outcome of every trial.
-        categories: [T] scene category of every trial (the balancing key).
+        categories: [T] scene category of every trial (the key of ``category-balanced``).
         batch_size: even global batch size.
         steps: the last step is ``steps - 1``.
         seed: batches are a pure function of (seed, step).
         augmented_negatives: add one augmented-negative slot per trial to the negative
             pool (placement, fitting), as the reference code does.
-        category_balanced: False samples each pool uniformly over its members.
+        pool_weights: ``natural`` draws each pool uniformly over its members,
+            ``category-balanced`` a category uniformly first (:data:`POOL_WEIGHTS`).
         start_step: first step to yield (``--resume``).
         rank, world_size: a DDP process gets the contiguous slice ``rank`` of each batch.
     """
 
     def __init__(self, labels, categories, batch_size: int, steps: int, seed: int = 0,
-                 augmented_negatives: bool = False, category_balanced: bool = True,
+                 augmented_negatives: bool = False, pool_weights: str = "natural",
                  start_step: int = 0, rank: int = 0, world_size: int = 1):
         labels = np.asarray(labels).astype(np.int64).reshape(-1)
         categories = np.asarray(categories).astype(str).reshape(-1)
@@ -128,7 +153,7 @@ class BalancedBatchSampler(StepBatches):
         if world_size < 1 or not 0 <= rank < world_size or batch_size % (2 * world_size):
             raise ValueError(f"batch_size {batch_size} must split into {world_size} even shares")
         self.positives, self.negatives = class_pools(labels, categories, augmented_negatives,
-                                                     category_balanced)
+                                                     pool_weights)
         self.batch_size, self.steps, self.seed = batch_size, steps, int(seed)
         self.start_step, self.rank, self.world_size = int(start_step), rank, world_size
 

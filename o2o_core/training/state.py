@@ -6,8 +6,12 @@ Layout of ``RUN/``:
   :func:`o2o_core.checkpoint.save_checkpoint`; what ``o2o eval`` and ``Predictor`` load).
 * ``checkpoints/step-NNNNNNN.safetensors`` + ``.json``: every periodic checkpoint (learning curves).
 * ``train_state.pt``: optimizer and LR-scheduler state and the step, written after the
-  weights.  Holds only tensors and plain numbers and is read with ``weights_only=True``
-  (no arbitrary unpickling).
+  weights; the live model's weights (``model``) where the checkpoint holds other weights
+  (the moving average, recomputed BatchNorm statistics), and the moving average's state
+  (``ema``, :class:`~o2o_core.training.ema.WeightAverage`) where the run keeps one.  Holds
+  only tensors and plain numbers and is read with ``weights_only=True`` (no arbitrary
+  unpickling).  A state without ``model`` (a run from before) resumes from the checkpoint's
+  weights, which were then the live ones.
 * ``log.csv``, ``tb/``: logs (training/logger.py).
 
 Writes go to temporary names first and are renamed into place, so a run killed while
@@ -33,13 +37,19 @@ def checkpoint_path(run_dir: str | Path) -> Path:
 
 
 def save_run_checkpoint(run_dir: str | Path, model: torch.nn.Module, optimizer, scheduler,
-                        step: int, extra: dict, keep_history: bool = True) -> Path:
-    """Write weights (+ history copy) and the resume state for ``step``; returns the weights path."""
+                        step: int, extra: dict, keep_history: bool = True,
+                        weights: torch.nn.Module | None = None, ema=None) -> Path:
+    """Write weights (+ history copy) and the resume state for ``step``; returns the weights path.
+
+    ``model`` is the live model the optimiser trains; ``weights`` the model whose weights the
+    checkpoint holds (None: ``model``; else ``model``'s own go into ``train_state.pt``);
+    ``ema`` the run's :class:`~o2o_core.training.ema.WeightAverage` or None.
+    """
     from o2o_core.checkpoint import save_checkpoint
 
     run_dir = Path(run_dir)
     tmp_stem = run_dir / f".tmp-{CHECKPOINT_STEM}"
-    save_checkpoint(str(tmp_stem), model, {**extra, "step": int(step)})
+    save_checkpoint(str(tmp_stem), model if weights is None else weights, {**extra, "step": int(step)})
     final = run_dir / CHECKPOINT_STEM
     for suffix in (".safetensors", ".json"):
         os.replace(f"{tmp_stem}{suffix}", f"{final}{suffix}")
@@ -49,16 +59,21 @@ def save_run_checkpoint(run_dir: str | Path, model: torch.nn.Module, optimizer, 
         for suffix in (".safetensors", ".json"):
             shutil.copyfile(f"{final}{suffix}", history / f"step-{int(step):07d}{suffix}")
     tmp_state = run_dir / f".tmp-{STATE_FILE}"
-    torch.save({"step": int(step), "optimizer": optimizer.state_dict(),
-                "scheduler": scheduler.state_dict(),
-                "train_seconds": float(extra.get("train_seconds", 0.0))}, tmp_state)
+    state = {"step": int(step), "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
+             "train_seconds": float(extra.get("train_seconds", 0.0))}
+    if weights is not None and weights is not model:
+        state["model"] = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    if ema is not None:
+        state["ema"] = ema.state_dict()
+    torch.save(state, tmp_state)
     os.replace(tmp_state, run_dir / STATE_FILE)
     return checkpoint_path(run_dir)
 
 
 def load_run_state(run_dir: str | Path, model: torch.nn.Module, optimizer, scheduler,
-                   device: torch.device) -> dict:
-    """Restore weights, optimizer and scheduler of ``run_dir`` into the given objects.
+                   device: torch.device, ema=None) -> dict:
+    """Restore weights, optimizer, scheduler (and ``ema``, a
+    :class:`~o2o_core.training.ema.WeightAverage`) of ``run_dir`` into the given objects.
 
     Returns:
         dict(step, train_seconds, meta) of the checkpoint.
@@ -85,6 +100,13 @@ def load_run_state(run_dir: str | Path, model: torch.nn.Module, optimizer, sched
     meta_step = _meta_step(meta)
     if meta_step is not None and meta_step != step:
         raise ValueError(f"--resume: {weights.name} is of step {meta_step} but {STATE_FILE} of step {step}")
+    if "model" in state:                    # the checkpoint holds the average: the live weights are here
+        model.load_state_dict(state["model"])
+    if ema is not None:
+        if "ema" not in state:
+            raise ValueError(f"--resume: {STATE_FILE} holds no weight average (the run was trained without "
+                             "one); resume it with --ema-decay 0")
+        ema.load_state_dict(state["ema"])
     optimizer.load_state_dict(state["optimizer"])
     scheduler.load_state_dict(state["scheduler"])
     return {"step": step, "train_seconds": float(state.get("train_seconds", 0.0)), "meta": meta}

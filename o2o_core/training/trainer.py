@@ -1,9 +1,14 @@
 """The training loop of ``o2o train`` (single process, or one DDP process of ``torchrun``).
 
 Loss: binary cross-entropy on the critic's logit of each (scene, object, query point)
-triple.  Optimiser: Adam (lr, weight decay), StepLR decayed per step.  Batches come from
-:class:`~o2o_core.training.sampler.BalancedBatchSampler` (half positives, categories
-balanced, augmented negatives for placement/fitting), or with ``queries > 1`` from
+triple.  Optimiser: Adam (lr, weight decay), its rate set per step by
+:mod:`o2o_core.training.schedule` (cosine over the step budget, or StepLR).  The weights
+validated and saved are an exponential moving average of the trained ones
+(:mod:`o2o_core.training.ema`, ``ema_decay`` 0: the last weights), their BatchNorm
+statistics optionally recomputed over the last ``bn_recompute`` training batches first
+(:mod:`o2o_core.training.batchnorm`).  Batches come from
+:class:`~o2o_core.training.sampler.BalancedBatchSampler` (half positives, each class
+drawn naturally or category-balanced, augmented negatives for placement/fitting), or with ``queries > 1`` from
 :class:`~o2o_core.training.grouped_sampler.GroupedBatchSampler` (the same guarantees, Q
 trials per scan, each scan and acting object encoded once), and are augmented by
 :mod:`o2o_core.training.augment`.  ``amp='bf16'`` autocasts only where it pays: on a CPU
@@ -14,6 +19,7 @@ uninterrupted one would have.
 
 from __future__ import annotations
 
+import copy
 import math
 import platform
 import sys
@@ -24,15 +30,18 @@ import numpy as np
 import torch
 
 from o2o_core.metrics import binary_metrics, bootstrap_ap_se
-from o2o_core.provenance import source_revision
+from o2o_core.platform.provenance import source_revision
 from o2o_core.scoring import forward_batch, grouped_logits, model_input_sizes, score_trials
 from o2o_core.training import distributed as dist_utils
+from o2o_core.training.batchnorm import recompute_batchnorm
 from o2o_core.training.config import TrainConfig
+from o2o_core.training.ema import WeightAverage
 from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
 from o2o_core.training.grouped_samples import GroupedSamples, collate_groups
 from o2o_core.training.logger import TrainLogger
 from o2o_core.training.sampler import BalancedBatchSampler
 from o2o_core.training.samples import TrainingSamples
+from o2o_core.training.schedule import build_scheduler
 from o2o_core.training.state import load_run_state, save_run_checkpoint
 
 
@@ -64,11 +73,11 @@ def effective_amp(amp: str, device: torch.device, features=None) -> tuple[str, s
 
     On a CPU, bf16 only where the CPU has native bf16 (AMX / AVX512-BF16; elsewhere it is
     emulated and several times slower): ``('none', message)`` otherwise.  ``features``
-    (a :class:`~o2o_core.cpu_features.CpuFeatures`) simulates another CPU in tests.
+    (a :class:`~o2o_core.platform.cpu_features.CpuFeatures`) simulates another CPU in tests.
     """
     if amp != "bf16" or device.type != "cpu":
         return amp, None
-    from o2o_core.cpu_features import resolve_cpu_dtype
+    from o2o_core.platform.cpu_features import resolve_cpu_dtype
 
     dtype, warning = resolve_cpu_dtype("bf16", features)
     return ("bf16" if dtype == "bf16" else "none"), warning
@@ -84,7 +93,7 @@ def batch_pipeline(config: TrainConfig, train_data, scene_points, object_points,
     """
     labels = np.asarray(train_data.labels)
     common = dict(seed=config.seed, augmented_negatives=config.augmented_negatives,
-                  category_balanced=config.category_balanced, start_step=start_step, rank=rank,
+                  pool_weights=config.sampler, start_step=start_step, rank=rank,
                   world_size=world_size)
     if config.queries > 1:
         scan_ids = scan_ids_of(train_data)
@@ -95,6 +104,26 @@ def batch_pipeline(config: TrainConfig, train_data, scene_points, object_points,
     sampler = BalancedBatchSampler(labels, train_data.scene_categories, config.batch_size, config.steps, **common)
     samples = TrainingSamples(train_data, np.flatnonzero(labels == 0), scene_points, object_points, config.augment)
     return sampler, samples, None, forward_batch
+
+
+def scored_model(live: torch.nn.Module, ema: WeightAverage | None, config: TrainConfig, sampler, samples,
+                 collate, forward, step: int, device: torch.device) -> torch.nn.Module:
+    """The model that validation scores and the checkpoint holds after ``step`` steps.
+
+    The moving average's model (``ema``) or the live one; with ``config.bn_recompute`` N a
+    copy of it whose BatchNorm statistics are recomputed over the global batches of the
+    last N trained steps (``sampler.batch``, a pure function of the step, so a resumed run
+    recomputes the same statistics).
+    """
+    model = live if ema is None else ema.module
+    if not config.bn_recompute:
+        return model
+    model = copy.deepcopy(model)
+    collate = collate or torch.utils.data.default_collate
+    batches = (collate([samples[item] for item in sampler.batch(s)])
+               for s in range(max(0, step - config.bn_recompute), step))
+    recompute_batchnorm(model, batches, forward, device)
+    return model.eval()
 
 
 #: Bootstrap resamples of the validation trials behind each logged ``val_ap_se``.
@@ -173,11 +202,11 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
     # foreach: a few multi-tensor ops per step instead of ~10 per parameter tensor; the same
     # arithmetic, bit-identical to the per-tensor loop (tests/test_train_step_exact.py)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
-    scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=config.lr_decay_every,
-                                                gamma=config.lr_decay)
+    scheduler = build_scheduler(optimizer, config)
+    ema = WeightAverage(model, config.ema_decay) if config.ema_decay > 0 else None
     start_step, train_seconds = 0, 0.0
     if resume:
-        restored = load_run_state(run_dir, model, optimizer, scheduler, device)
+        restored = load_run_state(run_dir, model, optimizer, scheduler, device, ema=ema)
         start_step, train_seconds = restored["step"], restored["train_seconds"]
     default_n, default_m = model_input_sizes(model)
     scene_points = config.scene_points or default_n
@@ -196,7 +225,8 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
     summary = data_summary(train_data)
     extra_base = {"train_config": config.to_dict(), "data": summary, "data_digest": summary["digest"],
                   "hardware": hardware_summary(device), "world_size": info.world_size, "amp_used": amp,
-                  "source": source_revision()}
+                  "source": source_revision(), "weights": config.weights_kind,
+                  "bn_recomputed_batches": config.bn_recompute}
     logger = TrainLogger(run_dir, start_step, enabled=info.is_main, tensorboard=tensorboard)
     bar = None
     if progress and info.is_main:
@@ -224,6 +254,8 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
             loss.backward()
             optimizer.step()
             scheduler.step()
+            if ema is not None:
+                ema.update()
             done = step + 1
             correct = ((logits.detach() > 0).float() == label).float().mean()
             stats = dist_utils.all_reduce_mean(torch.stack([loss.detach(), correct]).cpu(), info)
@@ -245,9 +277,12 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
                        "loss": window_loss / window_count, "accuracy": window_correct / window_count,
                        "samples_per_s": rate}
                 window_loss, window_correct, window_count, window_seconds = 0.0, 0.0, 0, 0.0
+            scored = None                     # the validated and saved model, built once per step (main process)
             if val_indices is not None and ((config.val_every and done % config.val_every == 0) or is_last):
                 if info.is_main:
-                    last_val = _validate(dist_utils.unwrap(net), val_data, val_indices, config, device,
+                    scored = scored_model(dist_utils.unwrap(net), ema, config, sampler, samples, collate, forward,
+                                          done, device)
+                    last_val = _validate(scored, val_data, val_indices, config, device,
                                          scene_points, object_points)
                     row.update(last_val)
                     if bar is not None and last_val:
@@ -259,8 +294,12 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
                 logger.log(done, **row)
             if (config.checkpoint_every and done % config.checkpoint_every == 0) or is_last:
                 if info.is_main:
+                    if scored is None:
+                        scored = scored_model(dist_utils.unwrap(net), ema, config, sampler, samples, collate,
+                                              forward, done, device)
                     save_run_checkpoint(run_dir, dist_utils.unwrap(net), optimizer, scheduler, done,
-                                        {**extra_base, "train_seconds": train_seconds, "val": last_val})
+                                        {**extra_base, "train_seconds": train_seconds, "val": last_val},
+                                        weights=scored, ema=ema)
                 dist_utils.barrier(info)
             tick = time.perf_counter()
     finally:
