@@ -13,6 +13,8 @@ from o2o_core.ops import (
     interpolate_features,
     interpolate_idw,
     knn,
+    nearest_in_radius,
+    neighbors,
 )
 
 #: Point-op tests run on one torch thread (tests/conftest.py).
@@ -127,11 +129,12 @@ def test_knn_backends_agree_at_scale():
 
 
 @pytest.mark.parametrize("backend", ["brute", "kdtree"])
-def test_ball_query_matches_brute_force(backend):
+def test_nearest_in_radius_matches_brute_force(backend):
+    """The kNN grouping: the nearest points inside the radius, the nearest repeated."""
     pts = _cloud(2, 200, seed=5, dup=30)
     centers = torch.cat([pts[:, :20], torch.full((2, 1, 3), 5.0)], dim=1)  # last: far from every point
     radius, ns = 0.2, 16
-    idx = ball_query(centers, pts, radius, ns, backend=backend)
+    idx = nearest_in_radius(centers, pts, radius, ns, backend=backend)
     assert idx.shape == (2, 21, ns)
     d = torch.cdist(centers.double(), pts.double())
     for b in range(2):
@@ -147,6 +150,102 @@ def test_ball_query_matches_brute_force(backend):
             # the nearest ones are taken
             kth = torch.sort(d[b, s, inside]).values[want - 1]
             assert bool((d[b, s, got] <= kth + 1e-6).all())
+
+
+def _ball_reference(centers: np.ndarray, points: np.ndarray, radius: float, k: int) -> np.ndarray:
+    """PointNet++'s ball query written out point by point (float32 as its CUDA kernel)."""
+    r2 = np.float32(radius) * np.float32(radius)
+    out = np.empty((centers.shape[0], k), dtype=np.int64)
+    for s, c in enumerate(centers.astype(np.float32)):
+        d = c[None, :] - points.astype(np.float32)
+        d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+        found = [j for j in range(points.shape[0]) if d2[j] < r2][:k]
+        if not found:                          # nothing inside: the nearest point
+            found = [int(np.argmin(d2))]
+        out[s] = found + [found[0]] * (k - len(found))
+    return out
+
+
+def _ball_cases():
+    g = torch.Generator().manual_seed(21)
+    pts = _cloud(2, 300, seed=21, dup=60)                     # the last 60 repeat the first 60
+    yield "random cloud, duplicates, centres from the cloud", pts[:, ::7].contiguous(), pts, 0.2, 16
+    yield "fewer than k inside", pts[:, :40], pts, 0.06, 16
+    yield "k above N", pts[:, :10, :], pts[:, :12], 0.5, 20
+    yield "centres away from every point", torch.rand(2, 5, 3, generator=g) + 3.0, pts, 0.2, 8
+    # a dyadic lattice: distances exactly at r (outside), and one grid step inside
+    axis = torch.arange(9, dtype=torch.float32) * 0.0625
+    grid = torch.stack(torch.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(1, -1, 3)
+    grid = grid[:, torch.randperm(grid.shape[1], generator=g)]   # index order is not spatial order
+    centres = torch.tensor([[[0.25, 0.25, 0.25], [0.0, 0.0, 0.0], [0.125, 0.25, 0.5]]])
+    yield "points exactly at r", centres, grid, 0.125, 64
+
+
+@pytest.mark.parametrize("chunk", [None, 7])
+def test_ball_query_equals_the_pointnet2_rule(chunk, monkeypatch):
+    """First k inside (strictly below r) in index order, padded by the first; exact."""
+    if chunk is not None:                       # several blocks of centres per call
+        monkeypatch.setattr(neighbors, "BALL_CHUNK_PAIRS", chunk)
+    for name, centers, points, radius, k in _ball_cases():
+        got = ball_query(centers, points, radius, k)
+        assert got.shape == (*centers.shape[:2], k) and got.dtype == torch.int64, name
+        for b in range(centers.shape[0]):
+            want = _ball_reference(centers[b].numpy(), points[b].numpy(), radius, k)
+            assert np.array_equal(got[b].numpy(), want), name
+
+
+def test_ball_query_borderline_cases_by_hand():
+    """The lattice case spelled out: at r is outside, duplicates count twice, a centre finds itself."""
+    pts = torch.tensor([[[0.0, 0.0, 0.0], [0.25, 0.0, 0.0], [0.0, 0.1875, 0.0], [0.0, 0.1875, 0.0],
+                         [0.0, 0.0, -0.25], [1.0, 1.0, 1.0]]])
+    idx = ball_query(pts[:, :1], pts, 0.25, 5)
+    assert idx[0, 0].tolist() == [0, 2, 3, 0, 0]      # points 1 and 4 lie exactly at r
+    idx = ball_query(pts[:, 5:], pts, 0.25, 3)         # a centre taken from the cloud finds itself
+    assert idx[0, 0].tolist() == [5, 5, 5]
+    far = ball_query(torch.tensor([[[0.0, 0.5, 0.0]]]), pts, 0.25, 2)
+    assert far[0, 0].tolist() == [2, 2]                # empty ball: the nearest point, lowest index
+
+
+def test_ball_query_depends_on_index_order_not_distance():
+    """Unlike kNN grouping it keeps the *first* points inside, not the nearest."""
+    pts = torch.tensor([[[0.0, 0.0, 0.0], [0.09, 0.0, 0.0], [0.08, 0.0, 0.0], [0.01, 0.0, 0.0]]])
+    assert ball_query(pts[:, :1], pts, 0.1, 2)[0, 0].tolist() == [0, 1]
+    assert nearest_in_radius(pts[:, :1], pts, 0.1, 2)[0, 0].tolist() == [0, 3]
+
+
+def test_ball_query_random_samples_inside_the_ball():
+    pts = _cloud(1, 400, seed=4)
+    centers = pts[:, :6]
+    inside_ball = neighbors.squared_distances(centers, pts)[0] < torch.tensor(0.25).square()
+    first = ball_query(centers, pts, 0.25, 8)
+    a = ball_query(centers, pts, 0.25, 8, sample="random", generator=torch.Generator().manual_seed(1))
+    b = ball_query(centers, pts, 0.25, 8, sample="random", generator=torch.Generator().manual_seed(1))
+    assert torch.equal(a, b)                             # reproducible with a generator
+    seen = [set() for _ in range(6)]
+    for seed in range(60):
+        idx = ball_query(centers, pts, 0.25, 8, sample="random", generator=torch.Generator().manual_seed(seed))[0]
+        for s in range(6):
+            inside = set(torch.nonzero(inside_ball[s]).flatten().tolist())
+            count, row = min(8, len(inside)), idx[s].tolist()
+            assert set(row) <= inside and row[:count] == sorted(row[:count])
+            assert len(set(row)) == count and row[count:] == [row[0]] * (8 - count)   # no repeats, then padding
+            seen[s] |= set(row)
+    assert any(len(torch.nonzero(inside_ball[s])) > 8 for s in range(6))
+    for s in range(6):                                   # every point inside gets drawn
+        assert seen[s] == set(torch.nonzero(inside_ball[s]).flatten().tolist())
+    assert not torch.equal(first, a)
+    sparse = ball_query(pts[:, :3], pts, 0.02, 8, sample="random", generator=torch.Generator().manual_seed(0))
+    assert torch.equal(sparse, ball_query(pts[:, :3], pts, 0.02, 8))   # fewer than k: all of them, padded
+
+
+def test_ball_query_bad_inputs():
+    with pytest.raises(ValueError):
+        ball_query(torch.zeros(1, 4, 3), torch.zeros(1, 5, 3), 0.0, 4)
+    with pytest.raises(ValueError):
+        ball_query(torch.zeros(1, 4, 3), torch.zeros(1, 5, 3), 0.1, 0)
+    with pytest.raises(ValueError):
+        ball_query(torch.zeros(1, 4, 3), torch.zeros(1, 5, 3), 0.1, 4, sample="nearest")
+    assert ball_query(torch.zeros(2, 0, 3), torch.zeros(2, 5, 3), 0.1, 4).shape == (2, 0, 4)
 
 
 def test_idw_interpolation_matches_equation_1():
@@ -202,7 +301,7 @@ def test_neighbour_bad_inputs():
     with pytest.raises(ValueError):
         knn(torch.zeros(1, 4, 3), torch.zeros(1, 5, 3), 3, backend="gpu")
     with pytest.raises(ValueError):
-        ball_query(torch.zeros(1, 4, 3), torch.zeros(1, 5, 3), 0.0, 4)
+        nearest_in_radius(torch.zeros(1, 4, 3), torch.zeros(1, 5, 3), 0.0, 4)
 
 
 def test_cuda_ops_match_cpu():
@@ -213,6 +312,9 @@ def test_cuda_ops_match_cpu():
     d_gpu, i_gpu = knn(query.cuda(), ref.cuda(), 3)
     assert i_gpu.is_cuda and torch.allclose(d_gpu.cpu(), d_cpu, atol=1e-5)
     assert torch.equal(farthest_point_sample(ref.cuda(), 64).cpu(), farthest_point_sample(ref, 64, backend="torch"))
+    for name, centers, points, radius, k in _ball_cases():        # the same indices, bit for bit
+        assert torch.equal(ball_query(centers.cuda(), points.cuda(), radius, k).cpu(),
+                           ball_query(centers, points, radius, k)), name
     feats = torch.randn(2, 500, 5)
     assert torch.allclose(interpolate_idw(query.cuda(), ref.cuda(), feats.cuda()).cpu(),
                           interpolate_idw(query, ref, feats), atol=1e-4)

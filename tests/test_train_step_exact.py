@@ -27,11 +27,11 @@ from o2o_core.models.heads import ObjectKernelConv
 from o2o_core.models.layers import apply_pointwise, apply_pointwise_max, shared_mlp
 from o2o_core.models.pointnet2 import SetAbstraction
 from o2o_core.ops import (
-    ball_query,
     farthest_point_sample,
     gather_points,
     group_points,
     knn,
+    nearest_in_radius,
     neighbors,
 )
 
@@ -74,7 +74,7 @@ def _set_abstraction_before(self, xyz, feats):
         grouped = torch.cat([xyz, feats], dim=-1).unsqueeze(1)
     else:
         new_xyz = gather_points(xyz, farthest_point_sample(xyz, self.npoint))
-        idx = ball_query(new_xyz, xyz, self.radius, self.nsample)
+        idx = nearest_in_radius(new_xyz, xyz, self.radius, self.nsample)
         rel = group_points(xyz, idx) - new_xyz.unsqueeze(2)
         grouped = torch.cat([rel, group_points(feats, idx)], dim=-1)
     return new_xyz, _pointwise_max_before(self.mlp, grouped, 2)
@@ -120,7 +120,7 @@ def test_knn_equals_the_code_before_on_borderline_inputs(backend, threaded, monk
         assert torch.equal(idx, idx0), name
         assert torch.equal(dist, dist0), name
         radius = float(dist0[..., k // 2].median())
-        got = ball_query(query, ref, radius, k, backend=backend)
+        got = nearest_in_radius(query, ref, radius, k, backend=backend)
         outside = dist0 > radius
         outside[..., 0] = False
         assert torch.equal(got, torch.where(outside, idx0[..., :1].expand_as(idx0), idx0)), name

@@ -188,7 +188,8 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
 PROFILED_FUNCTIONS = (
     ("o2o_core.models.affordance", "encode_scene"), ("o2o_core.models.affordance", "encode_object"),
     ("o2o_core.models.affordance", "score"), ("o2o_core.ops.fps", "farthest_point_sample"),
-    ("o2o_core.ops.neighbors", "ball_query"), ("o2o_core.ops.neighbors", "knn"),
+    ("o2o_core.ops.neighbors", "nearest_in_radius"), ("o2o_core.ops.neighbors", "ball_query"),
+    ("o2o_core.ops.neighbors", "knn"),
     ("o2o_core.ops.neighbors", "_knn_kdtree"), ("o2o_core.ops.neighbors", "_knn_brute"),
 )
 

@@ -62,13 +62,14 @@ class AffordanceModel(nn.Module):
         if method == "b-posnor":
             self.scene_encoder = PosNorSceneEncoder()
         else:
-            self.scene_encoder = SceneEncoder(p.scene_npoints, p.scene_radii, p.scene_nsample, f, p.idw_t)
+            self.scene_encoder = SceneEncoder(p.scene_npoints, p.scene_radii, p.scene_nsample, f, p.idw_t,
+                                              p.grouping)
         correlate = method not in ("ablated", "b-3branch")
         if method == "b-bbox":
             self.object_encoder = BoxObjectEncoder(f)
         else:
             self.object_encoder = ObjectEncoder(p.object_npoints, p.object_radii, p.object_nsample, f, p.idw_t,
-                                                per_point=correlate)
+                                                per_point=correlate, grouping=p.grouping)
         fs, fo, fg = self.scene_encoder.out_dim, self.object_encoder.out_dim, self.object_encoder.global_dim
         self.kernel_conv = ObjectKernelConv(fs, fo) if correlate else None
         self.seed_branch = SeedPositionBranch(f) if method == "b-3branch" else None

@@ -23,12 +23,20 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from ..ops import ball_query, farthest_point_sample, gather_points, group_points, interpolate_idw
+from ..ops import (
+    ball_query,
+    farthest_point_sample,
+    gather_points,
+    group_points,
+    interpolate_idw,
+    nearest_in_radius,
+)
 from .layers import apply_pointwise, apply_pointwise_max, shared_mlp
+from .presets import GROUPINGS
 
 
 class SetAbstraction(nn.Module):
-    """One SA level: FPS centres, ball grouping, shared MLP, max-pool.
+    """One SA level: FPS centres, grouping (``"knn"`` or ``"ball"``, :meth:`group`), shared MLP, max-pool.
 
     forward(xyz [B, N, 3], feats [B, N, C]) -> (new_xyz [B, S, 3], new_feats [B, S, C_out]).
     ``npoint=None`` is the global level: one centre at the origin, every point grouped,
@@ -49,11 +57,31 @@ class SetAbstraction(nn.Module):
     Equal to the plain form up to float rounding (tested).
     """
 
-    def __init__(self, npoint: int | None, radius: float | None, nsample: int | None, mlp: list[int]):
+    def __init__(self, npoint: int | None, radius: float | None, nsample: int | None, mlp: list[int],
+                 grouping: str = "knn"):
         super().__init__()
-        self.npoint, self.radius, self.nsample = npoint, radius, nsample
+        if grouping not in GROUPINGS:
+            raise ValueError(f"unknown grouping {grouping!r}; expected one of {', '.join(GROUPINGS)}")
+        self.npoint, self.radius, self.nsample, self.grouping = npoint, radius, nsample, grouping
         self.mlp = shared_mlp([mlp[0] + 3] + list(mlp[1:]))
         self.inference_form = False
+
+    def group(self, xyz: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Centres and their neighbourhoods: xyz [B, N, 3] -> (new_xyz [B, S, 3], idx [B, S, K] long).
+
+        ``"knn"``: FPS centres in the sampler's order, the K nearest points clipped to the
+        radius (:func:`~o2o_core.ops.nearest_in_radius`).  ``"ball"``: FPS centres in
+        ascending index order (the FPS backends return the same set in different orders,
+        and the next level's ball query depends on its points' order), the first K points
+        inside the radius (:func:`~o2o_core.ops.ball_query`).
+        """
+        centers = farthest_point_sample(xyz, self.npoint)                  # [B, S]
+        if self.grouping == "ball":
+            centers = centers.sort(dim=-1).values
+            new_xyz = gather_points(xyz, centers)                          # [B, S, 3]
+            return new_xyz, ball_query(new_xyz, xyz, self.radius, self.nsample)
+        new_xyz = gather_points(xyz, centers)
+        return new_xyz, nearest_in_radius(new_xyz, xyz, self.radius, self.nsample)
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         if self.inference_form and not torch.is_grad_enabled():
@@ -62,9 +90,7 @@ class SetAbstraction(nn.Module):
             new_xyz = xyz.new_zeros(xyz.shape[0], 1, 3)
             grouped = torch.cat([xyz, feats], dim=-1).unsqueeze(1)          # [B, 1, N, 3+C]
         else:
-            centers = farthest_point_sample(xyz, self.npoint)              # [B, S]
-            new_xyz = gather_points(xyz, centers)                          # [B, S, 3]
-            idx = ball_query(new_xyz, xyz, self.radius, self.nsample)      # [B, S, K]
+            new_xyz, idx = self.group(xyz)                                 # [B, S, 3], [B, S, K]
             # one gather of [x; f] per point, then x_k - c in place: the same values as
             # gathering x and f separately and concatenating [x_k - c; f_k] (S·K rows)
             grouped = group_points(torch.cat([xyz, feats], dim=-1), idx)  # [B, S, K, 3+C]
@@ -79,9 +105,7 @@ class SetAbstraction(nn.Module):
             new_xyz = xyz.new_zeros(xyz.shape[0], 1, 3)
             h = first(torch.cat([xyz, feats], dim=-1).unsqueeze(1))        # [B, 1, N, c1]
         else:
-            centers = farthest_point_sample(xyz, self.npoint)              # [B, S]
-            new_xyz = gather_points(xyz, centers)                          # [B, S, 3]
-            idx = ball_query(new_xyz, xyz, self.radius, self.nsample)      # [B, S, K]
+            new_xyz, idx = self.group(xyz)                                 # [B, S, 3], [B, S, K]
             if first.in_features < first.out_features:
                 # a narrow input (the first level: 3 + 3) is cheaper to gather than the
                 # wider split layer, so this layer runs as in forward()
@@ -165,10 +189,10 @@ class _PointNet2Seg(nn.Module):
 class SceneEncoder(_PointNet2Seg):
     """Enc_scene: centred scene [B, n, 3] -> per-point features F_S [B, n, f]."""
 
-    def __init__(self, npoints, radii, nsample: int, feat_dim: int = 128, t: int = 3):
+    def __init__(self, npoints, radii, nsample: int, feat_dim: int = 128, t: int = 3, grouping: str = "knn"):
         super().__init__()
         mlps = [[3, 32, 32, 64], [64, 64, 64, 128], [128, 128, 128, 256], [256, 256, 256, 512]]
-        self.sa = nn.ModuleList(SetAbstraction(p, r, nsample, m) for p, r, m in zip(npoints, radii, mlps))
+        self.sa = nn.ModuleList(SetAbstraction(p, r, nsample, m, grouping) for p, r, m in zip(npoints, radii, mlps))
         fps_ = [[131, 128, 128, 128], [320, 256, 128], [384, 256, 256], [768, 256, 256]]
         self.fp = nn.ModuleList(FeaturePropagation(m, t) for m in fps_)
         self.fc = shared_mlp([128, feat_dim])
@@ -187,12 +211,13 @@ class ObjectEncoder(_PointNet2Seg):
     empty [B, m, 0] tensor.
     """
 
-    def __init__(self, npoints, radii, nsample: int, feat_dim: int = 128, t: int = 3, per_point: bool = True):
+    def __init__(self, npoints, radii, nsample: int, feat_dim: int = 128, t: int = 3, per_point: bool = True,
+                 grouping: str = "knn"):
         super().__init__()
         self.per_point = per_point
         self.sa = nn.ModuleList([
-            SetAbstraction(npoints[0], radii[0], nsample, [3, 64, 64, 128]),
-            SetAbstraction(npoints[1], radii[1], nsample, [128, 128, 128, 256]),
+            SetAbstraction(npoints[0], radii[0], nsample, [3, 64, 64, 128], grouping),
+            SetAbstraction(npoints[1], radii[1], nsample, [128, 128, 128, 256], grouping),
             SetAbstraction(None, None, None, [256, 256, 256, 256]),
         ])
         fp_mlps = [[131, 128, 128, 128], [384, 256, 128], [512, 256, 256]] if per_point else []

@@ -24,11 +24,19 @@ per ball (a 0.1 m ball holds ~30-40 of the 1024 points, so 32 samples would most
 repeats), the same metric radii; object SA centres 64/16/global with 16 samples (a 5 cm
 ball holds ~10-15 of 128 points); k = 256 seeds for the whole-scene heatmap.
 Measure the step with ``python -m o2o_core.benchmarks.network``.
+
+Grouping.  ``paper`` and ``small`` group each set-abstraction centre's K *nearest* points
+(clipped to the radius): the shipped weights were trained so, and these presets keep it.
+``small-ball`` (the small sizes) and ``reference`` (the paper's sizes) use PointNet++'s
+ball query, the reference's grouping, with radii scaled to our metric scans (docs/network.md).
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
+
+#: Set-abstraction groupings: k nearest clipped to the radius, or PointNet++'s ball query.
+GROUPINGS = ("knn", "ball")
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,13 @@ class Preset:
         scene_npoints, scene_radii, scene_nsample: Enc_scene set-abstraction levels.
         object_npoints, object_radii, object_nsample: Enc_object levels before the global one.
         idw_t: neighbours of the eq.-1 interpolation.
+        grouping: how a set abstraction picks each centre's neighbours (:data:`GROUPINGS`):
+            ``"knn"``, the ``nsample`` nearest points, those beyond the level's radius
+            replaced by the nearest (:func:`o2o_core.ops.nearest_in_radius`; every preset
+            trained before ball grouping existed, the shipped weights included), or
+            ``"ball"``, PointNet++'s ball query: the first ``nsample`` points inside the
+            radius (:func:`o2o_core.ops.ball_query`).  A preset dict without the key (a
+            checkpoint from before) is ``"knn"``.
     """
 
     name: str
@@ -57,8 +72,11 @@ class Preset:
     object_radii: tuple[float, ...] = (0.05, 0.1)
     object_nsample: int = 64
     idw_t: int = 3
+    grouping: str = "knn"
 
     def __post_init__(self):
+        if self.grouping not in GROUPINGS:
+            raise ValueError(f"unknown grouping {self.grouping!r}; expected one of {', '.join(GROUPINGS)}")
         if len(self.scene_npoints) != 4 or len(self.scene_radii) != 4:
             raise ValueError("scene_npoints and scene_radii need 4 levels (the paper's Enc_scene)")
         if len(self.object_npoints) != 2 or len(self.object_radii) != 2:
@@ -81,11 +99,25 @@ class Preset:
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
+#: Radii of the ball-grouped presets: the reference's (scene 0.1/0.2/0.4/0.8, object
+#: 0.2/0.4 in its units) scaled by how large our scans and acting objects are against its
+#: (docs/network.md, "Grouping": x0.85 for the table scenes, x0.83 for the objects).
+BALL_SCENE_RADII = (0.085, 0.17, 0.34, 0.68)
+BALL_OBJECT_RADII = (0.17, 0.33)
+
 PRESETS: dict[str, Preset] = {
     "paper": Preset("paper", n_scene=10000, n_object=1000, n_seeds=1000),
     "small": Preset("small", n_scene=1024, n_object=128, n_seeds=256,
                     scene_npoints=(256, 64, 16, 4), scene_nsample=16,
                     object_npoints=(64, 16), object_nsample=16),
+    # the small sizes with PointNet++ grouping: ball query, radii relative to the scale
+    "small-ball": Preset("small-ball", n_scene=1024, n_object=128, n_seeds=256,
+                         scene_npoints=(256, 64, 16, 4), scene_radii=BALL_SCENE_RADII, scene_nsample=16,
+                         object_npoints=(64, 16), object_radii=BALL_OBJECT_RADII, object_nsample=16,
+                         grouping="ball"),
+    # the reference network: paper sizes (10 000 / 1 000 points, 32 / 64 samples), ball query
+    "reference": Preset("reference", n_scene=10000, n_object=1000, n_seeds=1000,
+                        scene_radii=BALL_SCENE_RADII, object_radii=BALL_OBJECT_RADII, grouping="ball"),
 }
 
 

@@ -120,17 +120,17 @@ def knn(query: torch.Tensor, ref: torch.Tensor, k: int,
     return dist, idx
 
 
-def ball_query(centers: torch.Tensor, points: torch.Tensor, radius: float, nsample: int,
-               backend: str = "auto") -> torch.Tensor:
-    """Neighbourhoods of radius ``radius`` around ``centers`` [B, S, 3] in ``points`` [B, N, 3].
+def nearest_in_radius(centers: torch.Tensor, points: torch.Tensor, radius: float, nsample: int,
+                      backend: str = "auto") -> torch.Tensor:
+    """kNN grouping clipped to a radius: the ``nsample`` *nearest* points of each centre.
 
-    Takes the ``nsample`` *nearest* points within the radius (not the first ones in index
-    order as the PointNet++ CUDA kernel does: the result does not depend on the point
-    order of a scan).  Empty slots repeat the nearest point, which is always kept even
-    when it lies outside the radius, so every neighbourhood is non-empty.
+    centers [B, S, 3], points [B, N, 3] -> idx [B, S, nsample] int64 into N.
 
-    Returns:
-        idx [B, S, nsample] long into N.
+    Neighbours farther than ``radius`` are replaced by the nearest point, which is always
+    kept even when it lies outside the radius, so every neighbourhood is non-empty.  With
+    enough points inside the ball this is plain kNN: the receptive field follows the point
+    density, not the radius (the ``"knn"`` grouping of the set abstractions; the shipped
+    weights were trained with it).  The result does not depend on the point order.
     """
     if not float(radius) > 0:
         raise ValueError(f"radius must be > 0, got {radius}")
@@ -138,3 +138,82 @@ def ball_query(centers: torch.Tensor, points: torch.Tensor, radius: float, nsamp
     outside = dist > float(radius)
     outside[..., 0] = False
     return torch.where(outside, idx[..., :1].expand_as(idx), idx)
+
+
+#: Ball query computes the distances of at most this many centre x point pairs at once
+#: (cache-sized blocks, ~1 MB of float32 distances).
+BALL_CHUNK_PAIRS = 1 << 18
+BALL_SAMPLES = ("first", "random")
+
+
+def squared_distances(centers: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """``dx*dx + dy*dy + dz*dz`` in the inputs' dtype: [B, S, 3], [B, N, 3] -> [B, S, N].
+
+    The operation order is fixed (the PointNet++ kernel's), so the same inputs give the same
+    bits on CPU and CUDA; :func:`ball_query` compares these with ``radius * radius``.
+    """
+    dx, dy, dz = (centers[..., a].unsqueeze(2) - points[..., a].unsqueeze(1) for a in range(3))
+    return dx * dx + dy * dy + dz * dz
+
+
+def ball_query(centers: torch.Tensor, points: torch.Tensor, radius: float, nsample: int,
+               sample: str = "first", generator: torch.Generator | None = None) -> torch.Tensor:
+    """PointNet++ ball query: up to ``nsample`` points within ``radius`` of each centre.
+
+    Args:
+        centers: [B, S, 3]; points: [B, N, 3] (same frame, metres).
+        radius: r > 0.  A point is inside when its squared distance is strictly below
+            ``r * r``, both in float32 (:func:`squared_distances`), as the PointNet++ CUDA
+            kernel decides; a point exactly at r is outside.
+        nsample: k >= 1.
+        sample: ``"first"`` (PointNet++): the first k inside in index order, ascending;
+            ``"random"``: k inside drawn uniformly without replacement (``generator``),
+            listed in index order too.
+        generator: torch.Generator on the inputs' device, for ``sample="random"``.
+
+    Returns:
+        idx [B, S, nsample] int64 into N.  A ball with fewer than k points inside is padded
+        by repeating the first one found; a centre taken from ``points`` always finds
+        itself.  A ball with nothing inside (a centre away from every point) holds k copies
+        of the nearest point (lowest index among equals), where the PointNet++ kernel would
+        leave index 0.
+
+    Vectorised torch on the inputs' device (CPU and CUDA give the same indices), in blocks
+    of centres (:data:`BALL_CHUNK_PAIRS`); no gradient.  The result depends on the point
+    order, by design: that is the reference's grouping.
+    """
+    _check(centers, points, nsample, "auto")
+    if not float(radius) > 0:
+        raise ValueError(f"radius must be > 0, got {radius}")
+    if sample not in BALL_SAMPLES:
+        raise ValueError(f"unknown ball-query sample {sample!r}; expected one of {BALL_SAMPLES}")
+    batch, s_count, _ = centers.shape
+    n, k = points.shape[1], int(nsample)
+    out = torch.empty(batch, s_count, k, dtype=torch.long, device=centers.device)
+    c32, p32 = centers.detach().float(), points.detach().float()
+    r2 = torch.tensor(float(radius), dtype=torch.float32).square().item()   # float32(r) * float32(r)
+    k_eff = min(k, n)
+    chunk = max(1, BALL_CHUNK_PAIRS // max(1, n * batch))
+    order = torch.arange(n, dtype=torch.int32, device=centers.device)
+    slot = torch.arange(k, device=centers.device)
+    with torch.no_grad():
+        for s in range(0, s_count, chunk):
+            d2 = squared_distances(c32[:, s:s + chunk], p32)                 # [B, c, N]
+            inside = d2 < r2
+            if sample == "first":
+                # inside points keep their index as key, the others sort after every index
+                keys = torch.where(inside, order, n)
+                picked = torch.topk(keys, k_eff, dim=-1, largest=False, sorted=True).values.long()
+            else:
+                keys = torch.where(inside, torch.rand(d2.shape, generator=generator, device=d2.device), 2.0)
+                picked = torch.topk(keys, k_eff, dim=-1, largest=False, sorted=False).indices
+                picked = torch.where(inside.gather(-1, picked), picked, n).sort(dim=-1).values
+            count = (picked < n).sum(dim=-1, keepdim=True)                   # [B, c, 1], at most k_eff
+            first = picked[..., :1]
+            empty = count == 0
+            if bool(empty.any()):                                            # nothing inside: the nearest
+                first = torch.where(empty, d2.argmin(dim=-1, keepdim=True), first)
+            if k_eff < k:
+                picked = torch.cat([picked, picked.new_full((*picked.shape[:-1], k - k_eff), n)], dim=-1)
+            out[:, s:s + chunk] = torch.where(slot < count, picked, first)
+    return out

@@ -47,7 +47,8 @@ def init_weights(model: torch.nn.Module, path, expected_sha256: str | None = Non
         if config.get(key) != want.get(key):
             raise CheckpointError(f"--init weights {path} are {key} {config.get(key)!r}; this run trains "
                                   f"{key} {want.get(key)!r}")
-    have_preset, want_preset = config.get("preset"), want.get("preset")
+    # the rebuilt model's preset: fields a checkpoint predates (grouping) read as their defaults
+    have_preset, want_preset = loaded.config.get("preset"), want.get("preset")
     if have_preset != want_preset:
         name = have_preset.get("name") if isinstance(have_preset, dict) else have_preset
         detail = _preset_difference(have_preset, want_preset) if isinstance(have_preset, dict) else ""
