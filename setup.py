@@ -15,7 +15,7 @@ setup(
     description="Object-object affordance learning in simulation, served as a ROS 2 node",
     packages=find_packages(include=["o2o_core*", "sim_datagen*", "o2o_afford_ros*"]),
     package_data={"o2o_core": ["weights/*.safetensors", "weights/*.json"],
-                  "o2o_afford_ros": ["demo_data/*.ply", "demo_data/*.json"]},
+                  "o2o_afford_ros.demo": ["data/*.ply", "data/*.json"]},
     license="Apache-2.0",
     python_requires=">=3.11",
     data_files=[

@@ -1,5 +1,5 @@
 # Parameters of the O2O-Afford perception node (o2o_afford_ros/params.py declares them,
-# with descriptors and ranges; tests/test_node_parts.py keeps this file in step).
+# with descriptors and ranges; tests/ros/test_node_parts.py keeps this file in step).
 # Use: ros2 run o2o_afford_ros affordance_node --ros-args --params-file <this file>
 #  or: ros2 launch o2o_afford_ros affordance.launch.py params_file:=<this file>
 # Keyed /** (every node name, every namespace), so a renamed or namespaced node reads it.

@@ -45,9 +45,9 @@ from o2o_afford_ros import geometry, markers, messages
 from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array
 from o2o_afford_ros.inputs import InputError, decode_object_points, decode_scene, orient_object
 from o2o_afford_ros.latest import LatestSlot
-from o2o_afford_ros.models import PredictorStore
 from o2o_afford_ros.params import NODE_NAME, check_all, declare_all, validate
 from o2o_afford_ros.pipeline import PredictSettings, predict_scene, settings_from_values
+from o2o_afford_ros.predictor_cache import PredictorCache
 from o2o_afford_ros.tf_buffer import TransformError
 
 #: Parameters whose change needs another predictor.
@@ -85,7 +85,7 @@ class AffordanceBase:
         for name in ARRAY_PARAMS:
             self._values[name] = list(self._values[name])
         self._stats = NodeStats()
-        self._store = PredictorStore()
+        self._predictors = PredictorCache()
         self._model_lock = threading.Lock()
         self._last_warn: dict[str, float] = {}
         self._object = None  # (decoded [m, 3] points in the cloud's own frame, source msg)
@@ -132,7 +132,7 @@ class AffordanceBase:
         """Drop the predictor, the cached ones and the acting object (frees their memory)."""
         with self._model_lock:
             self._predictor = self._pending_predictor = None
-            self._store.clear()
+            self._predictors.clear()
             self._object = self._mesh = self._mesh_cloud = None
 
     @property
@@ -203,7 +203,7 @@ class AffordanceBase:
 
     # ----------------------------------------------------------------- set-up helpers
     def _load_predictor(self, values: dict):
-        predictor = self._store.get(values["task"], values["weights"], values["device"], values["dtype"])
+        predictor = self._predictors.get(values["task"], values["weights"], values["device"], values["dtype"])
         if predictor.dtype_warning and predictor is not self._predictor:
             self.get_logger().warning(f"[dtype_fallback] {predictor.dtype_warning}")
         return predictor
@@ -383,7 +383,7 @@ class AffordanceBase:
         predictor, task_name = self._predictor, values["task"]
         if task and task != task_name:
             try:
-                predictor, task_name = self._store.get(task, "", values["device"], values["dtype"]), task
+                predictor, task_name = self._predictors.get(task, "", values["device"], values["dtype"]), task
             except ValueError as exc:
                 raise InputError("unknown_task", str(exc)) from None
         with self._model_lock:

@@ -125,7 +125,7 @@ def test_one_home_for_the_shipped_weights_path():
     from pathlib import Path
 
     import o2o_core
-    from o2o_afford_ros.models import shipped_weights
+    from o2o_afford_ros.predictor_cache import shipped_weights
     from o2o_core.checkpoint import SHIPPED_WEIGHTS_DIR, shipped_weights_path
 
     assert SHIPPED_WEIGHTS_DIR == Path(o2o_core.__file__).resolve().parent / "weights"

@@ -127,7 +127,7 @@ def test_the_node_serves_the_new_weights_with_the_mesh_as_acting_object(tutorial
     pytest.importorskip("rclpy")
     pytest.importorskip("o2o_afford_msgs.msg")
     from o2o_afford_ros import pointcloud2 as pc2
-    from o2o_afford_ros.client import AffordanceClient
+    from o2o_afford_ros.demo.client import AffordanceClient
 
     weights = tutorial["run"] / "checkpoint.safetensors"
     sha16 = json.loads((tutorial["run"] / "checkpoint.json").read_text())["weights_sha256"][:16]

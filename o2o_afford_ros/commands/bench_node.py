@@ -1,4 +1,4 @@
-"""``o2o bench-node``: the node under a camera stream (o2o_afford_ros/benchmark.py).
+"""``o2o bench-node``: the node under a camera stream (o2o_afford_ros/tools/bench_node.py).
 
 Starts the node as its own process, publishes one scene cloud at 2, 10 and 30 Hz (then with
 malformed clouds, then a large cloud), and prints a markdown table and one JSON line.
@@ -32,8 +32,8 @@ def register(subparsers) -> None:
 
 
 def phases_from_args(args, base_points: int):
-    """The phases the flags ask for (see o2o_afford_ros.benchmark.default_phases)."""
-    from o2o_afford_ros.benchmark import Phase
+    """The phases the flags ask for (see o2o_afford_ros.tools.bench_node.default_phases)."""
+    from o2o_afford_ros.tools.bench_node import Phase
 
     rates = sorted({float(r) for r in args.rates.split(",") if r.strip()})
     if 2.0 not in rates:
@@ -57,7 +57,8 @@ def _run(args) -> int:
     import sys
     from pathlib import Path
 
-    from o2o_afford_ros import benchmark, demo_scenes
+    from o2o_afford_ros.demo import scenes as demo_scenes
+    from o2o_afford_ros.tools import bench_node as benchmark
 
     base = len(demo_scenes.load_shipped("placement").scene_xyz)
     phases = phases_from_args(args, base)

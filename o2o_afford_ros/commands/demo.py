@@ -1,6 +1,6 @@
 """``o2o demo``: the end-to-end demo through ROS 2 topics (what ``make demo`` runs).
 
-See o2o_afford_ros/demo.py for the steps.  Bad input (missing weights or demo data, an
+See o2o_afford_ros/demo/run.py for the steps.  Bad input (missing weights or demo data, an
 unknown task) -> one clear line and exit 2 (the o2o CLI's convention).
 """
 
@@ -17,7 +17,7 @@ def register(subparsers) -> None:
                         help="checkpoint to use (repeatable; TASK=PATH for one task, a bare PATH "
                              "for every demo task); default: the shipped weights")
     parser.add_argument("--source", choices=("auto", "shipped", "generate"), default="auto",
-                        help="scene data: the shipped scans in o2o_afford_ros/demo_data, or generate "
+                        help="scene data: the shipped scans in o2o_afford_ros/demo/data, or generate "
                              "them now with sim_datagen (auto: shipped when present)")
     parser.add_argument("--save", action="store_true",
                         help="save the scenes used as the shipped demo data")
@@ -44,7 +44,7 @@ def parse_weights(items: list[str], tasks: tuple[str, ...]) -> dict[str, str]:
 
 
 def _run(args) -> int:
-    from o2o_afford_ros.demo import run_demo
+    from o2o_afford_ros.demo.run import run_demo
     from o2o_core.tasks import get_task
 
     tasks = tuple(get_task(t.strip()).name for t in args.tasks.split(",") if t.strip())

@@ -1,6 +1,6 @@
 """``o2o eval-suggestions``: simulate the node's top-k start poses in fresh scenes (closed loop).
 
-The work is o2o_afford_ros/suggestion_eval.py (scene jobs, records, resume) and
+The work is o2o_afford_ros/tools/suggestion_eval.py (scene jobs, records, resume) and
 suggestion_summary.py (the JSON); the figure and the Markdown section are
 o2o_core/evaluation/planner_report.py.  Bad input -> one line, exit 2.
 """
@@ -65,9 +65,9 @@ def run(args) -> int:
     import json
     from pathlib import Path
 
-    from o2o_afford_ros.replay_offline import parse_param
-    from o2o_afford_ros.suggestion_eval import SuggestionEvalConfig, default_records_dir
-    from o2o_afford_ros.suggestion_eval import run as run_eval
+    from o2o_afford_ros.tools.replay_offline import parse_param
+    from o2o_afford_ros.tools.suggestion_eval import SuggestionEvalConfig, default_records_dir
+    from o2o_afford_ros.tools.suggestion_eval import run as run_eval
     from o2o_core.evaluation.planner_report import success_figure
 
     if args.oracle_draws < 20:

@@ -1,7 +1,7 @@
 """``o2o replay BAG``: play a rosbag2 recording into ROS 2 with /clock, or predict it offline.
 
-ROS mode: o2o_afford_ros/replay.py (clouds, /tf, /tf_static and /clock at the recorded pace).
-``--offline``: o2o_afford_ros/replay_offline.py (the node's pipeline over the scene clouds,
+ROS mode: o2o_afford_ros/tools/replay.py (clouds, /tf, /tf_static and /clock at the recorded pace).
+``--offline``: o2o_afford_ros/tools/replay_offline.py (the node's pipeline over the scene clouds,
 no ROS; results written beside the bag or to ``--out``).  Bad input -> one line, exit 2.
 """
 
@@ -55,7 +55,7 @@ def _run(args) -> int:
         return _offline(args)
     if args.task or args.weights or args.out or args.param:
         raise ValueError("--task, --weights, --out and --param are for --offline")
-    from o2o_afford_ros.replay import parse_remaps, replay
+    from o2o_afford_ros.tools.replay import parse_remaps, replay
 
     stats = replay(args.bag, object_topic=args.object_topic, remaps=parse_remaps(args.remap),
                    rate=args.rate, start_s=args.start, duration_s=args.duration,
@@ -66,7 +66,7 @@ def _run(args) -> int:
 
 
 def _offline(args) -> int:
-    from o2o_afford_ros import replay_offline
+    from o2o_afford_ros.tools import replay_offline
 
     if args.remap or args.loop or args.rate != 1.0 or args.wait_subscribers:
         raise ValueError("--remap, --loop, --rate and --wait-subscribers are for the ROS mode, not --offline")

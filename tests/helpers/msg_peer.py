@@ -1,4 +1,4 @@
-"""Small rclpy peer processes for tests/test_msgs.py (each role runs in its own process).
+"""Small rclpy peer processes for tests/ros/test_msgs.py (each role runs in its own process).
 
 Roles (``python msg_peer.py ROLE ...``):
 
