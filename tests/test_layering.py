@@ -12,6 +12,11 @@ Inside ``o2o_core`` the parts are layered (docs/architecture.md, "Layers inside 
 every import statement of every module, those inside functions included, names only its
 own part or a lower one.  That is read from the source (``ast``), since most heavy imports
 here are made inside functions and would escape an import-time check.
+
+``o2o_afford_ros`` is read the same way: its root modules are exactly the running node (what
+its entry points import, never its demo/, tools/ or commands/), sim_datagen is imported
+only inside the functions of the simulating tools and the demo's scene generator, and rclpy
+only by the modules that create ROS entities.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import ast
 import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -225,3 +231,140 @@ def test_node_package_imports_without_the_data_generator():
     assert not result["failures"], ("o2o_afford_ros modules that need sim_datagen at import:\n"
                                     + _explain(result))
     assert "o2o_afford_ros.node" in result["imported"]
+
+#: The running node: the modules at ``o2o_afford_ros``'s root (what ``ros2 run`` and the
+#: launch file start, and what those import).  Its demo lives in ``o2o_afford_ros/demo/``,
+#: its tools in ``o2o_afford_ros/tools/``, the ``o2o`` subcommands in ``commands/``.
+NODE_MODULES = frozenset({
+    "node", "node_main", "lifecycle_node", "params", "pointcloud2", "inputs", "pipeline", "geometry",
+    "latest", "messages", "markers", "diagnostics", "tf_buffer", "tf_listener", "predictor_cache"})
+#: The node's entry points (scripts/affordance_node, scripts/affordance_lifecycle_node, launch/).
+NODE_ENTRY_POINTS = ("node_main", "lifecycle_node")
+#: The modules of ``o2o_afford_ros`` that import rclpy (at any depth): those that create ROS
+#: entities.  The message builders import message types only, the rest is plain Python.
+RCLPY_MODULES = frozenset({
+    "node", "node_main", "lifecycle_node", "tf_listener", "demo.client", "tools.replay", "tools.bench_node"})
+#: The only modules of ``o2o_afford_ros`` that import sim_datagen, each inside its functions
+#: only: ``o2o eval-suggestions`` (it simulates the node's suggestions; its summary takes the
+#: Wilson interval from sim_datagen.generation.pilot) and the demo's scene generator.
+SIM_DATAGEN_MODULES = frozenset({"tools.suggestion_eval", "tools.suggestion_summary", "demo.scenes"})
+
+
+def module_imports(package_dir: Path) -> list[tuple[str, int, str, bool]]:
+    """Every import statement of the package at ``package_dir``, at any depth of the code.
+
+    Returns [(importing module relative to the package, e.g. "demo.client" or "" for the
+    package's __init__, line, imported dotted name, whether inside a function)]; relative
+    imports are resolved, ``from a import b`` is reported as "a.b".
+    """
+    found = []
+    for path in sorted(package_dir.rglob("*.py")):
+        parts = list(path.relative_to(package_dir.parent).with_suffix("").parts)
+        package = parts[:-1]
+        if parts[-1] == "__init__":
+            parts = package
+        module = ".".join(parts[1:])
+        todo = [(ast.parse(path.read_text(), str(path)), False)]
+        while todo:
+            node, in_function = todo.pop()
+            if isinstance(node, ast.Import):
+                found.extend((module, node.lineno, a.name, in_function) for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module.split(".") if node.module else []
+                if node.level:
+                    base = package[:len(package) - (node.level - 1)] + base
+                found.extend((module, node.lineno, ".".join([*base, a.name]), in_function) for a in node.names)
+            inner = in_function or isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
+            todo.extend((child, inner) for child in ast.iter_child_nodes(node))
+    return sorted(found, key=lambda f: (f[0], f[1], f[2]))
+
+
+def _own_module(package_dir: Path, dotted: str) -> str | None:
+    """The module of the package at ``package_dir`` that ``dotted`` names (relative to the
+    package, "" for its __init__), or None when it names another package."""
+    parts = dotted.split(".")
+    if parts[0] != package_dir.name:
+        return None
+    parts = parts[1:]
+    while parts and not ((package_dir.joinpath(*parts).with_suffix(".py")).is_file()
+                         or (package_dir.joinpath(*parts) / "__init__.py").is_file()):
+        parts = parts[:-1]                     # "o2o_afford_ros.node.AffordanceNode" -> "node"
+    return ".".join(parts)
+
+
+def node_closure(package_dir: Path, entry_points=NODE_ENTRY_POINTS) -> set[str]:
+    """The package's modules that ``entry_points`` import, directly or through each other,
+    at any depth of the code (the entry points included)."""
+    edges: dict[str, set[str]] = {}
+    for module, _, dotted, _ in module_imports(package_dir):
+        target = _own_module(package_dir, dotted)
+        if target is not None:
+            edges.setdefault(module, set()).add(target)
+    seen, todo = set(), list(entry_points)
+    while todo:
+        module = todo.pop()
+        if module not in seen:
+            seen.add(module)
+            todo.extend(edges.get(module, ()))
+    return seen - {""}
+
+
+def node_layout_problems(package_dir: Path) -> list[str]:
+    """What breaks the rules above in the package at ``package_dir``, as messages."""
+    problems = []
+    root = {p.stem for p in package_dir.glob("*.py") if p.stem != "__init__"}
+    if root != NODE_MODULES:
+        problems.append(f"the root modules are not the node's: extra {sorted(root - NODE_MODULES)}, "
+                        f"missing {sorted(NODE_MODULES - root)} (a demo module goes to demo/, a tool to tools/)")
+    closure = node_closure(package_dir)
+    if closure != NODE_MODULES:
+        problems.append(f"the running node ({', '.join(NODE_ENTRY_POINTS)} and what they import) imports "
+                        f"{sorted(closure - NODE_MODULES)} beyond the root and leaves "
+                        f"{sorted(NODE_MODULES - closure)} of the root unused")
+    rclpy_users = set()
+    for module, line, dotted, in_function in module_imports(package_dir):
+        top = dotted.split(".")[0]
+        if top == "rclpy":
+            rclpy_users.add(module)
+        if top == "sim_datagen" and (module not in SIM_DATAGEN_MODULES or not in_function):
+            where = "inside a function" if in_function else "at module level"
+            problems.append(f"{package_dir.name}.{module}:{line} imports {dotted} {where}")
+    if rclpy_users != RCLPY_MODULES:
+        problems.append(f"rclpy is imported by {sorted(rclpy_users)}, not by exactly {sorted(RCLPY_MODULES)} "
+                        "(the modules that create ROS entities)")
+    return problems
+
+
+def test_node_layout_check_catches_a_sim_datagen_import_and_a_stray_module(tmp_path):
+    package = tmp_path / "o2o_afford_ros"
+    shutil.copytree(REPO / "o2o_afford_ros", package, ignore=shutil.ignore_patterns("__pycache__", "data"))
+    assert node_layout_problems(package) == []
+    pipeline = package / "pipeline.py"
+    clean = pipeline.read_text()
+    pipeline.write_text(clean + "\n\ndef _later():\n    from sim_datagen.envs import make_env\n")
+    assert node_layout_problems(package) == [
+        f"o2o_afford_ros.pipeline:{len(clean.splitlines()) + 4} imports sim_datagen.envs.make_env inside a function"]
+    pipeline.write_text("import sim_datagen.assets\n" + clean)
+    assert node_layout_problems(package) == ["o2o_afford_ros.pipeline:1 imports sim_datagen.assets at module level"]
+    pipeline.write_text(clean)
+    bag = package / "tools" / "bag.py"
+    bag.write_text(bag.read_text() + "\n\ndef _f():\n    import sim_datagen\n")
+    assert len(node_layout_problems(package)) == 1
+    bag.write_text(bag.read_text().replace("\n\ndef _f():\n    import sim_datagen\n", ""))
+    (package / "tools" / "replay.py").rename(package / "replay.py")       # a tool back at the root
+    problems = node_layout_problems(package)
+    assert len(problems) == 2 and "extra ['replay']" in problems[0]
+    assert "'node_main', 'replay', 'tf_listener'" in problems[1]       # rclpy: replay, not tools.replay
+    (package / "replay.py").rename(package / "tools" / "replay.py")
+    assert node_layout_problems(package) == []
+    (package / "node.py").write_text((package / "node.py").read_text() + "\nfrom o2o_afford_ros.demo import client\n")
+    problems = node_layout_problems(package)
+    assert len(problems) == 1 and "imports ['demo.client'] beyond the root" in problems[0]
+
+
+def test_the_package_root_is_the_running_node_and_only_the_simulating_tools_need_sim_datagen():
+    """The root holds exactly the node, which imports nothing from demo/, tools/ or
+    commands/; sim_datagen only inside the functions of SIM_DATAGEN_MODULES (the running node,
+    the other tools and the commands never); rclpy only in RCLPY_MODULES."""
+    problems = node_layout_problems(REPO / "o2o_afford_ros")
+    assert not problems, "o2o_afford_ros against its layout (docs/architecture.md):\n" + "\n".join(problems)
