@@ -5,7 +5,7 @@ import json
 import pytest
 
 from o2o_core.cli import main
-from o2o_core.cpu_features import CpuFeatures, cpu_features
+from o2o_core.platform.cpu_features import CpuFeatures, cpu_features
 
 NATIVE_BF16 = CpuFeatures(model="Simulated Xeon (AMX)", machine="x86_64",
                           flags=frozenset({"avx2", "avx512f", "amx_bf16", "amx_tile"}))

@@ -119,9 +119,8 @@ def test_o2o_core_needs_neither_ros_nor_the_simulator_nor_the_upper_packages():
 #: package's own ``__init__`` is "o2o_core") in layers, lowest first: a part imports only
 #: from its own layer or a lower one.
 O2O_CORE_LAYERS: tuple[tuple[str, ...], ...] = (
-    ("geometry",),
-    ("o2o_core", "categories", "tasks", "methods", "config_flags", "cpu_features", "provenance", "native",
-     "metrics"),
+    ("geometry", "platform", "native"),
+    ("o2o_core", "categories", "tasks", "methods", "config_flags", "metrics"),
     ("ops", "data"),
     ("models",),
     ("checkpoint", "scoring"),

@@ -1,6 +1,6 @@
 """bf16 on a CPU without native bf16 falls back to fp32 with one warning (simulated CPUs).
 
-The decision is ``o2o_core.cpu_features.resolve_cpu_dtype``; these tests check that the
+The decision is ``o2o_core.platform.cpu_features.resolve_cpu_dtype``; these tests check that the
 Predictor, ``o2o predict --bf16`` and the node's diagnostics follow it.
 """
 
@@ -14,8 +14,8 @@ from o2o_core.benchmarks.inference import TINY
 from o2o_core.benchmarks.random_model import randomised_model
 from o2o_core.benchmarks.scene import mug_cloud, table_scan
 from o2o_core.cli import main
-from o2o_core.cpu_features import CpuFeatures, cpu_features
 from o2o_core.inference import Predictor
+from o2o_core.platform.cpu_features import CpuFeatures, cpu_features
 
 NATIVE_BF16 = CpuFeatures(model="Simulated Xeon (AMX)", machine="x86_64",
                           flags=frozenset({"avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile"}))

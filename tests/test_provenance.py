@@ -2,7 +2,7 @@
 
 import subprocess
 
-from o2o_core import provenance
+from o2o_core.platform import provenance
 
 
 def test_source_revision_names_the_checked_out_commit():

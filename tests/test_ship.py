@@ -8,7 +8,7 @@ import pytest
 from o2o_core.benchmarks.inference import TINY
 from o2o_core.benchmarks.random_model import randomised_model
 from o2o_core.checkpoint import load_checkpoint, save_checkpoint
-from o2o_core.provenance import portable_path
+from o2o_core.platform.provenance import portable_path
 from o2o_core.training import ship as ship_module
 from o2o_core.training.ship import ShipRefused, copy_shipped, main, ship, shipped_to_beat
 

@@ -72,7 +72,7 @@ def main(argv=None) -> int:
 
     from profile_trials import _work  # tools/ is on the path when run as a script
 
-    from o2o_core.cpu_features import cpu_features
+    from o2o_core.platform.cpu_features import cpu_features
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.envs import make_env
 

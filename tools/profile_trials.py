@@ -97,7 +97,7 @@ def _run(env, work):
 
 def main(argv=None) -> int:
     args = _parse(argv)
-    from o2o_core.cpu_features import cpu_features
+    from o2o_core.platform.cpu_features import cpu_features
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.envs import make_env
 

@@ -43,7 +43,7 @@ def survey(split_dir: str) -> list[dict]:
     """One row per scene of ``split_dir``: free (bool), verdict ("kept" or the discard reason),
     categories, stacked height and tilt, far labels, reasons."""
     from o2o_core.data import TrialDataset
-    from o2o_core.rotations import quat_wxyz_to_matrix
+    from o2o_core.geometry.rotations import quat_wxyz_to_matrix
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.envs import make_env
 

@@ -306,8 +306,8 @@ def run(weights: str = "", task: str = "placement", phases: list[Phase] | None =
 
 
 def _cpu_name() -> str:
-    """The CPU's model name (o2o_core.cpu_features)."""
-    from o2o_core.cpu_features import cpu_features
+    """The CPU's model name (o2o_core.platform.cpu_features)."""
+    from o2o_core.platform.cpu_features import cpu_features
 
     return cpu_features().model or "unknown CPU"
 

@@ -415,7 +415,7 @@ def _home_relative(path: Path) -> str:
 
 
 def _cpu() -> str:
-    from o2o_core.cpu_features import cpu_features
+    from o2o_core.platform.cpu_features import cpu_features
 
     return cpu_features().model
 

@@ -32,8 +32,8 @@ BACKENDS = ("torch", "open3d", "native")
 
 
 def cpu_model() -> str:
-    """The CPU's model name (``lscpu``'s "Model name"; o2o_core.cpu_features), or ""."""
-    from o2o_core.cpu_features import cpu_features
+    """The CPU's model name (``lscpu``'s "Model name"; o2o_core.platform.cpu_features), or ""."""
+    from o2o_core.platform.cpu_features import cpu_features
 
     return cpu_features().model
 

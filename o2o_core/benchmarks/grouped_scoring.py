@@ -59,9 +59,9 @@ def run_bench_eval(preset: str = "small", method: str = "ours", scans: int = 8, 
     of the split's first ``scans`` scans, scored by that network (``preset``, ``method`` and
     ``trials_per_scan`` then come from the checkpoint and the split)."""
     from o2o_core.benchmarks.grouped_training import set_torch_threads, unit_spread_copy
-    from o2o_core.cpu_features import cpu_features
     from o2o_core.data import TrialDataset
     from o2o_core.models import build_model, get_preset
+    from o2o_core.platform.cpu_features import cpu_features
     from o2o_core.scoring import model_input_sizes, score_trials
     from o2o_core.training.synthetic import write_synthetic_split
 

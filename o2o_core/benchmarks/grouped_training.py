@@ -119,8 +119,8 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
                     threads: int | None = None, bf16: bool = False, repeats: int = 5, trials_per_scan: int = 32,
                     objects_per_scan: int | None = None, seed: int = 0, progress: bool = True) -> dict:
     """Time grouped vs one-query training steps; returns the result dict (see the module docstring)."""
-    from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
     from o2o_core.models import build_model, get_preset
+    from o2o_core.platform.cpu_features import cpu_features, resolve_cpu_dtype
     from o2o_core.scoring import forward_batch, grouped_logits
     from o2o_core.training.grouped_samples import flatten_groups
 

@@ -93,7 +93,7 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
     does with a camera cloud: ``latency_dense_ms`` and ``dense_timings_ms`` (its
     ``downsample_ms`` holds the FPS and the nearest-sample spreading).
 
-    ``cpu_features`` in the result is the detected CPU (``o2o_core.cpu_features``;
+    ``cpu_features`` in the result is the detected CPU (``o2o_core.platform.cpu_features``;
     ``features`` overrides it, for tests).  With ``bf16`` on a CPU without native bf16 the
     bf16 timings are skipped and ``bf16_fallback`` says why: there the Predictor runs fp32
     for ``dtype='bf16'``, so a "bf16" timing would be the fp32 path again.
@@ -103,8 +103,8 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
     from o2o_core.benchmarks.flop_floor import gemm_throughput, kernel_mlp_flops
     from o2o_core.benchmarks.random_model import calibrate_logits, randomised_model
     from o2o_core.benchmarks.scene import mug_cloud, table_scan
-    from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
     from o2o_core.inference.predictor import Predictor
+    from o2o_core.platform.cpu_features import cpu_features, resolve_cpu_dtype
 
     if preset not in BENCH_PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(BENCH_PRESETS)}")

@@ -142,8 +142,8 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     from o2o_core.evaluation.reference_protocol import stack_queries
     from o2o_core.evaluation.reuse import carried_over, find_reusable, split_scores
     from o2o_core.metrics import binary_metrics
+    from o2o_core.platform.devices import resolve_device
     from o2o_core.scoring import score_trials
-    from o2o_core.training.distributed import resolve_device
 
     device = resolve_device(device)
     datasets, subsets, splits = {}, {}, {}

@@ -44,7 +44,7 @@ from o2o_core.data.manifest import data_differences, part_of
 from o2o_core.data.schema import MANIFEST_NAME, split_dir
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.methods import METHODS
-from o2o_core.provenance import portable_path
+from o2o_core.platform.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import validation_points
 from o2o_core.training.logger import read_log

@@ -71,7 +71,7 @@ from o2o_core.evaluation.run_status import (
 )
 from o2o_core.evaluation.summary import DRAWS, SEED, build_summary
 from o2o_core.methods import METHODS
-from o2o_core.provenance import portable_path
+from o2o_core.platform.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import ConvergenceRule, smoothed, validation_points
 from o2o_core.training.ship import ShipRefused, check_improves

@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from o2o_core.inference.inputs import as_cloud, as_normals, positive_int
+from o2o_core.platform.devices import resolve_device
 from o2o_core.tasks import START_CLEARANCE
 
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
@@ -73,18 +74,6 @@ class Prediction:
     downsampled_to: int | None = None
 
 
-def resolve_device(device: str | torch.device) -> torch.device:
-    """'auto' -> cuda when available else cpu; 'cpu' / 'cuda[:i]' as given (ValueError if absent)."""
-    if str(device) == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(device)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device 'cuda' requested but torch sees no CUDA device")
-    if dev.type not in ("cpu", "cuda"):
-        raise ValueError(f"unsupported device {device!r}; use auto, cpu or cuda")
-    return dev
-
-
 def weights_digest(model: torch.nn.Module) -> str:
     """16-hex-digit sha256 of a model's state dict (names, shapes, bytes)."""
     h = hashlib.sha256()
@@ -104,13 +93,13 @@ class Predictor:
         device: 'auto' | 'cpu' | 'cuda'.
         dtype: 'fp32' or 'bf16' (bf16: the encoders under bf16 autocast and the kernel MLP's
             hidden layers in bfloat16; the critic and the interpolation stay float32).
-            On a CPU without native bf16 (``o2o_core.cpu_features``) a 'bf16' request runs
+            On a CPU without native bf16 (``o2o_core.platform.cpu_features``) a 'bf16' request runs
             fp32 instead: ``dtype`` is then 'fp32', ``requested_dtype`` 'bf16', and
             ``dtype_warning`` says why (also issued once as a RuntimeWarning).
         model_id: digest of the weights (default: computed from the state dict).
         seed_chunk: seeds per GEMM block of the fast path.
         features: the CPU's features for that decision (default: this CPU's, detected
-            once); tests pass a hand-built :class:`~o2o_core.cpu_features.CpuFeatures`.
+            once); tests pass a hand-built :class:`~o2o_core.platform.cpu_features.CpuFeatures`.
         emulated_bf16: run bf16 even where the CPU emulates it (slow; for accuracy checks
             of the bf16 path such as ``o2o_core.evaluation.bf16_check``).
         knn: 3-NN of the fast path: 'auto' (the native C kernels on CPU when they build, else
@@ -135,7 +124,7 @@ class Predictor:
         self.requested_dtype = dtype
         self.dtype, self.dtype_warning = dtype, None
         if self.device.type == "cpu" and not emulated_bf16:
-            from o2o_core.cpu_features import resolve_cpu_dtype
+            from o2o_core.platform.cpu_features import resolve_cpu_dtype
 
             self.dtype, self.dtype_warning = resolve_cpu_dtype(dtype, features)
             if self.dtype_warning:

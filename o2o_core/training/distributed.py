@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import torch
 
+from o2o_core.platform.devices import resolve_device
+
 
 @dataclass(frozen=True)
 class DistInfo:
@@ -31,21 +33,6 @@ class DistInfo:
     @property
     def is_main(self) -> bool:
         return self.rank == 0
-
-
-def resolve_device(name: str, local_rank: int = 0) -> torch.device:
-    """``auto`` -> the local CUDA device when there is one, else CPU; else ``name`` checked."""
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    device = torch.device(name)
-    if device.type == "cuda":
-        if not torch.cuda.is_available():
-            raise ValueError(f"device {name!r} asked for but CUDA is not available here")
-        if device.index is None:
-            device = torch.device("cuda", local_rank % torch.cuda.device_count())
-    elif device.type != "cpu":
-        raise ValueError(f"unsupported device {name!r}; use auto, cpu or cuda[:N]")
-    return device
 
 
 def init_distributed(device_name: str) -> DistInfo:

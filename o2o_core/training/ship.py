@@ -30,7 +30,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from o2o_core.provenance import portable_path
+from o2o_core.platform.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
 
 #: o2o_core/weights (all four tasks together) may hold at most this many bytes, so the

@@ -48,7 +48,7 @@ def _timed(fn, *args) -> float:
 
 def run(repeats: int = 7, size: int = DEFAULT_IMAGE_SIZE, points: int = 10000, seed: int = 0) -> dict:
     """Benchmark both backends -> the result dict (see the module docstring)."""
-    from o2o_core.cpu_features import cpu_features
+    from o2o_core.platform.cpu_features import cpu_features
     from sim_datagen.camera import Camera
     from sim_datagen.camera.render_sapien import vulkan_unavailable_reason
 

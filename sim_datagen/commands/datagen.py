@@ -98,7 +98,7 @@ def run(args) -> int:
 
 def _dry_run(cfg, args) -> int:
     """The pilot and the estimate (sim_datagen.generation.pilot); writes nothing under --out."""
-    from o2o_core.cpu_features import cpu_features
+    from o2o_core.platform.cpu_features import cpu_features
     from sim_datagen.generation.pilot import estimate, human_estimate, run_pilot
 
     cfg.validate()

@@ -221,7 +221,7 @@ def _breakdown(records: list, key) -> dict:
 
 def summarise(cfg: AuditConfig, jobs_out: list, wall_s: float) -> dict:
     """The audit's JSON-able result from the jobs' outputs (in job order)."""
-    from o2o_core.cpu_features import cpu_features
+    from o2o_core.platform.cpu_features import cpu_features
 
     records = [r for out in jobs_out for r in out["records"]]
     scene_discards: Counter = Counter()

@@ -16,7 +16,7 @@ from datetime import UTC, datetime
 
 from o2o_core.data import schema, write_manifest
 from o2o_core.data.manifest import merge_counts, shard_summaries
-from o2o_core.provenance import source_revision
+from o2o_core.platform.provenance import source_revision
 
 from .backends import ray_isolation_problem, run_local, run_ray
 from .plan import (

@@ -123,7 +123,7 @@ def test_2b_configure_fails_on_an_unreadable_object_mesh(client, node, tmp_path)
 
 
 def test_3_configure_loads_the_weights_but_starts_nothing(client, weights, node):
-    from o2o_core.cpu_features import cpu_features
+    from o2o_core.platform.cpu_features import cpu_features
 
     # while unconfigured a parameter change is only validated; bf16 also checks the fallback
     assert client.set_parameters({"weights": weights, "dtype": "bf16"}) == (True, "")

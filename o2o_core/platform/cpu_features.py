@@ -8,7 +8,7 @@ Predictor and the node's ``dtype`` parameter, training's ``amp``, the benchmarks
 
 Usage::
 
-    from o2o_core.cpu_features import cpu_features, resolve_cpu_dtype
+    from o2o_core.platform.cpu_features import cpu_features, resolve_cpu_dtype
     cpu_features().as_dict()      # {'model': 'AMD EPYC ...', 'avx2': True, 'native_bf16': False, ...}
     dtype, warning = resolve_cpu_dtype("bf16")   # ('fp32', 'bf16 requested but ...') on AVX2-only CPUs
 

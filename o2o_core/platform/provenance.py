@@ -13,7 +13,7 @@ import functools
 import subprocess
 from pathlib import Path
 
-_ROOT = Path(__file__).resolve().parent.parent
+_ROOT = Path(__file__).resolve().parents[2]   # the checkout that holds o2o_core/
 
 
 @functools.lru_cache(maxsize=1)
