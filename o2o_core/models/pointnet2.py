@@ -218,7 +218,7 @@ class ObjectEncoder(_PointNet2Seg):
         self.sa = nn.ModuleList([
             SetAbstraction(npoints[0], radii[0], nsample, [3, 64, 64, 128], grouping),
             SetAbstraction(npoints[1], radii[1], nsample, [128, 128, 128, 256], grouping),
-            SetAbstraction(None, None, None, [256, 256, 256, 256]),
+            SetAbstraction(None, None, None, [256, 256, 256, 256], grouping),   # global: no grouping
         ])
         fp_mlps = [[131, 128, 128, 128], [384, 256, 128], [512, 256, 256]] if per_point else []
         self.fp = nn.ModuleList(FeaturePropagation(m, t) for m in fp_mlps)
