@@ -1,4 +1,4 @@
-"""configs/results/*.yaml say what tools/results_pipeline.sh passes as flags.
+"""configs/results/*.yaml say what experiments/pipeline.sh passes as flags.
 
 The test reads the pipeline's ``o2o train`` command (function ``train_to``) and its
 ``o2o datagen`` command (function ``datagen`` and the calls of each ``stage_data_*``),
@@ -23,7 +23,7 @@ from o2o_core.commands import train
 from sim_datagen.commands import datagen
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPT = (REPO / "tools" / "results_pipeline.sh").read_text()
+SCRIPT = (REPO / "experiments" / "pipeline.sh").read_text()
 CONFIGS = REPO / "configs" / "results"
 #: Flags given per run, not by a recipe file (values: read from the script).
 PER_RUN = {"train": {"task", "method", "data", "out", "steps", "threads"},
@@ -32,7 +32,7 @@ PER_RUN = {"train": {"task", "method", "data", "out", "steps", "threads"},
 
 def function_body(name: str) -> str:
     match = re.search(rf"^{name}\(\) {{(.*?)^}}", SCRIPT, re.S | re.M)
-    assert match, f"no function {name}() in tools/results_pipeline.sh"
+    assert match, f"no function {name}() in experiments/pipeline.sh"
     return match.group(1)
 
 

@@ -22,7 +22,7 @@ from o2o_core.training.convergence import (
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("compare_convergence_rules",
-                                               ROOT / "tools" / "compare_convergence_rules.py")
+                                               ROOT / "experiments" / "studies" / "compare_convergence_rules.py")
 compare_rules = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(compare_rules)
 
@@ -168,7 +168,7 @@ with open(log, "a") as f:
 
 
 def test_the_pipeline_trains_ours_on_while_the_slope_test_says_it_still_rises(tmp_path):
-    """tools/results_pipeline.sh train-ours, with a stand-in `o2o` that logs a curve rising
+    """experiments/pipeline.sh train-ours, with a stand-in `o2o` that logs a curve rising
     +0.6 points per 1000 steps (1 point of noise) until step 9000: the rule before stopped
     such a run at 5000; the slope test trains it on until the rise is gone."""
     fake = tmp_path / "o2o"
@@ -176,7 +176,7 @@ def test_the_pipeline_trains_ours_on_while_the_slope_test_says_it_still_rises(tm
     fake.chmod(0o755)
     env = {**os.environ, "O2O": str(fake), "PY": sys.executable, "RUNS": str(tmp_path / "runs"),
            "DATA": str(tmp_path / "data")}
-    done = subprocess.run(["bash", str(ROOT / "tools" / "results_pipeline.sh"), "train-ours", "placement"],
+    done = subprocess.run(["bash", str(ROOT / "experiments" / "pipeline.sh"), "train-ours", "placement"],
                           capture_output=True, text=True, env=env, timeout=300, cwd=ROOT)
     assert done.returncode == 0, done.stderr
     targets = [int(line.rsplit(" ", 1)[1]) for line in done.stdout.splitlines() if "train placement/ours" in line]

@@ -1,6 +1,6 @@
 """``o2o eval --by-category``: per-category AP tables from reports, a note for a report without categories."""
 
-from results_fixtures import make_run
+from helpers.results_fixtures import make_run
 
 from o2o_core import cli
 

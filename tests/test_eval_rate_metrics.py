@@ -6,17 +6,17 @@ import shutil
 
 import numpy as np
 import pytest
-from tiny_runs import tiny, write_splits
+from helpers.tiny_runs import tiny, write_splits
 
 from o2o_core import cli
 from o2o_core.data.manifest import read_manifest
+from o2o_core.evaluation.bootstrap import bootstrap_counts
 from o2o_core.evaluation.rate_metrics import (
     add_rate_metrics,
     checkpoint_reference,
     resolve_reference_rate,
     split_reference,
 )
-from o2o_core.evaluation.summary import bootstrap_counts
 from o2o_core.metrics import average_precision, rate_matched_average_precision, roc_auc
 
 SPLITS = ("train_cat_test_shape", "test_cat")

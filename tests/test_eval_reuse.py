@@ -5,7 +5,7 @@ import copy
 import json
 
 import pytest
-from tiny_runs import tiny, write_splits
+from helpers.tiny_runs import tiny, write_splits
 
 import o2o_core.scoring as scoring
 from o2o_core import cli

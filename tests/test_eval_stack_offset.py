@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from tiny_runs import tiny, write_splits
+from helpers.tiny_runs import tiny, write_splits
 
 from o2o_core import cli
 from o2o_core.data import TrialDataset
@@ -14,7 +14,7 @@ from o2o_core.evaluation.by_category import (
     stack_offset_band,
     stack_offset_bands,
 )
-from o2o_core.evaluation.results_tables import category_table
+from o2o_core.evaluation.report import category_table
 
 TINY = tiny()
 
@@ -100,8 +100,8 @@ def test_tables_show_the_bands_after_the_categories(stacking_report, capsys):
 
 
 def test_eval_records_each_trials_scan_and_exact_offset(stacking_report):
-    """What stacking's reference protocol reads (o2o_core.evaluation.reference_protocol)."""
-    from o2o_core.evaluation.reference_protocol import protocol_trials, reference_protocol_ap
+    """What stacking's reference protocol reads (experiments.reference_protocol)."""
+    from experiments.reference_protocol import protocol_trials, reference_protocol_ap
 
     data, report = stacking_report
     for split, info in report["splits"].items():

@@ -3,7 +3,8 @@
 Every module of ``o2o_core`` imports with ``rclpy``, ``sapien`` and the upper packages
 blocked, every module of ``sim_datagen`` with ``rclpy`` and ``o2o_afford_ros`` blocked, and
 every module of ``o2o_afford_ros`` with ``sim_datagen`` blocked (the demo's scene generator
-imports it inside its functions).  A blocked name raises ImportError from a meta-path
+imports it inside its functions); ``experiments`` (the results run, not installed) is
+blocked for all three, and no import statement of theirs, at any depth, names it.  A blocked name raises ImportError from a meta-path
 finder installed before anything else is imported, in a fresh interpreter, so this test
 process's own modules are untouched.  Optional heavy dependencies that a package may
 import at module level (sapien in sim_datagen, torch everywhere) are not blocked.
@@ -108,7 +109,7 @@ def test_checker_catches_a_module_that_imports_a_blocked_package(tmp_path):
 
 
 def test_o2o_core_needs_neither_ros_nor_the_simulator_nor_the_upper_packages():
-    result = import_all(["o2o_core"], ["rclpy", "sapien", "sim_datagen", "o2o_afford_ros"])
+    result = import_all(["o2o_core"], ["rclpy", "sapien", "sim_datagen", "o2o_afford_ros", "experiments"])
     assert not result["failures"], "o2o_core modules that need a blocked package:\n" + _explain(result)
     assert {"o2o_core.inference.predictor", "o2o_core.training.trainer", "o2o_core.evaluation.report",
             "o2o_core.benchmarks.inference", "o2o_core.cli"} <= set(result["imported"])
@@ -207,17 +208,51 @@ def test_layer_check_catches_back_edges_made_inside_functions(tmp_path):
     assert "o2o_core.extra is in no layer" in " ".join(layer_violations(package, layers))
 
 
+def imports_of(package_dir: Path, name: str) -> list[str]:
+    """``file:line`` of every import statement under ``package_dir`` (any depth of the code,
+    absolute imports) that names the top-level package ``name``."""
+    found = []
+    for path in sorted(package_dir.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                targets = [node.module]
+            else:
+                continue
+            if any(t.split(".")[0] == name for t in targets):
+                found.append(f"{path.relative_to(package_dir.parent).as_posix()}:{node.lineno}")
+    return found
+
+
+def test_the_import_scan_sees_imports_made_inside_functions(tmp_path):
+    package = tmp_path / "probe"
+    package.mkdir()
+    (package / "top.py").write_text("import experiments.summary\n")
+    (package / "lazy.py").write_text("def f():\n    from experiments.records_io import Records\n")
+    (package / "ok.py").write_text("import experiments_other\nfrom .experiments import x\n")
+    assert imports_of(package, "experiments") == ["probe/lazy.py:2", "probe/top.py:1"]
+
+
+@pytest.mark.parametrize("package", ["o2o_core", "sim_datagen", "o2o_afford_ros"])
+def test_the_library_never_imports_the_experiments(package):
+    """The results run (experiments/) imports the library, never the other way round, not
+    even inside a function: the installed packages do not ship experiments/."""
+    found = imports_of(REPO / package, "experiments")
+    assert not found, f"{package} imports experiments/ (docs/architecture.md):\n" + "\n".join(found)
+
+
 def test_o2o_core_parts_import_only_their_own_layer_or_lower():
-    """In particular training never imports evaluation (evaluation may import training: run
-    logs, the convergence rule), and only the commands import the benchmarks."""
+    """In particular training never imports evaluation (validation scores with ``scoring`` and
+    measures with ``metrics``, as ``o2o eval`` does), and only the commands import the benchmarks."""
     problems = layer_violations(REPO / "o2o_core")
     assert not problems, "o2o_core imports against its layers (docs/architecture.md):\n" + "\n".join(problems)
     edges = {(source, target) for _, _, source, target in package_imports(REPO / "o2o_core")}
-    assert {("training", "scoring"), ("evaluation", "training"), ("inference", "native")} <= edges
+    assert {("training", "scoring"), ("evaluation", "inference"), ("inference", "native")} <= edges
 
 
 def test_sim_datagen_needs_no_ros():
-    result = import_all(["sim_datagen"], ["rclpy", "o2o_afford_ros"])
+    result = import_all(["sim_datagen"], ["rclpy", "o2o_afford_ros", "experiments"])
     assert not result["failures"], "sim_datagen modules that need rclpy:\n" + _explain(result)
     assert "sim_datagen.envs.base" in result["imported"]
 
@@ -226,7 +261,7 @@ def test_sim_datagen_needs_no_ros():
 def test_node_package_imports_without_the_data_generator():
     if importlib.util.find_spec("rclpy") is None:
         pytest.skip("rclpy is not installed")
-    result = import_all(["o2o_afford_ros"], ["sim_datagen"])
+    result = import_all(["o2o_afford_ros"], ["sim_datagen", "experiments"])
     assert not result["failures"], ("o2o_afford_ros modules that need sim_datagen at import:\n"
                                     + _explain(result))
     assert "o2o_afford_ros.node" in result["imported"]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from metric_cases import FIXED
 
-from o2o_core.evaluation.summary import bootstrap_ap_difference, bootstrap_difference, resample
+from o2o_core.evaluation.bootstrap import bootstrap_ap_difference, bootstrap_difference, resample
 from o2o_core.metrics import (
     average_precision,
     negative_weight,

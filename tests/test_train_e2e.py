@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from tiny_runs import tiny
+from helpers.tiny_runs import tiny
 
 from o2o_core import cli
 from o2o_core.data import TrialDataset

@@ -1,8 +1,7 @@
 """``o2o eval-suggestions``: simulate the node's top-k start poses in fresh scenes (closed loop).
 
 The work is o2o_afford_ros/tools/suggestion_eval.py (scene jobs, records, resume) and
-suggestion_summary.py (the JSON); the figure and the Markdown section are
-o2o_core/evaluation/planner_report.py.  Bad input -> one line, exit 2.
+suggestion_summary.py (the JSON); the figure is o2o_core/evaluation/suggestion_figure.py.  Bad input -> one line, exit 2.
 """
 
 from __future__ import annotations
@@ -68,7 +67,7 @@ def run(args) -> int:
     from o2o_afford_ros.tools.replay_offline import parse_param
     from o2o_afford_ros.tools.suggestion_eval import SuggestionEvalConfig, default_records_dir
     from o2o_afford_ros.tools.suggestion_eval import run as run_eval
-    from o2o_core.evaluation.planner_report import success_figure
+    from o2o_core.evaluation.suggestion_figure import success_figure
 
     if args.oracle_draws < 20:
         raise ValueError(f"--oracle-draws must be >= 20 (the oracle estimate), got {args.oracle_draws}")

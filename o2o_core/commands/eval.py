@@ -100,7 +100,7 @@ def category_text(report: dict) -> str:
     path where two runs share a method.  Empty for a report without categories."""
     from o2o_core.data.splits import EVAL_SPLITS
     from o2o_core.evaluation.by_category import category_metrics, recorded_roles
-    from o2o_core.evaluation.results_tables import category_rate_table, category_table
+    from o2o_core.evaluation.report import category_rate_table, category_table
 
     methods = [r["method"] for r in report["runs"]]
     runs = {(m if methods.count(m) == 1 else f"{m} ({r['run']})"): r for m, r in zip(methods, report["runs"])}
@@ -134,14 +134,13 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     """
     import numpy as np
 
-    from o2o_core.checkpoint import load_checkpoint
     from o2o_core.data import TrialDataset
     from o2o_core.data.splits import EVAL_SPLITS, split_path
-    from o2o_core.evaluation.by_category import stack_offset_bands
+    from o2o_core.evaluation.by_category import stack_offset_bands, stack_queries
     from o2o_core.evaluation.rate_metrics import add_rate_metrics, resolve_reference_rate
-    from o2o_core.evaluation.reference_protocol import stack_queries
     from o2o_core.evaluation.reuse import carried_over, find_reusable, split_scores
     from o2o_core.metrics import binary_metrics
+    from o2o_core.models.checkpoint import load_checkpoint
     from o2o_core.platform.devices import resolve_device
     from o2o_core.scoring import score_trials
 
@@ -165,7 +164,7 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
         if bands is not None:
             splits[split]["categories"]["stack_offset"] = bands
         queries = stack_queries(ds, idx) if task == "stacking" else None
-        if queries is not None:                         # o2o_core/evaluation/reference_protocol.py
+        if queries is not None:                         # the stacking reference protocol's inputs
             splits[split]["stacking"] = queries
     if not datasets:
         raise FileNotFoundError(f"no evaluation split ({', '.join(EVAL_SPLITS)}) for {task} under {data}")

@@ -129,3 +129,21 @@ def category_metrics(report: dict, runs: dict[str, dict], split: str, role: str,
         out[category] = {"trials": int(len(labels)), "positives": int(labels.sum()), "ap": aps, "auc": aucs,
                          "rate_matched_ap": matched}
     return out
+
+
+def stack_queries(dataset, indices) -> dict | None:
+    """What the protocol needs of a stacking evaluation split, which ``o2o eval`` records as
+    ``report["splits"][split]["stacking"]``: ``{"trial": [T] indices, "scan": [T] the trial's
+    scene (its (shard, scan row) numbered in dataset order), "offset_m": [T] its trial meta
+    ``stack_offset``}`` for trials ``indices`` of ``dataset`` (a TrialDataset); None when a
+    trial's meta has no ``stack_offset`` (data from elsewhere)."""
+    indices = np.asarray(indices, dtype=np.int64)
+    pairs = np.stack([dataset.shard_index, dataset.scan_index], axis=1)
+    _, scan = np.unique(pairs, axis=0, return_inverse=True)
+    offsets = []
+    for i in indices.tolist():
+        offset = dataset.trial_meta(i).get("stack_offset")
+        if offset is None:
+            return None
+        offsets.append(float(offset))
+    return {"trial": indices.tolist(), "scan": np.asarray(scan).reshape(-1)[indices].tolist(), "offset_m": offsets}

@@ -15,7 +15,7 @@ training split's), each with a bootstrap interval::
 All from the run's per-trial scores (``per_trial[split]``), so a report written before these
 metrics existed gets them the same way (``o2o eval --from-reports``, and the results page
 from its records).  Fractions; intervals are 95 % percentile intervals of the bootstrap
-over the split's trials (``o2o_core.evaluation.summary.resample``: the same draws as the
+over the split's trials (``o2o_core.evaluation.bootstrap.resample``: the same draws as the
 paired margins of ``docs/results/summary.json``).
 
 Where the reference rate comes from, first found wins (:func:`resolve_reference_rate`):
@@ -36,14 +36,14 @@ import numpy as np
 from o2o_core.data.manifest import read_manifest
 from o2o_core.data.schema import split_dir
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
-from o2o_core.evaluation.report import METHOD_NAMES, TASK_ORDER, markdown_table
-from o2o_core.evaluation.summary import (
+from o2o_core.evaluation.bootstrap import (
     DRAWS,
     RESAMPLED_METRICS,
     SEED,
     percentile_interval,
     resample,
 )
+from o2o_core.evaluation.report import METHOD_NAMES, TASK_ORDER, markdown_table
 from o2o_core.metrics import ranking_metrics
 
 #: Printed names of the metrics of this module, in table order.

@@ -29,6 +29,7 @@ import math
 from pathlib import Path
 
 from o2o_core.data.splits import EVAL_SPLITS
+from o2o_core.evaluation.by_category import recorded_roles
 
 #: Row order and printed names of the paper's tables.
 METHOD_NAMES: dict[str, str] = {
@@ -76,7 +77,8 @@ def load_reports(paths) -> list[dict]:
     return reports
 
 
-def _pct(value) -> str:
+def percent(value) -> str:
+    """A fraction as a percentage with one decimal, ``n/a`` for None or NaN."""
     return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{100 * value:.1f}"
 
 
@@ -108,7 +110,7 @@ def _block(report: dict, methods: tuple[str, ...], metrics=("f_score", "ap")) ->
         for metric in metrics:
             parts = []
             for j, value in enumerate(_cell_values(runs[method], metric)):
-                text = _pct(value)
+                text = percent(value)
                 if value is not None and len(present) > 1 and (metric, j) in best \
                         and round(100 * value, 1) == round(100 * best[(metric, j)], 1):
                     text = f"**{text}**"
@@ -144,7 +146,7 @@ def data_table(reports: list[dict]) -> str:
             info = report.get("splits", {}).get(split)
             if info:
                 rate = info["positives"] / info["trials"] if info["trials"] else math.nan
-                lines.append(f"| {report['task']} | {split} | {info['trials']} | {info['positives']} | {_pct(rate)} % |")
+                lines.append(f"| {report['task']} | {split} | {info['trials']} | {info['positives']} | {percent(rate)} % |")
     return "\n".join(lines) + "\n"
 
 
@@ -159,3 +161,58 @@ def ours_beats_baselines(report: dict, metric: str = "ap") -> dict[str, bool]:
         others = [_cell_values(r, metric)[j] for m, r in runs.items() if m != "ours"]
         out[split] = ours is not None and all(o is None or ours > o for o in others)
     return out
+
+
+#: The rate-independent metrics of a run's metrics (o2o_core/evaluation/rate_metrics.py), in table order.
+RATE_METRICS: tuple[str, ...] = ("rate_matched_ap", "auc")
+
+
+def category_table(split_summary: dict) -> str | None:
+    """Markdown: per scene and acting-object category of one evaluated split (a summary's
+    ``evaluation[split]``), and per stacking ``stack_offset`` band where recorded, its
+    trials, positives (count and rate) and every method's AP (%) on those trials, the best
+    of the row bold (where two or more have one); None when the report recorded no
+    categories."""
+    by_category = split_summary.get("by_category")
+    if not by_category:
+        return None
+    methods = list(split_summary["methods"])
+    lines = ["| role | category | trials | positives | " + " | ".join(f"{m} AP (%)" for m in methods) + " |",
+             "|---|---|---|---|" + "---|" * len(methods)]
+    for role in recorded_roles(by_category):
+        for category, row in by_category[role].items():
+            aps = [row["ap"].get(m) for m in methods]
+            known = [a for a in aps if a is not None]
+            best = max(known) if len(known) > 1 else None           # bold needs a comparison
+            cells = [f"**{percent(a)}**" if a is not None and a == best else percent(a) for a in aps]
+            rate = row["positives"] / row["trials"] if row["trials"] else None
+            lines.append(f"| {role} | {category} | {row['trials']} | {row['positives']} ({percent(rate)} %) | "
+                         + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _bold_best(values: list) -> list[str]:
+    """Each fraction in percent, the largest bold where two or more are known."""
+    known = [v for v in values if v is not None]
+    best = max(known) if len(known) > 1 else None
+    return [f"**{percent(v)}**" if v is not None and v == best else percent(v) for v in values]
+
+
+def category_rate_table(split_summary: dict) -> str | None:
+    """Markdown: :func:`category_table`'s rows with every method's AP at pi_ref and ROC-AUC
+    (cells "AP at pi_ref / ROC-AUC", %, the best of each half of a row bold); None when the
+    report recorded no categories."""
+    by_category = split_summary.get("by_category")
+    if not by_category:
+        return None
+    methods = list(split_summary["methods"])
+    lines = ["| role | category | trials | positives | "
+             + " | ".join(f"{m} AP at π_ref / ROC-AUC (%)" for m in methods) + " |",
+             "|---|---|---|---|" + "---|" * len(methods)]
+    for role in recorded_roles(by_category):
+        for category, row in by_category[role].items():
+            halves = [_bold_best([(row.get(key) or {}).get(m) for m in methods]) for key in RATE_METRICS]
+            rate = row["positives"] / row["trials"] if row["trials"] else None
+            lines.append(f"| {role} | {category} | {row['trials']} | {row['positives']} ({percent(rate)} %) | "
+                         + " | ".join(" / ".join(parts) for parts in zip(*halves)) + " |")
+    return "\n".join(lines)

@@ -6,7 +6,7 @@ Modules: config (hyper-parameters, augmentation rules), sampler (balanced batche
 grouped_sampler / grouped_samples (batches of G scans x Q trials, each scan and acting
 object encoded once), augment, samples (one-query training samples, augmented), distributed
 (torchrun/DDP), logger (CSV + TensorBoard), state (checkpoints, resume), trainer (the
-loop), omp (OpenMP wait policy), curve_compare (AP vs training seconds).
+loop), omp (OpenMP wait policy).
 """
 
 from .config import AugmentConfig, TrainConfig

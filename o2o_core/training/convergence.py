@@ -35,7 +35,7 @@ the validation interval, at most ``max_steps``; the slope test goes to stderr.
 
 The rule before (best AP smoothed over 3 evaluations in the last 20 % of the steps vs the
 best before, converged at a gain of at most 0.5 points) is kept, for comparison only, in
-``tools/compare_convergence_rules.py``; docs/convergence.md shows what both decide on the
+``experiments/studies/compare_convergence_rules.py``; docs/convergence.md shows what both decide on the
 recorded runs.
 """
 

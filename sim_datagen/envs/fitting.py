@@ -269,7 +269,7 @@ class FittingEnv(TaskEnv):
         part with what it carries is one body on one joint, driven closed by a PD drive
         aimed ``close_overshoot`` past the closed position: free, a part reaches its limit
         still moving fast (in 71 generated closing trials every 100-step window before the
-        parts closed moved at least 7e-3, 70x ``stall_move``; tools/fitting_close_margin.py,
+        parts closed moved at least 7e-3, 70x ``stall_move``; experiments/studies/fitting_close_margin.py,
         docs/PERFORMANCE.md).  All joints moving less
         than 1e-4 over ``close_stall_short_steps`` (300) steps means every body of the
         scene is held by contact against the drives; nothing else in the scene moves or
