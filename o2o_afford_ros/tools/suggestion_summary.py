@@ -1,7 +1,7 @@
 """The summary JSON of ``o2o eval-suggestions`` from its per-scene records (pure; no simulator).
 
 Schema ``o2o-eval-suggestions/1`` (what :func:`summarise` returns; ``o2o eval-suggestions
---out`` writes it, o2o_core/evaluation/planner_report.py renders it)::
+--out`` writes it, experiments/planner_report.py renders it)::
 
     {"schema": "o2o-eval-suggestions/1",
      "config": {"tasks", "splits", "scenes", "seed", "top_k", "oracle_draws", "scan_normals",

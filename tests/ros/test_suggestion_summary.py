@@ -1,5 +1,5 @@
 """o2o eval-suggestions without the simulator: the summary's rates and intervals from hand-made
-records, the 'What a planner gets' section and figure, and the geometric heuristic on a
+records, the figure of its success@1, and the geometric heuristic on a
 synthetic table scan."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from o2o_afford_ros.tools.suggestion_summary import (
     rate,
     split_summary,
 )
-from o2o_core.evaluation.planner_report import planner_section, success_figure
+from o2o_core.evaluation.suggestion_figure import success_figure
 from o2o_core.evaluation.suggestion_heuristic import heuristic_scores, heuristic_suggestions
 
 
@@ -66,17 +66,9 @@ def _summary():
             "results": {"placement": {"test_cat": block}}, "run": {"date": "2026-12-30", "workers": 2, "cpu": "X"}}
 
 
-def test_planner_section_renders_every_method_with_counts(tmp_path):
-    text = planner_section(_summary(), "docs/results/eval_suggestions.json")
-    assert text.startswith("## What a planner gets")
-    assert "**placement, test_cat** (6 scenes; oracle 0 % [0-39] (0/6))" in text
-    assert "| `ours` | 50 % [19-81] (3/6) | 100 % [61-100] (6/6) | 50, 100 | start_collision 3 |" in text
-    assert "| random point | 0 % [0-39] (0/6) |" in text
-    assert "| geometric heuristic | 33 % [10-70] (2/6) |" in text
-    assert text.index("| `ours`") < text.index("| random point") < text.index("| geometric heuristic")
-    assert "ours-heuristic +17 pts" in text and "`docs/results/eval_suggestions.json`" in text
+def test_success_figure_draws_the_summary_and_refuses_another_schema(tmp_path):
     with pytest.raises(ValueError, match="schema"):
-        planner_section({"schema": "other"})
+        success_figure({"schema": "other"}, tmp_path / "g.png")
     success_figure(_summary(), tmp_path / "f.png")
     assert (tmp_path / "f.png").stat().st_size > 1000
     json.dumps(_summary())                          # JSON-able as written
