@@ -13,7 +13,7 @@ import warnings
 from collections import OrderedDict
 from pathlib import Path
 
-from o2o_core.checkpoint import shipped_weights_path
+from o2o_core.models.checkpoint import shipped_weights_path
 from o2o_core.tasks import get_task
 
 MAX_CACHED = 4

@@ -6,8 +6,8 @@ import numpy as np
 
 from o2o_core.benchmarks.inference import TINY
 from o2o_core.benchmarks.random_model import randomised_model
-from o2o_core.checkpoint import save_checkpoint
 from o2o_core.evaluation.bf16_check import check_split, main
+from o2o_core.models.checkpoint import save_checkpoint
 from o2o_core.training.synthetic import write_synthetic_split
 
 

@@ -6,14 +6,14 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from o2o_core.checkpoint import (
+from o2o_core.models import build_model
+from o2o_core.models.checkpoint import (
     CheckpointError,
     canonical_safetensors,
     load_checkpoint,
     read_checkpoint_meta,
     save_checkpoint,
 )
-from o2o_core.models import build_model
 
 #: Checkpoints of the few-point ``tiny_preset`` model (tests/conftest.py), one torch thread.
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -121,12 +121,12 @@ def test_extra_must_be_json(tmp_path, tiny_preset):
 
 
 def test_one_home_for_the_shipped_weights_path():
-    """The Predictor, the node and `ship` all use o2o_core.checkpoint.shipped_weights_path."""
+    """The Predictor, the node and `ship` all use o2o_core.models.checkpoint.shipped_weights_path."""
     from pathlib import Path
 
     import o2o_core
     from o2o_afford_ros.predictor_cache import shipped_weights
-    from o2o_core.checkpoint import SHIPPED_WEIGHTS_DIR, shipped_weights_path
+    from o2o_core.models.checkpoint import SHIPPED_WEIGHTS_DIR, shipped_weights_path
 
     assert SHIPPED_WEIGHTS_DIR == Path(o2o_core.__file__).resolve().parent / "weights"
     assert shipped_weights_path("placement") == SHIPPED_WEIGHTS_DIR / "placement.safetensors"

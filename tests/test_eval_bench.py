@@ -42,8 +42,8 @@ def test_bench_eval_cli_prints_json_last_and_rejects_bad_input(capsys):
 
 
 def test_bench_eval_on_a_real_split_with_trained_weights(tmp_path):
-    from o2o_core.checkpoint import save_checkpoint
     from o2o_core.models import build_model
+    from o2o_core.models.checkpoint import save_checkpoint
     from o2o_core.training.synthetic import write_synthetic_split
 
     split = write_synthetic_split(tmp_path, "placement", "test_cat", scans=4, trials_per_scan=6, n=1024, m=256)

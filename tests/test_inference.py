@@ -170,7 +170,7 @@ def test_bad_arguments_raise_value_error(scene):
 
 
 def test_from_checkpoint_and_default(tmp_path):
-    from o2o_core.checkpoint import save_checkpoint
+    from o2o_core.models.checkpoint import save_checkpoint
 
     model = randomised_model("ours", TINY, "pushing", seed=5)
     save_checkpoint(tmp_path / "ckpt", model, extra={})

@@ -124,7 +124,7 @@ O2O_CORE_LAYERS: tuple[tuple[str, ...], ...] = (
     ("o2o_core", "categories", "tasks", "methods", "config_flags", "metrics"),
     ("ops", "data"),
     ("models",),
-    ("checkpoint", "scoring"),
+    ("scoring",),
     ("inference",),
     ("io",),
     ("training",),

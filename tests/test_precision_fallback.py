@@ -58,8 +58,8 @@ def test_bf16_stays_bf16_where_the_cpu_has_it_or_when_forced(model):
 
 
 def test_predict_cli_bf16_reports_the_dtype_used(tmp_path, model, capsys):
-    from o2o_core.checkpoint import save_checkpoint
     from o2o_core.io import write_ply
+    from o2o_core.models.checkpoint import save_checkpoint
 
     xyz, normals = table_scan(TINY.n_scene, items=2, seed=3, dense=20000)
     write_ply(tmp_path / "scene.ply", xyz, normals=normals)

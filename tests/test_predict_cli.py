@@ -12,7 +12,7 @@ from o2o_core.io import read_ply, write_ply
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
     from o2o_core.benchmarks.random_model import randomised_model
-    from o2o_core.checkpoint import save_checkpoint
+    from o2o_core.models.checkpoint import save_checkpoint
 
     root = tmp_path_factory.mktemp("predict")
     xyz, normals = table_scan(TINY.n_scene, items=2, seed=3, dense=40000)

@@ -10,8 +10,8 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from o2o_core import cli
-from o2o_core.checkpoint import CheckpointError, save_checkpoint
 from o2o_core.models import build_model
+from o2o_core.models.checkpoint import CheckpointError, save_checkpoint
 from o2o_core.training.init_weights import init_weights
 from o2o_core.training.synthetic import write_synthetic_split
 

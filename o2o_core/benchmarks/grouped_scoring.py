@@ -73,7 +73,7 @@ def run_bench_eval(preset: str = "small", method: str = "ours", scans: int = 8, 
     if (data is None) != (weights is None):
         raise ValueError("--data and --weights go together (a real split and the network to score it)")
     if weights is not None:
-        from o2o_core.checkpoint import load_checkpoint
+        from o2o_core.models.checkpoint import load_checkpoint
 
         model, meta = load_checkpoint(str(weights), device="cpu")
         model.eval()

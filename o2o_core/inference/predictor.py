@@ -149,8 +149,8 @@ class Predictor:
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "auto", dtype: str = "fp32",
                         **options) -> Predictor:
-        """Load a checkpoint (``o2o_core.checkpoint``; never unpickles); ``options`` go to __init__."""
-        from o2o_core.checkpoint import load_checkpoint
+        """Load a checkpoint (``o2o_core.models.checkpoint``; never unpickles); ``options`` go to __init__."""
+        from o2o_core.models.checkpoint import load_checkpoint
 
         model, meta = load_checkpoint(path, device="cpu")
         digest = (meta.get("weights_sha256") or "")[:16] or None
@@ -159,7 +159,7 @@ class Predictor:
     @classmethod
     def default(cls, task: str, device: str = "auto", dtype: str = "fp32", **options) -> Predictor:
         """The shipped weights ``o2o_core/weights/<task>.safetensors`` (FileNotFoundError if absent)."""
-        from o2o_core.checkpoint import shipped_weights_path
+        from o2o_core.models.checkpoint import shipped_weights_path
 
         path = shipped_weights_path(task)
         if not path.is_file():

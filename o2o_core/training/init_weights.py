@@ -5,10 +5,10 @@
 
 WEIGHTS is a checkpoint's ``.safetensors`` with its JSON sidecar (the shipped
 ``o2o_core/weights/<task>.safetensors``, a run's ``checkpoint.safetensors``), read with
-:func:`o2o_core.checkpoint.load_checkpoint` (sha256 of the weights, the config in the
+:func:`o2o_core.models.checkpoint.load_checkpoint` (sha256 of the weights, the config in the
 safetensors header, every tensor's shape and dtype checked there).  The weights must then be
 of the run's method, task and preset (the whole preset: every size); anything else raises
-:class:`~o2o_core.checkpoint.CheckpointError` (a ValueError) naming the difference, before
+:class:`~o2o_core.models.checkpoint.CheckpointError` (a ValueError) naming the difference, before
 any training step.  Only the weights are taken: the optimiser, the learning-rate schedule
 and the step start fresh.  The trainer records ``init`` and ``init_sha256`` in the run's
 ``train_config``.
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from o2o_core.checkpoint import CheckpointError, load_checkpoint
+from o2o_core.models.checkpoint import CheckpointError, load_checkpoint
 
 
 def _preset_difference(have: dict, want: dict) -> str:

@@ -3,7 +3,7 @@
 Layout of ``RUN/``:
 
 * ``checkpoint.safetensors`` + ``checkpoint.json``: the latest weights (the checkpoint format's
-  :func:`o2o_core.checkpoint.save_checkpoint`; what ``o2o eval`` and ``Predictor`` load).
+  :func:`o2o_core.models.checkpoint.save_checkpoint`; what ``o2o eval`` and ``Predictor`` load).
 * ``checkpoints/step-NNNNNNN.safetensors`` + ``.json``: every periodic checkpoint (learning curves).
 * ``train_state.pt``: optimizer and LR-scheduler state and the step, written after the
   weights; the live model's weights (``model``) where the checkpoint holds other weights
@@ -45,7 +45,7 @@ def save_run_checkpoint(run_dir: str | Path, model: torch.nn.Module, optimizer, 
     checkpoint holds (None: ``model``; else ``model``'s own go into ``train_state.pt``);
     ``ema`` the run's :class:`~o2o_core.training.ema.WeightAverage` or None.
     """
-    from o2o_core.checkpoint import save_checkpoint
+    from o2o_core.models.checkpoint import save_checkpoint
 
     run_dir = Path(run_dir)
     tmp_stem = run_dir / f".tmp-{CHECKPOINT_STEM}"
@@ -82,7 +82,7 @@ def load_run_state(run_dir: str | Path, model: torch.nn.Module, optimizer, sched
         FileNotFoundError: nothing to resume.
         ValueError: the checkpoint is of another method/task, or weights and state disagree.
     """
-    from o2o_core.checkpoint import load_checkpoint
+    from o2o_core.models.checkpoint import load_checkpoint
 
     run_dir = Path(run_dir)
     weights, state_file = checkpoint_path(run_dir), run_dir / STATE_FILE

@@ -48,8 +48,8 @@ def seeded_checkpoint(out_dir: Path, task: str, seed: int = 0) -> str:
     (the node's plumbing, not its predictions, is under test)."""
     import torch
 
-    from o2o_core.checkpoint import save_checkpoint
     from o2o_core.models import build_model
+    from o2o_core.models.checkpoint import save_checkpoint
 
     torch.manual_seed(seed)
     weights, _ = save_checkpoint(Path(out_dir) / task, build_model("ours", "small", task),

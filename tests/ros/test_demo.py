@@ -26,8 +26,8 @@ from o2o_afford_ros.demo import scenes as demo_scenes
 def weights(tmp_path_factory):
     import torch
 
-    from o2o_core.checkpoint import save_checkpoint
     from o2o_core.models import build_model
+    from o2o_core.models.checkpoint import save_checkpoint
 
     out = tmp_path_factory.mktemp("demo_weights")
     paths = {}

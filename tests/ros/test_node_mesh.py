@@ -46,7 +46,7 @@ def files(tmp_path_factory):
     import trimesh
 
     from o2o_core.benchmarks.random_model import randomised_model
-    from o2o_core.checkpoint import save_checkpoint
+    from o2o_core.models.checkpoint import save_checkpoint
 
     root = tmp_path_factory.mktemp("mesh_node")
     # random weights whose logits spread (an untrained model's heatmap hardly depends on the object)

@@ -218,7 +218,7 @@ def test_predictor_cache_caches_and_clear_frees_the_model(tmp_path):
     from o2o_afford_ros.predictor_cache import PredictorCache
     from o2o_core.benchmarks.inference import TINY
     from o2o_core.benchmarks.random_model import randomised_model
-    from o2o_core.checkpoint import save_checkpoint
+    from o2o_core.models.checkpoint import save_checkpoint
 
     path, _ = save_checkpoint(tmp_path / "tiny", randomised_model("ours", TINY, "placement", seed=0), {})
     store = PredictorCache()

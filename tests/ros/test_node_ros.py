@@ -2,7 +2,7 @@
 
 One node process serves the whole module (start-up costs seconds).  Its weights are
 checkpoints written inside the test from *seeded, untrained* models (build_model +
-save_checkpoint, the checkpoint format of o2o_core/checkpoint.py): the tests check the node's plumbing - content, frames,
+save_checkpoint, the checkpoint format of o2o_core/models/checkpoint.py): the tests check the node's plumbing - content, frames,
 stamps, point order, service, parameters, task switch, bad inputs, drops, shutdown - not
 the quality of the predictions.  A random ROS_DOMAIN_ID and namespace keep it apart from
 any other ROS process on the machine.

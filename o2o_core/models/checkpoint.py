@@ -35,7 +35,7 @@ FORMAT_VERSION = 1
 WEIGHTS_SUFFIX = ".safetensors"
 META_SUFFIX = ".json"
 #: Where the shipped weights live: o2o_core/weights/<task>.safetensors (+ .json sidecar).
-SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 
 
 def shipped_weights_path(task: str) -> Path:
@@ -156,7 +156,7 @@ def load_checkpoint(path, device: str | torch.device = "cpu"):
     from safetensors import SafetensorError
     from safetensors.torch import load_file, safe_open
 
-    from .models import MODEL_VERSION, build_model
+    from . import MODEL_VERSION, build_model
 
     meta = read_checkpoint_meta(path)
     weights = _stem(path).with_suffix(WEIGHTS_SUFFIX)
