@@ -2,6 +2,7 @@
 
     python -m o2o_core.benchmarks.network [--preset small] [--batch 32] [--repeats 5]
                                         [--threads 0] [--device cpu|cuda] [--skip-ops] [--bf16] [--bf16-ab]
+                                        [--compare small,small-ball,...] [--extents DATA_ROOT]
 
 Training step: forward + BCE + backward + Adam on random clouds of the preset's sizes,
 median over ``--repeats`` (after one warm-up).  In the same run it measures fp32 GEMM
@@ -10,7 +11,10 @@ step is reported against a floor: 3 x forward-Linear FLOPs (forward + two backwa
 over the measured GEMM rate.  Point ops: FPS, 3-NN by k-d tree vs brute force (same run,
 ratio), ball query at the preset's first SA level; on CPU also FPS of scan clouds 10000 -> 1000,
 40000 -> 10000 and 100000 -> 10000 with each backend (o2o_core/benchmarks/fps.py, ``fps_scan_*``
-keys).  The last line printed is one JSON object.
+keys).  ``--compare`` times the training step of several presets interleaved in one run
+(``compare_<preset>_step_ms`` and the ratio to the first).  ``--extents`` measures the
+scans and acting objects of a data root (:func:`scale_report`), the figures the ball
+presets' radii are scaled by.  The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -116,7 +120,7 @@ def bench_train_step(preset: str, batch: int, repeats: int, device: torch.device
 
 def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
     from o2o_core.models import get_preset
-    from o2o_core.ops import ball_query, farthest_point_sample, knn
+    from o2o_core.ops import ball_query, farthest_point_sample, knn, nearest_in_radius
 
     p = get_preset(preset)
     g = torch.Generator().manual_seed(1)
@@ -130,6 +134,9 @@ def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
         f"ball_query_b32_{p.scene_npoints[0]}x{p.n_scene}_ms":
             1e3 * _median_s(lambda: ball_query(batch_scene[:, :p.scene_npoints[0]], batch_scene,
                                                p.scene_radii[0], p.scene_nsample), repeats, device),
+        f"nearest_in_radius_b32_{p.scene_npoints[0]}x{p.n_scene}_ms":
+            1e3 * _median_s(lambda: nearest_in_radius(batch_scene[:, :p.scene_npoints[0]], batch_scene,
+                                                      p.scene_radii[0], p.scene_nsample), repeats, device),
     }
     # brute force is timed on the first 1/10 of the queries and scaled linearly (it is
     # linear in Q); the k-d tree on all of them
@@ -148,6 +155,108 @@ def bench_ops(preset: str, repeats: int, device: torch.device) -> dict:
     return out
 
 
+def _random_batch(p, batch: int, device: torch.device, seed: int = 0):
+    """Random clouds of a preset's sizes: scene [B, n, 3] in a 1.2 x 0.8 x 0.4 m box, normals,
+    object [B, m, 3] in a 20 cm cube, one query and label per row."""
+    g = torch.Generator().manual_seed(seed)
+    scene = (torch.rand(batch, p.n_scene, 3, generator=g) * torch.tensor([1.2, 0.8, 0.4])).to(device)
+    normals = torch.nn.functional.normalize(torch.randn(batch, p.n_scene, 3, generator=g), dim=-1).to(device)
+    obj = ((torch.rand(batch, p.n_object, 3, generator=g) - 0.5) * 0.2).to(device)
+    query = torch.randint(0, p.n_scene, (batch, 1), generator=g).to(device)
+    labels = torch.randint(0, 2, (batch, 1), generator=g).float().to(device)
+    return scene, normals, obj, query, labels
+
+
+def compare_presets(presets: list[str], batch: int, repeats: int, device: torch.device,
+                    method: str = "ours") -> dict:
+    """Training steps (forward + BCE + backward + Adam) of several presets, interleaved.
+
+    Each repeat runs one step of every preset in turn (after one warm-up step each), so a
+    change in the machine's load hits all of them alike.  Returns per preset the median
+    step (``compare_<name>_step_ms``), its ratio to the first preset's
+    (``compare_<name>_over_<first>``) and the grouping.
+    """
+    from o2o_core.models import build_model, get_preset
+
+    runs = []
+    for name in presets:
+        p = get_preset(name)
+        model = build_model(method, p).to(device)
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+        scene, normals, obj, query, labels = _random_batch(p, batch, device)
+
+        def step(model=model, opt=opt, args=(scene, normals, obj, query), labels=labels):
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(model(*args), labels)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        runs.append((p, step))
+        step()
+        _sync(device)
+    times = {p.name: [] for p, _ in runs}
+    for _ in range(repeats):
+        for p, step in runs:
+            t0 = time.perf_counter()
+            step()
+            _sync(device)
+            times[p.name].append(time.perf_counter() - t0)
+    first = runs[0][0].name
+    out = {"compare_batch": batch, "compare_repeats": repeats}
+    for p, _ in runs:
+        out[f"compare_{p.name}_step_ms"] = 1e3 * statistics.median(times[p.name])
+        out[f"compare_{p.name}_over_{first}"] = statistics.median(times[p.name]) / statistics.median(times[first])
+        out[f"compare_{p.name}_grouping"] = p.grouping
+    return out
+
+
+def scale_report(data_root, max_shards: int = 20, preset: str = "small-ball") -> dict:
+    """How large the scans and acting objects of a data root are, per task.
+
+    Reads up to ``max_shards`` shards of the first split folder of every task under
+    ``data_root`` (``<root>/<task>/<split>/shard-*.h5``, as ``o2o gen`` writes them).
+    Per task: percentiles 10/50/90 of the scan's and the acting cloud's box diagonal (m),
+    and for the preset's first scene SA level (FPS centres on up to 50 scans) the number of
+    scan points inside the radius (how full a ball of ``nsample`` is) and the distance of
+    the ``nsample``-th nearest point (the reach of kNN grouping at the same count).
+    """
+    import glob
+    from pathlib import Path
+
+    import h5py
+    import numpy as np
+
+    from o2o_core.models import get_preset
+    from o2o_core.ops import farthest_point_sample, gather_points, knn, neighbors
+
+    p = get_preset(preset)
+    out = {}
+    for task_dir in sorted(Path(data_root).iterdir()):
+        shards = sorted(glob.glob(str(task_dir / "*" / "shard-*.h5")))[:max_shards]
+        if not shards:
+            continue
+        scene_diag, object_diag, scans = [], [], []
+        for f in shards:
+            with h5py.File(f, "r") as h:
+                xyz = h["scans/xyz"][:]
+                obj = h["trials/object_xyz"][:]
+            scene_diag += np.linalg.norm(xyz.max(1) - xyz.min(1), axis=1).tolist()
+            object_diag += np.linalg.norm(obj.max(1) - obj.min(1), axis=1).tolist()
+            scans += list(xyz)
+        clouds = torch.from_numpy(np.stack(scans[:50]))
+        centres = gather_points(clouds, farthest_point_sample(clouds, p.scene_npoints[0]))
+        r2 = torch.tensor(p.scene_radii[0]).square()
+        inside = (neighbors.squared_distances(centres, clouds) < r2).sum(-1).float()
+        reach = knn(centres, clouds, p.scene_nsample)[0][..., -1]
+        pct = lambda a: [round(float(v), 3) for v in np.percentile(np.asarray(a), [10, 50, 90])]
+        out[task_dir.name] = {
+            "scans": len(scene_diag), "trials": len(object_diag),
+            "scene_diag_m_p10_50_90": pct(scene_diag), "object_diag_m_p10_50_90": pct(object_diag),
+            f"points_inside_r{p.scene_radii[0]}_p10_50_90": pct(inside.flatten()),
+            f"knn{p.scene_nsample}_reach_m_p10_50_90": pct(reach.flatten()),
+        }
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="small")
@@ -159,6 +268,11 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-ops", action="store_true")
     ap.add_argument("--bf16", action="store_true", help="train step under torch.autocast(bfloat16)")
     ap.add_argument("--bf16-ab", action="store_true", help="also time fp32 vs bf16-autocast steps interleaved")
+    ap.add_argument("--compare", default=None,
+                    help="comma-separated presets: their training steps interleaved, ratios to the first "
+                         "(instead of the single-preset step)")
+    ap.add_argument("--extents", default=None, metavar="DATA_ROOT",
+                    help="only measure the scans and objects of a data root (scale_report)")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -166,9 +280,19 @@ def main(argv=None) -> int:
     result = {"device": str(device), "threads": torch.get_num_threads(), "torch": torch.__version__}
     if device.type == "cuda":
         result["device_name"] = torch.cuda.get_device_name(device)
-    result.update(bench_train_step(args.preset, args.batch, args.repeats, device, args.method, args.bf16,
-                                   args.bf16_ab))
-    print(f"train step {result['train_step_ms']:.0f} ms (floor {result['train_floor_ms']:.0f} ms)", flush=True)
+    from o2o_core.platform.cpu_features import cpu_features
+
+    result["cpu"] = cpu_features().model
+    if args.extents:
+        result.update(scale_report(args.extents, preset=args.preset))
+        print(json.dumps(result))
+        return 0
+    if args.compare:
+        result.update(compare_presets(args.compare.split(","), args.batch, args.repeats, device, args.method))
+    else:
+        result.update(bench_train_step(args.preset, args.batch, args.repeats, device, args.method, args.bf16,
+                                       args.bf16_ab))
+        print(f"train step {result['train_step_ms']:.0f} ms (floor {result['train_floor_ms']:.0f} ms)", flush=True)
     if not args.skip_ops:
         result.update(bench_ops(args.preset, args.repeats, device))
     print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in result.items()}))

@@ -7,6 +7,7 @@ o2o_core/benchmarks/grouped_training.py).  Uses a randomly initialised network o
 from __future__ import annotations
 
 from o2o_core.methods import METHODS as _METHODS
+from o2o_core.training.config import PRESET_NAMES
 
 
 def register(subparsers) -> None:
@@ -15,7 +16,7 @@ def register(subparsers) -> None:
         description="Time, in one run and on the same samples, training steps (forward, backward, Adam) of "
                     "grouped batches (G scans x Q queries: each scan and acting object encoded once) and of "
                     "one query per sample, and the largest eval-mode logit difference between the two.")
-    p.add_argument("--preset", default="small", choices=("small", "paper"), help="network sizes (default small)")
+    p.add_argument("--preset", default="small", choices=PRESET_NAMES, help="network sizes (default small)")
     p.add_argument("--method", default="ours", choices=_METHODS)
     p.add_argument("--groups", type=int, default=4, metavar="G", help="scans per batch, even (default 4)")
     p.add_argument("--queries", type=int, default=8, metavar="Q", help="queries per scan (default 8)")
