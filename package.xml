@@ -8,7 +8,7 @@
   <license>Apache-2.0</license>
 
   <!-- Every package that o2o_afford_ros/, o2o_core/ and launch/ import
-       (tests/test_package_xml.py keeps this list and the imports in step). -->
+       (tests/ros/test_package_xml.py keeps this list and the imports in step). -->
 
   <!-- ROS 2 packages -->
   <exec_depend>rclpy</exec_depend>

@@ -9,7 +9,7 @@
   (1.6 MB) arrived 1 time in 10 and a 1M-point cloud (16 MB) never; with it, 10 in 10
   for both. A 640x480 depth camera cloud is 5-10 MB. This profile gives the shared-memory
   transport a 32 MiB segment and keeps UDPv4 for discovery and for peers that cannot
-  share memory. tests/test_msgs.py checks that it is in effect.
+  share memory. tests/ros/test_msgs.py checks that it is in effect.
 
   With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (always set by this project) rmw_fastrtps
   keeps these transports, adds its own localhost SHM + UDP pair after them and restricts
