@@ -50,7 +50,7 @@ def _weights(run):
 def test_train_resume_and_eval(synthetic_data, tmp_path, capsys):
     straight, resumed = tmp_path / "straight", tmp_path / "resumed"
     _train(synthetic_data, straight, 8)
-    _train(synthetic_data, resumed, 4)
+    _train(synthetic_data, resumed, 4, "--lr-horizon", "8")      # the cosine anneals over the 8 steps of both
     assert cli.main(["train", "--task", "placement", "--data", str(synthetic_data), "--out", str(resumed),
                      "--steps", "8", "--resume", "--seed", "1"] + TINY) == 2   # --resume must repeat the settings
     _train(synthetic_data, resumed, 8, "--resume")

@@ -50,7 +50,7 @@ def test_init_loads_the_weights_into_the_model():
 
 
 def test_a_run_starts_from_the_weights_with_a_fresh_optimiser_and_records_them(data, tmp_path):
-    assert _train(data, tmp_path / "init", "--steps", "2", "--init", str(SHIPPED)) == 0
+    assert _train(data, tmp_path / "init", "--steps", "2", "--lr-horizon", "3", "--init", str(SHIPPED)) == 0
     assert _train(data, tmp_path / "fresh", "--steps", "2") == 0
     shipped = load_file(str(SHIPPED))
     near = _distance(load_file(str(tmp_path / "init" / "checkpoint.safetensors")), shipped)
