@@ -16,7 +16,7 @@ trains on until the window holds enough points (or the run reaches ``max_steps``
 The slope's standard error comes from the error of each point:
 
 - where every point of the window has its bootstrap AP error ``val_ap_se`` in the log
-  (:func:`o2o_core.metrics.bootstrap_ap_se`, logged at every validation), a weighted fit
+  (:func:`o2o_core.evaluation.metrics.bootstrap_ap_se`, logged at every validation), a weighted fit
   with weights ``1 / val_ap_se**2``, its slope variance scaled up by the reduced chi-square
   of the residuals where that exceeds 1 (the points scatter more than their errors say,
   e.g. from training noise between checkpoints); bound: the normal quantile;
@@ -32,6 +32,15 @@ x1.25 stretch after the 8 000 steps the recorded runs reached (2 000 steps).
 the step count to train to next: the last step times ``growth`` (1.25), rounded up to
 the validation interval, at most ``max_steps``; the slope test goes to stderr.
 ``--last-step`` prints the last step that logged a validation AP.
+
+**A run with the cosine schedule has a fixed budget.**  Its learning rate reaches its floor
+at the step it was planned for (``lr_horizon``, else ``steps``, in ``RUN/checkpoint.json``),
+so stopping it earlier leaves the rate high, and training it on past that step trains at the
+floor.  For such a run ``--next`` prints the horizon until the run has reached it, then
+``converged`` where the slope test passes there and ``max-steps`` where it does not; the
+test never extends the run.  The budget is chosen before the run starts (``o2o train
+--steps``).  Runs with the step schedule (and every run from before the cosine existed) keep
+the rule above.
 
 The rule before (best AP smoothed over 3 evaluations in the last 20 % of the steps vs the
 best before, converged at a gain of at most 0.5 points) is kept, for comparison only, in
@@ -163,10 +172,37 @@ def slope_test(steps: np.ndarray, aps: np.ndarray, rule: ConvergenceRule, ses: n
     return SlopeTest(slope, se, slope + quantile * se, n, first, last, source)
 
 
+def schedule_horizon(log_csv: str | Path) -> int | None:
+    """The step a run's cosine schedule reaches its floor, from the ``checkpoint.json`` beside
+    ``log_csv``; None for a step-schedule run, a run from before the cosine, or no checkpoint."""
+    import json
+
+    from o2o_core.training.config import stored_recipe
+
+    meta_path = Path(log_csv).with_name("checkpoint.json")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError):
+        return None
+    saved = (meta.get("extra") or {}).get("train_config") or meta.get("train_config") or {}
+    if not saved or stored_recipe(saved)["lr_schedule"] != "cosine":
+        return None
+    return int(saved.get("lr_horizon") or saved["steps"])
+
+
 def next_target(steps: np.ndarray, aps: np.ndarray, rule: ConvergenceRule, every: int | None = None,
-                ses: np.ndarray | None = None):
-    """``"converged"``, ``"max-steps"`` or the next step count (int) to train to."""
+                ses: np.ndarray | None = None, horizon: int | None = None):
+    """``"converged"``, ``"max-steps"`` or the next step count (int) to train to.
+
+    ``horizon``: the run has a fixed budget (a cosine schedule reaching its floor there,
+    :func:`schedule_horizon`): the horizon until it is reached, then the slope test's
+    verdict at it, ``converged`` or ``max-steps``."""
     last = int(steps[-1])
+    if horizon is not None:
+        if last < horizon:
+            return int(horizon)
+        passed = last >= rule.min_steps and slope_test(steps, aps, rule, ses).upper < rule.max_slope
+        return "converged" if passed else "max-steps"
     if last >= rule.min_steps and slope_test(steps, aps, rule, ses).upper < rule.max_slope:
         return "converged"
     if last >= rule.max_steps:
@@ -206,8 +242,11 @@ def main(argv=None) -> int:
         return 0
     rule = ConvergenceRule(args.min_steps, args.max_steps, args.window, args.min_points, args.max_slope,
                            args.confidence, args.growth)
-    result = next_target(steps, aps, rule, ses=ses)
-    print(f"step {int(steps[-1])}: {slope_test(steps, aps, rule, ses).describe()} -> {result}", file=sys.stderr)
+    horizon = schedule_horizon(args.log_csv)
+    result = next_target(steps, aps, rule, ses=ses, horizon=horizon)
+    budget = "" if horizon is None else f" (cosine schedule: a fixed budget of {horizon} steps)"
+    print(f"step {int(steps[-1])}: {slope_test(steps, aps, rule, ses).describe()} -> {result}{budget}",
+          file=sys.stderr)
     print(result)
     return 0
 
