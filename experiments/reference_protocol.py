@@ -51,8 +51,8 @@ import numpy as np
 from experiments.records_io import read_report
 from o2o_core.data.splits import EVAL_SPLITS
 from o2o_core.evaluation.by_category import stack_offset_band
+from o2o_core.evaluation.metrics import average_precision, resampled_average_precision
 from o2o_core.methods import METHODS
-from o2o_core.metrics import average_precision, resampled_average_precision
 
 #: The stacked trial lies within this distance (m) of the stack (the first offset band).
 STACKED_WITHIN = 0.02

@@ -44,7 +44,7 @@ and acting-object category, and for stacking of each band of the query's distanc
 stack (``stack_offset``; ``o2o_core.evaluation.by_category``; ``ap`` null for a category
 without positives, ``by_category`` null for a report that does not record categories).
 
-Rate-independent metrics (``o2o_core.metrics``), from each run's per-trial scores (null
+Rate-independent metrics (``o2o_core.evaluation.metrics``), from each run's per-trial scores (null
 without them): ``auc`` is ROC-AUC and ``rate_matched_ap`` the AP at the task's reference
 positive rate pi_ref (:func:`reference_rate`: the training split's, from its manifest).
 ``intervals`` are each method's own 95 % bootstrap intervals (fractions); the ``_auc`` and
@@ -81,8 +81,8 @@ from o2o_core.evaluation.bootstrap import (
     resample,
 )
 from o2o_core.evaluation.by_category import category_metrics, recorded_roles
+from o2o_core.evaluation.metrics import rate_matched_average_precision, roc_auc
 from o2o_core.methods import METHODS
-from o2o_core.metrics import rate_matched_average_precision, roc_auc
 from o2o_core.tasks import TASK_NAMES
 
 FORMAT = "o2o-afford-results-summary"

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from o2o_core.metrics import average_precision, bootstrap_ap_se
+from o2o_core.evaluation.metrics import average_precision, bootstrap_ap_se
 
 
 def test_it_matches_the_exact_bootstrap_distribution_of_a_small_case():

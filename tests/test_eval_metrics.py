@@ -1,4 +1,4 @@
-"""F-score / AP (o2o_core.metrics) against independent reference computations,
+"""F-score / AP (o2o_core.evaluation.metrics) against independent reference computations,
 and the paper-style tables (o2o_core.evaluation.report)."""
 
 import math
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from metric_cases import FIXED
 
+from o2o_core.evaluation.metrics import average_precision, binary_metrics, confusion, f_score
 from o2o_core.evaluation.report import data_table, markdown_table, ours_beats_baselines
-from o2o_core.metrics import average_precision, binary_metrics, confusion, f_score
 
 
 def reference_ap(scores, labels):

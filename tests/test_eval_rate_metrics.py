@@ -11,13 +11,13 @@ from helpers.tiny_runs import tiny, write_splits
 from o2o_core import cli
 from o2o_core.data.manifest import read_manifest
 from o2o_core.evaluation.bootstrap import bootstrap_counts
+from o2o_core.evaluation.metrics import average_precision, rate_matched_average_precision, roc_auc
 from o2o_core.evaluation.rate_metrics import (
     add_rate_metrics,
     checkpoint_reference,
     resolve_reference_rate,
     split_reference,
 )
-from o2o_core.metrics import average_precision, rate_matched_average_precision, roc_auc
 
 SPLITS = ("train_cat_test_shape", "test_cat")
 

@@ -7,7 +7,7 @@ import json
 import pytest
 from helpers.tiny_runs import tiny, write_splits
 
-import o2o_core.scoring as scoring
+import o2o_core.evaluation.scoring as scoring
 from o2o_core import cli
 from o2o_core.commands import eval as eval_cmd
 from o2o_core.evaluation.reuse import load_reusable

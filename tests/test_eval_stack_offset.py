@@ -69,7 +69,7 @@ def test_eval_records_each_trials_band_from_its_meta(stacking_report):
 
 
 def test_band_ap_is_the_ap_of_exactly_those_trials(stacking_report):
-    from o2o_core.metrics import average_precision
+    from o2o_core.evaluation.metrics import average_precision
 
     _, report = stacking_report
     run = report["runs"][0]

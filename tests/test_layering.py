@@ -121,14 +121,13 @@ def test_o2o_core_needs_neither_ros_nor_the_simulator_nor_the_upper_packages():
 #: from its own layer or a lower one.
 O2O_CORE_LAYERS: tuple[tuple[str, ...], ...] = (
     ("geometry", "platform", "native"),
-    ("o2o_core", "categories", "tasks", "methods", "config_flags", "metrics"),
+    ("o2o_core", "categories", "tasks", "methods", "config_flags"),
     ("ops", "data"),
     ("models",),
-    ("scoring",),
     ("inference",),
     ("io",),
-    ("training",),
     ("evaluation",),
+    ("training",),
     ("benchmarks",),
     ("commands", "cli"),
 )
@@ -243,12 +242,13 @@ def test_the_library_never_imports_the_experiments(package):
 
 
 def test_o2o_core_parts_import_only_their_own_layer_or_lower():
-    """In particular training never imports evaluation (validation scores with ``scoring`` and
-    measures with ``metrics``, as ``o2o eval`` does), and only the commands import the benchmarks."""
+    """In particular evaluation never imports training (training's validation scores with
+    ``evaluation.scoring`` and measures with ``evaluation.metrics``, as ``o2o eval`` does), and
+    only the commands import the benchmarks."""
     problems = layer_violations(REPO / "o2o_core")
     assert not problems, "o2o_core imports against its layers (docs/architecture.md):\n" + "\n".join(problems)
     edges = {(source, target) for _, _, source, target in package_imports(REPO / "o2o_core")}
-    assert {("training", "scoring"), ("evaluation", "inference"), ("inference", "native")} <= edges
+    assert {("training", "evaluation"), ("evaluation", "inference"), ("inference", "native")} <= edges
 
 
 def test_sim_datagen_needs_no_ros():

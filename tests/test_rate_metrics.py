@@ -1,4 +1,4 @@
-"""ROC-AUC and the rate-matched AP (o2o_core.metrics) against closed forms on small hand-made
+"""ROC-AUC and the rate-matched AP (o2o_core.evaluation.metrics) against closed forms on small hand-made
 cases and against brute-force definitions (no scikit-learn), and their bootstrap forms."""
 
 import math
@@ -8,7 +8,7 @@ import pytest
 from metric_cases import FIXED
 
 from o2o_core.evaluation.bootstrap import bootstrap_ap_difference, bootstrap_difference, resample
-from o2o_core.metrics import (
+from o2o_core.evaluation.metrics import (
     average_precision,
     negative_weight,
     ranking_metrics,

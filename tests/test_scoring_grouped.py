@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from o2o_core.data import TrialDataset
+from o2o_core.evaluation.scoring import scan_batches, score_trials
 from o2o_core.methods import METHODS
 from o2o_core.models import build_model
-from o2o_core.scoring import scan_batches, score_trials
 from o2o_core.training.synthetic import write_synthetic_split
 
 

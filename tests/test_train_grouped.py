@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
+from o2o_core.evaluation.scoring import grouped_logits
 from o2o_core.models import METHODS, build_model
-from o2o_core.scoring import grouped_logits
 from o2o_core.training.config import AugmentConfig
 from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
 from o2o_core.training.grouped_samples import (

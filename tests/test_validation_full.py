@@ -8,7 +8,7 @@ import pytest
 
 from o2o_core import cli
 from o2o_core.commands import train as train_command
-from o2o_core.metrics import average_precision, bootstrap_ap_se
+from o2o_core.evaluation.metrics import average_precision, bootstrap_ap_se
 from o2o_core.training import trainer
 from o2o_core.training.convergence import validation_series
 from o2o_core.training.logger import COLUMNS, TrainLogger, read_log

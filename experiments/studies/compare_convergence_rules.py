@@ -13,7 +13,7 @@ Only ``ours`` is stopped by a rule in the results run (the others train to its s
 others' verdicts show what the rules make of more curves.
 
 ``--errors`` measures, instead, the noise the rule works against: for each task on record,
-the bootstrap AP error (:func:`o2o_core.metrics.bootstrap_ap_se`, 200 draws, seed 0) of
+the bootstrap AP error (:func:`o2o_core.evaluation.metrics.bootstrap_ap_se`, 200 draws, seed 0) of
 ``ours`` at the table step on its evaluation report's ``train_cat_test_shape`` trials (the
 same kind of split as validation, another seed): all of them, and the first trials (by
 trial id, the order ``o2o datagen`` makes them in) up to ``--positives`` positives, the size
@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.records_io import Records
-from o2o_core.metrics import bootstrap_ap_se
+from o2o_core.evaluation.metrics import bootstrap_ap_se
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.convergence import (
     ConvergenceRule,

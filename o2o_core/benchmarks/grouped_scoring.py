@@ -60,9 +60,9 @@ def run_bench_eval(preset: str = "small", method: str = "ours", scans: int = 8, 
     ``trials_per_scan`` then come from the checkpoint and the split)."""
     from o2o_core.benchmarks.grouped_training import set_torch_threads, unit_spread_copy
     from o2o_core.data import TrialDataset
+    from o2o_core.evaluation.scoring import model_input_sizes, score_trials
     from o2o_core.models import build_model, get_preset
     from o2o_core.platform.cpu_features import cpu_features
-    from o2o_core.scoring import model_input_sizes, score_trials
     from o2o_core.training.synthetic import write_synthetic_split
 
     for name, value in (("scans", scans), ("trials_per_scan", trials_per_scan), ("batch_size", batch_size),

@@ -104,7 +104,7 @@ def _unit_spread_copy(model, flat: dict) -> torch.nn.Module:
 
 def max_abs_logit_diff(model, batch: dict) -> float:
     """Largest |grouped - per-sample| logit in eval mode on ``batch`` (critic rescaled to unit spread)."""
-    from o2o_core.scoring import grouped_logits
+    from o2o_core.evaluation.scoring import grouped_logits
     from o2o_core.training.grouped_samples import flatten_groups
 
     flat = flatten_groups(batch)
@@ -119,9 +119,9 @@ def run_bench_train(preset: str = "small", method: str = "ours", groups: int = 4
                     threads: int | None = None, bf16: bool = False, repeats: int = 5, trials_per_scan: int = 32,
                     objects_per_scan: int | None = None, seed: int = 0, progress: bool = True) -> dict:
     """Time grouped vs one-query training steps; returns the result dict (see the module docstring)."""
+    from o2o_core.evaluation.scoring import forward_batch, grouped_logits
     from o2o_core.models import build_model, get_preset
     from o2o_core.platform.cpu_features import cpu_features, resolve_cpu_dtype
-    from o2o_core.scoring import forward_batch, grouped_logits
     from o2o_core.training.grouped_samples import flatten_groups
 
     if repeats < 1:
@@ -212,8 +212,8 @@ def profile_train_step(preset: str = "small", method: str = "ours", groups: int 
 
     from torch.profiler import ProfilerActivity, profile
 
+    from o2o_core.evaluation.scoring import grouped_logits
     from o2o_core.models import build_model, get_preset
-    from o2o_core.scoring import grouped_logits
 
     if threads is not None:
         torch.set_num_threads(threads)

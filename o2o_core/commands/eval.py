@@ -137,12 +137,12 @@ def evaluate_runs(task: str, data: str, runs: list[str], max_trials=None, batch_
     from o2o_core.data import TrialDataset
     from o2o_core.data.splits import EVAL_SPLITS, split_path
     from o2o_core.evaluation.by_category import stack_offset_bands, stack_queries
+    from o2o_core.evaluation.metrics import binary_metrics
     from o2o_core.evaluation.rate_metrics import add_rate_metrics, resolve_reference_rate
     from o2o_core.evaluation.reuse import carried_over, find_reusable, split_scores
-    from o2o_core.metrics import binary_metrics
+    from o2o_core.evaluation.scoring import score_trials
     from o2o_core.models.checkpoint import load_checkpoint
     from o2o_core.platform.devices import resolve_device
-    from o2o_core.scoring import score_trials
 
     device = resolve_device(device)
     datasets, subsets, splits = {}, {}, {}

@@ -9,7 +9,8 @@ path against fp32: AP on labelled trials), suggestion_heuristic and suggestion_f
 (``o2o eval-suggestions``' geometric baseline and its figure).  The results run's records,
 tables and page live outside the library, in experiments/.
 
-The paper's metrics (F-score, AP) are :mod:`o2o_core.metrics` and the trial scorer is
-:mod:`o2o_core.scoring`, both shared with training-time validation.  Layering
-(docs/architecture.md): training never imports evaluation.
+The paper's metrics (F-score, AP, ROC-AUC, the rate-matched AP) are
+:mod:`o2o_core.evaluation.metrics` and the trial scorer is :mod:`o2o_core.evaluation.scoring`;
+training-time validation uses both.  Layering (docs/architecture.md): evaluation never
+imports training; training imports evaluation.
 """

@@ -6,7 +6,7 @@
 For every trial of each held-out split, the Predictor (shipped weights by default) predicts
 the whole-scene heatmap of the trial's acting object, once in fp32 and once in bf16, and
 reads the score at the trial's query point.  The AP of those scores against the simulated
-labels is computed for both (o2o_core.metrics), so the change is measured on
+labels is computed for both (o2o_core.evaluation.metrics), so the change is measured on
 real labels rather than on a stand-in (``o2o bench``'s ``bf16_ap_change_points``).  Prints
 one JSON line per split and a last one with the largest change.
 
@@ -54,7 +54,7 @@ def check_split(task: str, data: Path, split: str, weights: str | None, max_tria
     ``predictors`` (from :func:`load_predictors`) saves loading the weights again per split.
     """
     from o2o_core.data import TrialDataset
-    from o2o_core.metrics import average_precision
+    from o2o_core.evaluation.metrics import average_precision
 
     predictors = predictors or load_predictors(task, weights)
     dataset = TrialDataset(split_path(data, task, split))

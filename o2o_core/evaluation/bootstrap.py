@@ -16,14 +16,14 @@ import math
 
 import numpy as np
 
-from o2o_core.metrics import Ranking, ap_from_cumulative, auc_from_cumulative
+from o2o_core.evaluation.metrics import Ranking, ap_from_cumulative, auc_from_cumulative
 
 DRAWS = 1000
 SEED = 0
 
 
 #: The metrics a bootstrap resamples, as the report's ``metrics`` keys: AP, the rate-matched
-#: AP at the task's reference rate and ROC-AUC (o2o_core.metrics).
+#: AP at the task's reference rate and ROC-AUC (o2o_core.evaluation.metrics).
 RESAMPLED_METRICS: tuple[str, ...] = ("ap", "rate_matched_ap", "auc")
 
 
@@ -55,7 +55,7 @@ def _from_cumulative(metric: str, tp: np.ndarray, fp: np.ndarray, reference_rate
 def resample(scores: dict, labels: np.ndarray, metrics=RESAMPLED_METRICS, reference_rate: float | None = None,
              draws: int = DRAWS, seed: int = SEED) -> dict:
     """Every metric of every entry of ``scores`` on the same bootstrap draws
-    (:func:`bootstrap_counts`; ``o2o_core.metrics.Ranking`` counts each draw once for all
+    (:func:`bootstrap_counts`; ``o2o_core.evaluation.metrics.Ranking`` counts each draw once for all
     metrics).
 
     Args:

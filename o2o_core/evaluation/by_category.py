@@ -10,7 +10,7 @@
 
 Joined with each run's per-trial scores (by trial index, never by position) this gives,
 per category, the trials, the positives and every method's AP, ROC-AUC and rate-matched AP
-(``o2o_core.metrics``) on exactly those trials.  An AP within a category compares methods on
+(``o2o_core.evaluation.metrics``) on exactly those trials.  An AP within a category compares methods on
 the same trials; across categories it also moves with each category's positive rate, so
 read rows, not columns.  ROC-AUC does not depend on that rate, and the rate-matched AP
 puts every category at one reference rate (the training split's), so those two read down
@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from o2o_core.metrics import average_precision, rate_matched_average_precision, roc_auc
+from o2o_core.evaluation.metrics import average_precision, rate_matched_average_precision, roc_auc
 
 #: The category roles of every trial, in the order the tables show them.
 ROLES = ("scene", "object")

@@ -1,6 +1,6 @@
 """Rate-independent metrics in ``o2o eval`` reports: ROC-AUC and the rate-matched AP.
 
-AP moves with a split's positive rate (``o2o_core.metrics``), so the held-out categories,
+AP moves with a split's positive rate (``o2o_core.evaluation.metrics``), so the held-out categories,
 whose positive rate differs from the held-out shapes', cannot be read on the AP scale of
 the held-out shapes.  Beside AP and F-score every run of a report therefore carries, per
 evaluation split, ROC-AUC and the AP at one *reference* positive rate per report (the
@@ -43,8 +43,8 @@ from o2o_core.evaluation.bootstrap import (
     percentile_interval,
     resample,
 )
+from o2o_core.evaluation.metrics import ranking_metrics
 from o2o_core.evaluation.report import METHOD_NAMES, TASK_ORDER, markdown_table
-from o2o_core.metrics import ranking_metrics
 
 #: Printed names of the metrics of this module, in table order.
 METRIC_LABELS: dict[str, str] = {"ap": "AP", "rate_matched_ap": "AP at π_ref", "auc": "ROC-AUC"}

@@ -8,7 +8,7 @@ statistics of the weights that are evaluated.  :func:`recompute_batchnorm` reset
 batches with ``momentum=None`` (a cumulative average: each batch counts equally), and
 restores the layers' momentum and the model's mode (as
 ``torch.optim.swa_utils.update_bn``, for batches that are dicts scored by a
-``forward(model, batch, device)`` of :mod:`o2o_core.scoring`).
+``forward(model, batch, device)`` of :mod:`o2o_core.evaluation.scoring`).
 """
 
 from __future__ import annotations

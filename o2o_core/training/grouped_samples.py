@@ -13,7 +13,7 @@ A collated batch of G groups (cambase, float32 unless said):
 ``scene_xyz`` [G, n, 3], ``scene_normals`` [G, n, 3], ``object_xyz`` [U, m, 3] (the U
 distinct objects of the batch), ``object_index`` [G, Q] long (row of ``object_xyz`` of each
 query), ``query_index`` [G, Q] long (row in its group's scene), ``label`` [G, Q],
-``augmented`` [G, Q] bool.  :func:`o2o_core.scoring.grouped_logits` scores it, :func:`flatten_groups` turns
+``augmented`` [G, Q] bool.  :func:`o2o_core.evaluation.scoring.grouped_logits` scores it, :func:`flatten_groups` turns
 it into the one-query-per-sample batch of the same samples (the reference path).
 """
 
@@ -167,7 +167,7 @@ def collate_groups(items: list[dict]) -> dict:
 def flatten_groups(batch: dict) -> dict:
     """The same G * Q samples as a one-query-per-sample batch (group-major order):
     scene_xyz / scene_normals [B, n, 3] (each group's scene repeated), object_xyz [B, m, 3],
-    query_index [B, 1], label [B] — what :func:`o2o_core.scoring.forward_batch` takes."""
+    query_index [B, 1], label [B] — what :func:`o2o_core.evaluation.scoring.forward_batch` takes."""
     g, q = batch["query_index"].shape
     return {
         "scene_xyz": batch["scene_xyz"].repeat_interleave(q, dim=0),

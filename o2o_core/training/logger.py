@@ -2,7 +2,7 @@
 
 CSV columns (:data:`COLUMNS`); validation columns are empty on rows without validation.
 ``val_ap_se`` is the bootstrap standard error of that row's ``val_ap``
-(:func:`o2o_core.metrics.bootstrap_ap_se`); a log written before it existed has no such
+(:func:`o2o_core.evaluation.metrics.bootstrap_ap_se`); a log written before it existed has no such
 column, and :func:`read_log` gives its rows none (``row.get("val_ap_se")`` is None).
 On ``--resume`` rows after the resumed step are dropped (they belong to steps that are
 trained again) and new rows are appended.

@@ -29,9 +29,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from o2o_core.metrics import binary_metrics, bootstrap_ap_se
+from o2o_core.evaluation.metrics import binary_metrics, bootstrap_ap_se
+from o2o_core.evaluation.scoring import (
+    forward_batch,
+    grouped_logits,
+    model_input_sizes,
+    score_trials,
+)
 from o2o_core.platform.provenance import source_revision
-from o2o_core.scoring import forward_batch, grouped_logits, model_input_sizes, score_trials
 from o2o_core.training import distributed as dist_utils
 from o2o_core.training.batchnorm import recompute_batchnorm
 from o2o_core.training.config import TrainConfig

@@ -14,7 +14,7 @@ from helpers.results_fixtures import EVAL_SPLITS, make_run
 from experiments.records_io import Records, copy_records
 from experiments.summary import build_summary, main, summary_json
 from o2o_core.evaluation.bootstrap import bootstrap_ap_difference
-from o2o_core.metrics import (
+from o2o_core.evaluation.metrics import (
     average_precision,
     f_score,
     rate_matched_average_precision,

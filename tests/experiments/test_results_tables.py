@@ -32,7 +32,7 @@ from experiments.results_tables import (
 )
 from experiments.summary import build_summary
 from o2o_core.evaluation.bootstrap import bootstrap_ap_difference
-from o2o_core.metrics import binary_metrics, rate_matched_average_precision, roc_auc
+from o2o_core.evaluation.metrics import binary_metrics, rate_matched_average_precision, roc_auc
 
 
 @pytest.fixture

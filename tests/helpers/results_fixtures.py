@@ -24,8 +24,8 @@ import numpy as np
 
 from o2o_core.data.manifest import write_manifest
 from o2o_core.data.splits import EVAL_SPLITS
+from o2o_core.evaluation.metrics import binary_metrics
 from o2o_core.methods import METHODS
-from o2o_core.metrics import binary_metrics
 from o2o_core.models.checkpoint import FORMAT, FORMAT_VERSION
 from o2o_core.training.logger import TrainLogger
 

@@ -1,8 +1,8 @@
 """Score simulated trials with a trained model (``o2o eval`` and training-time validation).
 
-A model's success probabilities on dataset trials, as simulated (no augmentation).  Shared
-by :mod:`o2o_core.training` (validation) and :mod:`o2o_core.evaluation`, so it sits below
-both (docs/architecture.md).
+A model's success probabilities on dataset trials, as simulated (no augmentation).  Used by
+``o2o eval`` and by :mod:`o2o_core.training`'s validation, which imports evaluation (never
+the other way round: docs/architecture.md).
 """
 
 from __future__ import annotations
