@@ -266,6 +266,7 @@ def test_node_package_imports_without_the_data_generator():
                                     + _explain(result))
     assert "o2o_afford_ros.node" in result["imported"]
 
+
 #: The running node: the modules at ``o2o_afford_ros``'s root (what ``ros2 run`` and the
 #: launch file start, and what those import).  Its demo lives in ``o2o_afford_ros/demo/``,
 #: its tools in ``o2o_afford_ros/tools/``, the ``o2o`` subcommands in ``commands/``.
