@@ -21,6 +21,7 @@ import sys
 
 import numpy as np
 
+from o2o_core.evaluation.metrics import average_precision
 from o2o_core.models.presets import PRESETS, Preset
 
 #: Extra preset for quick runs and tests (not a training preset).
@@ -41,16 +42,6 @@ def _median_predict(pred, scene, normals, obj, repeats, label, **kw):
         runs.append(pred.predict(scene, obj, scene_normals=normals, **kw))
     mid = sorted(runs, key=lambda r: r.inference_ms)[len(runs) // 2]
     return statistics.median(r.inference_ms for r in runs), mid
-
-
-def average_precision(scores: np.ndarray, labels: np.ndarray) -> float:
-    """AP (area under the precision-recall curve, step-wise) in percent; labels bool."""
-    order = np.argsort(-scores, kind="stable")
-    hits = labels[order].astype(np.float64)
-    if hits.sum() == 0:
-        return float("nan")
-    precision = np.cumsum(hits) / np.arange(1, len(hits) + 1)
-    return float(100.0 * (precision * hits).sum() / hits.sum())
 
 
 def _yaw_split(yaw_ms: float, one_ms: float, yaws: int) -> dict:
@@ -202,8 +193,10 @@ def run_benchmark(preset: str = "paper", device: str = "cpu", yaw_samples: int =
         pred_bf.predict(scene, obj, scene_normals=normals)
         bf_ms, bf = _median_predict(pred_bf, scene, normals, obj, repeats, "fast bf16")
         positives = fast.applicable & (fast.heatmap >= 0.5)
-        ap_fp32 = average_precision(fast.heatmap[fast.applicable], positives[fast.applicable])
-        ap_bf16 = average_precision(bf.heatmap[fast.applicable], positives[fast.applicable])
+        # AP in points, tied scores one step (bf16 rounds many heatmap values alike)
+        mask = fast.applicable
+        ap_fp32 = 100.0 * average_precision(fast.heatmap[mask], positives[mask])
+        ap_bf16 = 100.0 * average_precision(bf.heatmap[mask], positives[mask])
         bf_rate = gemm_throughput(widths, rows, points, torch.bfloat16, pred.device)
         result.update(latency_bf16_ms=round(bf_ms, 2), bf16_speedup_vs_fp32=round(fast_ms / bf_ms, 2),
                       bf16_max_abs_diff=float(np.abs(bf.heatmap - fast.heatmap).max()),
