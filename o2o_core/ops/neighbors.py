@@ -1,9 +1,15 @@
 """k-nearest-neighbour and ball queries, deterministic, CPU and CUDA.
 
+- :func:`knn`: the k nearest reference points of every query.
+- :func:`nearest_in_radius`: kNN clipped to a radius (the ``"knn"`` grouping of the set
+  abstractions); independent of the point order.
+- :func:`ball_query`: PointNet++'s ball query, the first k points strictly inside the
+  radius in index order (the ``"ball"`` grouping); vectorised torch, no ``backend``.
+
 Shapes: ``query`` [B, Q, 3], ``ref`` [B, N, 3] (same frame, metres).  Results are
 ``dist`` [B, Q, k] (Euclidean, ascending) and ``idx`` [B, Q, k] long into N.
 
-Backends (``backend=``):
+Backends of :func:`knn` and :func:`nearest_in_radius` (``backend=``):
 
 - ``"brute"``: pairwise distances in chunks of queries (``torch.cdist`` + ``topk``);
   the path on CUDA, and on CPU for small problems.
