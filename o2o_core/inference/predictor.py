@@ -19,6 +19,13 @@ Frames: cambase (z up, metres) for every input and output.  ``predict``:
    (fast_kernel.py; ``reference=True`` gives the straightforward path instead);
 5. interpolates each yaw's seed logits to all n points (eq. 1), takes the max over yaws,
    applies the sigmoid and zeroes the points that are not applicable.
+
+Scores: with a calibration (``Predictor.calibration``, read by ``from_checkpoint`` from the
+sidecar ``<weights>.calibration.json`` when there is one; :mod:`o2o_core.inference.calibration`)
+every published score (heatmap, seed and best scores, hence ``suggest_poses``'s scores and
+``min_score``) is the calibrated success probability at the natural positive rate;
+without one it is the network's sigmoid, a probability at the 50 % prior of its balanced
+training batches.  ``seed_logits`` are always the network's raw logits.
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 class Prediction:
     """Result of :meth:`Predictor.predict` (numpy arrays, cambase).
 
-    Attributes:
+    Attributes (scores: calibrated where the Predictor has a calibration, module docstring):
         heatmap: [n] float32 in [0, 1]; 0 where the task is not applicable.
         seed_index: [k] indices of the FPS seeds into the scene.
         seed_scores: [k] probabilities (Y = 1) or [k, Y] (one column per yaw).
@@ -106,6 +113,8 @@ class Predictor:
             the k-d tree; brute force on CUDA), 'native', 'kdtree', 'brute' (seed_scoring.py).
             'native' also fuses the kernel MLP's memory-bound steps (fast_kernel.py);
             'kdtree' and 'brute' are plain torch apart from the tree.
+        calibration: a :class:`~o2o_core.inference.calibration.Calibration` applied to every
+            published score, or None (the network's sigmoid); kept as ``self.calibration``.
 
     The fast path works on copies of the weights made here (BN folded): build a new
     Predictor after changing the model's weights.
@@ -113,7 +122,7 @@ class Predictor:
 
     def __init__(self, model, device: str = "auto", dtype: str = "fp32", model_id: str | None = None,
                  seed_chunk: int | None = None, knn: str = "auto", features=None,
-                 emulated_bf16: bool = False):
+                 emulated_bf16: bool = False, calibration=None):
         from o2o_core.inference.fast_kernel import DEFAULT_SEED_CHUNK, FastKernelScorer
         from o2o_core.inference.folding import fold_model_batchnorm
         from o2o_core.models.pointnet2 import use_inference_form
@@ -133,6 +142,9 @@ class Predictor:
         # BN folded everywhere, set abstractions in their inference form (fast path only)
         self.fast_model = use_inference_form(fold_model_batchnorm(self.model))
         self.task = model.task
+        if calibration is not None and calibration.task and calibration.task != self.task:
+            raise ValueError(f"the calibration is for a {calibration.task} model, not {self.task}")
+        self.calibration = calibration
         from o2o_core.inference.seed_scoring import KNN_MODES, native_kernels
 
         if knn not in KNN_MODES:
@@ -148,13 +160,21 @@ class Predictor:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "auto", dtype: str = "fp32",
-                        **options) -> Predictor:
-        """Load a checkpoint (``o2o_core.models.checkpoint``; never unpickles); ``options`` go to __init__."""
+                        calibration="auto", **options) -> Predictor:
+        """Load a checkpoint (``o2o_core.models.checkpoint``; never unpickles); ``options`` go to __init__.
+
+        ``calibration``: 'auto' applies the sidecar ``<stem>.calibration.json`` beside the
+        weights when there is one (CalibrationError when it was fitted for other weights);
+        None: raw scores; or a Calibration.
+        """
+        from o2o_core.inference.calibration import find_calibration
         from o2o_core.models.checkpoint import load_checkpoint
 
         model, meta = load_checkpoint(path, device="cpu")
+        if isinstance(calibration, str) and calibration == "auto":
+            calibration = find_calibration(path, meta.get("weights_sha256"), model.task)
         digest = (meta.get("weights_sha256") or "")[:16] or None
-        return cls(model, device=device, dtype=dtype, model_id=digest, **options)
+        return cls(model, device=device, dtype=dtype, model_id=digest, calibration=calibration, **options)
 
     @classmethod
     def default(cls, task: str, device: str = "auto", dtype: str = "fp32", **options) -> Predictor:
@@ -242,20 +262,29 @@ class Predictor:
             if enc_rows is not None:
                 seed_idx = enc_rows[seed_idx]            # indices into the caller's scene
             full = (logits.float()[:, nn_idx[0]] * nn_w[0].unsqueeze(0)).sum(dim=-1)      # [Y, n]
-            heat = torch.sigmoid(full.max(dim=0).values).cpu().numpy()
-            probs = torch.sigmoid(logits.float()).cpu().numpy()                         # [Y, k]
+            heat = self._published(full.max(dim=0).values)
+            raw = torch.sigmoid(logits.float()).cpu().numpy()                           # [Y, k]
+            probs = raw if self.calibration is None else self._published(logits.float())
             t4 = time.perf_counter()
         timings.update(encode_and_fps_ms=1e3 * (t2 - t0),
                        seed_scoring_ms=1e3 * (t3 - t2), interpolate_ms=1e3 * (t4 - t3))
         heat = np.where(applicable, heat, 0.0).astype(np.float32)
-        best = probs.argmax(axis=0)
+        best = raw.argmax(axis=0)
         return Prediction(
             heatmap=heat, seed_index=seed_idx.cpu().numpy().astype(np.int64),
             seed_scores=(probs[0] if len(yaws) == 1 else probs.T).astype(np.float32),
-            best_yaw=yaws[best].astype(np.float32), best_scores=probs.max(axis=0).astype(np.float32),
+            best_yaw=yaws[best].astype(np.float32),
+            best_scores=probs[best, np.arange(probs.shape[1])].astype(np.float32),
             seed_logits=logits.float().cpu().numpy(),
             yaws=yaws, applicable=applicable, inference_ms=1e3 * (time.perf_counter() - start),
             timings=timings, task=self.task)
+
+    def _published(self, logits: torch.Tensor) -> np.ndarray:
+        """The scores published for raw ``logits`` (any shape): calibrated probabilities
+        (float32) with a calibration, else the network's sigmoid."""
+        if self.calibration is None:
+            return torch.sigmoid(logits).cpu().numpy()
+        return self.calibration.apply(logits.double().cpu().numpy(), logits=True).astype(np.float32)
 
     def _predict_downsampled(self, scene_xyz, object_xyz, max_points: int, scene_normals=None,
                              **kwargs) -> Prediction | None:
