@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 
 from o2o_core import native
-from o2o_core.inference.kernel_knn import KernelNN, group_points
+from o2o_core.inference.kernel_knn import KernelNN, median_cut_groups
 from o2o_core.inference.three_nn import idw_from_distances, three_nn_brute
 
 LIB = native.load()
@@ -19,7 +19,7 @@ needs_lib = pytest.mark.skipif(LIB is None, reason="the native kernels do not bu
 
 
 def _brute_check(scene, base, seeds, t, group_size=16):
-    order, starts = group_points(base.numpy(), group_size)
+    order, starts = median_cut_groups(base.numpy(), group_size)
     grouped = base[torch.from_numpy(order)]
     search = KernelNN(scene, t, LIB)
     idx, dist = search.query(grouped, starts, seeds)
@@ -66,14 +66,14 @@ def test_kernel_knn_any_grouping_far_queries_and_tiny_scene(group_size):
 
 def test_group_points_partitions_into_compact_groups():
     pts = np.random.default_rng(0).normal(size=(1000, 3)).astype(np.float32)
-    order, starts = group_points(pts, 16)
+    order, starts = median_cut_groups(pts, 16)
     assert sorted(order.tolist()) == list(range(1000))
     sizes = np.diff(starts)
     assert sizes.min() >= 1 and sizes.max() <= 16 and starts[-1] == 1000
     spread = [np.ptp(pts[order[a:b]], axis=0).max() for a, b in zip(starts[:-1], starts[1:])]
     assert np.median(spread) < 0.5 * np.ptp(pts, axis=0).max()     # groups are local
     with pytest.raises(ValueError):
-        group_points(np.zeros((0, 3), np.float32))
+        median_cut_groups(np.zeros((0, 3), np.float32))
 
 
 def _layer1_inputs(q=600, n=50, m=30, h=128, t=3):

@@ -41,7 +41,7 @@ def knn_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
     """Scalar vs vector native 3-NN of every kernel point (centred frame); {} without the C kernels."""
     from o2o_core import native
     from o2o_core.geometry.boxes import box_center_and_size
-    from o2o_core.inference.kernel_knn import KernelNN, group_points, vector_lanes
+    from o2o_core.inference.kernel_knn import KernelNN, median_cut_groups, vector_lanes
     from o2o_core.ops import farthest_point_sample
     from o2o_core.tasks import get_task
 
@@ -52,7 +52,7 @@ def knn_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dict:
     centre, size = (v[0] for v in box_center_and_size(obj.unsqueeze(0)))
     base = obj - centre + get_task("placement").start_offset(size)       # kernel points at a seed
     seeds = centred[farthest_point_sample(centred.unsqueeze(0), 1000)[0]]
-    order, starts = group_points(base.numpy())
+    order, starts = median_cut_groups(base.numpy())
     base = base[torch.from_numpy(order)]
     search = KernelNN(centred, 3, lib)
     out = {"knn_vector_lanes": vector_lanes(lib), "kernel_points": int(seeds.shape[0] * base.shape[0])}

@@ -3,7 +3,7 @@
 The k·m kernel points of a prediction are the acting object's m points moved to each of
 the k seeds.  :class:`KernelNN` answers "the t nearest scene points of every kernel point
 of these seeds" without a tree search per query: the object's points are split once into
-groups of ~``GROUP_SIZE`` nearby points (:func:`group_points`), and the C kernel bounds,
+groups of ~``GROUP_SIZE`` nearby points (:func:`median_cut_groups`), and the C kernel bounds,
 per seed and per group, the set of scene points that can be among the t nearest
 (triangle inequality on the t-th-neighbour distance; see ``kernel_knn.c``), then searches
 only those.  The result equals :func:`o2o_core.inference.three_nn.three_nn_brute`'s (same
@@ -22,7 +22,7 @@ import torch
 GROUP_SIZE = 16
 
 
-def group_points(points: np.ndarray, group_size: int = GROUP_SIZE) -> tuple[np.ndarray, np.ndarray]:
+def median_cut_groups(points: np.ndarray, group_size: int = GROUP_SIZE) -> tuple[np.ndarray, np.ndarray]:
     """Split points [m, 3] into spatially compact groups by recursive median cuts.
 
     Each cut halves a group along its longest box side until a group has at most
@@ -86,7 +86,7 @@ class KernelNN:
 
         Args:
             base: [m, 3] kernel points relative to the seed, ordered by groups.
-            starts: [G + 1] int64 group boundaries into ``base`` (from :func:`group_points`).
+            starts: [G + 1] int64 group boundaries into ``base`` (from :func:`median_cut_groups`).
             seeds: [c, 3] seed positions.
             vector: search 16 kernel points per step where the library has AVX-512
                 (:func:`vector_lanes`); False forces the scalar search (same result).

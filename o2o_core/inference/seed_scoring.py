@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import torch
 
 from o2o_core.inference.fast_kernel import block_queries
-from o2o_core.inference.kernel_knn import KernelNN, group_points
+from o2o_core.inference.kernel_knn import KernelNN, median_cut_groups
 from o2o_core.inference.parallel import default_workers, run_tasks
 from o2o_core.inference.three_nn import KdTreeNN, idw_from_distances, three_nn_brute
 
@@ -169,7 +169,7 @@ def fast_seed_logits(model, scorer, enc: Encodings, seed_idx: torch.Tensor,
         workers = torch.get_num_threads()
         # Group the kernel points once (yaws turn the cloud rigidly, so one grouping fits
         # all); the max-pool over kernel points does not care about their order.
-        order, starts = group_points(kernel_base[0].numpy())
+        order, starts = median_cut_groups(kernel_base[0].numpy())
         perm = torch.from_numpy(order)
         kernel_base, object_half = kernel_base[:, perm], object_half[:, perm]
         search = KernelNN(enc.centred, t, lib)
