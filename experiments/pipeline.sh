@@ -31,105 +31,39 @@
 # docs/RESULTS.template.md; experiments/results_page.py); plus the paper-style
 # tables of RUNS/eval.
 #
-# Defaults are this repository's published run (docs/RESULTS.md), sized for a 2-core CPU
-# machine; override with the environment:
-#   DATA (data), EVAL_DATA (data-eval), RUNS (runs), WORKERS (2, datagen processes),
-#   TRAIN_POSITIVES (20000, pushing 10000; TRAIN_POSITIVES_<TASK> per task), EVAL_POSITIVES
-#   (per evaluation split: 1000, pushing 500; EVAL_POSITIVES_<TASK>), VAL_POSITIVES (the
-#   validation split, scored whole at every validation: 500; VAL_POSITIVES_<TASK>),
-#   CAP_FACTOR (3, pushing 7: a split whose positives fall short stops at
-#   this many times its first wave of trials; CAP_FACTOR_<TASK> per task),
-#   MIN_STEPS (5000), MAX_STEPS (40000), GROUPS_Q (queries per scan in a batch, 4),
-#   PARALLEL (2 trainings at a time, one thread each), THREADS (1, ours' torch threads: the
-#   run's setting, which every checkpoint.json records), METHODS_CUT (the methods the budget
-#   cut, neither trained by train-others nor evaluated; default
-#   "pushing=b-posnor+b-bbox+b-3branch+ablated", "" for none), O2O (the o2o command), PY (python),
-#   RECORDS (experiments/records), RESULTS_DIR (docs/results: tables, summary, figures),
-#   PAGE (docs/RESULTS.md), WEIGHTS_DIR (o2o_core/weights: where `ship` puts ours).
-# The same recipes as --config files: configs/results/ (configs/README.md; a test keeps them equal).
+# Every number of the run (targets, rates, caps, seeds, points, step budgets, cuts,
+# parallelism, directories) is in experiments/recipe.yaml, once; this script evals
+# `python -m experiments.recipe shell`, which applies the environment's overrides:
+#   DATA, EVAL_DATA, RUNS (default ${O2O_CACHE:-~/.cache/o2o-afford}/data, data-eval, runs;
+#   `status` prints where they are), WORKERS (datagen processes), TRAIN_POSITIVES,
+#   EVAL_POSITIVES (per evaluation split), VAL_POSITIVES (the validation split, scored whole at
+#   every validation), CAP_FACTOR (a split whose positives fall short stops at this many times
+#   its first wave of trials), each also per task as NAME_<TASK> (e.g. TRAIN_POSITIVES_PUSHING),
+#   MIN_STEPS, MAX_STEPS, EVERY (checkpoint + validation interval), GROUPS_Q (queries per scan
+#   in a batch), PARALLEL (trainings at a time, one thread each), THREADS (ours' torch threads:
+#   the run's setting, which every checkpoint.json records), METHODS_OTHER, METHODS_CUT (the
+#   methods the budget cut, neither trained by train-others nor evaluated, "task=m+m,...";
+#   "" for none).  A rerun with more positives (TRAIN_POSITIVES_PUSHING, ...) extends a split.
+# Not in the recipe, since they name this checkout's tools and outputs: O2O (the o2o
+# command), PY (python), RECORDS (experiments/records), RESULTS_DIR (docs/results: tables,
+# summary, figures), PAGE (docs/RESULTS.md), WEIGHTS_DIR (o2o_core/weights: where `ship` puts ours).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-DATA=${DATA:-data}
-EVAL_DATA=${EVAL_DATA:-data-eval}
-RUNS=${RUNS:-runs}
-WORKERS=${WORKERS:-2}
-PARALLEL=${PARALLEL:-2}
 PY=${PY:-python}                               # the venv's python (PY=.venv/bin/python without an active venv)
 O2O=${O2O:-o2o}
 RECORDS=${RECORDS:-experiments/records}
 RESULTS_DIR=${RESULTS_DIR:-docs/results}
 PAGE=${PAGE:-docs/RESULTS.md}
 WEIGHTS_DIR=${WEIGHTS_DIR:-o2o_core/weights}     # where `ship` puts ours
-ALL_TASKS="placement stacking fitting pushing"
-METHODS_OTHER=${METHODS_OTHER:-"b-posnor b-bbox b-3branch ablated"}
-# The budget's last cut, the baselines of fewer tasks (experiments/run_status.py
-# CUT_METHODS; a test keeps them equal): pushing's four other methods.  They trained to the
-# table step (their log.csv are on record), but their checkpoints were lost with the work
-# tree before their evaluation, and making pushing's splits and the four runs again would
-# have taken the run past its ~40 machine-hours; so pushing's tables hold ours alone.
-# METHODS_CUT="" trains and evaluates them too.
-METHODS_CUT=${METHODS_CUT-"pushing=b-posnor+b-bbox+b-3branch+ablated"}
-POINTS="--points 1024 --object-points 256"    # the small preset's n; objects subsampled to m=128
-MIN_STEPS=${MIN_STEPS:-5000}
-MAX_STEPS=${MAX_STEPS:-40000}
-GROUPS_Q=${GROUPS_Q:-4}
-EVERY=${EVERY:-250}                            # checkpoint + validation interval (steps)
-THREADS=${THREADS:-1}                          # ours' torch threads (every other method trains with 1)
+recipe=$($PY -m experiments.recipe shell) || { echo "experiments/recipe.yaml: not read (above)" >&2; exit 2; }
+eval "$recipe"
 
-per_task() {  # per_task VAR task default: $VAR_<TASK> if set, else $VAR, else default
-  local name="$1_$(echo "$2" | tr '[:lower:]' '[:upper:]')"
-  local generic="$1"
-  echo "${!name:-${!generic:-$3}}"
-}
+upper() { echo "$1" | tr '[:lower:]' '[:upper:]'; }
 
-budget_default() {  # budget_default train|eval|val task: the positives of a split
-  # 500 for every validation split, scored whole at every validation, so that one
-  # evaluation's bootstrap AP error (log.csv val_ap_se) is small enough for the stopping
-  # rule's slope test to resolve the learning curve (docs/convergence.md; the validation
-  # splits of 1200 trials before held 93-629 positives).  20000 for every training split
-  # and 1000 for every evaluation split, except pushing's:
-  # at the generation and training rates measured on 2 cores (docs/PERFORMANCE.md, "Data
-  # generation at the defaults"; the run's own logs) the whole run was estimated above the
-  # ~40-hour budget, so it is shrunk in the agreed order: first the evaluation splits, of
-  # the task whose trials are slowest and rarest (pushing) to 500 positives each, then the
-  # training positives of that task to 10000.  The same targets:
-  # experiments/run_status.py (TRAIN_TARGETS, EVAL_TARGETS, VAL_TARGETS; a test keeps them equal).
-  # A rerun with more (TRAIN_POSITIVES_PUSHING, EVAL_POSITIVES_PUSHING) extends a split.
-  case "$1:$2" in
-    val:*) echo 500 ;;
-    eval:pushing) echo 500 ;; eval:*) echo 1000 ;;
-    train:pushing) echo 10000 ;; train:*) echo 20000 ;;
-  esac
-}
-
-targets() {  # targets train|eval|val: "task=N,..." of every task, as run_status and results_page take them
-  local var=EVAL_POSITIVES out="" task
-  [ "$1" = train ] && var=TRAIN_POSITIVES
-  [ "$1" = val ] && var=VAL_POSITIVES
-  for task in $ALL_TASKS; do out="${out:+$out,}$task=$(per_task "$var" "$task" "$(budget_default "$1" "$task")")"; done
-  echo "$out"
-}
-
-expected_rate() {  # positive rate of each task's training split, for the first wave's size
-  case "$1" in
-    placement) echo 0.45 ;; stacking) echo 0.22 ;; fitting) echo 0.12 ;; pushing) echo 0.085 ;;
-  esac
-}
-
-cap_default() {  # cap_default task: a split short of its positives stops at this many first waves
-  # 3, except pushing's 7: its first wave is sized by the training split's 8.5 % positive rate,
-  # and its test_cat split (unseen categories) succeeds at only ~1.5 %, so 500 positives take
-  # ~33 000 trials, 5.7 first waves; 7 leaves room for the rate's noise.  A split that reaches
-  # its positives stops there, so a higher cap costs nothing where it is not needed.
-  case "$1" in pushing) echo 7 ;; *) echo 3 ;; esac
-}
-
-trials_for() {  # trials_for task positives -> "--trials N --target-positives P --max-trials M"
-  local rate positives="$2" factor
-  rate=$(expected_rate "$1")
-  factor=$(per_task CAP_FACTOR "$1" "$(cap_default "$1")")
-  python3 -c "import math; r=$rate; p=$positives; n=math.ceil(p/r/100)*100; print(f'--trials {n} --target-positives {p} --max-trials {$factor*n}')"
+split_size() {  # split_size training|evaluation|validation task -> "--trials N --target-positives P --max-trials M"
+  local name="SIZE_$(upper "$1")_$(upper "$2")"
+  echo "${!name}"
 }
 
 datagen() {  # datagen task split out seed per_scene extra...
@@ -137,25 +71,21 @@ datagen() {  # datagen task split out seed per_scene extra...
   shift 5
   echo "[$(date -u +%H:%M:%S)] datagen $task/$split -> $out (seed $seed) $*"
   $O2O datagen --task "$task" --split "$split" --out "$out" --workers "$WORKERS" --seed "$seed" \
-    --trials-per-scene "$per_scene" --trials-per-shard 100 $POINTS --no-progress "$@"
+    --trials-per-scene "$per_scene" --trials-per-shard "$TRIALS_PER_SHARD" $POINTS --no-progress "$@"
 }
 
-stage_data_val() {  # the validation split training logs AP on (seed 1), sized by its positives
-  datagen "$1" train_cat_test_shape "$DATA" 1 10 \
-    $(trials_for "$1" "$(per_task VAL_POSITIVES "$1" "$(budget_default val "$1")")")
+stage_data_val() {  # the validation split training logs AP on, sized by its positives
+  datagen "$1" train_cat_test_shape "$DATA" "$SEED_VALIDATION" "$PER_SCENE_VALIDATION" $(split_size validation "$1")
 }
 
-stage_data_eval() {  # the evaluation splits (seed 2, independent of validation)
-  local positives
-  positives=$(per_task EVAL_POSITIVES "$1" "$(budget_default eval "$1")")
+stage_data_eval() {  # the evaluation splits (their own seed, independent of validation)
   for split in train_cat_test_shape test_cat; do
-    datagen "$1" "$split" "$EVAL_DATA" 2 10 $(trials_for "$1" "$positives")
+    datagen "$1" "$split" "$EVAL_DATA" "$SEED_EVALUATION" "$PER_SCENE_EVALUATION" $(split_size evaluation "$1")
   done
 }
 
 stage_data_train() {
-  datagen "$1" train_cat_train_shape "$DATA" 0 20 \
-    $(trials_for "$1" "$(per_task TRAIN_POSITIVES "$1" "$(budget_default train "$1")")")
+  datagen "$1" train_cat_train_shape "$DATA" "$SEED_TRAINING" "$PER_SCENE_TRAINING" $(split_size training "$1")
 }
 
 stage_data() { stage_data_val "$1"; stage_data_eval "$1"; stage_data_train "$1"; }
@@ -175,13 +105,13 @@ flag_of() {  # flag_of --flag "args...": the value after --flag
 
 stage_data_ready() {  # exit 0 when every split of the task is finished (positives or trial cap reached)
   local sizes split
-  sizes=$(trials_for "$1" "$(per_task VAL_POSITIVES "$1" "$(budget_default val "$1")")")
+  sizes=$(split_size validation "$1")
   split_done "$DATA" "$1" train_cat_test_shape "$(flag_of --target-positives "$sizes")" "$(flag_of --max-trials "$sizes")" || return 1
-  sizes=$(trials_for "$1" "$(per_task EVAL_POSITIVES "$1" "$(budget_default eval "$1")")")
+  sizes=$(split_size evaluation "$1")
   for split in train_cat_test_shape test_cat; do
     split_done "$EVAL_DATA" "$1" "$split" "$(flag_of --target-positives "$sizes")" "$(flag_of --max-trials "$sizes")" || return 1
   done
-  sizes=$(trials_for "$1" "$(per_task TRAIN_POSITIVES "$1" "$(budget_default train "$1")")")
+  sizes=$(split_size training "$1")
   split_done "$DATA" "$1" train_cat_train_shape "$(flag_of --target-positives "$sizes")" "$(flag_of --max-trials "$sizes")"
 }
 
@@ -192,7 +122,7 @@ train_to() {  # train_to task method steps threads
   echo "[$(date -u +%H:%M:%S)] train $1/$2 to step $3"
   $O2O train --task "$1" --method "$2" --data "$DATA" --out "$out" --steps "$3" --threads "$4" \
     --queries "$GROUPS_Q" --checkpoint-every "$EVERY" --val-every "$EVERY" \
-    --log-every 50 --no-progress --no-tensorboard $resume >> "$RUNS/logs/train-$1-$2.log" 2>&1
+    --log-every "$LOG_EVERY" --no-progress --no-tensorboard $resume >> "$RUNS/logs/train-$1-$2.log" 2>&1
 }
 
 stage_train_ours() {  # ours, to convergence: the slope test of python -m o2o_core.training.convergence
@@ -250,7 +180,7 @@ stage_eval() {  # every method at ours' final step; the shipped model's figures
     return 0
   fi
   $O2O eval --task "$1" --data "$EVAL_DATA" --runs "${runs[@]}" --out "$RUNS/eval/$1.json" "${reuse[@]}" \
-    --threads 2 --no-progress --figures "$RUNS/figures" --figure-count 3 > "$RUNS/eval/$1.md"
+    --threads "$EVAL_THREADS" --no-progress --figures "$RUNS/figures" --figure-count "$FIGURE_COUNT" > "$RUNS/eval/$1.md"
 }
 
 score_shipped() {  # score_shipped task sha12: a copy of the weights shipped now, scored on the
@@ -261,7 +191,7 @@ score_shipped() {  # score_shipped task sha12: a copy of the weights shipped now
   $PY -c 'import sys; from experiments.ship import copy_shipped; copy_shipped(*sys.argv[1:])' \
     "$1" "$WEIGHTS_DIR" "$copy"
   $O2O eval --task "$1" --data "$EVAL_DATA" --runs "$copy/$1.safetensors" --out "$out" \
-    --threads 2 --no-progress > "$RUNS/eval/shipped/$1-$2.md"
+    --threads "$EVAL_THREADS" --no-progress > "$RUNS/eval/shipped/$1-$2.md"
 }
 
 stage_score_shipped() {  # the weights WEIGHTS_DIR ships for the task, scored on this run's evaluation
@@ -320,7 +250,7 @@ ship_or_warn() {  # inside `all`: ours not beating the shipped weights must not 
 
 stage_status() {  # where the run stands: splits against their targets, runs and their verdicts
   $PY -m experiments.run_status --data "$DATA" --eval-data "$EVAL_DATA" --runs "$RUNS" \
-    --train-positives "$(targets train)" --eval-positives "$(targets eval)" --val-positives "$(targets val)" \
+    --train-positives "$TARGETS_TRAINING" --eval-positives "$TARGETS_EVALUATION" --val-positives "$TARGETS_VALIDATION" \
     --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS" --cut "$METHODS_CUT" "$1"
 }
 
@@ -334,7 +264,7 @@ stage_figures() {
 
 stage_page() {  # docs/RESULTS.md from docs/RESULTS.template.md, RECORDS and the shipped weights' JSON
   $PY -m experiments.results_page --records "$RECORDS" --results-dir "$RESULTS_DIR" --out "$PAGE" \
-    --train-positives "$(targets train)" --eval-positives "$(targets eval)" \
+    --train-positives "$TARGETS_TRAINING" --eval-positives "$TARGETS_EVALUATION" \
     --min-steps "$MIN_STEPS" --max-steps "$MAX_STEPS" --cut "$METHODS_CUT"
 }
 
@@ -383,6 +313,8 @@ main() {  # the whole dispatch in one function, called on the script's last line
   case "$stage" in
     data|data-val|data-eval|data-train|data-ready|train-ours|train-others|eval|score-shipped|ship|records|status|restore|rebuild)
       fn="stage_${stage//-/_}"
+      [ "$stage" = status ] && printf 'data       %s\neval data  %s\nruns       %s\nrecords    %s\n' \
+        "$DATA" "$EVAL_DATA" "$RUNS" "$RECORDS"
       for task in $tasks; do "$fn" "$task"; done ;;
     tables|summary|figures|page|run) "stage_$stage" ;;
     all)

@@ -40,6 +40,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from experiments.recipe import Recipe
 from o2o_core.data.manifest import data_differences, part_of
 from o2o_core.data.schema import MANIFEST_NAME, split_dir
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
@@ -287,12 +288,13 @@ def copy_records(data: Path, eval_data: Path, runs: Path, out: Path, tasks=TASK_
 
 
 def main(argv=None) -> int:
+    recipe = Recipe.load()                     # the default directories
     parser = argparse.ArgumentParser(prog="python -m experiments.records_io", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("tasks", nargs="*", metavar="TASK", help=f"default: all ({' '.join(TASK_NAMES)})")
-    parser.add_argument("--data", type=Path, default=Path("data"), help="training + validation splits")
-    parser.add_argument("--eval-data", type=Path, default=Path("data-eval"), help="evaluation splits")
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="run directories and eval/ reports")
+    parser.add_argument("--data", type=Path, default=recipe.data, help="training + validation splits")
+    parser.add_argument("--eval-data", type=Path, default=recipe.eval_data, help="evaluation splits")
+    parser.add_argument("--runs", type=Path, default=recipe.runs, help="run directories and eval/ reports")
     parser.add_argument("--out", type=Path, default=Path("experiments/records"))
     parser.add_argument("--gzip-above", type=int, default=GZIP_ABOVE, help="bytes (default 2 MiB)")
     args = parser.parse_args(argv)

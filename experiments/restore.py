@@ -32,6 +32,7 @@ import argparse
 import json
 from pathlib import Path
 
+from experiments.recipe import Recipe
 from experiments.records_io import Records, read_report, report_path
 from o2o_core.data.manifest import data_differences, part_of, read_manifest
 from o2o_core.data.schema import split_dir
@@ -131,13 +132,14 @@ def methods_to_train(runs: Path, task: str, methods) -> list[str]:
 
 
 def main(argv=None) -> int:
+    recipe = Recipe.load()                     # the default directories
     parser = argparse.ArgumentParser(prog="python -m experiments.restore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("tasks", nargs="+", metavar="TASK", choices=TASK_NAMES)
     parser.add_argument("--records", type=Path, default=Path("experiments/records"))
-    parser.add_argument("--runs", type=Path, default=Path("runs"))
-    parser.add_argument("--data", type=Path, default=Path("data"), help="training + validation splits")
-    parser.add_argument("--eval-data", type=Path, default=Path("data-eval"), help="evaluation splits")
+    parser.add_argument("--runs", type=Path, default=recipe.runs)
+    parser.add_argument("--data", type=Path, default=recipe.data, help="training + validation splits")
+    parser.add_argument("--eval-data", type=Path, default=recipe.eval_data, help="evaluation splits")
     parser.add_argument("--check-data", action="store_true",
                         help="compare the splits that exist with their records; exit 1 if one differs")
     parser.add_argument("--check-runs", action="store_true",

@@ -37,7 +37,7 @@ section built from files, none typed in:
   own heading, so once gone only its line goes, never the section around it.
 
 "Every method" leaves out the methods the run's budget cut (``--cut``,
-``experiments.run_status.CUT_METHODS``); the status and the verdict name them, and
+the recipe's ``cut``, experiments/recipe.yaml); the status and the verdict name them, and
 where a cut method trained to the table step before it was cut, the verdict gives its
 validation AP there next to ours' (the only comparison such a task has).
 

@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.recipe import Recipe
 from experiments.records_io import Records, cpu_hours
 from experiments.summary import DRAWS, SEED, build_summary, reference_rate
 from o2o_core.evaluation.rate_metrics import (
@@ -354,12 +355,13 @@ def render(records: Records, curve_every: int | None = None, curve_points: int =
 
 
 def main(argv=None) -> int:
+    recipe = Recipe.load()                     # the default directories
     parser = argparse.ArgumentParser(prog="python -m experiments.results_tables", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--records", type=Path, default=None, help="a records directory (experiments/records)")
-    parser.add_argument("--data", type=Path, default=Path("data"), help="without --records: training + validation")
+    parser.add_argument("--data", type=Path, default=recipe.data, help="without --records: training + validation")
     parser.add_argument("--eval-data", type=Path, default=None, help="without --records: evaluation splits")
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="without --records: run directories")
+    parser.add_argument("--runs", type=Path, default=recipe.runs, help="without --records: run directories")
     parser.add_argument("--reports", nargs="*", type=Path, default=None,
                         help="without --records: o2o eval --out reports (default RUNS/eval/<task>.json)")
     parser.add_argument("--curve-every", type=int, default=None, help="learning-curve column interval (steps)")

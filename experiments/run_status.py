@@ -16,8 +16,9 @@ wave it generates if that is further (a wave runs whole), never past its trial c
 training seconds per step over its last logged rows (``wall_s``: validation and checkpoints
 excluded) and the steps to the step it trains to next.  It reads the split manifests and
 ``log.csv`` files only, so it is safe to run beside the run; a split or run not started yet
-is listed as such.  A method the run's budget cut for a task (``--cut``, default
-:data:`CUT_METHODS`) is listed as ``cut``.
+is listed as such.  A method the run's budget cut for a task (``--cut``) is listed as
+``cut``.  Every default (directories, targets, steps, cut) is the recipe's
+(experiments/recipe.py), with the environment's overrides.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import math
 import sys
 from pathlib import Path
 
+from experiments.recipe import Recipe, cut_methods, cut_spec, targets_spec
 from experiments.records_io import Records
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.methods import METHODS
@@ -37,42 +39,6 @@ from o2o_core.training.convergence import ConvergenceRule, next_target, validati
 SPLIT_ROLES = (("validation", "train_cat_test_shape"),
                *(("evaluation", s) for s in EVAL_SPLITS),
                ("training", TRAIN_SPLIT))
-
-
-#: The results run's positives targets (``experiments/pipeline.sh`` budget_default): a
-#: default for every task, then per-task exceptions, as ``--train-positives`` /
-#: ``--eval-positives`` take them.  Pushing is shrunk to fit the run's ~40 machine-hour
-#: budget (its trials are the slowest to simulate and the rarest to succeed).
-TRAIN_TARGETS = "20000,pushing=10000"
-EVAL_TARGETS = "1000,pushing=500"
-#: The validation split's positives (every task): scored whole at every validation, its
-#: bootstrap AP error in log.csv, for the stopping rule (o2o_core/training/convergence.py).
-VAL_TARGETS = "500"
-#: The methods the results run neither trains to the table step nor evaluates, per task
-#: (``experiments/pipeline.sh`` METHODS_CUT): the budget's last cut, the baselines of fewer
-#: tasks: pushing's four other methods (trained, but their checkpoints were lost before
-#: their evaluation, and making them again would have passed the run's budget).
-CUT_METHODS = "pushing=b-posnor+b-bbox+b-3branch+ablated"
-
-
-def cut_methods(spec: str) -> dict[str, tuple[str, ...]]:
-    """``"task=m1+m2,task=m3"`` (``""``: none) -> {task: cut methods} for every task (``()``
-    where none is cut); ValueError on an unknown task or method, or on ``ours``, which is never cut."""
-    cut = {t: () for t in TASK_NAMES}
-    for entry in (e.strip() for e in str(spec).split(",") if e.strip()):
-        name, sep, methods = entry.partition("=")
-        if not sep:
-            raise ValueError(f"bad cut {entry!r} (task=method+method...)")
-        task = get_task(name.strip()).name
-        named = tuple(m.strip() for m in methods.split("+") if m.strip())
-        unknown = [m for m in named if m not in METHODS]
-        if unknown or not named:
-            raise ValueError(f"cut {entry!r}: unknown method(s) {', '.join(unknown) or '(none named)'}; "
-                             f"expected some of {', '.join(METHODS[1:])}")
-        if "ours" in named:
-            raise ValueError(f"cut {entry!r}: ours is never cut")
-        cut[task] = tuple(m for m in METHODS if m in named or m in cut[task])
-    return cut
 
 
 def task_targets(spec: str) -> dict[str, int]:
@@ -106,17 +72,20 @@ def describe_targets(targets: dict[str, int]) -> str:
     return f"{common}" + (f" ({', '.join(others)})" if others else "")
 
 
-def add_run_arguments(parser) -> None:
-    """The run's targets and convergence-rule flags (``run_status`` and ``results_page``)."""
-    parser.add_argument("--train-positives", default=TRAIN_TARGETS, metavar="N[,TASK=N...]",
-                        help=f"the run's training split targets (default {TRAIN_TARGETS})")
-    parser.add_argument("--eval-positives", default=EVAL_TARGETS, metavar="N[,TASK=N...]",
-                        help=f"the run's evaluation split targets (default {EVAL_TARGETS})")
-    d = ConvergenceRule()
-    parser.add_argument("--min-steps", type=int, default=d.min_steps)
-    parser.add_argument("--max-steps", type=int, default=d.max_steps)
-    parser.add_argument("--cut", default=CUT_METHODS, metavar="TASK=M+M[,...]",
-                        help=f"methods the run's budget cut, per task ('' for none; default {CUT_METHODS!r})")
+def add_run_arguments(parser, recipe: Recipe | None = None) -> None:
+    """The run's targets and convergence-rule flags (``run_status`` and ``results_page``),
+    their defaults the recipe's (experiments/recipe.yaml with the environment's overrides)."""
+    recipe = recipe or Recipe.load()
+    train, evaluation = targets_spec(recipe.targets("training")), targets_spec(recipe.targets("evaluation"))
+    cut = cut_spec(recipe.cut)
+    parser.add_argument("--train-positives", default=train, metavar="N[,TASK=N...]",
+                        help=f"the run's training split targets (default, the recipe's: {train})")
+    parser.add_argument("--eval-positives", default=evaluation, metavar="N[,TASK=N...]",
+                        help=f"the run's evaluation split targets (default, the recipe's: {evaluation})")
+    parser.add_argument("--min-steps", type=int, default=recipe.min_steps)
+    parser.add_argument("--max-steps", type=int, default=recipe.max_steps)
+    parser.add_argument("--cut", default=cut, metavar="TASK=M+M[,...]",
+                        help=f"methods the run's budget cut, per task ('' for none; default, the recipe's: {cut!r})")
 
 
 def run_arguments(args) -> tuple[dict[str, int], dict[str, int], ConvergenceRule, dict[str, tuple[str, ...]]]:
@@ -265,12 +234,14 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.run_status",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("tasks", nargs="+", metavar="TASK")
-    p.add_argument("--data", default="data", help="training and validation splits (default data)")
-    p.add_argument("--eval-data", default="data-eval", help="evaluation splits (default data-eval)")
-    p.add_argument("--runs", default="runs", help="run directories <task>-<method> (default runs)")
-    add_run_arguments(p)
-    p.add_argument("--val-positives", default=VAL_TARGETS, metavar="N[,TASK=N...]",
-                   help=f"the run's validation split targets (default {VAL_TARGETS})")
+    recipe = Recipe.load()
+    p.add_argument("--data", default=str(recipe.data), help=f"training and validation splits (default {recipe.data})")
+    p.add_argument("--eval-data", default=str(recipe.eval_data), help=f"evaluation splits (default {recipe.eval_data})")
+    p.add_argument("--runs", default=str(recipe.runs), help=f"run directories <task>-<method> (default {recipe.runs})")
+    add_run_arguments(p, recipe)
+    validation = targets_spec(recipe.targets("validation"))
+    p.add_argument("--val-positives", default=validation, metavar="N[,TASK=N...]",
+                   help=f"the run's validation split targets (default, the recipe's: {validation})")
     args = p.parse_args(argv)
     try:
         tasks = [get_task(t).name for t in args.tasks]

@@ -210,11 +210,14 @@ def test_editing_the_pipeline_while_a_stage_runs_does_not_change_what_it_runs_ne
     it, unless the whole dispatch was read before the stage started."""
     import time
 
-    (tmp_path / "tools").mkdir()
+    (tmp_path / "experiments").mkdir()
     script = tmp_path / "experiments" / "pipeline.sh"
     script.write_text(PIPELINE.read_text())
-    slow = tmp_path / "slow-python"
-    slow.write_text("#!/bin/sh\nsleep 3\n")
+    recipe = subprocess.run([sys.executable, "-m", "experiments.recipe", "shell"], cwd=REPO, capture_output=True,
+                            text=True, check=True).stdout
+    (tmp_path / "recipe.sh").write_text(recipe)
+    slow = tmp_path / "slow-python"                   # the recipe at once, every other call slowly
+    slow.write_text(f'#!/bin/sh\nif [ "$2" = experiments.recipe ]; then cat {tmp_path / "recipe.sh"}; exit 0; fi\nsleep 3\n')
     slow.chmod(0o755)
     job = subprocess.Popen(["bash", str(script), "status", "placement"], env={**os.environ, "PY": str(slow)},
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -11,10 +11,7 @@ from helpers.results_fixtures import make_run
 
 from experiments.records_io import Records
 from experiments.run_status import (
-    EVAL_TARGETS,
     RECENT_ROWS,
-    TRAIN_TARGETS,
-    VAL_TARGETS,
     describe_targets,
     main,
     render,
@@ -148,24 +145,6 @@ def test_targets_take_a_default_and_per_task_exceptions():
             task_targets(bad)
 
 
-def test_the_pipelines_targets_are_the_python_defaults():
-    """experiments/pipeline.sh's budget_default (through its targets function) gives what
-    run_status and results_page default to, so the page states the run's own targets."""
-    script = (ROOT / "experiments" / "pipeline.sh").read_text()
-    functions = "\n".join(re.search(rf"^{name}\(\) {{.*?^}}", script, re.S | re.M).group(0)
-                          for name in ("per_task", "budget_default", "targets"))
-    all_tasks = re.search(r'^ALL_TASKS="([^"]+)"', script, re.M).group(1)
-    env = {"PATH": "/usr/bin:/bin"}
-    for kind, python in (("train", TRAIN_TARGETS), ("eval", EVAL_TARGETS), ("val", VAL_TARGETS)):
-        out = subprocess.run(["bash", "-c", f'ALL_TASKS="{all_tasks}"\n{functions}\ntargets {kind}'],
-                             capture_output=True, text=True, env=env, timeout=30, check=True).stdout.strip()
-        assert task_targets(out) == task_targets(python), kind
-        env_out = subprocess.run(["bash", "-c", f'ALL_TASKS="{all_tasks}"\n{functions}\ntargets {kind}'],
-                                 capture_output=True, text=True, timeout=30, check=True,
-                                 env={**env, f"{kind.upper()}_POSITIVES_PUSHING": "77"}).stdout
-        assert task_targets(env_out)["pushing"] == 77                  # the override reaches it
-
-
 def test_a_split_still_being_generated_is_not_ready(tmp_path):
     """`data-ready` (the pipeline's gate before training) waits for o2o datagen to finish its
     wave, even where the positives already passed the target."""
@@ -221,14 +200,12 @@ def test_cap_factor_sets_where_a_split_short_of_its_positives_stops(tmp_path):
     assert ready() == 0
 
 
-def test_the_pipelines_cut_is_the_python_default_and_reaches_train_and_eval():
-    """METHODS_CUT of experiments/pipeline.sh is run_status' CUT_METHODS, and its
-    methods_other leaves the cut methods out of train-others and eval (METHODS_CUT="" none)."""
-    from experiments.run_status import CUT_METHODS, cut_methods
+def test_the_methods_the_recipe_cuts_stay_out_of_train_others_and_eval():
+    """experiments/pipeline.sh's methods_other leaves the methods METHODS_CUT names (the
+    recipe's cut unless the environment sets it; "" none) out of train-others and eval."""
+    from experiments.recipe import Recipe, cut_spec
 
     script = (ROOT / "experiments" / "pipeline.sh").read_text()
-    default = re.search(r'^METHODS_CUT=\$\{METHODS_CUT-"([^"]*)"\}', script, re.M).group(1)
-    assert cut_methods(default) == cut_methods(CUT_METHODS)
     function = re.search(r"^methods_other\(\) \{.*?^}", script, re.S | re.M).group(0)
 
     def others(task, cut):
@@ -236,16 +213,17 @@ def test_the_pipelines_cut_is_the_python_default_and_reaches_train_and_eval():
                               capture_output=True, text=True, timeout=30, check=True,
                               env={"PATH": "/usr/bin:/bin", "METHODS_CUT": cut,
                                    "METHODS_OTHER": "b-posnor b-bbox b-3branch ablated"}).stdout.split()
-    cut = cut_methods(default)
+    recipe = Recipe.load(env={})
+    assert recipe.cut["pushing"]                       # the run's cut: pushing's other methods
     for task in ("placement", "fitting", "pushing", "stacking"):
-        assert others(task, default) == [m for m in ("b-posnor", "b-bbox", "b-3branch", "ablated")
-                                         if m not in cut[task]]
+        assert others(task, cut_spec(recipe.cut)) == [m for m in ("b-posnor", "b-bbox", "b-3branch", "ablated")
+                                                      if m not in recipe.cut[task]]
     assert others("pushing", "") == ["b-posnor", "b-bbox", "b-3branch", "ablated"]
     assert others("fitting", "pushing=b-bbox,fitting=b-posnor+ablated") == ["b-bbox", "b-3branch"]
 
 
 def test_cut_methods_parses_and_refuses_what_it_cannot_mean():
-    from experiments.run_status import cut_methods
+    from experiments.recipe import cut_methods
 
     assert cut_methods("") == {t: () for t in ("placement", "fitting", "pushing", "stacking")}
     assert cut_methods("pushing=ablated+b-bbox")["pushing"] == ("b-bbox", "ablated")     # METHODS order
