@@ -106,6 +106,24 @@ def test_augmented_negatives_borrow_a_positive_object_in_mixed_groups():
         scan_ids_of(object())
 
 
+def test_natural_negative_groups_share_one_object_among_their_augmented_draws():
+    """Natural pairs are pure, so an augmented negative has no positive to borrow from: it
+    borrows the group's first simulated negative's object (or the first draw's), on the same
+    scan; without that a natural batch encoded ~35 % more objects (26 vs 19 per batch)."""
+    labels, cats, scans = _trials()
+    sampler = GroupedBatchSampler(labels, cats, scans, 4, 6, 60, seed=1, augmented_negatives=True)
+    shared = 0
+    for batch in sampler:
+        for g in batch[1::2]:                                     # the negative-anchored, pure groups
+            simulated = [d.trial for d in g.draws if not d.augmented]
+            lenders = {d.trial for d in g.draws if d.augmented}
+            assert all(not labels[t] for t in simulated)
+            assert lenders <= {simulated[0] if simulated else g.draws[0].trial}
+            assert all(scans[d.trial] == g.scan for d in g.draws)
+            shared += len(lenders) == 1 and sum(d.augmented for d in g.draws) > 1
+    assert shared > 50
+
+
 def test_group_subsample_keeps_every_query_point():
     rng = np.random.default_rng(0)
     for _ in range(50):

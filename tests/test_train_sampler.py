@@ -221,7 +221,7 @@ def test_grouped_natural_pools_replay_every_positive_equally(pool_weights):
 
 def test_natural_grouped_pairs_do_not_replay_the_lone_positive_of_a_negative_scan():
     """Mixed groups draw the other class from their scan: a scan with 1 positive among 20
-    trials in data with 50 % positives has its positive drawn ~20x as often.  Natural pairs
+    trials in data with 50 % positives has its positive drawn ~10x as often (9.5 at seed 1).  Natural pairs
     stay pure and draw it as often as any other positive."""
     from o2o_core.training.grouped_sampler import GroupedBatchSampler
 
@@ -230,7 +230,7 @@ def test_natural_grouped_pairs_do_not_replay_the_lone_positive_of_a_negative_sca
     labels[scans == 0] = 0
     labels[0] = 1                                                 # scan 0: the lone positive
     cats = np.full(len(labels), "table")
-    for pool_weights, low, high in (("natural", 0.6, 1.6), ("category-balanced", 8, 40)):
+    for pool_weights, low, high in (("natural", 0.6, 1.6), ("category-balanced", 5, 20)):
         sampler = GroupedBatchSampler(labels, cats, scans, groups=8, queries=4, steps=1500, seed=1,
                                       pool_weights=pool_weights)
         drawn = np.array([d.trial for batch in sampler for g in batch for d in g.draws if labels[d.trial]])

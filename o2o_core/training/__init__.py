@@ -2,7 +2,9 @@
 
     from o2o_core.training import TrainConfig, AugmentConfig, train, BalancedBatchSampler
 
-Modules: config (hyper-parameters, augmentation rules), sampler (balanced batches),
+Modules: config (hyper-parameters, augmentation rules), sampler (balanced batches, natural
+or category-balanced pools), schedule (cosine or StepLR), ema (the weight average),
+batchnorm (BatchNorm statistics recomputed), convergence (the stopping rule),
 grouped_sampler / grouped_samples (batches of G scans x Q trials, each scan and acting
 object encoded once), augment, samples (one-query training samples, augmented), distributed
 (torchrun/DDP), logger (CSV + TensorBoard), state (checkpoints, resume), trainer (the

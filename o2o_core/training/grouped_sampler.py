@@ -33,16 +33,18 @@ distribution).
 Why natural pairs are never mixed: the other half of a mixed group follows its scan, so a
 positive on a scan with few positives among many negatives is drawn every time a negative
 anchor lands there.  Its draws grow with the scan's negatives-to-positives ratio relative to
-the data's: a scan with 1 positive among 30 trials of a task with 45 % positives gets its
-positive drawn some twenty times as often as an average positive, and categories that succeed
-rarely get more positive draws than their share.  No choice of scans can keep both
+the data's: the lone positive of a scan of 20 trials, in data with 50 % positives, is drawn
+about 10 times as often as the others (tests/test_train_sampler.py), and categories that
+succeed rarely get more positive draws than their share.  No choice of scans can keep both
 classes' draws uniform inside mixed groups (it would need every scan's positives and
 negatives in the data's ratio).
 
 In a mixed group the i-th negative, when it is an augmented slot, is scored with the
 acting object of the group's i-th positive (an applicable-but-not-possible point is a
 failure whatever the object), so the two share one object encoding.  Its ``Draw.trial``
-is then that positive's trial.
+is then that positive's trial.  In a natural pure negative group every augmented slot
+borrows the object of the group's first simulated negative (of its first draw where all
+are augmented), so natural batches encode about as many objects as mixed ones.
 """
 
 from __future__ import annotations
@@ -153,6 +155,8 @@ class GroupedBatchSampler(StepBatches):
                     members = [m for pair in zip(pos, neg) for m in pair]
                 else:
                     members = self._members(rng, cls, scan, q)
+                    if cls == 0 and not self.mixing:
+                        members = _share_objects(members)
                 seeds = rng.integers(0, 2**31 - 1, size=q + 1)
                 draws = tuple(Draw(t, aug, int(s)) for (t, aug), s in zip(members, seeds[1:]))
                 out.append(Group(scan, draws, int(seeds[0])))
@@ -160,6 +164,15 @@ class GroupedBatchSampler(StepBatches):
 
     def _batch_units(self) -> int:
         return self.groups
+
+
+def _share_objects(members: list[tuple[int, bool]]) -> list[tuple[int, bool]]:
+    """A pure negative group's members with every augmented draw scored with the acting
+    object of the group's first simulated negative (of its first draw where all are
+    augmented), so the group encodes as few objects as a mixed one: an augmented negative
+    fails whatever the object, and the borrowed trial is on the same scan."""
+    lender = next((t for t, aug in members if not aug), members[0][0])
+    return [(lender, True) if aug else (t, False) for t, aug in members]
 
 
 def scan_ids_of(dataset) -> np.ndarray:
