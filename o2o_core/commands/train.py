@@ -10,6 +10,12 @@ Validation (loss, accuracy, AP, its bootstrap error, F-score in the log) scores 
 DIR/<task>/train_cat_test_shape when it exists, as the reference trainer does (``--val-size
 N``: a seeded subset of N trials, for quick runs); no checkpoint is selected by it (the last
 one is the result), so evaluation on that split stays fair.
+The recipe (docs/training.md): natural pools (``--sampler``), a cosine learning rate over
+the step budget (``--lr-schedule``, ``--lr-min``, ``--lr-warmup``, ``--lr-horizon``), and
+the checkpoints hold an exponential moving average of the weights (``--ema-decay``),
+optionally with recomputed BatchNorm statistics (``--bn-recompute``); ``--sampler
+category-balanced --lr-schedule step --ema-decay 0`` is the recipe before.  ``--resume``
+must repeat the run's recipe, and with the cosine its horizon.
 ``--init WEIGHTS`` starts from trained weights of the same method, preset and task (e.g. the
 shipped o2o_core/weights/<task>.safetensors) with a fresh optimiser
 (o2o_core/training/init_weights.py); the file and its sha256 go into the run's train_config.
