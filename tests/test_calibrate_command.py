@@ -49,6 +49,7 @@ def test_calibrate_writes_a_sidecar_the_predictor_applies(setup, capsys):
     assert cal.positive_rate == pytest.approx(fit["after"]["positive_rate"])
     for entry in report["sets"].values():
         assert entry["before"]["ap"] == entry["after"]["ap"]
+        assert sum(entry["after"]["reliability"]["count"]) == entry["after"]["trials"]
     assert len(list((root / "report").glob("reliability-*.png"))) == 2
     assert Predictor.from_checkpoint(weights, device="cpu").calibration == cal
     sidecar_path(weights).unlink()

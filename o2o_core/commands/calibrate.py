@@ -79,15 +79,27 @@ def holdout_mask(scenes, fraction: float, seed: int):
 
 
 def summarize(logits, labels, scenes, calibration, bins: int, seed: int) -> dict:
-    """Before/after calibration summaries (o2o_core/inference/calibration.py), AP, and the
-    scene-bootstrap 95 % intervals of the ECE before, after and of its change, of one set."""
+    """Before/after calibration summaries (o2o_core/inference/calibration.py), AP, the
+    equal-width reliability bins (count, mean score, success rate per bin; JSON lists, NaN
+    as None), and the scene-bootstrap 95 % intervals of the ECE before, after and of its
+    change, of one set."""
     from o2o_core.evaluation.metrics import average_precision
-    from o2o_core.inference.calibration import calibration_summary, ece_change_interval, sigmoid
+    from o2o_core.inference.calibration import (
+        calibration_summary,
+        ece_change_interval,
+        reliability_bins,
+        sigmoid,
+    )
+
+    def side(probs):
+        table = reliability_bins(probs, labels, bins)
+        listed = {k: [None if v != v else float(v) for v in table[k]] for k in ("mean_score", "rate", "lower")}
+        return {**calibration_summary(probs, labels, bins), "ap": average_precision(probs, labels),
+                "reliability": {**listed, "count": table["count"].tolist()}}
 
     raw = sigmoid(logits)
     cal = calibration.apply(logits, logits=True)
-    return {"before": {**calibration_summary(raw, labels, bins), "ap": average_precision(raw, labels)},
-            "after": {**calibration_summary(cal, labels, bins), "ap": average_precision(cal, labels)},
+    return {"before": side(raw), "after": side(cal),
             "ece_interval": ece_change_interval(raw, cal, labels, scenes, bins, seed=seed)}
 
 
@@ -141,8 +153,8 @@ def run(args) -> int:
 
     import numpy as np
 
-    from o2o_core.commands.eval import resolve_checkpoint
     from o2o_core.data.splits import EVAL_SPLITS, split_path
+    from o2o_core.evaluation.runs import resolve_checkpoint
     from o2o_core.inference.calibration import (
         fit_calibration,
         reliability_figure,
