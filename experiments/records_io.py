@@ -34,7 +34,6 @@ reads either such a directory or the run's directories themselves.
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 import math
 from dataclasses import dataclass
@@ -44,6 +43,7 @@ from experiments.recipe import Recipe
 from o2o_core.data.manifest import data_differences, part_of
 from o2o_core.data.schema import MANIFEST_NAME, split_dir
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
+from o2o_core.evaluation.report import read_report, report_bytes
 from o2o_core.methods import METHODS
 from o2o_core.platform.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
@@ -56,14 +56,6 @@ RUN_FILES: tuple[str, ...] = ("log.csv", "checkpoint.json")
 FIGURE_KINDS: tuple[str, ...] = ("heatmaps", "sensitivity")
 #: Reports larger than this are stored gzip'd.
 GZIP_ABOVE = 2 * 1024 * 1024
-
-
-def read_report(path: str | Path) -> dict:
-    """An ``o2o eval --out`` report from ``path`` (``.json`` or ``.json.gz``)."""
-    path = Path(path)
-    opener = gzip.open if path.name.endswith(".gz") else open
-    with opener(path, "rt") as fh:
-        return json.load(fh)
 
 
 def report_path(eval_dir: Path, name: str) -> Path | None:
@@ -224,16 +216,13 @@ def _copy_report(src: Path, eval_dir: Path, name: str, gzip_above: int) -> list[
     or time stamp, so equal reports give equal bytes) when larger than ``gzip_above`` bytes;
     removes the other form.  The paths it names are made relative to the working directory
     (:func:`portable_report`).  Returns the paths written or removed."""
-    data = gzip.decompress(src.read_bytes()) if src.name.endswith(".gz") else src.read_bytes()
-    parsed = json.loads(data)
-    portable = portable_report(parsed)
-    if portable != parsed:                     # else the bytes stay as o2o eval wrote them
-        data = (json.dumps(portable, indent=2, sort_keys=True) + "\n").encode()
+    portable = portable_report(read_report(src))
+    data = report_bytes(portable, gzipped=False)      # as o2o eval writes it
     plain, packed = eval_dir / f"{name}.json", eval_dir / f"{name}.json.gz"
     changed = []
     if len(data) > gzip_above:
-        if not (packed.is_file() and gzip.decompress(packed.read_bytes()) == data):
-            _write(packed, gzip.compress(data, mtime=0))
+        if not (packed.is_file() and read_report(packed) == portable):
+            _write(packed, report_bytes(data, gzipped=True))
             changed.append(packed)
         stale = plain
     else:

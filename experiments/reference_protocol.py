@@ -48,10 +48,10 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.records_io import read_report
 from o2o_core.data.splits import EVAL_SPLITS
 from o2o_core.evaluation.by_category import stack_offset_band
 from o2o_core.evaluation.metrics import average_precision, resampled_average_precision
+from o2o_core.evaluation.report import read_report
 from o2o_core.methods import METHODS
 
 #: The stacked trial lies within this distance (m) of the stack (the first offset band).
@@ -170,7 +170,7 @@ def reference_protocol_ap(report: dict, split: str, seed: int = 0, trials_per_sc
     """Every method's AP on the reference protocol's trials of ``split`` (see the module).
 
     Args:
-        report: an ``o2o eval`` stacking report (``experiments.records_io.read_report``)
+        report: an ``o2o eval`` stacking report (``o2o_core.evaluation.report.read_report``)
             whose runs hold per-trial scores.
         seed: picks the trials (:func:`protocol_trials`) and the bootstrap draws.
         trials_per_scene: for reports that record no scan per trial (:func:`trial_scenes`).

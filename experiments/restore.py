@@ -29,13 +29,13 @@ the ones to train again (``experiments/pipeline.sh rebuild``).
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from experiments.recipe import Recipe
-from experiments.records_io import Records, read_report, report_path
+from experiments.records_io import Records, report_path
 from o2o_core.data.manifest import data_differences, part_of, read_manifest
 from o2o_core.data.schema import split_dir
+from o2o_core.evaluation.report import read_report, write_report
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
 from o2o_core.training.logger import read_log
@@ -53,7 +53,7 @@ def restore_run_files(records: Path, runs: Path, task: str) -> list[Path]:
     dest = runs / "eval" / f"{task}.json"
     if report is not None and report_path(runs / "eval", task) is None:
         dest.parent.mkdir(parents=True, exist_ok=True)
-        dest.write_text(json.dumps(read_report(report), indent=2, sort_keys=True) + "\n")
+        write_report(read_report(report), dest)
         written.append(dest)
     log = records / "runs" / f"{task}-ours" / "log.csv"
     dest = runs / f"{task}-ours" / "log.csv"

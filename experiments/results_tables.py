@@ -68,7 +68,7 @@ from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES
 
 
-def data_table(records: Records) -> str:
+def splits_table(records: Records) -> str:
     """Markdown: one row per (task, split) on record."""
     lines = ["| task | split | use | trials | positives | positive rate | scenes | generation wall s |",
              "|---|---|---|---|---|---|---|---|"]
@@ -348,7 +348,7 @@ def render(records: Records, curve_every: int | None = None, curve_points: int =
                      + "\n\n" + rate_ablation_margin_table(summary))
         if (categories := category_tables(summary)) is not None:
             parts.append("### AP by category\n\n" + categories)
-    parts.append("### Data\n\n" + data_table(records))
+    parts.append("### Data\n\n" + splits_table(records))
     parts.append("### Training\n\n" + training_table(records))
     parts.append("### Learning curves (validation AP %)\n\n" + curves_table(records, curve_every, curve_points))
     return "\n\n".join(parts) + "\n"

@@ -30,6 +30,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from o2o_core.evaluation.report import read_report
 from o2o_core.platform.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
 
@@ -44,7 +45,7 @@ class ShipRefused(ValueError):
 
 def _entries(reports) -> list[dict]:
     """Every run entry of the given ``o2o eval`` report files, in order."""
-    return [entry for report in reports for entry in json.loads(Path(report).read_text()).get("runs", [])]
+    return [entry for report in reports for entry in read_report(report)["runs"]]
 
 
 def _shipped_sha256(dest: Path, task: str) -> str | None:

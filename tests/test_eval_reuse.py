@@ -9,8 +9,8 @@ from helpers.tiny_runs import tiny, write_splits
 
 import o2o_core.evaluation.scoring as scoring
 from o2o_core import cli
-from o2o_core.commands import eval as eval_cmd
 from o2o_core.evaluation.reuse import load_reusable
+from o2o_core.evaluation.runs import evaluate_runs
 
 TINY = tiny()
 
@@ -32,7 +32,7 @@ def setup(tmp_path_factory):
 
 
 def _evaluate(setup, runs, reports, **kw):
-    return eval_cmd.evaluate_runs("placement", str(setup["data"]), [str(r) for r in runs], progress=False,
+    return evaluate_runs("placement", str(setup["data"]), [str(r) for r in runs], progress=False,
                                   reuse=reports, **kw)
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 from o2o_core.training.logger import read_log
 
 
-def validation_curve(run_dir: str | Path) -> list[tuple[float, int, float]]:
+def ap_by_training_seconds(run_dir: str | Path) -> list[tuple[float, int, float]]:
     """[(wall_s, step, val_ap)] of a run, in step order; ValueError when it logged no validation."""
     path = Path(run_dir) / "log.csv"
     if not path.exists():
@@ -39,7 +39,7 @@ def ap_within(curve: list[tuple[float, int, float]], budget_s: float) -> float |
 
 def compare(runs: list[Path], labels: list[str]) -> dict:
     """Curves and AP-at-budget table of ``runs`` (JSON-able)."""
-    curves = {label: validation_curve(run) for run, label in zip(runs, labels)}
+    curves = {label: ap_by_training_seconds(run) for run, label in zip(runs, labels)}
     shortest = min(curve[-1][0] for curve in curves.values())
     budgets = [round(shortest * f, 1) for f in (0.25, 0.5, 0.75, 1.0)]
     return {"budgets_s": budgets,

@@ -77,9 +77,9 @@ def report_free_scenes(report_path: str, manifests: str | None) -> list[str]:
     and the positives they hold."""
     from pathlib import Path
 
-    from experiments.records_io import read_report
     from experiments.reference_protocol import trial_scenes, trials_per_scene_of
     from o2o_core.evaluation.by_category import stack_offset_band
+    from o2o_core.evaluation.report import read_report
 
     report = read_report(report_path)
     far_band = stack_offset_band(FAR)

@@ -33,7 +33,7 @@ sit beside it:
 The ``resampled_*`` forms evaluate many bootstrap draws at once: ``counts`` [D, T] says how
 often draw d picked trial t (a trial picked k times counts k times; its copies tie, so they
 fall into one step), for the paired bootstrap intervals of
-``experiments.summary``.
+``o2o_core.evaluation.bootstrap``.
 
 Used by training-time validation, ``o2o eval`` and the bf16 check (numpy only).
 """

@@ -16,7 +16,7 @@ All from the run's per-trial scores (``per_trial[split]``), so a report written 
 metrics existed gets them the same way (``o2o eval --from-reports``, and the results page
 from its records).  Fractions; intervals are 95 % percentile intervals of the bootstrap
 over the split's trials (``o2o_core.evaluation.bootstrap.resample``: the same draws as the
-paired margins of ``docs/results/summary.json``).
+paired margins between methods).
 
 Where the reference rate comes from, first found wins (:func:`resolve_reference_rate`):
 ``--reference-rate``; the training split's manifest (``--train-data DIR`` or ``--data DIR``

@@ -1,4 +1,4 @@
-"""Evaluation reports (JSON) and the paper's tables (Markdown).
+"""Evaluation reports (JSON, plain or gzip'd): their one reader and writer, and the paper's tables (Markdown).
 
 A report is the JSON that ``o2o eval --out`` writes for one task::
 
@@ -24,6 +24,7 @@ block is bold.
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 from pathlib import Path
@@ -60,21 +61,52 @@ PAPER_TABLE: dict[str, dict[str, tuple[tuple[float, float], tuple[float, float]]
 PAPER_AP: dict[str, tuple[float, float]] = {task: rows["ours"][1] for task, rows in PAPER_TABLE.items()}
 
 
+def read_report(path: str | Path) -> dict:
+    """The ``o2o eval --out`` report at ``path``, plain ``.json`` or gzip'd ``.json.gz``.
+
+    FileNotFoundError when there is none; ValueError naming the file when it is not JSON (or
+    not gzip where the name says so) or not a report (a mapping with ``task`` and ``runs``).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"report {path} does not exist")
+    try:
+        data = gzip.decompress(path.read_bytes()) if path.name.endswith(".gz") else path.read_bytes()
+        report = json.loads(data)
+    except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path} is not a JSON report: {exc}") from None
+    if not isinstance(report, dict) or "task" not in report or "runs" not in report:
+        raise ValueError(f"{path} is not an o2o eval report (needs 'task' and 'runs')")
+    return report
+
+
 def load_reports(paths) -> list[dict]:
-    """Read report JSON files (FileNotFoundError / ValueError with the file name)."""
-    reports = []
-    for path in paths:
-        path = Path(path)
-        if not path.exists():
-            raise FileNotFoundError(f"report {path} does not exist")
-        try:
-            report = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path} is not a JSON report: {exc}") from None
-        if not isinstance(report, dict) or "task" not in report or "runs" not in report:
-            raise ValueError(f"{path} is not an o2o eval report (needs 'task' and 'runs')")
-        reports.append(report)
-    return reports
+    """:func:`read_report` of every path, in order."""
+    return [read_report(path) for path in paths]
+
+
+def report_json(report: dict) -> str:
+    """The report's text as ``o2o eval --out`` writes it (sorted keys, 2-space indent, newline)."""
+    return json.dumps(report, indent=2, sort_keys=True) + "\n"
+
+
+def report_bytes(report_or_text, gzipped: bool) -> bytes:
+    """:func:`report_json` (or that text, given) as bytes; gzip'd without a file name or time
+    stamp when ``gzipped``, so equal reports give equal bytes."""
+    data = (report_or_text if isinstance(report_or_text, (str, bytes)) else report_json(report_or_text))
+    data = data.encode() if isinstance(data, str) else data
+    return gzip.compress(data, mtime=0) if gzipped else data
+
+
+def write_report(report: dict, path: str | Path) -> Path:
+    """Write ``report`` to ``path`` (gzip'd where the name ends in ``.gz``) through a
+    ``.partial`` file, so an interrupted write keeps the report that was there."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    partial.write_bytes(report_bytes(report, path.name.endswith(".gz")))
+    partial.replace(path)
+    return path
 
 
 def percent(value) -> str:

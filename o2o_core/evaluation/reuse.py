@@ -20,7 +20,7 @@ and ``batch_size`` never match.  A reused entry says where it came from (``reuse
 ``--carry-over STEP`` (:func:`carried_over`) keeps, besides, the entries of the reports'
 methods that are not among the runs evaluated now and were trained STEP steps, under the
 same conditions except the weights: their checkpoints need not exist any more.  That is how a task's report is completed after
-its run directories were lost and the splits regenerated (docs/RESULTS.md, "Commands"): the trials
+its run directories were lost and the splits regenerated with the same commands: the trials
 and labels are checked identical, so the scores of the earlier evaluation still hold.
 """
 

@@ -132,8 +132,8 @@ def generate(cfg: GenerationConfig, backend: str = "local", ray_address: str | N
         t0 = time.perf_counter()
         target = cfg.trials
         max_trials = cfg.max_trials or (20 * cfg.trials if cfg.target_positives else cfg.trials)
-        # where this run goes: the current wave's end and the cap (experiments.run_status
-        # gives the hours left from them while the split is generated)
+        # where this run goes: the current wave's end and the cap (a status reader gives the
+        # hours left from them while the split is generated)
         run["max_trials"] = max_trials
         bar = tqdm(total=target, unit="trial", desc=f"{cfg.task}/{cfg.split}", disable=not show_progress,
                    dynamic_ncols=True, smoothing=0.1)

@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 from helpers.results_fixtures import make_run
 
-from experiments.records_io import Records, copy_records, read_report
+from experiments.records_io import Records, copy_records
+from o2o_core.evaluation.report import read_report
 
 REPO = Path(__file__).resolve().parents[2]
 PIPELINE = REPO / "experiments" / "pipeline.sh"

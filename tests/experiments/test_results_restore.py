@@ -14,9 +14,10 @@ from pathlib import Path
 import pytest
 from helpers.results_fixtures import make_run
 
-from experiments.records_io import copy_records, read_report
+from experiments.records_io import copy_records
 from experiments.restore import check_splits, main, restore_run_files
 from o2o_core.data.manifest import data_differences, read_manifest, write_manifest
+from o2o_core.evaluation.report import read_report
 
 REPO = Path(__file__).resolve().parents[2]
 

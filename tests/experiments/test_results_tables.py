@@ -21,12 +21,12 @@ from experiments.results_tables import (
     comparison_rate_table,
     curve_steps,
     curves_table,
-    data_table,
     evaluation_reports,
     main,
     rate_ablation_margin_table,
     rate_verdict_table,
     reference_protocol_table,
+    splits_table,
     training_table,
     verdict_table,
 )
@@ -43,12 +43,12 @@ def records(tmp_path):
     return Records.at(tmp_path / "records"), truth
 
 
-def test_data_table_reads_manifests(tmp_path):
+def test_splits_table_reads_manifests(tmp_path):
     split = tmp_path / "data" / "fitting" / "train_cat_train_shape"
     split.mkdir(parents=True)
     split.joinpath("manifest.json").write_text(json.dumps(
         {"trials": 200, "positives": 30, "scenes": 10, "runs": [{"wall_s": 40.0}, {"wall_s": 2.4}]}))
-    table = data_table(Records(tmp_path / "data", None, tmp_path / "runs", tmp_path / "runs" / "eval"))
+    table = splits_table(Records(tmp_path / "data", None, tmp_path / "runs", tmp_path / "runs" / "eval"))
     assert "| fitting | train_cat_train_shape | training | 200 | 30 | 15.0 % | 10 | 42 |" in table
 
 
