@@ -8,7 +8,13 @@ import json
 import pytest
 
 from o2o_core import cli
-from o2o_core.evaluation.report import load_reports, read_report, report_bytes, report_json, write_report
+from o2o_core.evaluation.report import (
+    load_reports,
+    read_report,
+    report_bytes,
+    report_json,
+    write_report,
+)
 
 REPORT = {"task": "fitting", "threshold": 0.5,
           "splits": {"test_cat": {"trials": 4, "positives": 2}},
