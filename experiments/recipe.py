@@ -2,8 +2,8 @@
 
     from experiments.recipe import Recipe
     recipe = Recipe.load()                       # the file, with the environment's overrides
-    recipe.positives("training", "pushing")      # 10000
-    recipe.split_size("training", "pushing")     # SplitSize(trials=11800, target_positives=10000, max_trials=82600)
+    recipe.positives["training"]["pushing"]      # 10000
+    recipe.split_size("training", "pushing")     # SplitSize(trials=117700, target_positives=10000, max_trials=823900)
 
     python -m experiments.recipe shell           # bash assignments, eval'd by experiments/pipeline.sh
     python -m experiments.recipe show            # the effective recipe as JSON

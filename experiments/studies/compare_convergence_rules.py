@@ -1,8 +1,8 @@
 """What the stopping rule before and the slope test decide on recorded training logs.
 
-    .venv/bin/python experiments/studies/compare_convergence_rules.py [experiments/records/runs/*/log.csv]
+    .venv/bin/python -m experiments.studies.compare_convergence_rules [experiments/records/runs/*/log.csv]
         [--min-steps 5000] [--max-steps 40000]
-    .venv/bin/python experiments/studies/compare_convergence_rules.py --errors [--positives 500]
+    .venv/bin/python -m experiments.studies.compare_convergence_rules --errors [--positives 500]
 
 For each log.csv (default: every run on record, experiments/records/runs/*/log.csv) it
 prints the run, its last validated step, the rule before's verdict with its smoothed gain,
@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.recipe import Recipe
 from experiments.records_io import Records
 from o2o_core.evaluation.metrics import bootstrap_ap_se
 from o2o_core.tasks import TASK_NAMES
@@ -47,6 +48,7 @@ from o2o_core.training.convergence import (
 )
 
 ROOT = Path(__file__).resolve().parents[2]
+RECORDS = ROOT / "experiments" / "records"
 #: The rule before's parameters: fraction of the steps, gain (AP), evaluations smoothed.
 OLD_WINDOW, OLD_MIN_GAIN, OLD_SMOOTH = 0.2, 0.005, 3
 
@@ -113,16 +115,18 @@ def validation_errors(records: Records, positives: int) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("logs", nargs="*", type=Path, help="log.csv files (default: the recorded runs)")
-    d = ConvergenceRule()
-    p.add_argument("--min-steps", type=int, default=d.min_steps)
-    p.add_argument("--max-steps", type=int, default=d.max_steps)
+    recipe = Recipe.load()                         # the run's step budget and validation size
+    p.add_argument("--min-steps", type=int, default=recipe.min_steps)
+    p.add_argument("--max-steps", type=int, default=recipe.max_steps)
     p.add_argument("--errors", action="store_true", help="the bootstrap AP error of ours' held-out-shape trials")
-    p.add_argument("--positives", type=int, default=500, help="with --errors: the validation size (default 500)")
+    positives = max(recipe.positives["validation"].values())
+    p.add_argument("--positives", type=int, default=positives,
+                   help=f"with --errors: the validation size (default, the recipe's: {positives})")
     args = p.parse_args(argv)
     if args.errors:
-        print(validation_errors(Records.at(ROOT / "docs" / "results" / "records"), args.positives))
+        print(validation_errors(Records.at(RECORDS), args.positives))
         return 0
-    logs = args.logs or sorted((ROOT / "docs" / "results" / "records" / "runs").glob("*/log.csv"))
+    logs = args.logs or sorted((RECORDS / "runs").glob("*/log.csv"))
     if not logs:
         print("error: no log.csv given or on record", file=sys.stderr)
         return 2

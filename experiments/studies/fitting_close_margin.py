@@ -1,6 +1,6 @@
 """How far from a stall are freely closing parts?  Evidence for fitting's short stall window.
 
-    .venv/bin/python experiments/studies/fitting_close_margin.py --scenes 20 --seed 21 \
+    .venv/bin/python -m experiments.studies.fitting_close_margin --scenes 20 --seed 21 \
         --env-config '{"close_stall_short_steps": 1000000}'
 
 Builds and scans fitting scenes the generator's way (open3d camera, 10000 points), runs

@@ -1,6 +1,6 @@
 """Profile the trials of one task and time its shortcuts against the every-step path.
 
-    .venv/bin/python experiments/studies/profile_trials.py --task pushing --scenes 4 --trials-per-scene 10 --seed 3
+    .venv/bin/python -m experiments.studies.profile_trials --task pushing --scenes 4 --trials-per-scene 10 --seed 3
 
 Builds and scans ``--scenes`` scenes the generator's way (open3d camera, 10000 points),
 samples the trials once, then

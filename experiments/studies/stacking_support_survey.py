@@ -2,8 +2,8 @@
 
     o2o datagen --task stacking --split test_cat --trials 3000 --workers 2 --seed 3 --points 1024 \\
         --object-points 256 --trials-per-scene 10 --out DIR --env-config '{"require_support": false}'
-    python experiments/studies/stacking_support_survey.py DIR/stacking/test_cat [MORE SPLIT DIRS]
-    python experiments/studies/stacking_support_survey.py --report experiments/records/eval/stacking.json.gz \
+    python -m experiments.studies.stacking_support_survey DIR/stacking/test_cat [MORE SPLIT DIRS]
+    python -m experiments.studies.stacking_support_survey --report experiments/records/eval/stacking.json.gz \
         --manifests experiments/records/data-eval/stacking
 
 Every scene of the split is rebuilt from its seed (scan meta ``scene_seed_in_shard``) with
