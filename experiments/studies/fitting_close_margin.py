@@ -70,8 +70,7 @@ def main(argv=None) -> int:
 
     env_config = json.loads(args.env_config)
 
-    from profile_trials import _work  # tools/ is on the path when run as a script
-
+    from experiments.studies.profile_trials import _work
     from o2o_core.platform.cpu_features import cpu_features
     from sim_datagen.assets import AssetLibrary
     from sim_datagen.envs import make_env
