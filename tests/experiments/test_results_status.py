@@ -62,6 +62,8 @@ def test_a_task_not_started_is_listed_as_such_and_the_pipeline_stage_prints_it(t
     assert out.returncode == 0, out.stderr
     assert "2000 trials" in out.stdout and "of 20000 positives" in out.stdout      # the script's target
     assert "pushing\n  validation train_cat_test_shape  not started" in out.stdout
+    assert out.stdout.startswith(f"data       {tmp_path / 'data'}\neval data  {tmp_path / 'data-eval'}\n"
+                                 f"runs       {tmp_path / 'runs'}\n")            # where the run's directories are
 
 
 def test_an_unknown_task_is_a_clear_error(capsys):
