@@ -7,7 +7,8 @@
 
 Modules: predictor.py (the API), seed_scoring.py (fast and reference seed scoring),
 fast_kernel.py + folding.py (the fast exact Conv_object), three_nn.py (exact 3-NN),
-yaw.py, poses.py (NMS, start poses), normals.py (PCA normals), inputs.py (validation).  Its benchmarks (``o2o bench``, the micro-benchmarks) are in
+yaw.py, poses.py (NMS, start poses), normals.py (PCA normals), inputs.py (validation),
+calibration.py (calibrated scores and their ``<weights>.calibration.json`` sidecar).  Its benchmarks (``o2o bench``, the micro-benchmarks) are in
 :mod:`o2o_core.benchmarks`.
 """
 
