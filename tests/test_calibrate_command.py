@@ -55,6 +55,21 @@ def test_calibrate_writes_a_sidecar_the_predictor_applies(setup, capsys):
     sidecar_path(weights).unlink()
 
 
+def test_eval_data_splits_are_reported_and_a_missing_one_is_named(setup, capsys):
+    root, weights = setup
+    write_synthetic_split(root / "eval", "placement", "test_cat", scans=3, trials_per_scan=6, n=192, m=64, seed=5)
+    argv = _args(root, weights, "--method", "temperature", "--eval-data", str(root / "eval"), "--dry-run",
+                 "--report-dir", str(root / "eval-report"))
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "no placement/train_cat_test_shape under" in out and "test_cat (evaluation) | 18 (" in out
+    report = json.loads((root / "eval-report" / "report.json").read_text())
+    assert set(report["sets"]) == {"train_cat_test_shape (fit)", "train_cat_test_shape (held-out scenes)",
+                                   "test_cat (evaluation)"}
+    assert report["calibration"]["method"] == "temperature"
+    assert not sidecar_path(weights).exists()                # --dry-run
+
+
 def test_held_out_scenes_share_no_scene_with_the_fit(setup):
     root, _ = setup
     ds = TrialDataset(root / "data" / "placement" / "train_cat_test_shape")
