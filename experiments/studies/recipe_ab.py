@@ -22,9 +22,9 @@ clouds (``--scene-points``, ``--object-points``) keep a run to minutes on a CPU.
 Besides each run's validation AP (last step, and the best of its validations), it reports
 training seconds per step (``train_seconds / steps``, validation excluded), the cost of one
 EMA update and of one batch draw of each sampler, a grouped training step on each
-sampler's batches timed interleaved (natural pairs are pure, so their augmented negatives
-borrow no positive's object: more distinct objects to encode), and how often each sampler
-replays the rare category's positives.  One seed per recipe: it demonstrates the pieces, it does not
+recipe's grouped training step timed interleaved (before: category-balanced batches; now:
+natural batches and the EMA update), and how often each sampler replays the rare
+category's positives.  One seed per recipe: it demonstrates the pieces, it does not
 decide adoption (that needs the real data, paired bootstrap, two seeds).
 """
 
@@ -118,10 +118,12 @@ def step_costs(view: TrialView, preset: str, batch: int, queries: int, repeats: 
 
 
 def grouped_step_ms(view: TrialView, preset: str, batch: int, queries: int, scene_points: int,
-                    object_points: int, repeats: int = 12) -> dict:
-    """Median ms of a grouped training step (forward, BCE, backward, Adam) on batches of each
-    sampler, interleaved step by step on two copies of one model, and the distinct acting
-    objects per batch (natural pairs are pure, so their augmented negatives borrow no object)."""
+                    object_points: int, repeats: int = 30) -> dict:
+    """Median ms of a grouped training step of the recipe before (category-balanced batches,
+    forward, BCE, backward, Adam) and of the recipe now (natural batches, the same, then the
+    EMA update), on two copies of one model, interleaved step by step with the order swapped
+    every step so that machine load hits both alike; and the distinct acting objects per batch
+    (natural pairs are pure; their augmented negatives borrow one object per group)."""
     import copy
 
     import torch
@@ -129,6 +131,7 @@ def grouped_step_ms(view: TrialView, preset: str, batch: int, queries: int, scen
     from o2o_core.evaluation.scoring import grouped_logits
     from o2o_core.models import build_model
     from o2o_core.training.config import AugmentConfig
+    from o2o_core.training.ema import WeightAverage
     from o2o_core.training.grouped_sampler import GroupedBatchSampler, scan_ids_of
     from o2o_core.training.grouped_samples import GroupedSamples, collate_groups
 
@@ -137,25 +140,33 @@ def grouped_step_ms(view: TrialView, preset: str, batch: int, queries: int, scen
     torch.manual_seed(0)
     model = build_model("ours", preset, "placement").train()
     runs = {}
-    for weights in ("natural", "category-balanced"):
+    for name, weights, ema_decay in (("before", "category-balanced", 0.0), ("now", "natural", 0.999)):
         sampler = GroupedBatchSampler(view.labels, view.scene_categories, scan_ids, batch // queries, queries,
                                       repeats + 1, augmented_negatives=True, pool_weights=weights)
         net = copy.deepcopy(model)
-        runs[weights] = (net, torch.optim.Adam(net.parameters(), lr=1e-3, foreach=True),
-                         [collate_groups([samples[g] for g in sampler.batch(k)]) for k in range(repeats + 1)], [])
+        runs[name] = (net, torch.optim.Adam(net.parameters(), lr=1e-3, foreach=True),
+                      WeightAverage(net, ema_decay) if ema_decay else None,
+                      [collate_groups([samples[g] for g in sampler.batch(k)]) for k in range(repeats + 1)], [])
+    order = list(runs)
     for k in range(repeats + 1):                   # step 0 warms up
-        for net, opt, batches, times in runs.values():
+        for name in (order if k % 2 else order[::-1]):
+            net, opt, ema, batches, times = runs[name]
             t0 = time.perf_counter()
             logits = grouped_logits(net, batches[k], torch.device("cpu"))
             loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, batches[k]["label"].reshape(-1))
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if ema is not None:
+                ema.update()
             if k:
                 times.append(time.perf_counter() - t0)
-    return {w: {"step_ms": 1e3 * statistics.median(times),
-                "distinct_objects_per_batch": float(np.mean([len(b["object_xyz"]) for b in batches]))}
-            for w, (_, _, batches, times) in runs.items()}
+    out = {name: {"step_ms": 1e3 * statistics.median(times),
+                  "distinct_objects_per_batch": float(np.mean([len(b["object_xyz"]) for b in batches]))}
+           for name, (_, _, _, batches, times) in runs.items()}
+    ratios = [a / b for a, b in zip(runs["now"][4], runs["before"][4])]
+    out["now_over_before_median_ratio"] = statistics.median(ratios)
+    return out
 
 
 def main(argv=None) -> int:
@@ -173,7 +184,8 @@ def main(argv=None) -> int:
     p.add_argument("--bn-batches", type=int, default=16, help="--bn-recompute of now+bn")
     p.add_argument("--val-every", type=int, default=100)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--recipes", nargs="+", default=list(RECIPES), choices=list(RECIPES))
+    p.add_argument("--recipes", nargs="*", default=list(RECIPES), choices=list(RECIPES),
+                   help="recipes to train (none: only the data statistics and the step costs)")
     p.add_argument("--json", default=None, help="also write the result here")
     args = p.parse_args(argv)
 
