@@ -108,6 +108,18 @@ def targets_spec(targets: dict[str, int]) -> str:
     return ",".join(f"{t}={targets[t]}" for t in TASK_NAMES)
 
 
+def _recipe_ab(section: dict) -> dict:
+    """The ``recipe_ab`` section, checked: its reference is one of its arms, each arm a flag list."""
+    if not section:
+        return {}
+    arms = {str(name): [str(flag) for flag in flags] for name, flags in section["arms"].items()}
+    if section["reference"] not in arms:
+        raise ValueError(f"recipe_ab reference {section['reference']!r} is not one of its arms ({', '.join(arms)})")
+    return {"steps": int(section["steps"]), "every": int(section["every"]),
+            "seeds": [int(s) for s in section["seeds"]], "second_seed_below": float(section["second_seed_below"]),
+            "reference": str(section["reference"]), "arms": arms}
+
+
 @dataclass(frozen=True)
 class Recipe:
     """The effective recipe: the YAML file's values with the environment's overrides.
@@ -141,6 +153,9 @@ class Recipe:
     eval_threads: int
     figure_count: int
     cut: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    #: The training recipe's A/B (experiments/recipe_ab.py): steps, every, seeds,
+    #: second_seed_below, reference and arms ({arm: [o2o train flags]}).
+    recipe_ab: dict = field(default_factory=dict)
 
     @classmethod
     def load(cls, path: str | Path = RECIPE_FILE, env=None) -> Recipe:
@@ -184,7 +199,8 @@ class Recipe:
             every=number("EVERY", training["every"]), log_every=int(training["log_every"]),
             queries=number("GROUPS_Q", training["queries"]), threads=number("THREADS", training["threads"]),
             parallel=number("PARALLEL", training["parallel"]),
-            eval_threads=int(evaluation["threads"]), figure_count=int(evaluation["figure_count"]), cut=cut)
+            eval_threads=int(evaluation["threads"]), figure_count=int(evaluation["figure_count"]), cut=cut,
+            recipe_ab=_recipe_ab(raw.get("recipe_ab") or {}))
 
     def split_size(self, use: str, task: str) -> SplitSize:
         """``use``'s split of ``task``: a first wave of ceil(positives / rate / 100) * 100

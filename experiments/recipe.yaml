@@ -79,3 +79,22 @@ evaluation:
 # would have taken the run past its budget; so pushing's tables hold ours alone.
 cut:
   pushing: [b-posnor, b-bbox, b-3branch, ablated]
+
+# The training recipe's A/B (python -m experiments.recipe_ab; docs/training.md): each arm
+# trains ours with these `o2o train` flags on the same data for the same fixed step budget
+# and seeds, into RUNS/recipe-ab/<task>-<arm>-s<seed>, and is judged against the reference
+# arm by a paired bootstrap on the held-out shapes of the evaluation data (never test_cat).
+# `before` is the recipe of the runs on record; `now` every change at once.  An arm whose
+# pooled AP margin is under second_seed_below points with one seed asks for a second seed.
+recipe_ab:
+  steps: 4000
+  every: 250
+  seeds: [0]
+  second_seed_below: 2.0
+  reference: before
+  arms:
+    before: [--sampler, category-balanced, --lr-schedule, step, --ema-decay, "0"]
+    natural: [--sampler, natural, --lr-schedule, step, --ema-decay, "0"]
+    cosine-ema: [--sampler, category-balanced, --lr-schedule, cosine, --ema-decay, "0.999"]
+    ball: [--sampler, category-balanced, --lr-schedule, step, --ema-decay, "0", --preset, small-ball]
+    now: [--sampler, natural, --lr-schedule, cosine, --ema-decay, "0.999"]

@@ -1,0 +1,111 @@
+"""The recipe A/B's judging (experiments/recipe_ab.py): paired margins against the reference
+arm on the held-out shapes only, the verdicts, and the runs' command lines."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from experiments import recipe_ab
+from experiments.recipe import Recipe
+
+AB = {"steps": 100, "every": 50, "seeds": [0, 1], "reference": "before", "second_seed_below": 2.0,
+      "arms": {"before": ["--sampler", "category-balanced"], "natural": ["--sampler", "natural"],
+               "same": ["--sampler", "category-balanced", "--lr-schedule", "step"]}}
+
+
+@pytest.fixture
+def recipe(tmp_path):
+    base = Recipe.load(env={"RUNS": str(tmp_path / "runs"), "DATA": str(tmp_path / "data"),
+                            "EVAL_DATA": str(tmp_path / "data-eval")})
+    return dataclasses.replace(base, recipe_ab=AB)
+
+
+def _entry(recipe, arm, seed, scores, labels, split=recipe_ab.SPLIT):
+    trials = list(range(len(labels)))
+    return {"run": str(recipe_ab.run_dir(recipe, "placement", arm, seed)), "method": "ours",
+            "per_trial": {split: {"trial": trials, "label": labels.tolist(), "score": scores.tolist()}}}
+
+
+def _labels(n=600, seed=0):
+    return (np.random.default_rng(seed).random(n) < 0.3).astype(int)
+
+
+def test_a_better_arm_is_adopted_and_an_equal_one_is_not(recipe):
+    labels = _labels()
+    rng = np.random.default_rng(1)
+    weak = {s: 0.6 * rng.random(len(labels)) + 0.4 * labels * rng.random(len(labels)) for s in (0, 1)}
+    strong = {s: 0.3 * rng.random(len(labels)) + 0.7 * labels for s in (0, 1)}
+    runs = [_entry(recipe, "before", s, weak[s], labels) for s in (0, 1)]
+    runs += [_entry(recipe, "natural", s, strong[s], labels) for s in (0, 1)]
+    runs += [_entry(recipe, "same", s, weak[s], labels) for s in (0, 1)]
+    result = recipe_ab.compare(recipe, {"task": "placement", "runs": runs})
+
+    natural = result["arms"]["natural"]["pooled"]
+    assert natural["ap"]["margin"] > 10 and natural["ap"]["interval"][0] > 0
+    assert natural["verdict"] == "adopt"
+    same = result["arms"]["same"]["pooled"]
+    assert same["ap"]["margin"] == pytest.approx(0.0)
+    assert same["ap"]["interval"][0] <= 0 <= same["ap"]["interval"][1]
+    assert same["verdict"] == "no gain shown"          # two seeds on record: no second seed asked
+    assert "pooled" not in result["arms"]["before"]
+    assert result["positives"] == int(labels.sum())
+    assert "| natural | 0,1 |" in recipe_ab.markdown(result)
+
+
+def test_a_small_margin_with_one_seed_asks_for_a_second(recipe):
+    labels = _labels()
+    rng = np.random.default_rng(2)
+    base = rng.random(len(labels)) + 0.5 * labels
+    nudged = base + 0.01 * labels * rng.random(len(labels))         # a fraction of a point better
+    runs = [_entry(recipe, "before", 0, base, labels), _entry(recipe, "natural", 0, nudged, labels)]
+    pooled = recipe_ab.compare(recipe, {"task": "placement", "runs": runs})["arms"]["natural"]["pooled"]
+    assert abs(pooled["ap"]["margin"]) < 2
+    assert pooled["seeds"] == [0]
+    assert pooled["verdict"] in ("needs a second seed", "adopt")
+    if pooled["ap"]["interval"][0] <= 0:
+        assert pooled["verdict"] == "needs a second seed"
+
+
+def test_pooling_averages_each_trial_over_seeds(recipe):
+    labels = np.array([1, 0, 1, 0, 0, 1, 0, 0])
+    a0 = np.array([0.9, 0.8, 0.1, 0.2, 0.3, 0.7, 0.1, 0.6])
+    a1 = np.array([0.1, 0.2, 0.9, 0.3, 0.1, 0.8, 0.2, 0.1])
+    ref = np.linspace(0, 1, 8)
+    runs = [_entry(recipe, "before", s, ref, labels) for s in (0, 1)]
+    runs += [_entry(recipe, "natural", 0, a0, labels), _entry(recipe, "natural", 1, a1, labels)]
+    result = recipe_ab.compare(recipe, {"task": "placement", "runs": runs})
+    from o2o_core.evaluation.metrics import average_precision
+    expected = 100 * (average_precision((a0 + a1) / 2, labels) - average_precision(ref, labels))
+    assert result["arms"]["natural"]["pooled"]["ap"]["margin"] == pytest.approx(expected)
+
+
+def test_only_the_held_out_shapes_are_read(recipe):
+    labels = _labels()
+    rng = np.random.default_rng(3)
+    runs = [_entry(recipe, "before", 0, rng.random(len(labels)), labels),
+            _entry(recipe, "natural", 0, labels + 0.1 * rng.random(len(labels)), labels, split="test_cat")]
+    result = recipe_ab.compare(recipe, {"task": "placement", "runs": runs})
+    assert "natural" not in result["arms"]                  # its scores are of test_cat only
+    runs.append({"run": "/elsewhere/placement-ours", "method": "ours",
+                 "per_trial": {recipe_ab.SPLIT: {"trial": [0], "label": [1], "score": [1.0]}}})
+    assert set(recipe_ab.compare(recipe, {"task": "placement", "runs": runs})["arms"]) == {"before"}
+    with pytest.raises(SystemExit, match="reference arm"):
+        recipe_ab.compare(recipe, {"task": "placement", "runs": runs[1:]})
+
+
+def test_train_command_resumes_a_started_run_and_skips_finished_ones(recipe):
+    run = recipe_ab.run_dir(recipe, "placement", "natural", 1)
+    cmd = recipe_ab.train_command(recipe, "placement", "natural", 1)
+    assert "--resume" not in cmd
+    assert cmd[cmd.index("--steps") + 1] == "100" and cmd[cmd.index("--seed") + 1] == "1"
+    assert cmd[-2:] == ["--sampler", "natural"]
+    run.mkdir(parents=True)
+    (run / "train_state.pt").write_bytes(b"")
+    assert recipe_ab.train_command(recipe, "placement", "natural", 1)[-1] == "--resume"
+    (run / "checkpoint.json").write_text('{"step": 100}')
+    assert recipe_ab.last_step(run) == 100
+    with pytest.raises(SystemExit, match="unknown arm"):
+        recipe_ab.runs_wanted(recipe, ["nope"])
