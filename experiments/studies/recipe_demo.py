@@ -1,6 +1,6 @@
 """The training recipe before against the recipe now, on a small synthetic split (a demonstration).
 
-    python -m experiments.studies.recipe_ab [--out DIR] [--steps 600] [--json result.json]
+    python -m experiments.studies.recipe_demo [--out DIR] [--steps 600] [--json result.json]
 
 What it trains, each from the same seed on the same data for the same steps:
 
@@ -25,7 +25,7 @@ EMA update and of one batch draw of each sampler, a grouped training step on eac
 recipe's grouped training step timed interleaved (before: category-balanced batches; now:
 natural batches and the EMA update), and how often each sampler replays the rare
 category's positives.  One seed per recipe: it demonstrates the pieces, it does not
-decide adoption (that needs the real data, paired bootstrap, two seeds).
+decide adoption (that needs the real data, paired bootstrap, two seeds: experiments/recipe_ab.py).
 """
 
 from __future__ import annotations
@@ -170,7 +170,7 @@ def grouped_step_ms(view: TrialView, preset: str, batch: int, queries: int, scen
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m experiments.studies.recipe_ab", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m experiments.studies.recipe_demo", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=None, help="directory for the data and the runs (default: a temporary one)")
     p.add_argument("--steps", type=int, default=600)
@@ -199,7 +199,7 @@ def main(argv=None) -> int:
     from o2o_core.training.trainer import train
 
     torch.set_num_threads(1)
-    with tempfile.TemporaryDirectory(prefix="o2o-recipe-ab-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="o2o-recipe-demo-") as tmp:
         root = Path(args.out or tmp)
         data = root / "data"
         if not (data / "placement" / "train").exists():
