@@ -58,6 +58,10 @@ datagen:
 # interval; queries: --queries, queries per scan in a batch (env GROUPS_Q); threads: ours'
 # torch threads, the run's setting that every checkpoint.json records (every other method
 # trains with 1); parallel: trainings at a time (env PARALLEL).
+# With o2o train's default cosine schedule a run has a fixed budget (docs/convergence.md):
+# ours then trains min_steps steps, the rate annealed over them, and stops there; the
+# slope test steers only runs on the step schedule (every run on record).  Which recipe the
+# next table uses is decided by the recipe A/B below.
 training:
   min_steps: 5000
   max_steps: 40000

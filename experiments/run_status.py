@@ -33,7 +33,12 @@ from experiments.records_io import Records
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 from o2o_core.methods import METHODS
 from o2o_core.tasks import TASK_NAMES, get_task
-from o2o_core.training.convergence import ConvergenceRule, next_target, validation_series
+from o2o_core.training.convergence import (
+    ConvergenceRule,
+    next_target,
+    schedule_horizon,
+    validation_series,
+)
 
 #: The split roles of a results run, in the order it generates them.
 SPLIT_ROLES = (("validation", "train_cat_test_shape"),
@@ -178,7 +183,7 @@ def run_status(records: Records, task: str, rule: ConvergenceRule, cut=()) -> li
         except (FileNotFoundError, ValueError):
             out.append({**row, "verdict": "cut"} if method in cut else row)
             continue
-        verdict = next_target(steps, aps, rule, ses=ses)
+        verdict = next_target(steps, aps, rule, ses=ses, horizon=schedule_horizon(log))   # a cosine run: its budget
         if method == "ours":
             ours_stop = int(steps[-1]) if isinstance(verdict, str) else None
         elif method in cut:

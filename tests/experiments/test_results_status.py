@@ -245,3 +245,22 @@ def test_a_cut_method_is_listed_as_cut(tmp_path):
     assert [r["verdict"] for r in runs if r["method"] == "b-bbox"] == ["cut"]
     assert main(["fitting", "--data", str(tmp_path / "data"), "--eval-data", str(tmp_path / "data-eval"),
                  "--runs", str(tmp_path / "runs"), "--min-steps", "500", "--cut", "fitting=b-bbox"]) == 0
+
+
+def test_a_cosine_run_trains_to_its_horizon_whatever_the_slope_test_says(tmp_path):
+    """A run on the cosine schedule has a fixed budget (its lr_horizon): the status says
+    "train to the horizon" even where the slope test alone would call it converged."""
+    import json
+
+    make_run(tmp_path)
+    records = _records(tmp_path)
+    rule = ConvergenceRule(min_steps=100, max_slope=math.inf)           # any slope passes
+    runs = {r["method"]: r for r in run_status(records, "placement", rule)}
+    assert runs["ours"]["verdict"] == "converged"                       # a step-schedule run
+    meta_path = tmp_path / "runs" / "placement-ours" / "checkpoint.json"
+    meta = json.loads(meta_path.read_text())
+    meta["extra"]["train_config"].update(lr_schedule="cosine", lr_horizon=4000)
+    meta_path.write_text(json.dumps(meta))
+    runs = {r["method"]: r for r in run_status(records, "placement", rule)}
+    assert runs["ours"]["verdict"] == 4000
+    assert {runs[m]["verdict"] for m in runs if m != "ours"} == {"after ours"}
