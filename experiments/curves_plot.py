@@ -7,7 +7,10 @@ training step, and against training CPU-hours (log.csv ``wall_s`` x the run's to
 threads from its checkpoint.json, / 3600; a run without a thread record is left out of
 that panel).  Each point whose log row has its bootstrap AP error (``val_ap_se``, logged
 at every validation since it existed) carries an error bar of +-1 standard error; logs
-written before have none and are drawn as lines alone.  A dashed line marks the task's
+written before have none and are drawn as lines alone.  Where a log has its validation
+ROC-AUC (``val_auc``, logged since it existed; independent of the split's positive rate), a
+third panel shows it against the step; a task whose logs have none keeps the two panels.
+A dashed line marks the task's
 table step (ours' last validated step).  Read from the records alone
 (``experiments.records_io``).
 """
@@ -27,7 +30,8 @@ from o2o_core.tasks import TASK_NAMES
 
 def validation_curve(records: Records, task: str, method: str) -> dict[str, np.ndarray] | None:
     """``{"step" [k], "cpu_hours" [k] (nan where unknown), "ap" [k] (fraction), "ap_se" [k]
-    (fraction, nan where the log has no val_ap_se)}`` of the log rows of one run that hold
+    (fraction, nan where the log has no val_ap_se), "auc" [k] (fraction, nan where it has no
+    val_auc)}`` of the log rows of one run that hold
     a validation AP, None without any."""
     rows = [r for r in records.log(task, method) if not math.isnan(r["val_ap"])]
     if not rows:
@@ -36,7 +40,13 @@ def validation_curve(records: Records, task: str, method: str) -> dict[str, np.n
     hours = [r["wall_s"] * threads / 3600.0 if threads else math.nan for r in rows]
     return {"step": np.array([int(r["step"]) for r in rows]), "cpu_hours": np.array(hours, dtype=np.float64),
             "ap": np.array([r["val_ap"] for r in rows], dtype=np.float64),
-            "ap_se": np.array([r.get("val_ap_se", math.nan) for r in rows], dtype=np.float64)}
+            "ap_se": np.array([_number(r.get("val_ap_se")) for r in rows], dtype=np.float64),
+            "auc": np.array([_number(r.get("val_auc")) for r in rows], dtype=np.float64)}
+
+
+def _number(value) -> float:
+    """A log cell as a float, nan where the log has none."""
+    return math.nan if value is None else float(value)
 
 
 def _validation_note(records: Records, task: str) -> str:
@@ -70,10 +80,19 @@ def plot_task(records: Records, task: str, out: str | Path) -> Path | None:
     import matplotlib.pyplot as plt
 
     step = records.table_step(task)
-    fig, (by_step, by_hours) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    with_auc = any(np.isfinite(c["auc"]).any() for c in curves.values())
+    if with_auc:
+        fig, (by_step, by_hours, auc_by_step) = plt.subplots(1, 3, figsize=(16, 4))
+        by_hours.sharey(by_step)
+    else:
+        fig, (by_step, by_hours) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     bars = False
     for method, curve in curves.items():
         line, = by_step.plot(curve["step"], 100 * curve["ap"], label=method, linewidth=1.4)
+        known_auc = np.isfinite(curve["auc"])
+        if with_auc and known_auc.any():
+            auc_by_step.plot(curve["step"][known_auc], 100 * curve["auc"][known_auc], color=line.get_color(),
+                             label=method, linewidth=1.4)
         bars |= _error_bars(by_step, curve["step"].astype(np.float64), curve, line.get_color())
         known = np.isfinite(curve["cpu_hours"])
         if known.any():
@@ -85,10 +104,16 @@ def plot_task(records: Records, task: str, out: str | Path) -> Path | None:
     by_step.set_xlabel("training step")
     by_hours.set_xlabel("training CPU-hours (wall time x threads)")
     by_step.set_ylabel("validation AP (%)")
-    for ax in (by_step, by_hours):
+    axes = (by_step, by_hours)
+    if with_auc:
+        auc_by_step.set_xlabel("training step")
+        auc_by_step.set_ylabel("validation ROC-AUC (%)")
+        axes += (auc_by_step,)
+    for ax in axes:
         ax.grid(alpha=0.3)
     by_step.legend(fontsize=8, loc="lower right")
-    fig.suptitle(f"{task}: validation AP during training{_validation_note(records, task)}"
+    fig.suptitle(f"{task}: validation AP{' and ROC-AUC' if with_auc else ''} during training"
+                 f"{_validation_note(records, task)}"
                  + ("; bars: +-1 bootstrap standard error" if bars else ""))
     fig.tight_layout()
     out = Path(out)

@@ -8,7 +8,7 @@ import pytest
 
 from o2o_core import cli
 from o2o_core.commands import train as train_command
-from o2o_core.evaluation.metrics import average_precision, bootstrap_ap_se
+from o2o_core.evaluation.metrics import average_precision, bootstrap_ap_se, roc_auc
 from o2o_core.training import trainer
 from o2o_core.training.convergence import validation_series
 from o2o_core.training.logger import COLUMNS, TrainLogger, read_log
@@ -63,13 +63,14 @@ def test_a_run_scores_every_validation_trial_and_logs_the_bootstrap_error(tmp_pa
     assert rows[-1]["val_ap"] == pytest.approx(average_precision(scores, labels), rel=1e-5)
     se = bootstrap_ap_se(scores, labels, draws=trainer.VAL_BOOTSTRAP_DRAWS, seed=0)
     assert se > 0 and rows[-1]["val_ap_se"] == pytest.approx(se, rel=1e-5)
+    assert rows[-1]["val_auc"] == pytest.approx(roc_auc(scores, labels), rel=1e-5)
     steps, aps, ses = validation_series(run / "log.csv")
     assert list(steps) == [2] and ses[-1] == pytest.approx(se, rel=1e-5)
 
 
 def test_a_log_written_before_the_column_still_reads_and_resumes(tmp_path):
-    old = [c for c in COLUMNS if c != "val_ap_se"]
-    assert len(old) == len(COLUMNS) - 1
+    old = [c for c in COLUMNS if c not in ("val_ap_se", "val_auc")]
+    assert len(old) == len(COLUMNS) - 2
     path = tmp_path / "log.csv"
     path.write_text(",".join(old) + "\n" + "\n".join(
         ",".join({"step": str(s), "val_ap": "0.5" if s % 2 == 0 else ""}.get(c, "1") for c in old)
@@ -84,3 +85,4 @@ def test_a_log_written_before_the_column_still_reads_and_resumes(tmp_path):
     rows = read_log(path)
     assert [r["step"] for r in rows] == [1, 2, 4]
     assert rows[1]["val_ap_se"] is None and rows[2]["val_ap_se"] == pytest.approx(0.02)
+    assert rows[1]["val_auc"] is None

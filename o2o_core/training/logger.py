@@ -3,7 +3,8 @@
 CSV columns (:data:`COLUMNS`); validation columns are empty on rows without validation.
 ``val_ap_se`` is the bootstrap standard error of that row's ``val_ap``
 (:func:`o2o_core.evaluation.metrics.bootstrap_ap_se`); a log written before it existed has no such
-column, and :func:`read_log` gives its rows none (``row.get("val_ap_se")`` is None).
+column, and :func:`read_log` gives its rows none (``row.get("val_ap_se")`` is None);
+``val_auc`` (the validation ROC-AUC, independent of the split's positive rate) likewise.
 On ``--resume`` rows after the resumed step are dropped (they belong to steps that are
 trained again) and new rows are appended.
 """
@@ -16,7 +17,7 @@ from pathlib import Path
 
 COLUMNS: tuple[str, ...] = (
     "step", "wall_s", "lr", "loss", "accuracy", "samples_per_s",
-    "val_loss", "val_accuracy", "val_ap", "val_f_score", "val_ap_se",
+    "val_loss", "val_accuracy", "val_ap", "val_f_score", "val_ap_se", "val_auc",
 )
 
 

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from o2o_core.evaluation.metrics import binary_metrics, bootstrap_ap_se
+from o2o_core.evaluation.metrics import binary_metrics, bootstrap_ap_se, roc_auc
 from o2o_core.evaluation.scoring import (
     forward_batch,
     grouped_logits,
@@ -159,7 +159,8 @@ def _validate(model, val_data, indices, config, device, scene_points, object_poi
     loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels).item()
     se = bootstrap_ap_se(result["scores"], result["labels"], draws=VAL_BOOTSTRAP_DRAWS, seed=config.seed)
     return {"val_loss": loss, "val_accuracy": metrics["accuracy"], "val_ap": metrics["ap"],
-            "val_f_score": metrics["f_score"], "val_ap_se": se}
+            "val_f_score": metrics["f_score"], "val_ap_se": se,
+            "val_auc": roc_auc(result["scores"], result["labels"])}
 
 
 def train(config: TrainConfig, train_data, run_dir: str | Path, val_data=None,

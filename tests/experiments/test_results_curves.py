@@ -84,3 +84,43 @@ def test_points_with_a_recorded_bootstrap_error_carry_error_bars(records, tmp_pa
     assert drawn[1][1] == drawn[0][1]
     drawn.clear()
     assert plot_task(Records.at(root), "placement", tmp_path / "p.png").is_file() and drawn == []
+
+
+def test_logs_with_their_validation_auc_get_an_auc_panel_and_older_logs_keep_two(records, tmp_path, monkeypatch):
+    """A log with val_auc: validation_curve reads it and the figure gains a third panel whose
+    line is that run's AUC (percent) by step; a task whose logs have none keeps two panels."""
+    import csv
+
+    import matplotlib.figure
+
+    from experiments.curves_plot import plot_task
+
+    root, _ = records
+    log = root / "runs" / "fitting-ours" / "log.csv"
+    with open(log, newline="") as f:
+        rows = list(csv.DictReader(f))
+    aucs = {}
+    for i, row in enumerate(rows):
+        row["val_auc"] = ""
+        if row["val_ap"]:
+            aucs[int(row["step"])] = row["val_auc"] = f"{0.7 + 0.01 * i:.4f}"
+    with open(log, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    curve = validation_curve(Records.at(root), "fitting", "ours")
+    assert dict(zip(curve["step"].tolist(), curve["auc"].tolist())) == pytest.approx(
+        {s: float(a) for s, a in aucs.items()})
+    assert np.isnan(validation_curve(Records.at(root), "fitting", "b-bbox")["auc"]).all()
+    saved = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda self, *a, **k: saved.append(
+        [[(np.asarray(line.get_xdata()).tolist(), np.asarray(line.get_ydata()).tolist()) for line in ax.get_lines()]
+         for ax in self.axes])
+        or real(self, *a, **k))
+    plot_task(Records.at(root), "fitting", tmp_path / "f.png")
+    plot_task(Records.at(root), "placement", tmp_path / "p.png")
+    fitting, placement = saved
+    assert len(fitting) == 3 and len(placement) == 2
+    (steps, values), = fitting[2]                                      # ours alone has an AUC
+    assert steps == sorted(aucs) and values == pytest.approx([100 * float(aucs[s]) for s in sorted(aucs)])
