@@ -53,7 +53,7 @@ def last_step(run: Path) -> int:
     meta = run / "checkpoint.json"
     if not meta.is_file():
         return 0
-    return int(json.loads(meta.read_text()).get("step", 0))
+    return int((json.loads(meta.read_text()).get("extra") or {}).get("step", 0))
 
 
 def train_command(recipe: Recipe, task: str, arm: str, seed: int) -> list[str]:

@@ -105,7 +105,7 @@ def test_train_command_resumes_a_started_run_and_skips_finished_ones(recipe):
     run.mkdir(parents=True)
     (run / "train_state.pt").write_bytes(b"")
     assert recipe_ab.train_command(recipe, "placement", "natural", 1)[-1] == "--resume"
-    (run / "checkpoint.json").write_text('{"step": 100}')
+    (run / "checkpoint.json").write_text('{"format": "o2o-checkpoint", "extra": {"step": 100}}')
     assert recipe_ab.last_step(run) == 100
     with pytest.raises(SystemExit, match="unknown arm"):
         recipe_ab.runs_wanted(recipe, ["nope"])
