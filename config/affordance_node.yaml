@@ -23,6 +23,8 @@
     min_score: 0.0
     # Minimum distance between suggested contact points, metres. [number in [0, 10]]
     suggestion_min_distance: 0.05
+    # Radius (m) of heatmap smoothing before picking: seeds are ranked by the mean score of the scene points within it (0 = off: by their own score); published scores stay each point's own. [number in [0, 0.5]]
+    suggestion_smoothing: 0.0
     # Never suggest a start pose whose acting-object box (shrunk by start_clearance) already holds scan points: such a start collides.
     start_collision_check: true
     # Metres the start-collision check shrinks the object's box by on every side (keeps its support and scan noise out). [number in [0, 0.1]]

@@ -85,6 +85,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("min_score", 0.0, "Drop suggestions scoring below this.", float_range=(0.0, 1.0)),
     ParamSpec("suggestion_min_distance", 0.05, "Minimum distance between suggested contact "
               "points, metres.", float_range=(0.0, 10.0)),
+    ParamSpec("suggestion_smoothing", 0.0, "Radius (m) of heatmap smoothing before picking: seeds are "
+              "ranked by the mean score of the scene points within it (0 = off: by their own score); "
+              "published scores stay each point's own.", float_range=(0.0, 0.5)),
     ParamSpec("start_collision_check", True, "Never suggest a start pose whose acting-object box "
               "(shrunk by start_clearance) already holds scan points: such a start collides."),
     ParamSpec("start_clearance", START_CLEARANCE, "Metres the start-collision check shrinks the object's "

@@ -29,6 +29,7 @@ class PredictSettings:
     top_k: int = 5
     min_score: float = 0.0
     min_distance: float = 0.05
+    smoothing: float = 0.0      # metres; > 0 ranks seeds by the mean heatmap within that radius
     yaw_samples: int = 1
     start_clearance: float | None = START_CLEARANCE  # None: suggestions are not checked for start collisions
     max_scene_points: int = 10000
@@ -40,7 +41,7 @@ def settings_from_values(values: dict) -> PredictSettings:
     what the node, ``o2o replay --offline`` and ``o2o eval-suggestions`` predict with."""
     return PredictSettings(num_seeds=values["num_seeds"] or None, top_k=values["top_k"],
                            min_score=values["min_score"], min_distance=values["suggestion_min_distance"],
-                           yaw_samples=values["yaw_samples"], max_scene_points=values["max_scene_points"],
+                           smoothing=values["suggestion_smoothing"], yaw_samples=values["yaw_samples"], max_scene_points=values["max_scene_points"],
                            start_clearance=(values["start_clearance"] if values["start_collision_check"]
                                             else None),
                            sensor_position=(tuple(values["sensor_position"])
@@ -101,7 +102,8 @@ def predict_scene(predictor, scene: SceneInput, object_xyz: np.ndarray,
     raw = predictor.suggest_poses(prediction, scene.xyz, object_xyz,
                                   top_k=int(top_k or settings.top_k),
                                   min_distance=settings.min_distance, min_score=settings.min_score,
-                                  start_clearance=settings.start_clearance, stats=checks)
+                                  start_clearance=settings.start_clearance, stats=checks,
+                                  smoothing=settings.smoothing)
     heat = np.asarray(prediction.heatmap, dtype=np.float32).reshape(-1)
     if heat.shape[0] != scene.xyz.shape[0]:
         raise RuntimeError(f"predictor returned {heat.shape[0]} values for {scene.xyz.shape[0]} points")

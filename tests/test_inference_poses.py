@@ -163,3 +163,38 @@ def test_a_start_pose_that_intersects_the_scan_is_never_suggested():
     across = make_suggestions("placement", walls, long_obj, np.array([len(walls) - 1]), np.array([0.9]),
                               np.array([np.pi / 2]), top_k=1)
     assert len(along) == 1 and across == []
+
+
+def test_smoothing_picks_the_plateau_over_a_one_point_spike():
+    """A flat table scored 0.1 everywhere but for a one-point spike (0.95) and, 30 cm away, a
+    broad plateau scored 0.8: the spike is the maximum, the plateau the robust pick."""
+    from o2o_core.inference.poses import smoothed_scores
+
+    g = np.stack(np.meshgrid(np.arange(-0.3, 0.3001, 0.01), np.arange(-0.3, 0.3001, 0.01)), -1).reshape(-1, 2)
+    scene = np.c_[g, np.zeros(len(g))]
+    heat = np.full(len(scene), 0.1)
+    spike = int(np.argmin(np.linalg.norm(scene - [-0.15, 0.0, 0.0], axis=1)))
+    heat[spike] = 0.95
+    plateau = np.linalg.norm(scene - [0.15, 0.0, 0.0], axis=1) < 0.06
+    heat[plateau] = 0.8
+    centre = int(np.argmin(np.linalg.norm(scene - [0.15, 0.0, 0.0], axis=1)))
+    cands = np.arange(len(scene))
+    obj = np.c_[np.random.default_rng(0).uniform(-0.02, 0.02, (50, 2)), np.zeros(50)]
+
+    def top(rank):
+        out = make_suggestions("placement", scene, obj, cands, heat, np.zeros(len(scene)), top_k=1,
+                               min_distance=0.05, rank_score=rank, start_clearance=None)
+        return out[0]
+
+    assert top(None).point_index == spike                     # no smoothing: the spike
+    smooth = smoothed_scores(scene, heat, scene[cands], 0.03)
+    best = top(smooth)
+    assert plateau[best.point_index]                          # smoothed: inside the plateau
+    assert best.score == pytest.approx(0.8)                   # the published score is the point's own
+    assert smooth[spike] < 0.2 and smooth[centre] == pytest.approx(0.8)
+    # min_score still tests the own score: above 0.8, only the spike qualifies, smoothed or not
+    out = make_suggestions("placement", scene, obj, cands, heat, np.zeros(len(scene)), top_k=1,
+                           min_distance=0.05, min_score=0.9, rank_score=smooth, start_clearance=None)
+    assert [s.point_index for s in out] == [spike]
+    with pytest.raises(ValueError):
+        smoothed_scores(scene, heat, scene[:3], 0.0)

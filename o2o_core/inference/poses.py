@@ -41,18 +41,21 @@ class PoseSuggestion:
 
 
 def non_max_suppression(points: np.ndarray, scores: np.ndarray, top_k: int,
-                        min_distance: float, min_score: float = 0.0, accept=None) -> np.ndarray:
+                        min_distance: float, min_score: float = 0.0, accept=None,
+                        rank_scores: np.ndarray | None = None) -> np.ndarray:
     """Greedy NMS: indices (into ``points``) of at most ``top_k`` picks, best first.
 
-    Candidates are visited by descending score (ties: lower index first); one is kept
-    when its score is >= ``min_score``, it lies at least ``min_distance`` (Euclidean,
-    metres) from every pick so far, and ``accept(i)`` (when given) is true.  A candidate
-    that ``accept`` refuses suppresses nothing.
+    Candidates are visited by descending ranking score (``rank_scores``, default
+    ``scores``; ties: lower index first); one is kept when its own score is >=
+    ``min_score``, it lies at least ``min_distance`` (Euclidean, metres) from every pick so
+    far, and ``accept(i)`` (when given) is true.  A candidate that ``accept`` refuses, or
+    that scores below ``min_score``, suppresses nothing.
 
     Args:
         points: [k, 3] candidate positions.
         scores: [k] their scores.
         accept: optional ``callable(i) -> bool``, asked only for candidates that would be picked.
+        rank_scores: [k] the order to visit them in (e.g. :func:`smoothed_scores`), or None.
     """
     points = np.asarray(points, dtype=np.float64)
     scores = np.asarray(scores, dtype=np.float64)
@@ -62,17 +65,49 @@ def non_max_suppression(points: np.ndarray, scores: np.ndarray, top_k: int,
         raise ValueError(f"top_k must be >= 0, got {top_k}")
     if not min_distance >= 0:
         raise ValueError(f"min_distance must be >= 0, got {min_distance}")
-    order = np.lexsort((np.arange(len(scores)), -scores))
+    rank = scores if rank_scores is None else np.asarray(rank_scores, dtype=np.float64)
+    if rank.shape != scores.shape:
+        raise ValueError(f"need rank_scores [{len(scores)}], got {rank.shape}")
+    order = np.lexsort((np.arange(len(scores)), -rank))
     picked: list[int] = []
     for i in order:
-        if len(picked) >= top_k or scores[i] < min_score:
+        if len(picked) >= top_k:
             break
+        if scores[i] < min_score:
+            continue
         if picked and np.min(np.linalg.norm(points[picked] - points[i], axis=1)) < min_distance:
             continue
         if accept is not None and not accept(int(i)):
             continue
         picked.append(int(i))
     return np.asarray(picked, dtype=np.int64)
+
+
+def smoothed_scores(scene_xyz: np.ndarray, heat: np.ndarray, query_xyz: np.ndarray,
+                    radius: float) -> np.ndarray:
+    """Mean heat of the scene points within ``radius`` (metres, Euclidean) of each query [k].
+
+    The ranking score of heatmap smoothing: a lone high point among low ones (a noise
+    spike) ranks below a broad plateau.  Every scene point in the ball counts, a point the
+    task cannot use with heat 0 (so a candidate hemmed in by walls or edges ranks lower);
+    a query that is itself a scene point always has at least itself.
+
+    Args:
+        scene_xyz: [n, 3] scene cloud (cambase).
+        heat: [n] per-point scores (the prediction's heatmap).
+        query_xyz: [k, 3] the candidates' positions.
+        radius: > 0.
+    """
+    from scipy.spatial import cKDTree
+
+    scene_xyz = np.asarray(scene_xyz, dtype=np.float64)
+    heat = np.asarray(heat, dtype=np.float64).reshape(-1)
+    if heat.shape[0] != scene_xyz.shape[0]:
+        raise ValueError(f"need heat [{scene_xyz.shape[0]}], got {heat.shape}")
+    if not radius > 0:
+        raise ValueError(f"radius must be > 0, got {radius}")
+    balls = cKDTree(scene_xyz).query_ball_point(np.asarray(query_xyz, dtype=np.float64), float(radius))
+    return np.array([heat[b].mean() if len(b) else 0.0 for b in balls], dtype=np.float64)
 
 
 def _turned(object_xyz: np.ndarray, yaw: float) -> np.ndarray:
@@ -108,8 +143,12 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
                      candidate_index: np.ndarray, candidate_score: np.ndarray,
                      candidate_yaw: np.ndarray, top_k: int = 5, min_distance: float = 0.05,
                      min_score: float = 0.0, start_clearance: float | None = START_CLEARANCE,
-                     stats: dict | None = None) -> list[PoseSuggestion]:
+                     stats: dict | None = None, rank_score: np.ndarray | None = None) -> list[PoseSuggestion]:
     """Pose suggestions from scored candidate points (the seeds), best first.
+
+    Candidates are ranked by ``rank_score`` when given (the smoothed heatmap,
+    :func:`smoothed_scores`), else by their own score; each suggestion's ``score`` and the
+    ``min_score`` test are always the candidate's own score.
 
     A candidate whose start pose already intersects the scan is never suggested: with
     ``start_clearance`` (metres; None turns the check off) a candidate is skipped when any
@@ -124,6 +163,7 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
         candidate_index: [k] indices into the scene of the candidates (applicable ones only).
         candidate_score: [k] probabilities (best yaw).
         candidate_yaw: [k] the yaw (radians) that gave each score.
+        rank_score: [k] the order to rank them in, or None (``candidate_score``).
         stats: when given, ``stats["start_collisions"]`` is set to the number of candidates
             skipped by the check.
     """
@@ -143,7 +183,8 @@ def make_suggestions(task: str, scene_xyz: np.ndarray, object_xyz: np.ndarray,
         return True
 
     picks = non_max_suppression(scene_xyz[candidate_index], candidate_score, top_k,
-                                min_distance, min_score, accept=None if start_clearance is None else free)
+                                min_distance, min_score, accept=None if start_clearance is None else free,
+                                rank_scores=rank_score)
     if stats is not None:
         stats["start_collisions"] = skipped
     approach = np.asarray(get_task(task).approach, dtype=np.float64)

@@ -314,26 +314,32 @@ class Predictor:
 
     def suggest_poses(self, res: Prediction, scene_xyz, object_xyz, top_k: int = 5,
                       min_distance: float = 0.05, min_score: float = 0.0,
-                      start_clearance: float | None = START_CLEARANCE, stats: dict | None = None):
+                      start_clearance: float | None = START_CLEARANCE, stats: dict | None = None,
+                      smoothing: float = 0.0):
         """Best start poses from ``res`` (applicable seeds only, NMS by ``min_distance`` metres),
         never one whose start pose already intersects the scan (``start_clearance`` metres,
         None: no check; ``stats["start_collisions"]``: how many were skipped;
-        :func:`~o2o_core.inference.poses.make_suggestions`).
+        :func:`~o2o_core.inference.poses.make_suggestions`).  ``smoothing`` > 0 (metres)
+        ranks the seeds by the mean heatmap within that radius
+        (:func:`~o2o_core.inference.poses.smoothed_scores`) instead of their own scores;
+        the published scores stay their own.
 
         Returns a list of :class:`~o2o_core.inference.poses.PoseSuggestion`, best first.
         """
-        from o2o_core.inference.poses import make_suggestions
+        from o2o_core.inference.poses import make_suggestions, smoothed_scores
 
         scene = as_cloud("scene_xyz", scene_xyz)
         obj = as_cloud("object_xyz", object_xyz)
         if scene.shape[0] != res.heatmap.shape[0]:
             raise ValueError(f"scene_xyz has {scene.shape[0]} points but the prediction has {res.heatmap.shape[0]}")
         keep = res.applicable[res.seed_index]
-        return make_suggestions(self.task, scene, obj, res.seed_index[keep], res.best_scores[keep],
+        cands = res.seed_index[keep]
+        rank = smoothed_scores(scene, res.heatmap, scene[cands], float(smoothing)) if smoothing > 0 else None
+        return make_suggestions(self.task, scene, obj, cands, res.best_scores[keep],
                                 res.best_yaw[keep], top_k=positive_int("top_k", top_k, 0),
                                 min_distance=float(min_distance), min_score=float(min_score),
                                 start_clearance=None if start_clearance is None else float(start_clearance),
-                                stats=stats)
+                                stats=stats, rank_score=rank)
 
 
 def _density_subset(xyz: torch.Tensor, size: int) -> torch.Tensor | None:

@@ -140,7 +140,7 @@ class HeightPredictor:
         return SimpleNamespace(heatmap=(z - z.min()) / max(float(np.ptp(z)), 1e-9), inference_ms=1.0)
 
     def suggest_poses(self, res, scene_xyz, object_xyz, top_k=5, min_distance=0.05, min_score=0.0,
-                      start_clearance=None, stats=None):
+                      start_clearance=None, stats=None, smoothing=0.0):
         order = np.argsort(-res.heatmap)[:top_k]
         return [SimpleNamespace(position=scene_xyz[i] + [0, 0, 0.1], orientation_xyzw=yaw_to_quat_xyzw(0.5),
                                 contact_point=scene_xyz[i], score=float(res.heatmap[i]),
