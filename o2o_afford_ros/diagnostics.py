@@ -93,6 +93,16 @@ def _rate(times: deque, now: float, stale_s: float = 5.0) -> float:
     return (len(times) - 1) / (times[-1] - times[0])
 
 
+def score_calibration(predictor) -> str:
+    """What the published scores are: the Predictor's calibration method (``prior``,
+    ``temperature``, ``isotonic``: calibrated success probabilities), ``none`` (the network's
+    raw sigmoid: weights without a calibration sidecar), empty without a model."""
+    if predictor is None:
+        return ""
+    calibration = getattr(predictor, "calibration", None)
+    return "none" if calibration is None else str(calibration.method)
+
+
 def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
     """diagnostic_msgs/DiagnosticArray with one status for the node.
 
@@ -101,8 +111,9 @@ def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
     error or while no object cloud has arrived, else OK.  ``info``: task, device,
     model_id, trigger, has_object (bool), object_source (``object_cloud``, ``object_mesh``
     or empty: what the acting object comes from), model_error (str), dtype (the precision in use),
-    dtype_fallback (why a requested bf16 runs as fp32; empty when it does not), state
-    (lifecycle state of a managed node; absent for the plain node).
+    dtype_fallback (why a requested bf16 runs as fp32; empty when it does not),
+    score_calibration (:func:`score_calibration`), state (lifecycle state of a managed
+    node; absent for the plain node).
     """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
@@ -121,6 +132,7 @@ def diagnostic_array(stamp, node_name: str, stats: dict, info: dict):
         "task": info.get("task", ""), "device": info.get("device", ""),
         "model_id": info.get("model_id", ""), "trigger": info.get("trigger", ""),
         "dtype": info.get("dtype", ""), "dtype_fallback": info.get("dtype_fallback", ""),
+        "score_calibration": info.get("score_calibration", ""),
         "object_source": info.get("object_source", ""),
         "latency_ms_median": f"{stats['latency_ms_median']:.1f}",
         "latency_ms_last": f"{stats['latency_ms_last']:.1f}",

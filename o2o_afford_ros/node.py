@@ -42,7 +42,7 @@ from visualization_msgs.msg import MarkerArray
 from o2o_afford_msgs.msg import AffordanceResult
 from o2o_afford_msgs.srv import PredictAffordance
 from o2o_afford_ros import geometry, markers, messages
-from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array
+from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array, score_calibration
 from o2o_afford_ros.inputs import InputError, decode_object_points, decode_scene, orient_object
 from o2o_afford_ros.latest import LatestSlot
 from o2o_afford_ros.params import NODE_NAME, check_all, declare_all, validate
@@ -492,7 +492,8 @@ class AffordanceBase:
                                    "object_mesh" if self._mesh_cloud is not None else ""),
                     model_error=self._model_error, gravity_frame=self._values["gravity_frame"],
                     output_frame=self._values["output_frame"],
-                    dtype=pred.dtype if pred else "", dtype_fallback=(pred.dtype_warning or "") if pred else "")
+                    dtype=pred.dtype if pred else "", dtype_fallback=(pred.dtype_warning or "") if pred else "",
+                    score_calibration=score_calibration(pred))
 
     def _publish_diagnostics(self) -> None:
         info = self._diagnostic_info()

@@ -131,6 +131,7 @@ def test_3_configure_loads_the_weights_but_starts_nothing(client, weights, node)
     assert client.lifecycle_state() == "inactive"
     values = _diagnostics_after(client, lambda v: v.get("state") == "inactive" and v["model_id"])
     assert values["model_id"] and values["_level"] == 0
+    assert values["score_calibration"] == "none"          # weights without a calibration sidecar
     if cpu_features().native_bf16:
         assert values["dtype"] == "bf16" and values["dtype_fallback"] == ""
     else:  # emulated bf16 would be slow: fp32, one warning in the log and the reason on /diagnostics
@@ -173,7 +174,7 @@ def test_6_cleanup_frees_the_model_and_shutdown_finalizes(client, node):
     assert client.change_state("cleanup") is True
     assert client.lifecycle_state() == "unconfigured"
     values = _diagnostics_after(client, lambda v: v.get("state") == "unconfigured")
-    assert values["model_id"] == "" and values["dtype"] == ""
+    assert values["model_id"] == "" and values["dtype"] == "" and values["score_calibration"] == ""
     assert client.change_state("activate") is False  # no such transition from unconfigured
     assert client.change_state("shutdown") is True
     assert client.lifecycle_state() == "finalized"

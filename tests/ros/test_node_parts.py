@@ -233,6 +233,18 @@ def test_predictor_cache_caches_and_clear_frees_the_model(tmp_path):
     assert alive() is None
 
 
+def test_diagnostics_say_whether_the_scores_are_calibrated():
+    from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array, score_calibration
+    from o2o_core.inference.calibration import Calibration
+
+    calibrated = SimpleNamespace(calibration=Calibration("temperature", {"a": 0.8, "b": -2.0}, 0.1))
+    assert score_calibration(calibrated) == "temperature"
+    assert score_calibration(SimpleNamespace(calibration=None)) == "none"
+    assert score_calibration(None) == ""
+    array = diagnostic_array(None, "/n", NodeStats().snapshot(), {"score_calibration": "temperature"})
+    assert {kv.key: kv.value for kv in array.status[0].values}["score_calibration"] == "temperature"
+
+
 def test_stats_report_answer_rate_and_the_answered_clouds_age(monkeypatch):
     from o2o_afford_ros import diagnostics
     from o2o_afford_ros.diagnostics import NodeStats, diagnostic_array
