@@ -19,11 +19,17 @@ nothing is written and the error says why; ``--force`` ships anyway.  Nothing is
 either when the new files would take ``dest`` over its size budget.  Shipping the weights
 that are already shipped, with the metrics their JSON already records, writes nothing (a
 rerun of the pipeline leaves the files as they were).
+
+The score calibration (``<task>.calibration.json``, docs/calibration.md) follows the
+weights: a run's own sidecar (``RUN/checkpoint.calibration.json``, from ``o2o calibrate
+--run RUN``) is shipped with them; without one, the sidecar of the weights replaced is
+removed, since it no longer fits them.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
@@ -31,6 +37,12 @@ import tempfile
 from pathlib import Path
 
 from o2o_core.evaluation.report import read_report
+from o2o_core.inference.calibration import (
+    SIDECAR_SUFFIX,
+    load_calibration,
+    save_calibration,
+    sidecar_path,
+)
 from o2o_core.platform.provenance import portable_path
 from o2o_core.tasks import TASK_NAMES
 
@@ -138,17 +150,39 @@ def ship(run: str | Path, dest: str | Path, report: str | Path | None = None,
                               f"--shipped-report R, or --force")
         check_improves(entry, scored[-1])
     dest.mkdir(parents=True, exist_ok=True)
+    calibration = sidecar_path(checkpoint)            # the run's own, fitted for these weights
+    shipped_calibration = dest / f"{task}{SIDECAR_SUFFIX}"
     with tempfile.TemporaryDirectory(dir=dest, prefix=".ship-") as staging:
         weights, meta_path = save_checkpoint(Path(staging) / task, model, extra)
-        replaced = {weights.name, meta_path.name}
+        replaced = {weights.name, meta_path.name, shipped_calibration.name}
         total = sum(f.stat().st_size for f in dest.iterdir() if f.is_file() and f.name not in replaced)
         total += weights.stat().st_size + meta_path.stat().st_size
+        if calibration.is_file():
+            total += calibration.stat().st_size
         if total > WEIGHTS_BUDGET_BYTES:
             raise ShipRefused(f"{dest} would hold {total / 2**20:.1f} MiB, over the "
                               f"{WEIGHTS_BUDGET_BYTES / 2**20:.0f} MiB budget; nothing shipped")
         for staged in (weights, meta_path):   # the weights first: the JSON names and checks them
             os.replace(staged, dest / staged.name)
+    _ship_calibration(calibration, shipped_calibration,
+                      json.loads((dest / meta_path.name).read_text())["weights_sha256"])
     return dest / weights.name
+
+
+def _ship_calibration(run_sidecar: Path, shipped: Path, shipped_sha256: str) -> None:
+    """The shipped weights' score calibration follows them: the run's sidecar (fitted for the
+    shipped weights) replaces the old one; without one the old sidecar, fitted for the weights
+    just replaced, is removed (the Predictor would refuse it) and the scores are raw until
+    ``o2o calibrate`` fits them again (docs/calibration.md).  The copy names the shipped
+    file's sha256 (the same tensors, saved again under the task's name)."""
+    if run_sidecar.is_file():
+        calibration = load_calibration(run_sidecar)
+        save_calibration(dataclasses.replace(calibration, weights_sha256=shipped_sha256), shipped)
+        print(f"shipped the run's score calibration {run_sidecar} as {shipped}")
+    elif shipped.is_file():
+        shipped.unlink()
+        print(f"removed {shipped}: it calibrated the weights just replaced; fit the new ones with "
+              f"o2o calibrate --weights {shipped.with_name(shipped.name.replace(SIDECAR_SUFFIX, '.safetensors'))}")
 
 
 def shipped_to_beat(run: str | Path, dest: str | Path) -> str | None:

@@ -166,3 +166,35 @@ def test_shipping_what_is_shipped_again_writes_nothing_unless_the_metrics_change
     assert main(["--run", str(copy), "--dest", str(dest), "--report", str(old_report)]) == 0   # same metrics
     assert "nothing written" in capsys.readouterr().out
     assert {f.name: f.stat().st_mtime_ns for f in dest.iterdir()} == before
+
+
+def _calibration(sha):
+    from o2o_core.inference.calibration import Calibration
+    return Calibration("temperature", {"a": 0.8, "b": -0.3}, positive_rate=0.3, task="placement",
+                       weights_sha256=sha)
+
+
+def test_the_score_calibration_follows_the_shipped_weights(tmp_path, shipped, capsys):
+    """A sidecar of the weights replaced is removed (the Predictor would refuse it); a run's
+    own sidecar ships with its weights and names the shipped file, so the Predictor takes it."""
+    from o2o_core.inference.calibration import find_calibration, save_calibration, sidecar_path
+
+    dest, old_report, _ = shipped
+    old_sha = json.loads((dest / "placement.json").read_text())["weights_sha256"]
+    save_calibration(_calibration(old_sha), dest / "placement.calibration.json")
+    assert find_calibration(dest / "placement.safetensors", old_sha, "placement") is not None
+    new, sha = checkpoint(tmp_path, "new", seed=1)
+    rep = report(tmp_path / "new.json", (new, sha, {"train_cat_test_shape": 0.85, "test_cat": 0.61}))
+    ship(new, dest, rep, [old_report])
+    assert not (dest / "placement.calibration.json").exists()
+    assert "removed" in capsys.readouterr().out
+
+    newer, newer_sha = checkpoint(tmp_path, "newer", seed=2)
+    save_calibration(_calibration(newer_sha), sidecar_path(newer))
+    rep2 = report(tmp_path / "newer.json", (newer, newer_sha, {"train_cat_test_shape": 0.9, "test_cat": 0.7}))
+    ship(newer, dest, rep2, [rep], force=True)
+    shipped_sha = json.loads((dest / "placement.json").read_text())["weights_sha256"]
+    cal = find_calibration(dest / "placement.safetensors", shipped_sha, "placement")
+    assert cal is not None and cal.params == {"a": 0.8, "b": -0.3} and cal.weights_sha256 == shipped_sha
+    from o2o_core.inference.predictor import Predictor
+    assert Predictor.from_checkpoint(dest / "placement.safetensors").calibration is not None
