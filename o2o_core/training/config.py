@@ -44,7 +44,7 @@ DEFAULT_YAW_RANGE_DEG: dict[str, float] = {
 }
 #: The trainable methods (one list for every package: o2o_core/methods.py, torch-free).
 METHOD_NAMES: tuple[str, ...] = METHODS
-#: The network presets (o2o_core/models/presets.py PRESETS, kept equal by tests/test_grouping.py).
+#: The network presets (o2o_core/models/presets.py PRESETS, kept equal by tests/core/test_grouping.py).
 PRESET_NAMES: tuple[str, ...] = ("small", "paper", "small-ball", "reference")
 #: Learning-rate schedules (o2o_core/training/schedule.py); the first is the default.
 LR_SCHEDULES: tuple[str, ...] = ("cosine", "step")

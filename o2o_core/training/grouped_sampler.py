@@ -34,7 +34,7 @@ Why natural pairs are never mixed: the other half of a mixed group follows its s
 positive on a scan with few positives among many negatives is drawn every time a negative
 anchor lands there.  Its draws grow with the scan's negatives-to-positives ratio relative to
 the data's: the lone positive of a scan of 20 trials, in data with 50 % positives, is drawn
-about 10 times as often as the others (tests/test_train_sampler.py), and categories that
+about 10 times as often as the others (tests/core/test_train_sampler.py), and categories that
 succeed rarely get more positive draws than their share.  No choice of scans can keep both
 classes' draws uniform inside mixed groups (it would need every scan's positives and
 negatives in the data's ratio).

@@ -206,7 +206,7 @@ def _train(config, train_data, run_dir, val_data, resume, progress, tensorboard,
         init_weights(model, config.init, config.init_sha256)
     model = model.to(device)
     # foreach: a few multi-tensor ops per step instead of ~10 per parameter tensor; the same
-    # arithmetic, bit-identical to the per-tensor loop (tests/test_train_step_exact.py)
+    # arithmetic, bit-identical to the per-tensor loop (tests/core/test_train_step_exact.py)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     scheduler = build_scheduler(optimizer, config)
     ema = WeightAverage(model, config.ema_decay) if config.ema_decay > 0 else None

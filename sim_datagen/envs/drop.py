@@ -132,7 +132,7 @@ def drop_test(scene, entity, config: dict, min_z: float, target: str | None) -> 
                 # phase 1 runs to its end, but with every body asleep and nothing acting on
                 # the scene no pose can change: the remaining steps need no checks; with
                 # ``skip_asleep_steps`` they are not even stepped: a step of a scene that
-                # sleeps through changes no state (tests/test_env_fitting_stall.py)
+                # sleeps through changes no state (tests/datagen/test_env_fitting_stall.py)
                 if not config["skip_asleep_steps"]:
                     for _ in range(count - i):
                         step()

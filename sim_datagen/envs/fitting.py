@@ -278,6 +278,6 @@ class FittingEnv(TaskEnv):
         reference's 5000 closed steps.  The 2000-step aligned windows of the earlier rule
         are still tested, so every trial that rule called blocked stays blocked; the short
         sliding window only finds the stall sooner.  Borderline cases:
-        tests/test_env_fitting_stall.py.
+        tests/datagen/test_env_fitting_stall.py.
         """
         return bool(np.abs(np.asarray(qpos) - before).max() < self.config["stall_move"])

@@ -16,7 +16,7 @@ def test_fps_benchmark_prints_times_ratios_and_gil_shares(capsys):
         for b in ran:
             assert result[f"fps_uniform_{n}_to_{k}_{b}_ms"] > 0
     assert result["gil_fps"] == "uniform 3000 -> 300"
-    if "native" in ran:      # (the GIL release itself: tests/test_fps_native.py)
+    if "native" in ran:      # (the GIL release itself: tests/core/test_fps_native.py)
         assert result["fps_uniform_3000_to_300_torch_over_native"] > 0
         assert "gil_native_counter_share" in result and "gil_torch_counter_share" not in result
     assert result["threads"] == 1 and "cpu" in result

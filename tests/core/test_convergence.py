@@ -20,7 +20,7 @@ from o2o_core.training.convergence import (
     window_of,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("compare_convergence_rules",
                                                ROOT / "experiments" / "studies" / "compare_convergence_rules.py")
 compare_rules = importlib.util.module_from_spec(_spec)

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from metric_cases import FIXED
+from helpers.metric_cases import FIXED
 
 from o2o_core.evaluation.metrics import average_precision, binary_metrics, confusion, f_score
 from o2o_core.evaluation.report import data_table, markdown_table, ours_beats_baselines

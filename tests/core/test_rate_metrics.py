@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from metric_cases import FIXED
+from helpers.metric_cases import FIXED
 
 from o2o_core.evaluation.bootstrap import bootstrap_ap_difference, bootstrap_difference, resample
 from o2o_core.evaluation.metrics import (

@@ -12,7 +12,7 @@ import pytest
 from o2o_core.cli import build_parser
 from o2o_core.tasks import TASK_NAMES
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 WEIGHTS = REPO / "o2o_core" / "weights"
 RESULTS = REPO / "docs" / "RESULTS.md"
 BUDGET_BYTES = 30 * 2**20

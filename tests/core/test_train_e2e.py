@@ -21,7 +21,7 @@ from o2o_core.data import TrialDataset
 from o2o_core.training.logger import read_log
 from o2o_core.training.synthetic import write_synthetic_split
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 TINY = tiny()

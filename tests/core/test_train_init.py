@@ -17,7 +17,7 @@ from o2o_core.training.synthetic import write_synthetic_split
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "o2o_core" / "weights" / "placement.safetensors"
 TINY = ["--batch-size", "8", "--scene-points", "128", "--object-points", "32", "--threads", "1",
         "--val-size", "0", "--no-progress", "--no-tensorboard", "--log-every", "1"]

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from asset_fixtures import l_shape, write_l_shape, write_partnet_cabinet, write_shapenet_can
+from helpers.asset_fixtures import l_shape, write_l_shape, write_partnet_cabinet, write_shapenet_can
 
 from sim_datagen.assets import AssetLibrary
 from sim_datagen.assets.catalog import load_catalog

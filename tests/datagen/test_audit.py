@@ -10,8 +10,8 @@ import pytest
 
 from sim_datagen.generation.audit import SLOW_CONFIG, AuditConfig, plan_jobs, run_audit
 
-TESTS = Path(__file__).parent
-FAKE = "datagen_fake_env:make_audit_fake_env"
+TESTS = Path(__file__).resolve().parents[1]
+FAKE = "helpers.datagen_fake_env:make_audit_fake_env"
 SMALL = dict(split="test_cat", n_points=256, object_points=32, camera={"backend": "open3d", "width": 96,
                                                                          "height": 96})
 

@@ -2,7 +2,7 @@
 digest and content-keyed splits, unusable entries reported once and skipped, resume refused
 with another catalogue, workers (local processes, Ray) loading the catalogue themselves.
 
-Generation runs on a test double (tests/catalog_fake_env.py: no physics) whose scenes and
+Generation runs on a test double (tests/helpers/catalog_fake_env.py: no physics) whose scenes and
 acting objects come from the library the worker built from the catalogue.
 """
 
@@ -24,8 +24,8 @@ from sim_datagen.generation import GenerationConfig, generate
 from sim_datagen.generation.catalog_spec import library_from_spec, resolve_catalog
 from sim_datagen.generation.plan import identity_differences, load_or_create_plan
 
-TESTS = Path(__file__).parent
-FAKE = "catalog_fake_env:make_catalog_fake_env"
+TESTS = Path(__file__).resolve().parents[1]
+FAKE = "helpers.catalog_fake_env:make_catalog_fake_env"
 SMALL = ["--points", "256", "--object-points", "32", "--image-size", "96", "--trials-per-scene", "5",
          "--no-progress"]
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from env_small_run import small_run
-from fitting_cases import drawer_open_scene, on_drawer
+from helpers.env_small_run import small_run
+from helpers.fitting_cases import drawer_open_scene, on_drawer
 
 from sim_datagen.envs import LABEL_HEAVY, LABEL_PART, SceneInstance, make_env
 

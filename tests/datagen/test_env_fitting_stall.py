@@ -5,7 +5,7 @@ agrees); freely closing parts, from every open degree, never look stalled; skipp
 drop test's steps after everything sleeps changes no pose."""
 
 import pytest
-from fitting_cases import drawer_open_scene, on_drawer
+from helpers.fitting_cases import drawer_open_scene, on_drawer
 
 from sim_datagen.envs import make_env
 

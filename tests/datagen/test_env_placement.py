@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from env_small_run import small_run
+from helpers.env_small_run import small_run
 
 from sim_datagen.envs import LABEL_CLUTTER, LABEL_HEAVY, SceneInstance, make_env
 from sim_datagen.envs.heavy import hold_joints

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from env_small_run import small_run
+from helpers.env_small_run import small_run
 
 from sim_datagen.envs import LABEL_ITEM, SceneInstance, make_env
 from sim_datagen.physics import entity_world_meshes

@@ -145,7 +145,7 @@ def test_random_scenes_build_or_give_a_reason(env):
 
 
 def test_small_run_yields_positives_and_negatives(env):
-    from env_small_run import small_run
+    from helpers.env_small_run import small_run
     outcomes, _, discards = small_run(env, SPLIT, seed=1, scenes=4, trials_per_scene=6, n_points=4000)
     labels = [o.label for _, o in outcomes]
     assert True in labels and False in labels, ([(t.meta["stack_offset"], o.label, o.reason)

@@ -16,8 +16,8 @@ from o2o_core.data import TrialDataset, read_manifest
 from sim_datagen.generation import GenerationConfig, generate, plan_shards, shard_seed
 from sim_datagen.generation.plan import shard_quotas
 
-TESTS = Path(__file__).parent
-FAKE = "datagen_fake_env:make_fake_env"
+TESTS = Path(__file__).resolve().parents[1]
+FAKE = "helpers.datagen_fake_env:make_fake_env"
 SMALL = dict(task="placement", split="test_cat", trials_per_shard=20, trials_per_scene=8, n_points=256,
              object_points=32, camera={"backend": "open3d", "width": 96, "height": 96}, env_factory=FAKE)
 

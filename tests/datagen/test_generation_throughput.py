@@ -14,8 +14,8 @@ from sim_datagen.generation import GenerationConfig
 from sim_datagen.generation.pilot import estimate, wilson_interval
 from sim_datagen.generation.plan import plan_shards
 
-TESTS = Path(__file__).parent
-FAKE = "datagen_fake_env:make_fake_env"
+TESTS = Path(__file__).resolve().parents[1]
+FAKE = "helpers.datagen_fake_env:make_fake_env"
 
 
 def test_each_scene_is_built_and_scanned_once_and_trials_restore_it(tmp_path, monkeypatch):

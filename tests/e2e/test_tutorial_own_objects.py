@@ -27,7 +27,7 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "o2o_core" / "weights" / "placement.safetensors"
 SPLITS = ("train_cat_train_shape", "train_cat_test_shape", "test_cat")
 TINY_DATA = ["--points", "256", "--object-points", "64", "--image-size", "96", "--trials-per-scene", "6",

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from datagen_fake_env import AuditFakeEnv, FakeScene
+from helpers.datagen_fake_env import AuditFakeEnv, FakeScene
 
 
 class CatalogFakeEnv(AuditFakeEnv):

@@ -1,5 +1,5 @@
 """Small hand-made (scores, labels) cases, ties included, shared by the metric tests
-(tests/test_eval_metrics.py: F-score and AP; tests/test_rate_metrics.py: AUC and rate-matched AP)."""
+(tests/core/test_eval_metrics.py: F-score and AP; tests/core/test_rate_metrics.py: AUC and rate-matched AP)."""
 
 FIXED = [
     ([0.1, 0.4, 0.35, 0.8], [0, 0, 1, 1]),

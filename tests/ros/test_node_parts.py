@@ -149,7 +149,7 @@ class HeightPredictor:
 
 
 def test_pipeline_maps_frames_and_indices_and_passes_the_point_limit():
-    """The Predictor does the down-sampling (tests/test_predictor_dense.py); the pipeline
+    """The Predictor does the down-sampling (tests/core/test_predictor_dense.py); the pipeline
     hands it max_scene_points and maps suggestions back to the input frame."""
     rng = np.random.default_rng(5)
     grav = rng.uniform(-1, 1, size=(3000, 3)).astype(np.float32)
