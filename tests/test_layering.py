@@ -282,7 +282,7 @@ RCLPY_MODULES = frozenset({
 #: The only modules of ``o2o_afford_ros`` that import sim_datagen, each inside its functions
 #: only: ``o2o eval-suggestions`` (it simulates the node's suggestions; its summary takes the
 #: Wilson interval from sim_datagen.generation.pilot) and the demo's scene generator.
-SIM_DATAGEN_MODULES = frozenset({"tools.suggestion_eval", "tools.suggestion_summary", "demo.scenes"})
+SIM_DATAGEN_MODULES = frozenset({"tools.suggestion_eval", "demo.scenes"})
 
 
 def module_imports(package_dir: Path) -> list[tuple[str, int, str, bool]]:

@@ -41,6 +41,8 @@ from collections import Counter
 
 import numpy as np
 
+from o2o_core.evaluation.metrics import wilson_interval
+
 BOOTSTRAP_DRAWS = 2000
 SEED_RULE = ("scene j of (seed, task, split) uses numpy SeedSequence([seed, crc32(task), crc32(split), j, "
              "crc32('o2o-eval-suggestions')]); generation shards use the first four words only, so no "
@@ -49,8 +51,6 @@ SEED_RULE = ("scene j of (seed, task, split) uses numpy SeedSequence([seed, crc3
 
 def rate(successes: int, scenes: int) -> dict:
     """``{"rate", "successes", "scenes", "ci95"}`` with the 95 % Wilson interval (None rates for 0 scenes)."""
-    from sim_datagen.generation.pilot import wilson_interval
-
     if scenes == 0:
         return {"rate": None, "successes": 0, "scenes": 0, "ci95": None}
     lo, hi = wilson_interval(int(successes), int(scenes))

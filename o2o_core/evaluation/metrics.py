@@ -273,3 +273,14 @@ def ranking_metrics(scores, labels, reference_rate: float | None) -> dict:
                                 else rate_matched_average_precision(scores, labels, reference_rate)),
             "positive_rate": float(labels.sum() / count) if count else math.nan,
             "reference_rate": math.nan if reference_rate is None else float(reference_rate)}
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion k / n (n >= 1): the interval of a
+    success rate over n independent outcomes (label audits, closed-loop success rates)."""
+    if n < 1:
+        raise ValueError("the Wilson interval needs n >= 1")
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)

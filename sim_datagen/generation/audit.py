@@ -34,9 +34,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from o2o_core.categories import SPLITS
+from o2o_core.evaluation.metrics import wilson_interval
 from o2o_core.tasks import TASK_NAMES
 
-from .pilot import wilson_interval
 from .plan import DEFAULT_ENV_FACTORY, DEFAULT_OBJECT_POINTS, DEFAULT_SCAN_POINTS
 from .scenes import next_scene
 

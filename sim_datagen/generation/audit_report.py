@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .pilot import wilson_interval
+from o2o_core.evaluation.metrics import wilson_interval
 
 #: Positive rates the paper reports for random sampling (O2O-Afford, CoRL 2021, appendix):
 #: pushing is the lowest, placement the highest; the other two lie between.

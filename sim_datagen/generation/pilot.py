@@ -31,17 +31,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from o2o_core.evaluation.metrics import wilson_interval
+
 from .plan import GenerationConfig, ShardTask, shard_seed
-
-
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion k / n (n >= 1)."""
-    if n < 1:
-        raise ValueError("the Wilson interval needs n >= 1")
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _seconds_to(trials_needed: float, rate: float, workers: int, setup_s: float) -> float:

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from o2o_core.evaluation.metrics import wilson_interval
 from sim_datagen.generation import GenerationConfig
-from sim_datagen.generation.pilot import estimate, wilson_interval
+from sim_datagen.generation.pilot import estimate
 from sim_datagen.generation.plan import plan_shards
 
 TESTS = Path(__file__).resolve().parents[1]
