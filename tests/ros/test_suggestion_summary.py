@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers.suggestion_records import small_summary, trial
 
 from o2o_afford_ros.tools.suggestion_summary import (
     method_stats,
@@ -19,14 +20,9 @@ from o2o_core.evaluation.suggestion_figure import success_figure
 from o2o_core.evaluation.suggestion_heuristic import heuristic_scores, heuristic_suggestions
 
 
-def _t(label, reason=None):
-    return {"point_index": 0, "yaw": 0.0, "score": None, "label": label,
-            "reason": reason or ("stable" if label else "start_collision"), "pose_gap_m": None}
-
-
 def test_rates_count_scenes_and_give_wilson_intervals():
-    lists = [[_t(True), _t(False)], [_t(False), _t(True)], [_t(False, "phase1_drift")], [],
-             [_t(None, "discarded"), _t(False)]]
+    lists = [[trial(True), trial(False)], [trial(False), trial(True)], [trial(False, "phase1_drift")], [],
+             [trial(None, "discarded"), trial(False)]]
     m = method_stats(lists, 2, "model")
     assert m["success_at_1"]["successes"] == 1 and m["success_at_1"]["scenes"] == 5
     assert m["success_at_k"]["successes"] == 2          # scene 2 succeeds at rank 2 only
@@ -42,10 +38,10 @@ def test_split_summary_oracle_union_and_paired_differences():
     def rec(ours, rnd, heur):
         return {"methods": {"ours": {"suggestions": ours}}, "random": rnd, "heuristic": heur}
 
-    records = [rec([_t(True)], [_t(False), _t(False), _t(True)], [_t(False)]),
-               rec([_t(False)], [_t(False), _t(False), _t(False)], [_t(True)]),
-               rec([_t(True)], [_t(False), _t(False), _t(False)], [_t(False)]),
-               rec([_t(False)], [_t(False), _t(False), _t(False)], [_t(False)])]
+    records = [rec([trial(True)], [trial(False), trial(False), trial(True)], [trial(False)]),
+               rec([trial(False)], [trial(False), trial(False), trial(False)], [trial(True)]),
+               rec([trial(True)], [trial(False), trial(False), trial(False)], [trial(False)]),
+               rec([trial(False)], [trial(False), trial(False), trial(False)], [trial(False)])]
     block = split_summary(records, ["ours"], 2, 3)
     assert block["oracle"]["successes"] == 1 and block["oracle"]["draws"] == 3   # any of all 3 draws
     assert block["methods"]["random"]["success_at_k"]["successes"] == 0          # best of the first 2
@@ -57,21 +53,13 @@ def test_split_summary_oracle_union_and_paired_differences():
     assert same == {"diff": 0.0, "ci95": [0.0, 0.0]}
 
 
-def _summary():
-    records = [{"methods": {"ours": {"suggestions": [_t(i % 2 == 0), _t(True)]}},
-                "random": [_t(False)] * 20, "heuristic": [_t(i % 3 == 0)]} for i in range(6)]
-    block = split_summary(records, ["ours"], 2, 20)
-    return {"schema": "o2o-eval-suggestions/1",
-            "config": {"top_k": 2, "oracle_draws": 20, "node_parameters": {"yaw_samples": 1}},
-            "results": {"placement": {"test_cat": block}}, "run": {"date": "2026-12-30", "workers": 2, "cpu": "X"}}
-
 
 def test_success_figure_draws_the_summary_and_refuses_another_schema(tmp_path):
     with pytest.raises(ValueError, match="schema"):
         success_figure({"schema": "other"}, tmp_path / "g.png")
-    success_figure(_summary(), tmp_path / "f.png")
+    success_figure(small_summary(), tmp_path / "f.png")
     assert (tmp_path / "f.png").stat().st_size > 1000
-    json.dumps(_summary())                          # JSON-able as written
+    json.dumps(small_summary())                          # JSON-able as written
 
 
 def _table_scan(step=0.01):
