@@ -238,12 +238,13 @@ class Predictor:
         with torch.inference_mode():
             t0 = time.perf_counter()
             scene_all = torch.from_numpy(scene).to(dev)
-            enc_rows = _density_subset(scene_all, self.model.preset.n_scene)     # [n'] or None
+            ordered = self.model.preset.grouping == "ball"
+            enc_rows = _encoder_rows(scene_all, self.model.preset.n_scene, ordered)     # [n'] or None
             scene_t = scene_all if enc_rows is None else scene_all[enc_rows]
             normals_t = torch.from_numpy(normals).to(dev)
             normals_t = normals_t if enc_rows is None else normals_t[enc_rows]
             obj_t = torch.from_numpy(obj).to(dev)
-            obj_rows = _density_subset(obj_t, self.model.preset.n_object)
+            obj_rows = _encoder_rows(obj_t, self.model.preset.n_object, ordered)
             obj_t = obj_t if obj_rows is None else obj_t[obj_rows]
             k = min(k, scene_t.shape[0])
             objects = rotate_about_z(obj_t, torch.from_numpy(yaws))
@@ -342,15 +343,25 @@ class Predictor:
                                 stats=stats, rank_score=rank)
 
 
-def _density_subset(xyz: torch.Tensor, size: int) -> torch.Tensor | None:
-    """Rows of an FPS subset of ``xyz`` [N, 3] with ``size`` points, or None when N <= size.
+def _encoder_rows(xyz: torch.Tensor, size: int, fps_order: bool = False) -> torch.Tensor | None:
+    """Rows of ``xyz`` [N, 3] that the encoders see, in their order, or None for all as given.
 
     The encoders' ball radii and sample counts were trained at the preset's point count;
-    feeding a denser cloud changes what every ball sees, so the Predictor encodes an
-    evenly spread subset of the trained size (deterministic: FPS from point 0).
-    """
-    if xyz.shape[0] <= size:
-        return None
-    from o2o_core.ops import farthest_point_sample
+    feeding a denser cloud changes what every ball sees, so when N > ``size`` the Predictor
+    encodes an evenly spread subset of the trained size (FPS from point 0, deterministic).
 
-    return farthest_point_sample(xyz.unsqueeze(0), size)[0]
+    ``fps_order`` (ball-grouped presets): the rows come in FPS order whatever the FPS
+    backend (:func:`o2o_core.ops.farthest_point_order`), and a cloud of N <= ``size``
+    points is reordered too (a permutation of all N).  A ball query takes the *first* points
+    inside each ball in index order, so a cloud in a camera's raster order would fill every
+    ball from its top rows; training scans are stored in FPS order, so this is the order the
+    ball-grouped encoders were trained on.  kNN grouping takes the nearest points whatever
+    their order, and its clouds go in as given (the shipped weights predict as they always
+    did).
+    """
+    if xyz.shape[0] <= size and not fps_order:
+        return None
+    from o2o_core.ops import farthest_point_order, farthest_point_sample
+
+    fps = farthest_point_order if fps_order else farthest_point_sample
+    return fps(xyz.unsqueeze(0), min(size, xyz.shape[0]))[0]

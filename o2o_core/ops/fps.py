@@ -195,3 +195,15 @@ def farthest_point_sample(xyz: torch.Tensor, k: int, start: int | torch.Tensor |
     if take < k:
         out = out[:, torch.arange(k, device=xyz.device) % take]
     return out
+
+
+def farthest_point_order(xyz: torch.Tensor, k: int, start: int | torch.Tensor | None = 0,
+                         generator: torch.Generator | None = None) -> torch.Tensor:
+    """:func:`farthest_point_sample` [B, k] always in FPS order, whatever the backend.
+
+    For consumers that depend on the order (a ball query's "first K inside"): the native
+    kernel where it loads, else the torch path, never open3d (ascending order).  Same
+    indices as the torch backend.
+    """
+    backend = "native" if xyz.device.type == "cpu" and _native(required=False) is not None else "torch"
+    return farthest_point_sample(xyz, k, start=start, generator=generator, backend=backend)

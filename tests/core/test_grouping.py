@@ -6,7 +6,8 @@
 * a ball-grouped model trains (gradients reach every layer), its inference form is the
   same function, its SA levels group by the ball query and do not depend on the FPS
   backend's order;
-* the fast exact inference path scores a ball-grouped model as its plain forward does.
+* the fast exact inference path scores a ball-grouped model as its plain forward does,
+  and hands it its clouds in FPS order (a raster-ordered cloud predicts as a shuffled one).
 """
 
 from __future__ import annotations
@@ -178,12 +179,54 @@ def test_fast_inference_scores_a_ball_model_as_its_forward(method, knn_mode):
     ref = pred.predict(xyz, obj, scene_normals=normals, reference=True)
     assert fast.seed_logits.std() > 0.5
     np.testing.assert_allclose(fast.seed_logits, ref.seed_logits, atol=5e-4, rtol=1e-4)
-    with torch.no_grad():                                # the original model: unfolded, plain SA form
-        logits = model.eval()(torch.from_numpy(xyz)[None], torch.from_numpy(normals)[None],
-                              torch.from_numpy(obj)[None], torch.from_numpy(fast.seed_index)[None])[0]
+    # the original model (unfolded, plain SA form), fed the clouds in the FPS order the
+    # Predictor hands a ball-grouped model (test_predictor_hands_a_ball_model_its_clouds_in_fps_order)
+    rows = farthest_point_sample(torch.from_numpy(xyz)[None], len(xyz))[0].numpy()
+    obj_rows = farthest_point_sample(torch.from_numpy(obj)[None], len(obj))[0].numpy()
+    query = np.argsort(rows)[fast.seed_index]
+    with torch.no_grad():
+        logits = model.eval()(torch.from_numpy(xyz[rows])[None], torch.from_numpy(normals[rows])[None],
+                              torch.from_numpy(obj[obj_rows])[None], torch.from_numpy(query)[None])[0]
     np.testing.assert_allclose(fast.seed_logits[0], logits.numpy(), atol=5e-4, rtol=1e-4)
     knn_model = randomised_model(method, TINY, "placement", seed=0)          # the grouping matters
     with torch.no_grad():
-        other = knn_model.eval()(torch.from_numpy(xyz)[None], torch.from_numpy(normals)[None],
-                                 torch.from_numpy(obj)[None], torch.from_numpy(fast.seed_index)[None])[0]
+        other = knn_model.eval()(torch.from_numpy(xyz[rows])[None], torch.from_numpy(normals[rows])[None],
+                                 torch.from_numpy(obj[obj_rows])[None], torch.from_numpy(query)[None])[0]
     assert np.abs(other.numpy() - logits.numpy()).max() > 0.1
+
+
+def test_predictor_hands_a_ball_model_its_clouds_in_fps_order():
+    """A ball query fills each ball with the first points in index order, so the Predictor
+    reorders a cloud of at most the preset's size into FPS order (the order of the training
+    scans).  A cloud in raster-like order (sorted by height, as a camera's rows) and the same
+    cloud shuffled (point 0 kept first, where FPS starts) must then predict the same; a
+    Predictor that passed the clouds through as given would not (checked below on the
+    model's own forward)."""
+    from o2o_core.inference import Predictor
+
+    xyz, normals, obj = _scan(TINY.n_scene, TINY.n_object, seed=3)
+    rows = np.argsort(-xyz[:, 2], kind="stable")                          # top rows first
+    xyz, normals = xyz[rows], normals[rows]
+    rng = np.random.default_rng(0)
+    perm = np.concatenate([[0], 1 + rng.permutation(len(xyz) - 1)])
+    obj_perm = np.concatenate([[0], 1 + rng.permutation(len(obj) - 1)])
+    model = randomised_model("ours", TINY_BALL, "placement", seed=0)
+    pred = Predictor(model, device="cpu", seed_chunk=5)
+    calibrate_logits(model, pred.predict(xyz, obj, scene_normals=normals).seed_logits)
+    pred = Predictor(model, device="cpu", seed_chunk=5)
+    a = pred.predict(xyz, obj, scene_normals=normals)
+    b = pred.predict(xyz[perm], obj[obj_perm], scene_normals=normals[perm])
+    assert a.seed_logits.std() > 0.5
+    np.testing.assert_array_equal(perm[b.seed_index], a.seed_index)      # the same scene points
+    np.testing.assert_allclose(b.seed_logits, a.seed_logits, atol=1e-5, rtol=1e-5)
+    np.testing.assert_allclose(b.heatmap, a.heatmap[perm], atol=1e-5, rtol=1e-5)
+    # the borderline: the plain model on the two orders as given differs, so the equality
+    # above is the Predictor's doing
+    query = torch.from_numpy(a.seed_index[:32])[None]
+    inv = np.argsort(perm)
+    with torch.no_grad():
+        given = model.eval()(torch.from_numpy(xyz)[None], torch.from_numpy(normals)[None],
+                             torch.from_numpy(obj)[None], query)[0]
+        shuffled = model(torch.from_numpy(xyz[perm])[None], torch.from_numpy(normals[perm])[None],
+                         torch.from_numpy(obj[obj_perm])[None], torch.from_numpy(inv[a.seed_index[:32]])[None])[0]
+    assert np.abs(given.numpy() - shuffled.numpy()).max() > 1e-3          # 100 x the tolerance above

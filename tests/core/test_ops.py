@@ -6,6 +6,7 @@ import torch
 
 from o2o_core.ops import (
     ball_query,
+    farthest_point_order,
     farthest_point_sample,
     gather_points,
     group_points,
@@ -83,6 +84,20 @@ def test_fps_open3d_backend_gives_the_same_set(n, k, dup):
     from o2o_core import native
     picked = "native" if native.load() is not None else "open3d"
     assert torch.equal(farthest_point_sample(x, k, start=starts), farthest_point_sample(x, k, start=starts, backend=picked))
+
+
+@pytest.mark.parametrize("native_loads", [True, False])
+def test_farthest_point_order_is_fps_order_without_the_native_kernel(monkeypatch, native_loads):
+    """Without the native kernel ``auto`` falls back to open3d (ascending order); the
+    order-keeping variant must still give the torch path's FPS order."""
+    import o2o_core.ops.fps as fps
+
+    x = _cloud(2, 300, seed=5, dup=0)
+    ref = farthest_point_sample(x, 300, start=0, backend="torch")
+    if not native_loads:
+        monkeypatch.setattr(fps, "_native", lambda required: None)
+    assert torch.equal(farthest_point_order(x, 300), ref)
+    assert ref[0].tolist() != sorted(ref[0].tolist())                     # ascending would be wrong
 
 
 def test_fps_bad_inputs():
