@@ -15,6 +15,8 @@ from __future__ import annotations
 
 
 def register(subparsers) -> None:
+    from o2o_core.tasks import START_CLEARANCE
+
     p = subparsers.add_parser(
         "predict", help="affordance heatmap + pose suggestions for PLY clouds",
         description="Predict where the acting object succeeds at the task on the scene: writes a coloured "
@@ -41,6 +43,16 @@ def register(subparsers) -> None:
     p.add_argument("--min-distance", type=float, default=0.05, help="NMS distance between suggestions, metres")
     p.add_argument("--yaw-samples", type=int, default=1, metavar="Y", help="yaws of the object to search")
     p.add_argument("--num-seeds", type=int, default=None, help="FPS seeds (default: the preset's)")
+    p.add_argument("--min-score", type=float, default=0.0, metavar="P",
+                   help="drop suggestions scoring below P (the node's min_score; default 0)")
+    p.add_argument("--smoothing", type=float, default=0.0, metavar="R",
+                   help="rank seeds by the mean heatmap within R metres (the node's suggestion_smoothing; "
+                        "0 = off, the default); printed scores stay each point's own")
+    p.add_argument("--start-clearance", type=float, default=START_CLEARANCE, metavar="C",
+                   help="skip a start pose whose object box, shrunk by C metres, holds scan points "
+                        f"(the node's start_clearance; default {START_CLEARANCE})")
+    p.add_argument("--no-start-check", action="store_true",
+                   help="do not skip start poses that collide (the node's start_collision_check false)")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
     p.add_argument("--bf16", action="store_true",
                    help="bf16 kernel MLP (faster on AMX CPUs / GPUs); on a CPU without native bf16 "
@@ -60,6 +72,10 @@ def _run(args) -> int:
     from o2o_core.tasks import get_task
 
     task = get_task(args.task).name
+    if not 0.0 <= args.min_score <= 1.0:
+        raise ValueError(f"--min-score must be within [0, 1], got {args.min_score}")
+    if args.smoothing < 0 or args.start_clearance < 0:
+        raise ValueError("--smoothing and --start-clearance are distances in metres, >= 0")
     scene = read_ply(args.scene)
     dtype = "bf16" if args.bf16 else "fp32"
     with warnings.catch_warnings():  # a bf16 fallback is reported below, as one line
@@ -75,7 +91,10 @@ def _run(args) -> int:
     obj_xyz, obj_what = _acting_object(args, pred)
     res = pred.predict(scene.xyz, obj_xyz, num_seeds=args.num_seeds, scene_normals=scene.normals,
                        yaw_samples=args.yaw_samples)
-    poses = pred.suggest_poses(res, scene.xyz, obj_xyz, top_k=args.top_k, min_distance=args.min_distance)
+    stats: dict = {}
+    poses = pred.suggest_poses(res, scene.xyz, obj_xyz, top_k=args.top_k, min_distance=args.min_distance,
+                               min_score=args.min_score, smoothing=args.smoothing, stats=stats,
+                               start_clearance=None if args.no_start_check else args.start_clearance)
     png = Path(args.out)
     if png.suffix.lower() != ".png":
         png = png.with_suffix(".png")
@@ -89,6 +108,9 @@ def _run(args) -> int:
     print(f"task {task}, model {pred.model_id}, device {pred.device}, {pred.dtype}, {len(scene.xyz)} scene points, "
           f"{obj_what}, {res.inference_ms:.0f} ms")
     print(f"wrote {ply} and {png}")
+    if not args.no_start_check:
+        print(f"start-collision check: {stats.get('start_collisions', 0)} candidate(s) skipped "
+              f"(clearance {args.start_clearance} m)")
     print("rank  score   contact_point (x y z)          start_position (x y z)         yaw_deg")
     for rank, p in enumerate(poses, 1):
         c, s = p.contact_point, p.position

@@ -89,3 +89,33 @@ def test_predict_rejects_a_bad_mesh(inputs, capsys):
     assert "no such mesh file" in capsys.readouterr().err
     assert main(base + ["--object", str(inputs / "object.ply"), "--object-scale", "2"]) == 2
     assert "meshes only" in capsys.readouterr().err
+
+
+def _ranked(text):
+    return [line for line in text.splitlines() if line.strip()[:1].isdigit() and "." in line]
+
+
+def test_predict_takes_the_nodes_suggestion_filters(inputs, capsys):
+    """--min-score, --smoothing and the start-collision check reach the suggestion code, as
+    the node's min_score, suggestion_smoothing and start_collision_check do."""
+    base = ["predict", "--task", "placement", "--scene", str(inputs / "scene.ply"),
+            "--object", str(inputs / "object.ply"), "--weights", str(inputs / "ckpt.safetensors"),
+            "--out", str(inputs / "filters" / "heat.png"), "--top-k", "8", "--device", "cpu",
+            "--min-distance", "0.01"]
+    assert main(base) == 0
+    text = capsys.readouterr().out
+    assert "start-collision check:" in text
+    ranked = _ranked(text)
+    scores = [float(line.split()[1]) for line in ranked]
+    assert len(scores) >= 3 and scores[0] > scores[-1]
+    cut = scores[len(scores) // 2]
+    assert main(base + ["--min-score", str(cut)]) == 0
+    kept = [float(line.split()[1]) for line in _ranked(capsys.readouterr().out)]
+    assert kept and min(kept) >= cut and len(kept) < len(scores)
+    assert main(base + ["--smoothing", "0.08"]) == 0
+    smoothed = _ranked(capsys.readouterr().out)
+    assert [line.split()[2:5] for line in smoothed] != [line.split()[2:5] for line in ranked]  # other points
+    assert main(base + ["--no-start-check"]) == 0
+    assert "start-collision check:" not in capsys.readouterr().out
+    assert main(base + ["--min-score", "1.5"]) == 2
+    assert "--min-score" in capsys.readouterr().err
