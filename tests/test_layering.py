@@ -121,7 +121,7 @@ def test_o2o_core_needs_neither_ros_nor_the_simulator_nor_the_upper_packages():
 #: from its own layer or a lower one.
 O2O_CORE_LAYERS: tuple[tuple[str, ...], ...] = (
     ("geometry", "platform", "native"),
-    ("o2o_core", "categories", "tasks", "methods", "config_flags"),
+    ("o2o_core", "categories", "tasks", "methods", "presets", "config_flags"),
     ("ops", "data"),
     ("models",),
     ("inference",),

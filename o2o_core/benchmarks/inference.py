@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 from o2o_core.evaluation.metrics import average_precision
-from o2o_core.models.presets import PRESETS, Preset
+from o2o_core.presets import PRESETS, Preset
 
 #: Extra preset for quick runs and tests (not a training preset).
 TINY = Preset("tiny", n_scene=512, n_object=64, n_seeds=32, scene_npoints=(128, 64, 16, 8),

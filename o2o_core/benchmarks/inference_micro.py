@@ -73,7 +73,7 @@ def encoder_figures(scene: torch.Tensor, obj: torch.Tensor, repeats: int) -> dic
     from o2o_core.inference.folding import fold_model_batchnorm
     from o2o_core.inference.yaw import rotate_about_z, yaw_grid
     from o2o_core.models.pointnet2 import use_inference_form
-    from o2o_core.models.presets import PRESETS
+    from o2o_core.presets import PRESETS
 
     model = fold_model_batchnorm(randomised_model("ours", PRESETS["paper"], "placement", seed=0))
     objects = rotate_about_z(obj, torch.from_numpy(yaw_grid(8)))

@@ -4,13 +4,13 @@
     model = build_model("ours", preset="small", task="placement")
     logits = model(scene_xyz, scene_normals, object_xyz, query_idx)   # [B, q]
 
-Modules: presets.py (sizes), layers.py (shared MLPs), pointnet2.py (Enc_scene,
+Modules (sizes: o2o_core/presets.py, torch-free): layers.py (shared MLPs), pointnet2.py (Enc_scene,
 Enc_object), heads.py (Conv_object, Dec_critic), baselines.py, affordance.py (the model),
 inputs.py (validation).
 """
 
 from .affordance import METHODS, MODEL_VERSION, AffordanceModel
-from .presets import PRESETS, Preset, get_preset
+from o2o_core.presets import PRESETS, Preset, get_preset
 
 
 def build_model(method: str = "ours", preset: "str | Preset | dict" = "small",

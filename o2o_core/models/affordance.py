@@ -42,7 +42,7 @@ from .baselines import BoxObjectEncoder, PosNorSceneEncoder, SeedPositionBranch
 from .heads import Critic, ObjectKernelConv
 from .inputs import check_cloud, check_object_index, check_query
 from .pointnet2 import ObjectEncoder, SceneEncoder
-from .presets import Preset, get_preset
+from o2o_core.presets import Preset, get_preset
 
 #: Bumped when a change makes old checkpoints incompatible.
 MODEL_VERSION = 1

@@ -32,7 +32,7 @@ from ..ops import (
     nearest_in_radius,
 )
 from .layers import apply_pointwise, apply_pointwise_max, shared_mlp
-from .presets import GROUPINGS
+from o2o_core.presets import GROUPINGS
 
 
 class SetAbstraction(nn.Module):

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 from o2o_core.config_flags import option
 from o2o_core.methods import METHODS
+from o2o_core.presets import PRESETS
 from o2o_core.tasks import TASK_NAMES, get_task
 from o2o_core.training.sampler import POOL_WEIGHTS
 
@@ -44,8 +45,8 @@ DEFAULT_YAW_RANGE_DEG: dict[str, float] = {
 }
 #: The trainable methods (one list for every package: o2o_core/methods.py, torch-free).
 METHOD_NAMES: tuple[str, ...] = METHODS
-#: The network presets (o2o_core/models/presets.py PRESETS, kept equal by tests/core/test_grouping.py).
-PRESET_NAMES: tuple[str, ...] = ("small", "paper", "small-ball", "reference")
+#: The network presets (o2o_core/presets.py, torch-free), in their table's order.
+PRESET_NAMES: tuple[str, ...] = tuple(PRESETS)
 #: Learning-rate schedules (o2o_core/training/schedule.py); the first is the default.
 LR_SCHEDULES: tuple[str, ...] = ("cosine", "step")
 #: The recipe of a stored config without these fields: it was trained before they existed.

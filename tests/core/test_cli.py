@@ -80,3 +80,23 @@ def test_no_registered_command_package_is_reported(monkeypatch, capsys):
     monkeypatch.setattr(cli, "entry_points", lambda group: [])
     assert _choices(cli.build_parser()) == set()
     assert "no package registers entry points in 'o2o.commands'" in capsys.readouterr().err
+
+
+def test_help_imports_no_torch():
+    """`o2o --help` and every subcommand's --help build from the torch-free vocabulary
+    (tasks, methods, presets, config flags): a command module that imports torch at
+    registration would make every `o2o` call pay for it."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from o2o_core.cli import build_parser\n"
+            "parser = build_parser()\n"
+            "for name in ('train', 'bench-train', 'eval', 'predict', 'calibrate'):\n"
+            "    try:\n"
+            "        parser.parse_args([name, '--help'])\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            "print('torch' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "False"

@@ -106,12 +106,6 @@ def test_presets_record_the_grouping_and_old_dicts_read_as_knn(tmp_path):
     assert {m.grouping for m in loaded.modules() if isinstance(m, SetAbstraction)} == {"ball"}
 
 
-def test_every_preset_can_be_trained_and_benchmarked():
-    from o2o_core.training.config import PRESET_NAMES
-
-    assert set(PRESET_NAMES) == set(PRESETS)
-
-
 def test_ball_levels_group_by_the_ball_query():
     model = build_model("ours", TINY_BALL, "placement").eval()
     xyz = torch.from_numpy(_scan(TINY.n_scene, TINY.n_object)[0])[None]
