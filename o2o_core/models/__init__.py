@@ -9,8 +9,9 @@ Enc_object), heads.py (Conv_object, Dec_critic), baselines.py, affordance.py (th
 inputs.py (validation).
 """
 
-from .affordance import METHODS, MODEL_VERSION, AffordanceModel
 from o2o_core.presets import PRESETS, Preset, get_preset
+
+from .affordance import METHODS, MODEL_VERSION, AffordanceModel
 
 
 def build_model(method: str = "ours", preset: "str | Preset | dict" = "small",

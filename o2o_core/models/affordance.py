@@ -34,6 +34,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from o2o_core.presets import Preset, get_preset
+
 from ..geometry.boxes import box_center_and_size, box_centred
 from ..methods import METHODS
 from ..ops import farthest_point_sample, gather_points, idw_weights, interpolate_features
@@ -42,7 +44,6 @@ from .baselines import BoxObjectEncoder, PosNorSceneEncoder, SeedPositionBranch
 from .heads import Critic, ObjectKernelConv
 from .inputs import check_cloud, check_object_index, check_query
 from .pointnet2 import ObjectEncoder, SceneEncoder
-from o2o_core.presets import Preset, get_preset
 
 #: Bumped when a change makes old checkpoints incompatible.
 MODEL_VERSION = 1

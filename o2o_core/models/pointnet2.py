@@ -23,6 +23,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from o2o_core.presets import GROUPINGS
+
 from ..ops import (
     ball_query,
     farthest_point_sample,
@@ -32,7 +34,6 @@ from ..ops import (
     nearest_in_radius,
 )
 from .layers import apply_pointwise, apply_pointwise_max, shared_mlp
-from o2o_core.presets import GROUPINGS
 
 
 class SetAbstraction(nn.Module):
