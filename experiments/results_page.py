@@ -32,6 +32,9 @@ section built from files, none typed in:
   ``curve_figures``: the learning-curve PNGs that exist next to the page's results;
   ``figures``: ours' evaluation figures on record (heatmaps, sensitivity); ``scale``: the
   paper's data, network and training against this run's;
+- ``recipe_ablation``: the training recipe's A/B, one table per task with a comparison on
+  record (``RECORDS/recipe_ab/<task>.json``, written by ``python -m experiments.recipe_ab
+  compare``; :func:`experiments.recipe_ab.markdown`);
 - ``earlier``: the ``--earlier`` file, kept verbatim until every method is evaluated on
   every task (the earlier run's tables, until this run replaces them all); it brings its
   own heading, so once gone only its line goes, never the section around it.
@@ -406,6 +409,17 @@ def planner(results_dir: Path, page_dir: Path) -> str | None:
     return text + (f"\n\n![success@1 by method]({_link(figure, page_dir)})" if figure.is_file() else "")
 
 
+def recipe_ablation(records: Records) -> str | None:
+    """The recipe A/B's tables of every task on record (``RECORDS/recipe_ab/*.json``), in
+    the order of the tasks; None when there is none."""
+    from experiments.recipe_ab import markdown
+
+    folder = records.runs.parent / "recipe_ab"
+    found = {p.stem: p for p in folder.glob("*.json")} if folder.is_dir() else {}
+    tables = [markdown(json.loads(found[t].read_text())).strip() for t in TASK_NAMES if t in found]
+    return "\n\n".join(tables) or None
+
+
 def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path, earlier: Path | None,
              train_positives: dict[str, int], eval_positives: dict[str, int], rule: ConvergenceRule,
              draws: int = DRAWS, seed: int = SEED,
@@ -442,6 +456,7 @@ def sections(records: Records, weights: Path, results_dir: Path, page_dir: Path,
         "figures": evaluation_figures(records, page_dir),
         "scale": scale(records),
         "planner": planner(results_dir, page_dir),
+        "recipe_ablation": recipe_ablation(records),
         # "" rather than None once dropped: the earlier tables bring their own heading, so
         # the section the placeholder ends (the template's Commands) must stay.
         "earlier": earlier.read_text().rstrip() if keep_earlier else "",

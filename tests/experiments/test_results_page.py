@@ -367,3 +367,25 @@ def test_the_planner_section_comes_from_the_stored_suggestion_run(tmp_path):
     assert "![" not in text                                     # no figure stored beside it
     (tmp_path / "eval_suggestions.png").write_bytes(b"")
     assert planner(tmp_path, tmp_path).endswith("(eval_suggestions.png)")
+
+
+def test_the_recipe_ablation_renders_each_tasks_comparison_in_task_order(records, tmp_path):
+    assert _sections(records, tmp_path)["recipe_ablation"] is None          # none on record: dropped
+    folder = records.runs.parent / "recipe_ab"
+    folder.mkdir()
+
+    def result(task, margin):
+        seeds = {"0": {"trials": 100, "ap": 80.0 + margin, "auc": 85.0}}
+        pooled = {"seeds": [0], "ap": {"margin": margin, "interval": [margin - 1, margin + 1]},
+                  "auc": {"margin": 0.5, "interval": [-0.5, 1.5]}, "verdict": "adopt" if margin > 1 else "no gain shown"}
+        return {"task": task, "split": "train_cat_test_shape", "reference": "before", "steps": 4000,
+                "positives": 40, "trials": 100,
+                "arms": {"before": {"flags": [], "seeds": {"0": {"trials": 100, "ap": 80.0, "auc": 84.5}}},
+                         "now": {"flags": ["--sampler", "natural"], "seeds": seeds, "pooled": pooled}}}
+
+    folder.joinpath("pushing.json").write_text(json.dumps(result("pushing", 3.0)))
+    folder.joinpath("placement.json").write_text(json.dumps(result("placement", 0.5)))
+    text = _sections(records, tmp_path)["recipe_ablation"]
+    assert text.index("placement, held-out shapes") < text.index("pushing, held-out shapes")
+    assert "| now | 0 | 83.0 | 85.0 | +3.0 [+2.0, +4.0] | +0.5 [-0.5, +1.5] | adopt |" in text
+    assert "| now | 0 | 80.5 | 85.0 | +0.5 [-0.5, +1.5] | +0.5 [-0.5, +1.5] | no gain shown |" in text
