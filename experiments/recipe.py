@@ -109,15 +109,22 @@ def targets_spec(targets: dict[str, int]) -> str:
 
 
 def _recipe_ab(section: dict) -> dict:
-    """The ``recipe_ab`` section, checked: its reference is one of its arms, each arm a flag list."""
+    """The ``recipe_ab`` section, checked: its reference is one of its arms, each arm a flag
+    list; ``bn_arms`` (optional) each name an arm and a batch count."""
     if not section:
         return {}
     arms = {str(name): [str(flag) for flag in flags] for name, flags in section["arms"].items()}
     if section["reference"] not in arms:
         raise ValueError(f"recipe_ab reference {section['reference']!r} is not one of its arms ({', '.join(arms)})")
+    bn_arms = {}
+    for name, spec in (section.get("bn_arms") or {}).items():
+        if name in arms or spec.get("from") not in arms or int(spec.get("batches", 0)) < 1:
+            raise ValueError(f"recipe_ab bn_arms {name!r}: a new name, 'from' one of the arms "
+                             f"({', '.join(arms)}) and 'batches' >= 1, got {spec!r}")
+        bn_arms[str(name)] = {"from": str(spec["from"]), "batches": int(spec["batches"])}
     return {"steps": int(section["steps"]), "every": int(section["every"]),
             "seeds": [int(s) for s in section["seeds"]], "second_seed_below": float(section["second_seed_below"]),
-            "reference": str(section["reference"]), "arms": arms}
+            "reference": str(section["reference"]), "arms": arms, "bn_arms": bn_arms}
 
 
 @dataclass(frozen=True)

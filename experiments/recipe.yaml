@@ -102,3 +102,8 @@ recipe_ab:
     cosine-ema: [--sampler, category-balanced, --lr-schedule, cosine, --ema-decay, "0.999"]
     ball: [--sampler, category-balanced, --lr-schedule, step, --ema-decay, "0", --preset, small-ball]
     now: [--sampler, natural, --lr-schedule, cosine, --ema-decay, "0.999"]
+  # Arms made without training from another arm's finished run: its final checkpoint with
+  # the BatchNorm statistics recomputed over the batches of its last `batches` steps. That
+  # is exactly the run with `--bn-recompute batches` (the flag never changes training).
+  bn_arms:
+    now-bn: {from: now, batches: 100}

@@ -7,7 +7,10 @@ data, same steps, same seeds, judged by a paired bootstrap on held-out shapes.
     python -m experiments.recipe_ab status  TASK
 
 The arms, their ``o2o train`` flags, the step budget and the seeds are the ``recipe_ab``
-section of experiments/recipe.yaml (read through :class:`experiments.recipe.Recipe`).
+section of experiments/recipe.yaml (read through :class:`experiments.recipe.Recipe`).  Its
+``bn_arms`` are made by ``train`` without training, once their source arm's run finished:
+that run's final checkpoint with its BatchNorm statistics recomputed, which is exactly the
+run trained with ``--bn-recompute N``; ``compare`` also sets each against its source.
 Every arm trains ``ours`` on ``DATA/TASK/train_cat_train_shape`` (validation on
 ``DATA/TASK/train_cat_test_shape``, whole) for the section's fixed step budget, into
 ``RUNS/recipe-ab/TASK-ARM-sSEED``; a rerun resumes each run from its last checkpoint and
@@ -72,21 +75,58 @@ def train_command(recipe: Recipe, task: str, arm: str, seed: int) -> list[str]:
 
 
 def runs_wanted(recipe: Recipe, arms=None, seeds=None) -> list[tuple[str, int]]:
-    """(arm, seed) pairs, reference arm first, in the section's order."""
+    """(arm, seed) pairs, reference arm first, in the section's order (trained arms, then
+    the ``bn_arms`` made from them)."""
     ab = recipe.recipe_ab
-    arms = list(arms or ab["arms"])
-    unknown = [a for a in arms if a not in ab["arms"]]
+    every = [*ab["arms"], *ab.get("bn_arms", {})]
+    arms = list(arms or every)
+    unknown = [a for a in arms if a not in every]
     if unknown:
-        raise SystemExit(f"unknown arm(s) {', '.join(unknown)}; the recipe has {', '.join(ab['arms'])}")
+        raise SystemExit(f"unknown arm(s) {', '.join(unknown)}; the recipe has {', '.join(every)}")
     seeds = [int(s) for s in (seeds or ab["seeds"])]
     return [(arm, seed) for seed in seeds for arm in arms]
 
 
+def arm_flags(recipe: Recipe, arm: str) -> list[str]:
+    """The ``o2o train`` flags an arm stands for (a bn arm: its source's plus --bn-recompute N)."""
+    ab = recipe.recipe_ab
+    if arm in ab["arms"]:
+        return list(ab["arms"][arm])
+    spec = ab["bn_arms"][arm]
+    return [*ab["arms"][spec["from"]], "--bn-recompute", str(spec["batches"])]
+
+
+def derive_bn_arm(recipe: Recipe, task: str, arm: str, seed: int) -> bool:
+    """Make a bn arm's run from its source's finished run (the final checkpoint, BatchNorm
+    recomputed: :func:`o2o_core.training.trainer.recompute_checkpoint_batchnorm`); False
+    while the source is unfinished, True once the run exists."""
+    steps = int(recipe.recipe_ab["steps"])
+    spec = recipe.recipe_ab["bn_arms"][arm]
+    target, source = run_dir(recipe, task, arm, seed), run_dir(recipe, task, spec["from"], seed)
+    if last_step(target) >= steps:
+        return True
+    if last_step(source) < steps:
+        return False
+    from o2o_core.data import TrialDataset
+    from o2o_core.data.splits import TRAIN_SPLIT, split_path
+    from o2o_core.training.trainer import recompute_checkpoint_batchnorm
+
+    print(f"[{time.strftime('%H:%M:%S', time.gmtime())}] {target.name}: {source.name}'s checkpoint, BatchNorm "
+          f"recomputed over {spec['batches']} batches", flush=True)
+    train_data = TrialDataset(split_path(recipe.data, task, TRAIN_SPLIT))
+    recompute_checkpoint_batchnorm(source / "checkpoint", train_data, spec["batches"], target / "checkpoint")
+    return True
+
+
 def train(recipe: Recipe, task: str, arms=None, seeds=None, parallel: int | None = None) -> int:
     """Train every unfinished (arm, seed) run, ``parallel`` at a time (default the recipe's),
-    each with one torch thread; logs in RUNS/recipe-ab/logs/.  Returns the failures."""
+    each with one torch thread, then make the bn arms whose source finished; logs in
+    RUNS/recipe-ab/logs/.  Returns the failures."""
     steps = int(recipe.recipe_ab["steps"])
-    todo = [(a, s) for a, s in runs_wanted(recipe, arms, seeds) if last_step(run_dir(recipe, task, a, s)) < steps]
+    wanted = runs_wanted(recipe, arms, seeds)
+    derived = [(a, s) for a, s in wanted if a not in recipe.recipe_ab["arms"]]
+    todo = [(a, s) for a, s in wanted
+            if (a, s) not in derived and last_step(run_dir(recipe, task, a, s)) < steps]
     logs = recipe.runs / "recipe-ab" / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     parallel = parallel or recipe.parallel
@@ -104,6 +144,9 @@ def train(recipe: Recipe, task: str, arms=None, seeds=None, parallel: int | None
     while running:
         failures += _reap(running)
         time.sleep(5)
+    for arm, seed in derived:
+        if not derive_bn_arm(recipe, task, arm, seed):
+            print(f"{task}-{arm}-s{seed}: its source run is not finished", file=sys.stderr)
     return failures
 
 
@@ -204,7 +247,7 @@ def compare(recipe: Recipe, report: dict) -> dict:
 
     arms = {}
     for arm, by_seed in scores.items():
-        entry = {"flags": [str(f) for f in ab["arms"][arm]], "seeds": {}}
+        entry = {"flags": arm_flags(recipe, arm), "seeds": {}}
         for seed, s in sorted(by_seed.items()):
             trials = sorted(s)
             entry["seeds"][str(seed)] = {"trials": len(trials), **metrics(trials, s)}
@@ -223,6 +266,14 @@ def compare(recipe: Recipe, report: dict) -> dict:
             entry["pooled"] = {"seeds": shared, **pooled,
                                "verdict": ("adopt" if lo > 0 else
                                            "needs a second seed" if small and len(shared) < 2 else "no gain shown")}
+        source = ab.get("bn_arms", {}).get(arm, {}).get("from")
+        if source in scores:                            # a bn arm: also against the run it came from
+            both = sorted(set(by_seed) & set(scores[source]))
+            if both:
+                pooled_a = _seed_mean([by_seed[k] for k in both])
+                pooled_b = _seed_mean([scores[source][k] for k in both])
+                entry["vs_source"] = {"source": source, "seeds": both,
+                                      **margin(sorted(set(pooled_a) & set(pooled_b)), pooled_a, pooled_b)}
         arms[arm] = entry
     return {"task": task, "split": SPLIT, "reference": reference, "steps": int(ab["steps"]),
             "positives": int(sum(labels.values())), "trials": len(labels), "arms": arms}
@@ -247,13 +298,17 @@ def markdown(result: dict) -> str:
         if pooled is None:
             lines.append(f"| {arm} | {','.join(seeds)} | {ap} | {auc} | reference | | |")
             continue
+        lines.append(f"| {arm} | {','.join(seeds)} | {ap} | {auc} | {_margin_cell(pooled['ap'])} | "
+                     f"{_margin_cell(pooled['auc'])} | {pooled['verdict']} |")
+    notes = [f"`{arm}` against `{e['vs_source']['source']}` (the run it was made from, BatchNorm recomputed): "
+             f"AP {_margin_cell(e['vs_source']['ap'])}, AUC {_margin_cell(e['vs_source']['auc'])}"
+             for arm, e in result["arms"].items() if "vs_source" in e]
+    return "\n".join(lines + ([""] + notes if notes else [])) + "\n"
 
-        def cell(m):
-            lo, hi = m["interval"]
-            return f"{m['margin']:+.1f} [{lo:+.1f}, {hi:+.1f}]"
-        lines.append(f"| {arm} | {','.join(seeds)} | {ap} | {auc} | {cell(pooled['ap'])} | "
-                     f"{cell(pooled['auc'])} | {pooled['verdict']} |")
-    return "\n".join(lines) + "\n"
+
+def _margin_cell(m: dict) -> str:
+    lo, hi = m["interval"]
+    return f"{m['margin']:+.1f} [{lo:+.1f}, {hi:+.1f}]"
 
 
 def status(recipe: Recipe, task: str) -> str:

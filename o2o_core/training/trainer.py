@@ -131,6 +131,60 @@ def scored_model(live: torch.nn.Module, ema: WeightAverage | None, config: Train
     return model.eval()
 
 
+def recompute_checkpoint_batchnorm(checkpoint, train_data, batches: int, out_stem,
+                                   device: str = "cpu") -> Path:
+    """The checkpoint ``--bn-recompute batches`` would have saved at ``checkpoint``'s step.
+
+    Recomputing BatchNorm statistics never changes training (it acts on a copy of the saved
+    weights, :func:`scored_model`), and the batches of a step are a pure function of the
+    run's seed and the step, so this is exact: the saved weights (the moving average, or
+    the last weights), their BatchNorm statistics averaged over the global batches of the
+    ``batches`` steps before the checkpoint's.  It lets an A/B judge the flag on runs that
+    trained without it.
+
+    Args:
+        checkpoint: an ``o2o train`` checkpoint (path or stem) of a single-process run,
+            without recomputed statistics.
+        train_data: that run's training split (its digest must be the checkpoint's).
+        batches: N >= 1.
+        out_stem: where the new checkpoint goes (``.safetensors`` + ``.json``); its
+            ``extra`` is the old one with ``bn_recomputed_batches`` N.
+        device: where to run the N forward passes.
+
+    Returns:
+        The new weights' path.  ValueError when the run cannot be reproduced.
+    """
+    import dataclasses
+
+    from o2o_core.models.checkpoint import load_checkpoint, save_checkpoint
+
+    if int(batches) < 1:
+        raise ValueError(f"batches must be >= 1, got {batches}")
+    model, meta = load_checkpoint(checkpoint, device)
+    extra = dict(meta.get("extra") or {})
+    if "train_config" not in extra or "step" not in extra:
+        raise ValueError(f"{checkpoint} is not a checkpoint of o2o train (no train_config or step)")
+    if extra.get("bn_recomputed_batches"):
+        raise ValueError(f"{checkpoint} already holds statistics recomputed over "
+                         f"{extra['bn_recomputed_batches']} batches")
+    if int(extra.get("world_size", 1)) != 1:
+        raise ValueError(f"{checkpoint} was trained by {extra['world_size']} processes; its batches are not "
+                         f"reproduced here")
+    digest = data_summary(train_data)["digest"]
+    if digest != extra.get("data_digest"):
+        raise ValueError(f"the training data's digest {digest} is not the checkpoint's "
+                         f"{extra.get('data_digest')}: not the split {checkpoint} trained on")
+    config = dataclasses.replace(TrainConfig.from_dict(extra["train_config"]), bn_recompute=int(batches))
+    default_n, default_m = model_input_sizes(model)
+    sampler, samples, collate, forward = batch_pipeline(config, train_data, config.scene_points or default_n,
+                                                        config.object_points or default_m)
+    scored = scored_model(model, None, config, sampler, samples, collate, forward, int(extra["step"]),
+                          torch.device(device))
+    extra.update(bn_recomputed_batches=int(batches), train_config=config.to_dict())
+    weights, _ = save_checkpoint(out_stem, scored, extra)
+    return weights
+
+
 #: Bootstrap resamples of the validation trials behind each logged ``val_ap_se``.
 VAL_BOOTSTRAP_DRAWS = 200
 

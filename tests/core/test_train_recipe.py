@@ -205,3 +205,29 @@ def test_the_stopping_rule_gives_a_cosine_run_its_budget(tmp_path):
     old = {k: v for k, v in config.to_dict().items() if k not in ("lr_schedule", "sampler", "ema_decay")}
     (run / "checkpoint.json").write_text(json.dumps({"extra": {"train_config": old}}))
     assert schedule_horizon(Path(run) / "log.csv") is None               # a run from before: the step schedule
+
+
+@pytest.mark.parametrize("queries", ["1", "4"])
+def test_recomputing_a_finished_runs_batchnorm_is_the_flags_checkpoint(data, tmp_path, queries):
+    """recompute_checkpoint_batchnorm on a run trained without --bn-recompute gives, bit for
+    bit, the checkpoint of the same run trained with --bn-recompute 2 (training does not
+    depend on the flag); without recomputation the statistics differ, so the test can fail."""
+    from o2o_core.data import TrialDataset
+    from o2o_core.data.splits import TRAIN_SPLIT, split_path
+    from o2o_core.training.trainer import recompute_checkpoint_batchnorm
+
+    plain, flagged = tmp_path / "plain", tmp_path / "flagged"
+    _train(data, plain, 4, "--ema-decay", "0.9", "--queries", queries)
+    _train(data, flagged, 4, "--ema-decay", "0.9", "--queries", queries, "--bn-recompute", "2")
+    train_data = TrialDataset(split_path(data, "placement", TRAIN_SPLIT))
+    out = recompute_checkpoint_batchnorm(plain / "checkpoint", train_data, 2, tmp_path / "post" / "checkpoint")
+    want = load_file(str(flagged / "checkpoint.safetensors"))
+    assert _same(load_file(str(out)), want)
+    assert not _same(load_file(str(plain / "checkpoint.safetensors")), want)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["extra"]["bn_recomputed_batches"] == 2 and meta["extra"]["train_config"]["bn_recompute"] == 2
+    with pytest.raises(ValueError, match="already holds"):
+        recompute_checkpoint_batchnorm(out, train_data, 2, tmp_path / "again" / "checkpoint")
+    other = TrialDataset(split_path(data, "placement", "train_cat_test_shape"))
+    with pytest.raises(ValueError, match="digest"):
+        recompute_checkpoint_batchnorm(plain / "checkpoint", other, 2, tmp_path / "wrong" / "checkpoint")

@@ -109,3 +109,44 @@ def test_train_command_resumes_a_started_run_and_skips_finished_ones(recipe):
     assert recipe_ab.last_step(run) == 100
     with pytest.raises(SystemExit, match="unknown arm"):
         recipe_ab.runs_wanted(recipe, ["nope"])
+
+
+BN = {**AB, "bn_arms": {"natural-bn": {"from": "natural", "batches": 5}}}
+
+
+def test_a_bn_arm_is_judged_against_the_reference_and_against_its_source(recipe):
+    recipe = dataclasses.replace(recipe, recipe_ab=BN)
+    labels = _labels()
+    rng = np.random.default_rng(3)
+    noise = rng.normal(0, 1, len(labels))
+    runs = [_entry(recipe, "before", 0, labels + noise, labels),
+            _entry(recipe, "natural", 0, labels + noise, labels),
+            _entry(recipe, "natural-bn", 0, 2 * labels + noise, labels)]       # better than its source
+    result = recipe_ab.compare(recipe, {"task": "placement", "runs": runs})
+    bn = result["arms"]["natural-bn"]
+    assert bn["flags"] == ["--sampler", "natural", "--bn-recompute", "5"]
+    assert bn["vs_source"]["source"] == "natural" and bn["vs_source"]["ap"]["interval"][0] > 0
+    assert "vs_source" not in result["arms"]["natural"]
+    assert "`natural-bn` against `natural`" in recipe_ab.markdown(result)
+    assert [a for a, _ in recipe_ab.runs_wanted(recipe)] == ["before", "natural", "same", "natural-bn"] * 2
+
+
+def test_train_makes_a_bn_arm_only_from_a_finished_source(recipe, monkeypatch):
+    import o2o_core.training.trainer as trainer
+
+    recipe = dataclasses.replace(recipe, recipe_ab=BN)
+    calls = []
+    monkeypatch.setattr("o2o_core.data.TrialDataset", lambda path: path)
+    monkeypatch.setattr("o2o_core.data.splits.split_path", lambda data, task, split: (task, split))
+    monkeypatch.setattr(trainer, "recompute_checkpoint_batchnorm",
+                        lambda ckpt, data, batches, out: calls.append((ckpt, batches, out)))
+    source = recipe_ab.run_dir(recipe, "placement", "natural", 0)
+    assert recipe_ab.derive_bn_arm(recipe, "placement", "natural-bn", 0) is False and not calls
+    source.mkdir(parents=True)
+    (source / "checkpoint.json").write_text('{"extra": {"step": 100}}')
+    assert recipe_ab.derive_bn_arm(recipe, "placement", "natural-bn", 0) is True
+    target = recipe_ab.run_dir(recipe, "placement", "natural-bn", 0)
+    assert calls == [(source / "checkpoint", 5, target / "checkpoint")]
+    target.mkdir(parents=True)
+    (target / "checkpoint.json").write_text('{"extra": {"step": 100}}')
+    assert recipe_ab.derive_bn_arm(recipe, "placement", "natural-bn", 0) is True and len(calls) == 1
