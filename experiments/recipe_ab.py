@@ -87,6 +87,20 @@ def runs_wanted(recipe: Recipe, arms=None, seeds=None) -> list[tuple[str, int]]:
     return [(arm, seed) for seed in seeds for arm in arms]
 
 
+def runs_on_record(recipe: Recipe, task: str) -> list[tuple[str, int]]:
+    """:func:`runs_wanted` plus every further seed of an arm that has a run directory (a
+    second seed trained with ``train --seeds``), seeds in order."""
+    every = [a for a, _ in runs_wanted(recipe, seeds=[0])]
+    seeds = {int(s) for s in recipe.recipe_ab["seeds"]}
+    root = recipe.runs / "recipe-ab"
+    for arm in every:
+        prefix = f"{task}-{arm}-s"
+        for path in (root.glob(f"{prefix}*") if root.is_dir() else ()):
+            if path.name[len(prefix):].isdigit():
+                seeds.add(int(path.name[len(prefix):]))
+    return [(arm, seed) for seed in sorted(seeds) for arm in every]
+
+
 def arm_flags(recipe: Recipe, arm: str) -> list[str]:
     """The ``o2o train`` flags an arm stands for (a bn arm: its source's plus --bn-recompute N)."""
     ab = recipe.recipe_ab
@@ -182,10 +196,11 @@ def report_path(recipe: Recipe, task: str) -> Path:
 
 
 def evaluate(recipe: Recipe, task: str) -> Path:
-    """``o2o eval`` of every finished run on the held-out shapes (runs already in the report
-    with the same weights are reused, not scored again)."""
+    """``o2o eval`` of every finished run on the held-out shapes, further seeds included
+    (:func:`runs_on_record`; runs already in the report with the same weights are reused,
+    not scored again)."""
     steps = int(recipe.recipe_ab["steps"])
-    runs = [run_dir(recipe, task, a, s) for a, s in runs_wanted(recipe)]
+    runs = [run_dir(recipe, task, a, s) for a, s in runs_on_record(recipe, task)]
     done = [r for r in runs if last_step(r) >= steps]
     if not done:
         raise SystemExit(f"no finished run of {task} under {recipe.runs / 'recipe-ab'} (train first)")
@@ -202,7 +217,7 @@ def evaluate(recipe: Recipe, task: str) -> Path:
 def arm_of(recipe: Recipe, task: str, run_path: str) -> tuple[str, int] | None:
     """(arm, seed) of a report entry's run path, or None for a run of no arm."""
     name = Path(run_path).name
-    for arm, seed in runs_wanted(recipe):
+    for arm, seed in runs_on_record(recipe, task):
         if name == run_dir(recipe, task, arm, seed).name:
             return arm, seed
     return None
@@ -314,7 +329,7 @@ def _margin_cell(m: dict) -> str:
 def status(recipe: Recipe, task: str) -> str:
     steps = int(recipe.recipe_ab["steps"])
     rows = [f"recipe A/B of {task}: {steps} steps per run, runs under {recipe.runs / 'recipe-ab'}"]
-    for arm, seed in runs_wanted(recipe):
+    for arm, seed in runs_on_record(recipe, task):
         rows.append(f"  {arm:<12} seed {seed}: step {last_step(run_dir(recipe, task, arm, seed))}/{steps}")
     out = report_path(recipe, task)
     rows.append(f"  report: {out if out.is_file() else 'none yet'}")

@@ -150,3 +150,21 @@ def test_train_makes_a_bn_arm_only_from_a_finished_source(recipe, monkeypatch):
     target.mkdir(parents=True)
     (target / "checkpoint.json").write_text('{"extra": {"step": 100}}')
     assert recipe_ab.derive_bn_arm(recipe, "placement", "natural-bn", 0) is True and len(calls) == 1
+
+
+def test_a_second_seed_trained_on_request_is_evaluated_and_judged(recipe):
+    """The recipe asks for seed 0 only; `train --seeds 1` makes seed 1 of some arms, and
+    eval, compare and status then count it (a margin under 2 points gets its second seed)."""
+    recipe = dataclasses.replace(recipe, recipe_ab={**AB, "seeds": [0]})
+    for arm in ("before", "natural"):
+        recipe_ab.run_dir(recipe, "placement", arm, 1).mkdir(parents=True)
+    (recipe.runs / "recipe-ab" / "placement-natural-sx").mkdir()               # not a seed
+    assert recipe_ab.runs_on_record(recipe, "placement") == [
+        ("before", 0), ("natural", 0), ("same", 0), ("before", 1), ("natural", 1), ("same", 1)]
+    labels = _labels()
+    noise = np.random.default_rng(5).normal(0, 1, (4, len(labels)))
+    runs = [_entry(recipe, "before", 0, labels + noise[0], labels), _entry(recipe, "natural", 0, labels + noise[1], labels),
+            _entry(recipe, "before", 1, labels + noise[2], labels), _entry(recipe, "natural", 1, labels + noise[3], labels)]
+    pooled = recipe_ab.compare(recipe, {"task": "placement", "runs": runs})["arms"]["natural"]["pooled"]
+    assert pooled["seeds"] == [0, 1]
+    assert "seed 1: step 0" in recipe_ab.status(recipe, "placement")
