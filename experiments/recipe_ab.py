@@ -27,7 +27,8 @@ question "does the arm help on these data" with the seed noise of both arms redu
 
 An arm is *adopted* when its pooled AP margin's interval excludes 0 above it; an arm whose
 margin is under ``second_seed_below`` AP points with one seed on record is marked
-``needs a second seed`` (a margin that small is within what a seed changes).
+``needs a second seed`` whatever its interval (a margin that small is within what a seed
+changes, and one seed's interval holds only the trials' noise).
 """
 
 from __future__ import annotations
@@ -279,8 +280,8 @@ def compare(recipe: Recipe, report: dict) -> dict:
             lo = pooled["ap"]["interval"][0]
             small = abs(pooled["ap"]["margin"]) < float(ab["second_seed_below"])
             entry["pooled"] = {"seeds": shared, **pooled,
-                               "verdict": ("adopt" if lo > 0 else
-                                           "needs a second seed" if small and len(shared) < 2 else "no gain shown")}
+                               "verdict": ("needs a second seed" if small and len(shared) < 2 else
+                                           "adopt" if lo > 0 else "no gain shown")}
         source = ab.get("bn_arms", {}).get(arm, {}).get("from")
         if source in scores:                            # a bn arm: also against the run it came from
             both = sorted(set(by_seed) & set(scores[source]))

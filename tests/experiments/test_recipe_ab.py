@@ -64,9 +64,10 @@ def test_a_small_margin_with_one_seed_asks_for_a_second(recipe):
     pooled = recipe_ab.compare(recipe, {"task": "placement", "runs": runs})["arms"]["natural"]["pooled"]
     assert abs(pooled["ap"]["margin"]) < 2
     assert pooled["seeds"] == [0]
-    assert pooled["verdict"] in ("needs a second seed", "adopt")
-    if pooled["ap"]["interval"][0] <= 0:
-        assert pooled["verdict"] == "needs a second seed"
+    # every positive a little higher: the interval lies above 0, and one seed still does not
+    # decide a margin under 2 points
+    assert pooled["ap"]["interval"][0] > 0
+    assert pooled["verdict"] == "needs a second seed"
 
 
 def test_pooling_averages_each_trial_over_seeds(recipe):
