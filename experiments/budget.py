@@ -35,6 +35,8 @@ from pathlib import Path
 
 from experiments.recipe import Recipe
 from experiments.records_io import Records
+from o2o_core.data.manifest import read_manifest
+from o2o_core.data.schema import split_dir
 from o2o_core.data.splits import EVAL_SPLITS, TRAIN_SPLIT
 
 #: (split use, split name, where the split lives: "data" or "eval_data").
@@ -69,8 +71,7 @@ class TrainCost:
 
 
 def _manifest(root: Path, task: str, split: str) -> dict | None:
-    path = root / task / split / "manifest.json"
-    return json.loads(path.read_text()) if path.is_file() else None
+    return read_manifest(split_dir(root, task, split), missing_ok=True)
 
 
 def positives_per_second(manifest: dict) -> float | None:
